@@ -1,0 +1,1 @@
+"""iPing360Device MOOS app (see README.md beside this file)."""

@@ -1,0 +1,1 @@
+"""pPlumeDetector MOOS app (see README.md beside this file)."""

@@ -1,0 +1,1 @@
+"""pProbMapper MOOS app (see README.md beside this file)."""

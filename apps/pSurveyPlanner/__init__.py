@@ -1,0 +1,1 @@
+"""pSurveyPlanner MOOS app (see README.md beside this file)."""

@@ -1,0 +1,31 @@
+"""Build script: the Cython block-clustering kernel, and the apps/ shells as auvplume.apps.*.
+
+Metadata lives in pyproject.toml; this file only says what setuptools cannot read from it.
+"""
+import numpy
+from Cython.Build import cythonize
+from setuptools import Extension, find_packages, setup
+
+APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper"]
+
+extensions = [
+    Extension(
+        "auvplume.detection._block_cluster",
+        ["src/auvplume/detection/_block_cluster.pyx"],
+        include_dirs=[numpy.get_include()],
+        define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
+        extra_compile_args=["-O3"],
+    )
+]
+
+package_dir = {"": "src", "auvplume.apps": "apps"}
+package_dir.update({f"auvplume.apps.{name}": f"apps/{name}" for name in APPS})
+
+setup(
+    package_dir=package_dir,
+    packages=find_packages("src") + ["auvplume.apps"] + [f"auvplume.apps.{name}" for name in APPS],
+    package_data={"auvplume.apps.iPing360Device": ["Ping360.ini"], "auvplume.apps": ["*/README.md"]},
+    include_package_data=True,
+    ext_modules=cythonize(extensions, language_level=3),
+    zip_safe=False,
+)

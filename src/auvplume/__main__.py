@@ -1,0 +1,5 @@
+import sys
+
+from auvplume.cli import main
+
+sys.exit(main())

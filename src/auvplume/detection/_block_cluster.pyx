@@ -1,0 +1,2 @@
+# cython: boundscheck=False, wraparound=False
+"""Placeholder until the block-clustering kernel lands."""

@@ -1,0 +1,314 @@
+"""MOOS V10 wire protocol: the one implementation shared by the client and the MOOSDB.
+
+Everything is little-endian. A packet is ``int32 total length (incl. header) | int32 count |
+uint8 compressed flag (always 0)`` followed by messages. A message is ``int32 length (incl.
+itself) | int32 id | char msg type | char data type | str source | str source aux |
+str community | str key | f64 time | f64 double | f64 double aux | str value``, where a
+``str`` is an int32 byte count and raw bytes (see ``moos-protocol.md`` §2-6).
+
+Text fields are ``str`` decoded as UTF-8 with ``surrogateescape`` so that any bytes
+round-trip; the string/binary value is ``bytes``.
+"""
+from __future__ import annotations
+
+import re
+import struct
+from dataclasses import dataclass
+from functools import lru_cache
+
+PROTOCOL_TEXT = b"ELKS CAN'T DANCE 2/8/10"
+PROTOCOL_STRING: bytes = PROTOCOL_TEXT.ljust(32, b"\0")
+PROTOCOL_STRING_SIZE = 32
+
+ASYNC_HANDSHAKE_KEY = "asynchronous"
+TIMING_KEY = "_async_timing"
+SERVER_REQUEST_ID = -2
+
+PACKET_HEADER_SIZE = 9
+MESSAGE_FIXED_SIZE = 54
+DEFAULT_MAX_PACKET_SIZE = 256 * 1024 * 1024  # larger is treated as garbage, not buffered
+
+
+class MsgType:
+    NOTIFY = "N"
+    REGISTER = "R"
+    UNREGISTER = "U"
+    WILDCARD_REGISTER = "*"
+    WILDCARD_UNREGISTER = "/"
+    SERVER_REQUEST = "Q"
+    DATA = "i"
+    WELCOME = "W"
+    POISON = "K"
+    TIMING = "T"
+    NULL = "."
+    COMMAND = "C"
+
+
+class DataType:
+    DOUBLE = "D"
+    STRING = "S"
+    BINARY = "B"
+    NOT_SET = "~"
+
+
+class ProtocolError(ValueError):
+    """The byte stream is not valid MOOS: the connection it came from cannot be trusted."""
+
+
+@dataclass
+class Message:
+    msg_type: str
+    data_type: str
+    key: str = ""
+    id: int = -1
+    source: str = ""
+    source_aux: str = ""
+    community: str = ""
+    time: float = -1.0
+    double: float = -1.0
+    double_aux: float = -1.0
+    payload: bytes = b""
+
+    def is_double(self) -> bool:
+        return self.data_type == DataType.DOUBLE
+
+    def is_string(self) -> bool:
+        """True for string and binary messages, as in MOOS (``IsString``)."""
+        return self.data_type in (DataType.STRING, DataType.BINARY)
+
+    def is_binary(self) -> bool:
+        return self.data_type == DataType.BINARY
+
+    @property
+    def text(self) -> str:
+        """The value as text (UTF-8, undecodable bytes kept as surrogates)."""
+        return self.payload.decode("utf-8", "surrogateescape")
+
+
+_HEAD = struct.Struct("<iiBB")
+_INT = struct.Struct("<i")
+_DOUBLES = struct.Struct("<ddd")
+_PACKET_HEAD = struct.Struct("<iiB")
+
+
+def _utf8(text: str) -> bytes:
+    return text.encode("utf-8", "surrogateescape")
+
+
+def _code(char: str, what: str) -> int:
+    if len(char) != 1 or ord(char) > 255:
+        raise ValueError(f"{what} must be one character, got {char!r}")
+    return ord(char)
+
+
+def encode_message(m: Message) -> bytes:
+    source, aux, community, key = _utf8(m.source), _utf8(m.source_aux), _utf8(m.community), _utf8(m.key)
+    payload = bytes(m.payload) if not isinstance(m.payload, bytes) else m.payload
+    length = MESSAGE_FIXED_SIZE + len(source) + len(aux) + len(community) + len(key) + len(payload)
+    pack = _INT.pack
+    return b"".join((
+        _HEAD.pack(length, m.id, _code(m.msg_type, "msg_type"), _code(m.data_type, "data_type")),
+        pack(len(source)), source,
+        pack(len(aux)), aux,
+        pack(len(community)), community,
+        pack(len(key)), key,
+        _DOUBLES.pack(m.time, m.double, m.double_aux),
+        pack(len(payload)), payload,
+    ))
+
+
+def pack_encoded(encoded: list[bytes]) -> bytes:
+    """A packet around messages that are already encoded (the DB encodes mail once per write)."""
+    body = b"".join(encoded)
+    return _PACKET_HEAD.pack(PACKET_HEADER_SIZE + len(body), len(encoded), 0) + body
+
+
+def encode_packet(messages: list[Message]) -> bytes:
+    return pack_encoded([encode_message(m) for m in messages])
+
+
+def _read_str(buf, pos: int, end: int) -> tuple[bytes, int]:
+    if pos + 4 > end:
+        raise ProtocolError("message truncated inside a string length")
+    (n,) = _INT.unpack_from(buf, pos)
+    pos += 4
+    if n < 0 or pos + n > end:
+        raise ProtocolError(f"string length {n} runs past the end of its message")
+    return bytes(buf[pos:pos + n]), pos + n
+
+
+def decode_message(buf, pos: int = 0, end: int | None = None) -> tuple[Message, int]:
+    """Decode one message at ``buf[pos:]``; returns it and the offset just after it."""
+    if end is None:
+        end = len(buf)
+    if pos + MESSAGE_FIXED_SIZE > end:
+        raise ProtocolError("message shorter than the 54-byte minimum")
+    length, msg_id, msg_type, data_type = _HEAD.unpack_from(buf, pos)
+    stop = pos + length
+    if length < MESSAGE_FIXED_SIZE or stop > end:
+        raise ProtocolError(f"message length {length} is impossible here ({end - pos} bytes left)")
+    p = pos + 10
+    source, p = _read_str(buf, p, stop)
+    aux, p = _read_str(buf, p, stop)
+    community, p = _read_str(buf, p, stop)
+    key, p = _read_str(buf, p, stop)
+    if p + 24 > stop:
+        raise ProtocolError("message truncated inside its doubles")
+    time, double, double_aux = _DOUBLES.unpack_from(buf, p)
+    payload, p = _read_str(buf, p + 24, stop)
+    if p != stop:
+        raise ProtocolError(f"message length {length} disagrees with its fields ({p - pos} bytes)")
+    return Message(
+        chr(msg_type), chr(data_type), key.decode("utf-8", "surrogateescape"), msg_id,
+        source.decode("utf-8", "surrogateescape"), aux.decode("utf-8", "surrogateescape"),
+        community.decode("utf-8", "surrogateescape"), time, double, double_aux, payload,
+    ), stop
+
+
+def decode_packet(packet) -> list[Message]:
+    """Decode one whole packet (header included)."""
+    if len(packet) < PACKET_HEADER_SIZE:
+        raise ProtocolError(f"packet of {len(packet)} bytes is shorter than its header")
+    length, count, _compressed = _PACKET_HEAD.unpack_from(packet, 0)
+    if length != len(packet):
+        raise ProtocolError(f"packet header says {length} bytes, got {len(packet)}")
+    if count < 0:
+        raise ProtocolError(f"negative message count {count}")
+    messages = []
+    pos = PACKET_HEADER_SIZE
+    for _ in range(count):
+        message, pos = decode_message(packet, pos, length)
+        messages.append(message)
+    if pos != length:
+        raise ProtocolError(f"{length - pos} stray bytes after {count} messages in a packet")
+    return messages
+
+
+class PacketDecoder:
+    """Incremental packet reader: feed it whatever TCP delivered, get back whole packets.
+
+    A malformed packet raises ``ProtocolError``; after that the stream is out of step and the
+    connection should be dropped.
+    """
+
+    def __init__(self, max_packet_size: int = DEFAULT_MAX_PACKET_SIZE):
+        self.max_packet_size = max_packet_size
+        self._buf = bytearray()
+
+    @property
+    def buffered(self) -> int:
+        """Bytes received that do not yet make a whole packet."""
+        return len(self._buf)
+
+    def feed(self, data: bytes) -> list[list[Message]]:
+        buf = self._buf
+        buf += data
+        packets = []
+        pos = 0
+        size = len(buf)
+        view = memoryview(buf)
+        try:
+            while size - pos >= 4:
+                (length,) = _INT.unpack_from(buf, pos)
+                if length < PACKET_HEADER_SIZE or length > self.max_packet_size:
+                    raise ProtocolError(f"impossible packet length {length}")
+                if size - pos < length:
+                    break
+                packets.append(decode_packet(view[pos:pos + length]))
+                pos += length
+        finally:
+            view.release()
+        if pos:
+            del buf[:pos]
+        return packets
+
+
+# --- handshake, welcome, poison, timing -------------------------------------------------------
+
+def protocol_matches(data: bytes) -> bool:
+    """The DB's check of the 32-byte protocol block: NUL-terminated text, ignoring case."""
+    text = bytes(data[:PROTOCOL_STRING_SIZE]).split(b"\0", 1)[0]
+    return text.upper() == PROTOCOL_TEXT.upper()
+
+
+def handshake_message(name: str, time: float, asynchronous: bool = True) -> Message:
+    """The client's DATA message naming itself; key ``asynchronous`` marks a V10 async client."""
+    return Message(MsgType.DATA, DataType.STRING, key=ASYNC_HANDSHAKE_KEY if asynchronous else "",
+                   time=time, payload=_utf8(name))
+
+
+def handshake_bytes(name: str, time: float, asynchronous: bool = True) -> bytes:
+    """Everything a client writes to open a connection, to be sent in one write."""
+    return PROTOCOL_STRING + encode_packet([handshake_message(name, time, asynchronous)])
+
+
+def welcome_message(skew: float, community: str, hostname: str, time: float) -> Message:
+    return Message(MsgType.WELCOME, DataType.DOUBLE, source_aux=f"hostname={hostname}",
+                   community=community, time=time, double=skew, payload=ASYNC_HANDSHAKE_KEY.encode())
+
+
+def welcome_hostname(welcome: Message) -> str | None:
+    """The DB host named in a WELCOME's source aux (``hostname=...``), if any."""
+    for part in welcome.source_aux.split(","):
+        name, sep, value = part.partition("=")
+        if sep and name.strip().lower() == "hostname":
+            return value.strip()
+    return None
+
+
+def poison_message(reason: str, time: float = -1.0) -> Message:
+    return Message(MsgType.POISON, DataType.STRING, time=time, payload=_utf8(reason))
+
+
+def duplicate_name_reason(name: str) -> str:
+    return f'A client of this name ("{name}") already exists'
+
+
+def timing_message(local_time: float) -> Message:
+    """The async client's heartbeat: empty source, unskewed local time, double 0."""
+    return Message(MsgType.TIMING, DataType.DOUBLE, key=TIMING_KEY, time=local_time, double=0.0)
+
+
+def null_message(db_time: float = -1.0, source: str = "") -> Message:
+    """A sync client's keep-alive (source = its name) or the DB's reply head (double = DB clock)."""
+    return Message(MsgType.NULL, DataType.DOUBLE, source=source, double=db_time)
+
+
+# --- registration helpers ---------------------------------------------------------------------
+
+def format_wildcard(var_pattern: str, app_pattern: str = "*", interval: float = 0.0) -> str:
+    """The value string of a WILDCARD_(UN)REGISTER message, as libMOOS writes it."""
+    return f"AppPattern={app_pattern},VarPattern={var_pattern},Interval={interval:g}"
+
+
+def parse_wildcard(spec: str) -> tuple[str, str, float]:
+    """``AppPattern=...,VarPattern=...,Interval=...`` -> (app_pattern, var_pattern, interval).
+
+    Names are matched ignoring case, like MOOSValFromString. A missing pattern means ``*``;
+    a missing or unreadable interval means 0.
+    """
+    values = {}
+    for part in spec.split(","):
+        name, sep, value = part.partition("=")
+        if sep:
+            values.setdefault(name.strip().lower(), value.strip())
+    try:
+        interval = float(values.get("interval", "0") or 0)
+    except ValueError:
+        raise ProtocolError(f"bad Interval in wildcard registration {spec!r}") from None
+    return values.get("apppattern", "*") or "*", values.get("varpattern", "*") or "*", interval
+
+
+@lru_cache(maxsize=1024)
+def _glob_regex(pattern: str) -> re.Pattern:
+    parts = []
+    for char in pattern:
+        parts.append(".*" if char == "*" else "." if char == "?" else re.escape(char))
+    return re.compile("".join(parts), re.DOTALL)
+
+
+def wildcard_match(pattern: str, text: str) -> bool:
+    """MOOS glob (``MOOSWildCmp``): case-sensitive, ``*`` any run, ``?`` one character."""
+    if "*" not in pattern and "?" not in pattern:
+        return pattern == text
+    return _glob_regex(pattern).fullmatch(text) is not None

@@ -1,0 +1,584 @@
+"""MOOS mission files: the nsplug-style preprocessor and the .moos reader.
+
+Two layers, as on a real vehicle:
+
+* :func:`preprocess` does what MOOS-IvP's ``nsplug`` does to a mission template
+  (``#include`` with the ``<tag>`` form, ``#define``, ``#ifdef``/``#ifndef``/``#elseifdef``/
+  ``#else``/``#endif`` with ``||`` and ``&&``, ``$(VAR)``, ``%(VAR)`` upper-cased, ``$(VAR=dflt)``
+  and ``$(VAR:=dflt)``), including nsplug's quirks so that the MOOS-IvP conformance cases give
+  their targets (moos-ivp-formats.md §3.4).
+* :class:`MissionFile` reads the result with core MOOS' rules (moos-protocol.md §13): ``//``
+  comments with the first-quoted-section exception, ``define:`` / ``${NAME}`` expansion,
+  case-insensitive names, globals found by scanning the whole file with blanks removed,
+  ``ProcessConfig = NAME`` blocks whose next line starts with ``{`` and which end at the first
+  line starting with ``}``.
+
+Every line keeps the file and line number it came from, so configuration errors point at the
+template a user edits, not at the expanded text.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["ConfigError", "MissionFile", "ProcessConfig", "preprocess", "SourceLine"]
+
+_REQUIRED = ...
+
+# nsplug marks "#define NAME" (no value) with this literal; it expands to "".
+_DEFINED = "<defined>"
+
+# Keys every MOOS app accepts in its block; never reported as unused.
+_STANDARD_KEYS = {
+    "apptick", "commstick", "maxapptick", "iteratemode", "sortmailbytime",
+    "catchcommandmessages", "app_logging", "term_report_interval", "max_appcast_events",
+    "deprecated_ok", "usemooscomms",
+}
+
+
+class ConfigError(ValueError):
+    """A bad mission file or parameter; the message names the key, the file and the line."""
+
+
+@dataclass(frozen=True)
+class SourceLine:
+    """One line of (preprocessed) text and where it came from."""
+
+    text: str
+    file: Path
+    lineno: int
+
+    def where(self) -> str:
+        return f"{self.file}:{self.lineno}"
+
+
+# --------------------------------------------------------------------------------------------
+# nsplug
+
+
+class _Expander:
+    """nsplug's expansion state: the macro table and the #ifdef mode stack (shared by includes)."""
+
+    _MACRO = re.compile(r"([$%])\(([^()=:]*?)(?:(:?=)([^()]*))?\)")
+
+    def __init__(self, defines: dict[str, str], include_path, lenient: bool):
+        self.macros: dict[str, str] = {str(k): str(v) for k, v in defines.items()}
+        self.include_path = [Path(p) for p in include_path]
+        self.lenient = lenient
+        self.modes: list[str] = ["top"]
+        self.warnings: list[str] = []
+
+    # -- conditions ------------------------------------------------------------------------
+    def _value(self, name: str) -> str:
+        return self.macros.get(name, "")
+
+    def _check_ifdef(self, entry: str, where: str) -> bool:
+        disj, conj = "||" in entry, "&&" in entry
+        if disj and conj:
+            self.warnings.append(f"{where}: mixed || and && in #ifdef evaluates to false")
+            return False
+        if conj:
+            for clause in entry.split("&&"):
+                name, _, value = clause.strip().partition(" ")
+                value = value.strip()
+                if value == "":
+                    if name not in self.macros:
+                        return False
+                # nsplug also accepts a value that is itself the name of a macro with the
+                # same value (so an undefined name matches an empty one): kept for conformance.
+                elif self._value(name) != value and self._value(name) != self._value(value):
+                    return False
+            return True
+        for clause in entry.split("||"):
+            name, _, value = clause.strip().partition(" ")
+            value = value.strip()
+            if name not in self.macros:
+                continue
+            if value == "":
+                if self.macros[name] != "":
+                    return True
+            elif self.macros[name] == value or self.macros[name] == self._value(value):
+                return True
+        return False
+
+    def _check_ifndef(self, entry: str) -> bool:
+        names = entry.split()
+        return bool(names) and all(self._value(n) == "" for n in names)
+
+    def _skipping(self) -> bool:
+        if any(m in ("ifdefno", "ifdefnomore", "elseno", "ifndefno") for m in self.modes):
+            return True
+        return self.modes[-1] not in ("top", "ifdefyes", "elseyes", "ifndefyes")
+
+    def _set_mode(self, mode: str) -> None:
+        if len(self.modes) > 1:
+            self.modes[-1] = mode
+
+    # -- macros ----------------------------------------------------------------------------
+    def expand_line(self, line: str, where: str) -> str:
+        """Expand $(X), %(X) and their default forms; nsplug leaves a line with an undefined
+        macro untouched unless lenient."""
+        subs = 0
+
+        def repl(m: re.Match) -> str:
+            nonlocal subs
+            sigil, name, op, default = m.group(1), m.group(2), m.group(3), m.group(4)
+            if name in self.macros:
+                value = self.macros[name]
+                if value == _DEFINED:
+                    value = ""
+                if op == ":=" and value == "":
+                    value = default
+            elif op:
+                value = default
+            else:
+                return m.group(0)
+            subs += 1
+            return value.upper() if sigil == "%" else value
+
+        new = line
+        for _ in range(100):  # nsplug's cap on substitutions per line
+            before = subs
+            new = self._MACRO.sub(repl, new)
+            if subs == before:
+                break
+        if "$(" in new or "%(" in new:
+            if not line.lstrip().startswith("//"):
+                self.warnings.append(f"{where}: undefined macro in: {line.strip()}")
+            if not self.lenient:
+                return line
+        return new
+
+    # -- files -----------------------------------------------------------------------------
+    def _find_include(self, name: str, including: Path) -> Path | None:
+        candidate = Path(name).expanduser()
+        if candidate.is_absolute():
+            return candidate if candidate.is_file() else None
+        for base in [including.parent, Path.cwd(), *self.include_path]:
+            if (base / candidate).is_file():
+                return base / candidate
+        return None
+
+    def expand_file(self, path: Path, stack: tuple[Path, ...], tag: str | None = None) -> list[SourceLine]:
+        try:
+            raw = path.read_text(encoding="utf-8", errors="surrogateescape").splitlines()
+        except OSError as exc:
+            raise ConfigError(f"cannot read mission file {path}: {exc.strerror}") from exc
+        lines = list(enumerate(raw, start=1))
+        if tag is not None:
+            lines = _tagged_section(lines, tag, path)
+        out: list[SourceLine] = []
+        for lineno, text in lines:
+            where = f"{path}:{lineno}"
+            stripped = text.replace("\t", " ").strip()
+            word, _, rest = stripped.partition(" ")
+            rest = rest.strip()
+            if word == "#ifdef":
+                self.modes.append("ifdefyes" if self._check_ifdef(rest, where) else "ifdefno")
+            elif word == "#elseifdef":
+                mode = self.modes[-1]
+                if mode not in ("ifdefyes", "ifdefno", "ifdefnomore"):
+                    raise ConfigError(f"{where}: dangling #elseifdef")
+                if mode == "ifdefyes":
+                    self._set_mode("ifdefnomore")
+                elif mode == "ifdefno" and self._check_ifdef(rest, where):
+                    self._set_mode("ifdefyes")
+            elif word == "#else":
+                mode = self.modes[-1]
+                if mode == "top":
+                    raise ConfigError(f"{where}: dangling #else")
+                if mode in ("ifdefyes", "ifndefyes"):
+                    self._set_mode("elseno")
+                elif mode in ("ifdefno", "ifndefno"):
+                    self._set_mode("elseyes")
+            elif word == "#ifndef":
+                self.modes.append("ifndefyes" if self._check_ifndef(rest) else "ifndefno")
+            elif word == "#endif":
+                if len(self.modes) == 1:
+                    raise ConfigError(f"{where}: #endif with no open #ifdef or #ifndef")
+                self.modes.pop()
+            elif self._skipping():
+                continue
+            elif word == "#include":
+                out.extend(self._include(rest, path, stack, where))
+            elif word == "#define":
+                self._define(rest, where)
+            else:
+                out.append(SourceLine(self.expand_line(text, where), path, lineno))
+        return out
+
+    def _include(self, rest: str, path: Path, stack: tuple[Path, ...], where: str) -> list[SourceLine]:
+        spec = self.expand_line(rest, where).strip()
+        tag = None
+        m = re.match(r"^(.*?)\s*<([^<>]+)>$", spec)
+        if m and m.group(1):
+            spec, tag = m.group(1).strip(), m.group(2).strip()
+        if len(spec) >= 2 and spec[0] == spec[-1] == '"':
+            spec = spec[1:-1]
+        target = self._find_include(spec, path)
+        if target is None:
+            raise ConfigError(f"{where}: #include file {spec!r} not found")
+        key = target.resolve()
+        if key in stack:
+            raise ConfigError(f"{where}: #include loop: {spec!r} includes itself")
+        return self.expand_file(target, stack + (key,), tag)
+
+    def _define(self, rest: str, where: str) -> None:
+        name, _, value = " ".join(rest.split()).partition(" ")
+        if len(name) > 3 and name.startswith("$(") and name.endswith(")"):
+            name = name[2:-1]
+        if not name:
+            raise ConfigError(f"{where}: #define needs a macro name")
+        self.macros[name] = value if value else _DEFINED
+
+
+def _tagged_section(lines, tag: str, path: Path):
+    """The lines after ``<tag><NAME>`` up to the next ``<tag>`` line (nsplug's tagged include)."""
+    out, inside, found = [], False, False
+    for lineno, text in lines:
+        stripped = text.strip()
+        if stripped.startswith("<tag>"):
+            inside = stripped[len("<tag>"):].strip() == f"<{tag}>"
+            found = found or inside
+            continue
+        if inside:
+            out.append((lineno, text))
+    if not found:
+        raise ConfigError(f"{path}: no <tag><{tag}> section")
+    return out
+
+
+def _expand(path, defines=None, include_path=(), lenient=False) -> tuple[list[SourceLine], list[str]]:
+    path = Path(path)
+    expander = _Expander(defines or {}, include_path, lenient)
+    lines = expander.expand_file(path, (path.resolve(),))
+    return lines, expander.warnings
+
+
+def preprocess(path, defines: dict[str, str] | None = None, *, include_path=(), lenient: bool = False) -> str:
+    """The nsplug expansion of ``path`` with ``defines`` (``NAME=value``; ``""`` = defined empty).
+
+    ``#include`` looks next to the including file, then in the current directory, then in
+    ``include_path``. Raises ConfigError for missing includes, include loops and dangling
+    ``#else``/``#endif``.
+    """
+    lines, _ = _expand(path, defines, include_path, lenient)
+    return "".join(line.text + "\n" for line in lines)
+
+
+# --------------------------------------------------------------------------------------------
+# The MOOS reader
+
+
+def _strip_comment(text: str) -> str | None:
+    """MOOS' comment rule; None for a comment or blank line."""
+    text = text.strip()
+    if not text or text.startswith("//"):
+        return None
+    first = text.find('"')
+    second = text.find('"', first + 1) if first >= 0 else -1
+    if first >= 0 and second > first:
+        quoted = text[first + 1:second]
+        head, tail = text[:first], text[second + 1:]
+        if "//" in head:
+            head, tail, quoted = head[:head.index("//")], "", None
+        elif "//" in tail:
+            tail = tail[:tail.index("//")]
+        text = head + (quoted if quoted is not None else "") + tail
+    elif "//" in text:
+        text = text[:text.index("//")]
+    text = text.strip()
+    return text or None
+
+
+_SHELL_VAR = re.compile(r"\$\{([^}]*)\}")
+_DEFINE_LINE = re.compile(r"define:\s*([^=]+?)\s*=(.*)$")
+
+
+def _number(value: str) -> float | None:
+    try:
+        number = float(value)
+    except ValueError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _parse_bool(value: str) -> bool | None:
+    lowered = value.strip().lower()
+    if lowered in ("true", "yes", "on"):
+        return True
+    if lowered in ("false", "no", "off"):
+        return False
+    number = _number(lowered)
+    return None if number is None else number > 0
+
+
+@dataclass
+class _Entry:
+    key: str
+    value: str
+    line: SourceLine
+
+
+class ProcessConfig:
+    """One ``ProcessConfig = NAME`` block. Keys are case-insensitive; values keep inner blanks
+    (MOOS' ``GetConfigurationAndPreserveSpace``); repeated keys are kept in file order."""
+
+    def __init__(self, name: str, source: Path, entries: list[_Entry] | None = None, line: int | None = None):
+        self.name = name
+        self.source = Path(source)
+        self.line = line
+        self._entries = entries or []
+        self._used: set[str] = set()
+
+    def __bool__(self) -> bool:
+        return bool(self._entries)
+
+    def __repr__(self) -> str:
+        return f"ProcessConfig({self.name!r}, {len(self._entries)} entries, {self.source})"
+
+    def _find(self, key: str) -> _Entry | None:
+        wanted = key.lower()
+        self._used.add(wanted)
+        for entry in self._entries:
+            if entry.key.lower() == wanted:
+                return entry
+        return None
+
+    def _where(self, entry: _Entry | None) -> str:
+        if entry is not None:
+            return entry.line.where()
+        return f"{self.source} (ProcessConfig = {self.name})"
+
+    def get(self, key: str, default: str | None = None) -> str | None:
+        """The first value of ``key`` (trimmed), or ``default``."""
+        entry = self._find(key)
+        return default if entry is None else entry.value
+
+    def get_all(self, key: str) -> list[str]:
+        """Every value of a repeated key (``Log = ...``, ``Run = ...``) in file order."""
+        self._find(key)
+        wanted = key.lower()
+        return [e.value for e in self._entries if e.key.lower() == wanted]
+
+    def entries(self, key: str) -> list[tuple[str, SourceLine]]:
+        """Like get_all, with where each value came from (for error messages)."""
+        self._find(key)
+        wanted = key.lower()
+        return [(e.value, e.line) for e in self._entries if e.key.lower() == wanted]
+
+    def _typed(self, key, default, parse, kind, lo, hi):
+        entry = self._find(key)
+        if entry is None:
+            if default is _REQUIRED:
+                raise ConfigError(f"missing parameter {key!r} in ProcessConfig = {self.name} of {self.source}")
+            return default
+        value = parse(entry.value)
+        if value is None:
+            raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is not {kind} ({self._where(entry)})")
+        if lo is not None and value < lo or hi is not None and value > hi:
+            bounds = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+            raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is outside {bounds} ({self._where(entry)})")
+        return value
+
+    def get_float(self, key: str, default=_REQUIRED, lo: float | None = None, hi: float | None = None) -> float:
+        return self._typed(key, default, _number, "a number", lo, hi)
+
+    def get_int(self, key: str, default=_REQUIRED, lo: int | None = None, hi: int | None = None) -> int:
+        def parse(value):
+            number = _number(value)
+            return int(number) if number is not None and number == int(number) else None
+        return self._typed(key, default, parse, "an integer", lo, hi)
+
+    def get_bool(self, key: str, default=_REQUIRED) -> bool:
+        return self._typed(key, default, _parse_bool, "a boolean (true/false)", None, None)
+
+    def get_choice(self, key: str, choices, default=_REQUIRED) -> str:
+        """One of ``choices`` (matched case-insensitively, returned as spelled in ``choices``)."""
+        choices = list(choices)
+        entry = self._find(key)
+        if entry is None:
+            if default is _REQUIRED:
+                raise ConfigError(f"missing parameter {key!r} in ProcessConfig = {self.name} of {self.source}")
+            return default
+        for choice in choices:
+            if entry.value.lower() == str(choice).lower():
+                return choice
+        raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is not one of "
+                          f"{', '.join(map(str, choices))} ({self._where(entry)})")
+
+    def items(self) -> list[tuple[str, str]]:
+        return [(e.key, e.value) for e in self._entries]
+
+    def unused_keys(self) -> list[str]:
+        """Keys never read (typos, unknown parameters), for config warnings."""
+        out, seen = [], set()
+        for entry in self._entries:
+            low = entry.key.lower()
+            if low in self._used or low in _STANDARD_KEYS or low.startswith("#") or low in seen:
+                continue
+            seen.add(low)
+            out.append(entry.key)
+        return out
+
+
+class MissionFile:
+    """A .moos file read with MOOS' rules after nsplug-style preprocessing."""
+
+    def __init__(self, path: Path, lines: list[SourceLine], warnings: list[str] | None = None):
+        self.path = Path(path)
+        self.warnings: list[str] = list(warnings or [])
+        self._shell_vars = self._collect_defines(lines)
+        self._lines: list[SourceLine] = []
+        for line in lines:
+            text = _strip_comment(line.text)
+            if text is None:
+                continue
+            text = self._expand_shell_vars(text, line)
+            self._lines.append(SourceLine(text, line.file, line.lineno))
+        self._blocks = self._parse_blocks()
+
+    @classmethod
+    def load(cls, path, defines: dict[str, str] | None = None, *, include_path=()) -> "MissionFile":
+        lines, warnings = _expand(path, defines, include_path)
+        return cls(Path(path), lines, warnings)
+
+    @classmethod
+    def from_text(cls, text: str, path="<string>") -> "MissionFile":
+        """A mission given as text (no preprocessing), for tools and tests."""
+        path = Path(path)
+        lines = [SourceLine(t, path, n) for n, t in enumerate(text.splitlines(), start=1)]
+        return cls(path, lines)
+
+    # -- define: / ${NAME} -----------------------------------------------------------------
+    @staticmethod
+    def _collect_defines(lines: list[SourceLine]) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for line in lines:
+            text = _strip_comment(line.text)
+            if text is None:
+                continue
+            m = _DEFINE_LINE.search(text)
+            if m:
+                out.setdefault(m.group(1).strip(), m.group(2).strip())
+        return out
+
+    def _expand_shell_vars(self, text: str, line: SourceLine) -> str:
+        def repl(m: re.Match) -> str:
+            name = m.group(1)
+            if name in self._shell_vars:
+                return self._shell_vars[name]
+            if name in os.environ:
+                return os.environ[name]
+            self.warnings.append(f"{line.where()}: ${{{name}}} is neither a define: nor an environment variable")
+            return name
+        return _SHELL_VAR.sub(repl, text) if "${" in text else text
+
+    # -- blocks ----------------------------------------------------------------------------
+    def _parse_blocks(self) -> dict[str, ProcessConfig]:
+        blocks: dict[str, ProcessConfig] = {}
+        i, n = 0, len(self._lines)
+        while i < n:
+            compact = "".join(self._lines[i].text.split())
+            if compact.lower().startswith("processconfig=") and len(compact) > len("processconfig="):
+                name = compact[len("processconfig="):]
+                header = self._lines[i]
+                if i + 1 < n and self._lines[i + 1].text.startswith("{"):
+                    j = i + 2
+                    entries = []
+                    while j < n and not self._lines[j].text.startswith("}"):
+                        entry = self._entry(self._lines[j])
+                        if entry is not None:
+                            entries.append(entry)
+                        j += 1
+                    if j >= n:
+                        self.warnings.append(f"{header.where()}: ProcessConfig = {name} has no closing }}")
+                    if name.lower() not in blocks:  # the first block of a name wins
+                        blocks[name.lower()] = ProcessConfig(name, self.path, entries, header.lineno)
+                    i = j + 1
+                    continue
+                self.warnings.append(f"{header.where()}: ProcessConfig = {name} is not followed by a line starting with {{")
+            i += 1
+        return blocks
+
+    @staticmethod
+    def _entry(line: SourceLine) -> _Entry | None:
+        key, sep, value = line.text.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not key or _DEFINE_LINE.search(line.text):
+            return None
+        if value == "" and "[" not in line.text and "]" not in line.text:
+            return None
+        return _Entry(key, value, line)
+
+    def process_config(self, name: str) -> ProcessConfig:
+        """The block ``ProcessConfig = name`` (case-insensitive); empty if absent."""
+        return self._blocks.get(name.lower()) or ProcessConfig(name, self.path)
+
+    def process_names(self) -> list[str]:
+        return [block.name for block in self._blocks.values()]
+
+    # -- globals ---------------------------------------------------------------------------
+    def _global_line(self, key: str) -> tuple[str, SourceLine] | None:
+        # MOOS' GetValue: the first matching line anywhere in the file, blanks removed.
+        wanted = key.lower()
+        for line in self._lines:
+            compact = "".join(line.text.split())
+            name, sep, value = compact.partition("=")
+            if sep and name.lower() == wanted:
+                return value, line
+        return None
+
+    def global_value(self, key: str, default: str | None = None) -> str | None:
+        found = self._global_line(key)
+        return default if found is None else found[0]
+
+    def _global_number(self, key: str, default, kind=float):
+        found = self._global_line(key)
+        if found is None:
+            return default
+        value, line = found
+        number = _number(value)
+        if number is None or (kind is int and number != int(number)):
+            raise ConfigError(f"global {key} = {value!r} is not {'an integer' if kind is int else 'a number'} "
+                              f"({line.where()})")
+        return kind(number)
+
+    @property
+    def server_host(self) -> str:
+        return self.global_value("ServerHost", "localhost")
+
+    @property
+    def server_port(self) -> int:
+        port = self._global_number("ServerPort", 9000, int)
+        if not 0 < port < 65536:
+            raise ConfigError(f"global ServerPort = {port} is not a TCP port ({self.path})")
+        return port
+
+    @property
+    def community(self) -> str:
+        return self.global_value("Community", "#1")
+
+    @property
+    def time_warp(self) -> float:
+        warp = self._global_number("MOOSTimeWarp", 1.0)
+        if warp <= 0:
+            raise ConfigError(f"global MOOSTimeWarp = {warp} must be > 0 ({self.path})")
+        return warp
+
+    @property
+    def lat_origin(self) -> float | None:
+        return self._global_number("LatOrigin", None)
+
+    @property
+    def long_origin(self) -> float | None:
+        return self._global_number("LongOrigin", None)
+
+    def report_warnings(self, stream=None) -> None:
+        for warning in self.warnings:
+            print(f"warning: {warning}", file=stream or sys.stderr)

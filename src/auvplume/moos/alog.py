@@ -1,0 +1,392 @@
+"""pLogger's log files: reading and writing ``.alog`` (and ``.xlog``) with their ``.blog``.
+
+Writing follows pLogger byte for byte (moos-ivp-formats.md §1.2-1.4): the five-line banner,
+``TIME`` fixed-point with 5 decimals left-justified in 15 columns, ``VARNAME`` in 20, ``SOURCE``
+in 15, doubles ``%.5f`` left-justified in 12, strings raw, each field followed by one space;
+binary payloads go to the ``.blog`` (entry prefix, raw bytes, newline) and the alog gets the
+``<MOOS_BINARY>File=..,Offset=..,Bytes=..</MOOS_BINARY>`` placeholder.
+
+Reading tolerates everything real logs contain: 3 or 5 decimals and other column widths (fields
+are split on whitespace, never by column), negative times, duplicate and out-of-order lines,
+multi-line strings (continuation lines without a timestamp), ``src:aux`` sources, a missing or
+empty ``.blog``. Malformed lines are counted, reported on stderr and skipped.
+
+Types. pLogger records a value's type only with ``MarkDataType = true`` (``D:``/``S:``); then the
+reader honours it exactly. Without marks a value that looks like a number is a double, *except*
+when the line proves it was a string: pLogger pads doubles to 12 columns, so a numeric value
+shorter than 12 characters followed by a single space was written as a string. uPlayback
+turns every numeric-looking string into a double; we do not when the file tells us otherwise.
+The one trailing space pLogger appends to strings is removed (uPlayback keeps it).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Union
+
+__all__ = [
+    "LogEntry", "ALogHeader", "ALog", "MalformedLine", "read_alog", "ALogWriter",
+    "format_entry", "log_root_name", "BANNER_RULE",
+]
+
+Value = Union[float, str, bytes]
+
+BANNER_RULE = "%" * 59
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf)", re.IGNORECASE)
+_TIME = re.compile(r"-?(?:\d+\.?\d*|\.\d+)")
+_BINARY = re.compile(r"^<MOOS_BINARY>(.*)</MOOS_BINARY>$")
+_DOUBLE_FIELD = 12
+
+
+@dataclass
+class LogEntry:
+    """One logged message. ``time`` is relative to LOGSTART, as in the file."""
+
+    time: float
+    name: str
+    source: str                  # the SOURCE field as logged: "pHelmIvP", "pHelmIvP:loiter", "x@other"
+    value: Value
+    lineno: int = 0
+
+    @property
+    def is_double(self) -> bool:
+        return isinstance(self.value, float)
+
+    @property
+    def is_string(self) -> bool:
+        return isinstance(self.value, str)
+
+    @property
+    def is_binary(self) -> bool:
+        return isinstance(self.value, bytes)
+
+    @property
+    def src(self) -> str:
+        """The publishing client (source without ``:aux`` and ``@community``)."""
+        return self.source.split(":", 1)[0].split("@", 1)[0]
+
+    @property
+    def src_aux(self) -> str:
+        """The aux source (after the first ``:``), "" if none."""
+        aux = self.source.split(":", 1)[1] if ":" in self.source else ""
+        return aux.split("@", 1)[0]
+
+    @property
+    def data_type(self) -> str:
+        return "binary" if self.is_binary else "double" if self.is_double else "string"
+
+
+@dataclass
+class ALogHeader:
+    log_file: str | None = None
+    opened_on: str | None = None
+    logstart: float | None = None
+    datatype_marking: bool = False
+
+
+@dataclass
+class MalformedLine:
+    lineno: int
+    text: str
+    reason: str
+
+
+@dataclass
+class ALog:
+    path: Path
+    header: ALogHeader
+    entries: list[LogEntry]
+    malformed: list[MalformedLine] = field(default_factory=list)
+
+    @property
+    def logstart(self) -> float | None:
+        return self.header.logstart
+
+    def sorted_entries(self) -> list[LogEntry]:
+        """Entries by time; equal times keep file order (uPlayback's sort is unstable)."""
+        return sorted(self.entries, key=lambda e: e.time)
+
+
+def _is_number(text: str) -> bool:
+    return _NUMBER.fullmatch(text) is not None
+
+
+class _BlogReader:
+    """The .blog files a log's placeholders point at (opened once each)."""
+
+    def __init__(self, directory: Path, override: Path | None):
+        self.directory = directory
+        self.override = override
+        self.files: dict[str, object] = {}
+
+    def read(self, spec: str) -> bytes:
+        fields = dict(part.split("=", 1) for part in spec.split(",") if "=" in part)
+        try:
+            name, offset, size = fields["File"], int(fields["Offset"]), int(fields["Bytes"])
+        except (KeyError, ValueError) as exc:
+            raise ValueError(f"bad <MOOS_BINARY> placeholder {spec!r}") from exc
+        if name not in self.files:
+            path = self.override if self.override is not None else self.directory / name
+            try:
+                self.files[name] = open(path, "rb")
+            except OSError as exc:
+                raise ValueError(f"binary log {path} cannot be opened: {exc.strerror}") from exc
+        handle = self.files[name]
+        handle.seek(offset)
+        data = handle.read(size)
+        if len(data) != size:
+            raise ValueError(f"binary log {name} holds {len(data)} of {size} bytes at offset {offset}")
+        return data
+
+    def close(self) -> None:
+        for handle in self.files.values():
+            handle.close()
+
+
+def _parse_value(raw: str, marked: bool) -> tuple[Value, str | None]:
+    """(value, binary placeholder spec or None) from the text after the source field."""
+    m = _BINARY.match(raw.rstrip(" "))
+    if m:
+        return b"", m.group(1)
+    if marked and raw[:2] in ("D:", "S:"):
+        body = raw[2:]
+        if raw[0] == "D":
+            text = body.strip()
+            if not _is_number(text):
+                raise ValueError(f"D: value {text!r} is not a number")
+            return float(text), None
+        return (body[:-1] if body.endswith(" ") else body), None
+    text = raw.strip()
+    if text and _is_number(text):
+        # pLogger pads a double to 12 columns: a short number ending in one space was a string.
+        written_as_string = raw.endswith(" ") and not raw.endswith("  ") and len(text) < _DOUBLE_FIELD
+        if not written_as_string:
+            return float(text), None
+    return (raw[:-1] if raw.endswith(" ") else raw), None
+
+
+def read_alog(path, *, blog=None, report=True) -> ALog:
+    """Read an .alog (or .xlog). Binary placeholders are resolved against the .blog named in
+    them, next to the log (or ``blog`` if given)."""
+    path = Path(path)
+    data = path.read_bytes()
+    text = data.decode("utf-8", errors="surrogateescape")
+    header = ALogHeader()
+    entries: list[LogEntry] = []
+    malformed: list[MalformedLine] = []
+    blogs = _BlogReader(path.parent, Path(blog) if blog is not None else None)
+    # A multi-line string is kept open until a line that starts a new entry.
+    pending: list | None = None   # [entry, parts]
+
+    def close_pending():
+        nonlocal pending
+        if pending is not None:
+            entry, parts = pending
+            joined = "\n".join(parts)
+            entry.value = joined[:-1] if joined.endswith(" ") else joined
+            pending = None
+
+    try:
+        lines = text.split("\n")
+        if lines and lines[-1] == "":
+            lines.pop()
+        for lineno, line in enumerate(lines, start=1):
+            if line.startswith("%"):
+                close_pending()
+                _read_header_line(line, header)
+                continue
+            stripped = line.strip()
+            first = stripped.split(None, 1)[0] if stripped else ""
+            if not stripped:
+                if pending is not None:
+                    pending[1].append(line)
+                continue
+            if not _TIME.fullmatch(first):
+                if pending is not None:
+                    pending[1].append(line)
+                else:
+                    malformed.append(MalformedLine(lineno, line, "no timestamp"))
+                continue
+            close_pending()
+            parsed = _parse_entry(line, lineno, header.datatype_marking, blogs, malformed)
+            if parsed is None:
+                continue
+            entry, raw = parsed
+            entries.append(entry)
+            if isinstance(entry.value, str):
+                pending = [entry, [raw]]
+        close_pending()
+    finally:
+        blogs.close()
+    if report and malformed:
+        print(f"{path}: {len(malformed)} malformed line(s) skipped", file=sys.stderr)
+        for bad in malformed[:10]:
+            print(f"  line {bad.lineno}: {bad.reason}: {bad.text[:120]!r}", file=sys.stderr)
+    return ALog(path, header, entries, malformed)
+
+
+def _read_header_line(line: str, header: ALogHeader) -> None:
+    body = line.lstrip("%").strip()
+    if body.startswith("LOG FILE:"):
+        header.log_file = body[len("LOG FILE:"):].strip()
+    elif body.startswith("FILE OPENED ON"):
+        header.opened_on = body[len("FILE OPENED ON"):].strip()
+    elif body.startswith("LOGSTART"):
+        words = body.split()
+        if len(words) >= 2 and _is_number(words[1]):
+            header.logstart = float(words[1])
+    elif body.startswith("DATATYPE MARKING ON"):
+        header.datatype_marking = True
+
+
+def _parse_entry(line, lineno, marked, blogs, malformed) -> tuple[LogEntry, str] | None:
+    """(entry, raw value text) for a line that starts with a timestamp, or None if malformed."""
+    m = re.match(r"(\S+)[ \t]+(\S+)[ \t]+(\S+)", line)
+    if not m:
+        malformed.append(MalformedLine(lineno, line, "fewer than three fields"))
+        return None
+    time_text, name, source = m.groups()
+    # The blanks after the source are pLogger's padding; the value starts at the next non-blank
+    # and keeps pLogger's trailing blank (removed once the entry is complete).
+    raw = line[m.end():].lstrip(" \t")
+    try:
+        value, spec = _parse_value(raw, marked)
+        if spec is not None:
+            value = blogs.read(spec)
+    except ValueError as exc:
+        malformed.append(MalformedLine(lineno, line, str(exc)))
+        return None
+    if marked and raw.startswith("S:"):
+        raw = raw[2:]
+    return LogEntry(float(time_text), name, source, value, lineno), raw
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+def log_root_name(stem: str = "MOOSLog", timestamp: bool = True, when: float | None = None,
+                  utc: bool = False) -> str:
+    """pLogger's directory/file stem: ``STEM_D_M_YYYY_____HH_MM_SS`` (day/month unpadded)."""
+    if not timestamp:
+        return stem
+    t = (_time.gmtime if utc else _time.localtime)(_time.time() if when is None else when)
+    return (f"{stem}_{t.tm_mday}_{t.tm_mon}_{t.tm_year}_____"
+            f"{t.tm_hour:02d}_{t.tm_min:02d}_{t.tm_sec:02d}")
+
+
+def banner(file_name: str, logstart: float, mark_datatype: bool = False, opened_on: float | None = None) -> str:
+    """The five-line pLogger banner (six with DATATYPE MARKING ON)."""
+    lines = [
+        BANNER_RULE,
+        f"%% LOG FILE:       {file_name}",
+        f"%% FILE OPENED ON  {_time.ctime(_time.time() if opened_on is None else opened_on)}",
+        f"%% LOGSTART        {logstart:>20.16g}",
+    ]
+    if mark_datatype:
+        lines.append("%% DATATYPE MARKING ON")
+    lines.append(BANNER_RULE)
+    return "\n".join(lines) + "\n"
+
+
+def _prefix(rel_time: float, name: str, source: str, time_decimals: int = 5) -> str:
+    return f"{rel_time:<15.{time_decimals}f} {name:<20} {source:<15} "
+
+
+def format_entry(rel_time: float, name: str, source: str, value: float | str, *,
+                 double_precision: int = 5, mark_datatype: bool = False, time_decimals: int = 5) -> str:
+    """One alog line (without the newline) for a double or string value, as pLogger writes it."""
+    prefix = _prefix(rel_time, name, source, time_decimals)
+    if isinstance(value, str):
+        return prefix + ("S:" if mark_datatype else "") + value + " "
+    return prefix + ("D:" if mark_datatype else "") + f"{float(value):<12.{double_precision}f} "
+
+
+class ALogWriter:
+    """Writes an .alog and its .blog the way pLogger does.
+
+    ``flush()`` pushes everything written so far to the OS, so a process killed afterwards loses
+    nothing; the logger calls it after every batch of mail.
+    """
+
+    def __init__(self, alog_path, logstart: float, *, banner_name: str | None = None,
+                 double_precision: int = 5, mark_datatype: bool = False, time_decimals: int = 5,
+                 with_banner: bool = True, blog_path=None):
+        self.path = Path(alog_path)
+        self.logstart = float(logstart)
+        self.double_precision = double_precision
+        self.mark_datatype = mark_datatype
+        self.time_decimals = time_decimals
+        self.blog_path = Path(blog_path) if blog_path is not None else self.path.with_suffix(".blog")
+        self._alog = open(self.path, "w", encoding="utf-8", errors="surrogateescape", newline="\n")
+        self._blog = None
+        if blog_path is not None or self.path.suffix == ".alog":
+            self._blog = open(self.blog_path, "ab")
+        if with_banner:
+            self._alog.write(banner(banner_name or str(self.path), self.logstart, mark_datatype))
+        self.entries_written = 0
+
+    def write(self, time: float, name: str, source: str, value: Value) -> None:
+        """Log a message stamped with absolute MOOS ``time``."""
+        self.write_relative(time - self.logstart, name, source, value)
+
+    def write_entry(self, entry: LogEntry) -> None:
+        self.write_relative(entry.time, entry.name, entry.source, entry.value)
+
+    def write_relative(self, rel_time: float, name: str, source: str, value: Value) -> None:
+        if isinstance(value, (bytes, bytearray, memoryview)):
+            self._write_binary(rel_time, name, source, bytes(value))
+        else:
+            if not isinstance(value, str):
+                value = float(value)
+            self._alog.write(format_entry(rel_time, name, source, value,
+                                          double_precision=self.double_precision,
+                                          mark_datatype=self.mark_datatype,
+                                          time_decimals=self.time_decimals) + "\n")
+        self.entries_written += 1
+
+    def _write_binary(self, rel_time: float, name: str, source: str, payload: bytes) -> None:
+        if self._blog is None:
+            self._blog = open(self.blog_path, "ab")
+        prefix = _prefix(rel_time, name, source, self.time_decimals)
+        self._blog.write(prefix.encode("utf-8", errors="surrogateescape"))
+        offset = self._blog.tell()
+        self._blog.write(payload + b"\n")
+        # The payload must be on disk before a placeholder can point at it.
+        self._blog.flush()
+        self._alog.write(f"{prefix}<MOOS_BINARY>File={self.blog_path.name},Offset={offset},"
+                         f"Bytes={len(payload)}</MOOS_BINARY>\n")
+
+    def flush(self) -> None:
+        if self._blog is not None:
+            self._blog.flush()
+        self._alog.flush()
+
+    def sync(self) -> None:
+        """flush() and fsync: survives a power cut, not just a killed process."""
+        self.flush()
+        os.fsync(self._alog.fileno())
+        if self._blog is not None:
+            os.fsync(self._blog.fileno())
+
+    def close(self) -> None:
+        self.flush()
+        self._alog.close()
+        if self._blog is not None:
+            self._blog.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def iter_entries(path, **kwargs) -> Iterator[LogEntry]:
+    """The entries of a log in file order."""
+    return iter(read_alog(path, **kwargs).entries)

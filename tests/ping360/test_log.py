@@ -211,3 +211,39 @@ def test_names_and_timestamps():
     assert parse_timestamp("01:02:03.046") == pytest.approx(3723.046)
     assert parse_timestamp("") is None
     assert decode_ping(encode_ping(make_pings(1)[0])).angle == 395
+
+
+def test_read_command_summarises_a_real_log(shared_file):
+    import subprocess
+    import sys
+
+    path = shared_file(DUKE)
+    result = subprocess.run([sys.executable, "-m", "auvplume", "ping360", "read", str(path)],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    out = result.stdout
+    assert "Ping Viewer log" in out and "firmware 3.1.1" in out
+    assert "pings 505" in out and "bad frames 3" in out
+    assert "angles 150..250 grads" in out and "sector 150->250 clockwise" in out
+    assert "503 x 2300: mode 1, gain 0, tx 27 us, sample period 222" in out
+    assert "range 4.995 m" in out and "duration 28.542 s" in out
+
+
+def test_read_command_json_and_errors(shared_file, tmp_path, capsys):
+    import json
+
+    from auvplume.ping360.cli import covering_arc, main
+
+    assert main(["read", "--json", "--speed-of-sound", "1450",
+                 str(shared_file(JUNAYED))]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["pings"] == 101 and summary["header"] is None
+    assert summary["angles"]["sector"] == [150, 250]
+    assert summary["settings"][0]["range_m"] == pytest.approx(2.025 * 1450 / 1500, abs=1e-3)
+    (tmp_path / "notes.txt").write_text("not sonar data")
+    assert main(["read", str(tmp_path / "notes.txt"), str(tmp_path / "missing.bin")]) == 1
+    err = capsys.readouterr().err
+    assert "no Ping-protocol frames" in err and "missing.bin" in err
+    assert covering_arc({398, 399, 0, 1, 2}) == (398, 2)
+    assert covering_arc(set(range(400))) == (0, 399)
+    assert main(["bogus"]) == 2

@@ -1,0 +1,453 @@
+"""The acoustic scene the Ping360 simulator looks at: plumes, seabed, surface and sonar artefacts.
+
+Everything is plain numpy and MOOS-free. A :class:`Scene` turns one ping (vehicle pose, device
+angle and the ping's sampling settings) into the 8-bit intensities a Ping360 would return:
+
+- bubble plumes: vertical columns (centre, radius, density, top and bottom depth). A plume's echo
+  is its density times the fraction of the 25° vertical beam it fills at that range, so a plume
+  that ends above or below the vehicle only shows once the beam has spread far enough to reach it;
+- the seabed (water depth minus vehicle depth = altitude) and the sea surface, seen as the ring
+  where the lower/upper beam edge meets them, weighted by the vertical beam pattern;
+- the near-field ring-down: the first few percent of the samples are saturated;
+- multiplicative Rayleigh speckle, and the radial lines of electrical noise of thesis Fig. 4.14
+  (a whole beam raised to a low level, visible at a 10 % threshold but not at 30 %).
+
+Geometry: local frame x east, y north (metres); compass heading in degrees; depth positive down.
+Sample i of N lies at slant range i·R/N with R = c·sample_period·25 ns·N/2 (Ping Viewer's
+convention, ping360-protocol.md §4). The mount defaults match the detector's ``SonarMount``
+(device angle 200 at the bow, clockwise) and ``DetectorConfig`` (sonar 3 m forward of the
+navigation reference).
+"""
+from __future__ import annotations
+
+import configparser
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+GRADS_PER_TURN = 400
+DEGREES_PER_GRAD = 360.0 / GRADS_PER_TURN
+TICK_S = 25e-9  # sample_period unit
+GAIN_FACTORS = {0: 0.5, 1: 1.0, 2: 2.0}  # gain_setting low / normal / high
+_RAYLEIGH_UNIT_MEAN = math.sqrt(2.0 / math.pi)  # Rayleigh scale whose mean is 1
+
+
+class SceneError(ValueError):
+    """A scene file or value that cannot be used; the message names the key (and file)."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Vehicle navigation state: local metres (east, north), compass heading (deg), depth (m)."""
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+    depth: float = 20.0
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where the sonar sits on the vehicle and how device angles map to bearings."""
+    bow_angle_grads: float = 200.0   # device angle that points at the bow
+    clockwise: bool = True           # device angles increase clockwise seen from above
+    offset_forward_m: float = 3.0    # sonar position relative to the navigation reference
+    offset_starboard_m: float = 0.0
+
+    def bearing_deg(self, heading: float, device_angle: float) -> float:
+        """Compass bearing (deg, 0..360) of the beam at ``device_angle`` grads."""
+        relative = (device_angle - self.bow_angle_grads) * DEGREES_PER_GRAD
+        if not self.clockwise:
+            relative = -relative
+        return (heading + relative) % 360.0
+
+    def device_angle(self, heading: float, bearing_deg: float) -> float:
+        """Inverse of :meth:`bearing_deg`: the device angle (grads, 0..400) looking at a bearing."""
+        relative = ((bearing_deg - heading) % 360.0) / DEGREES_PER_GRAD
+        if not self.clockwise:
+            relative = -relative
+        return (self.bow_angle_grads + relative) % GRADS_PER_TURN
+
+    def sonar_position(self, pose: Pose) -> tuple[float, float]:
+        """(east, north) of the transducer for a vehicle pose."""
+        h = math.radians(pose.heading)
+        fwd, stbd = self.offset_forward_m, self.offset_starboard_m
+        return (pose.x + fwd * math.sin(h) + stbd * math.cos(h),
+                pose.y + fwd * math.cos(h) - stbd * math.sin(h))
+
+
+@dataclass(frozen=True)
+class Plume:
+    """A bubble plume: a vertical column between ``top_depth`` and ``bottom_depth``.
+
+    ``density`` is the mean echo (fraction of full scale at normal gain) where the plume fills
+    the beam. ``bottom_depth=None`` means it rises from the seabed; ``top_depth=0`` reaches the
+    surface.
+    """
+    x: float
+    y: float
+    radius: float = 2.0
+    density: float = 0.8
+    top_depth: float = 0.0
+    bottom_depth: float | None = None
+
+    def __post_init__(self) -> None:
+        _check(self.radius > 0, "radius", self.radius, "must be > 0")
+        _check(0 <= self.density <= 1, "density", self.density, "must be within 0..1")
+        _check(self.top_depth >= 0, "top_depth", self.top_depth, "must be >= 0")
+        if self.bottom_depth is not None:
+            _check(self.bottom_depth > self.top_depth, "bottom_depth", self.bottom_depth,
+                   "must be deeper than top_depth")
+
+
+@dataclass(frozen=True)
+class Track:
+    """A scripted vehicle track: a constant pose, or waypoints followed at a constant speed.
+
+    With waypoints, heading points along the current leg; ``loop`` returns to the first
+    waypoint and starts over, otherwise the vehicle holds at the last one.
+    """
+    pose: Pose = Pose()
+    waypoints: tuple[tuple[float, float], ...] = ()
+    speed: float = 1.5
+    loop: bool = True
+
+    def __post_init__(self) -> None:
+        if self.waypoints:
+            _check(self.speed > 0, "speed", self.speed, "must be > 0")
+
+    def pose_at(self, t: float) -> Pose:
+        """Pose after ``t`` simulated seconds."""
+        points = list(self.waypoints)
+        if len(points) < 2:
+            if points:
+                return replace(self.pose, x=points[0][0], y=points[0][1])
+            return self.pose
+        if self.loop:
+            points.append(points[0])
+        legs = [(a, b, math.dist(a, b)) for a, b in zip(points, points[1:])]
+        total = sum(length for _, _, length in legs)
+        travelled = self.speed * max(t, 0.0)
+        if total <= 0:
+            return replace(self.pose, x=points[0][0], y=points[0][1])
+        if self.loop:
+            travelled %= total
+        heading = self.pose.heading
+        for (ax, ay), (bx, by), length in legs:
+            if length == 0:
+                continue
+            heading = math.degrees(math.atan2(bx - ax, by - ay)) % 360.0
+            if travelled <= length:
+                f = travelled / length
+                return Pose(ax + f * (bx - ax), ay + f * (by - ay), heading, self.pose.depth)
+            travelled -= length
+        end = points[-1]
+        return Pose(end[0], end[1], heading, self.pose.depth)
+
+
+def _check(ok: bool, name: str, value: Any, rule: str) -> None:
+    if not ok:
+        raise SceneError(f"{name} = {value!r} {rule}")
+
+
+@dataclass
+class Scene:
+    """The water column around the vehicle, seen through a Ping360. Seedable (``seed``)."""
+    plumes: Sequence[Plume] = ()
+    water_depth: float = 25.0           # flat seabed, metres below the surface
+    speed_of_sound: float = 1500.0      # true sound speed in the water (m/s)
+    background: float = 0.03            # volume reverberation floor (fraction of full scale)
+    seabed_strength: float = 0.15       # peak of the seabed ring
+    surface_strength: float = 0.15      # peak of the surface ring
+    speckle: float = 1.0                # 0: none .. 1: fully Rayleigh, multiplicative
+    ringdown_fraction: float = 0.035    # saturated near field, fraction of the range ...
+    ringdown_min_m: float = 0.1         # ... but at least this long
+    noise_line_probability: float = 0.02  # chance that a ping carries an electrical-noise line
+    noise_line_level: float = 0.2       # its level (fraction of full scale, ±25 % jitter)
+    vertical_beam_deg: float = 25.0
+    horizontal_beam_deg: float = 2.0
+    mount: Mount = field(default_factory=Mount)
+    track: Track = field(default_factory=Track)  # used when no live pose source is given
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        self.plumes = tuple(self.plumes)
+        _check(self.water_depth > 0, "water_depth", self.water_depth, "must be > 0")
+        _check(1000 <= self.speed_of_sound <= 2000, "speed_of_sound", self.speed_of_sound,
+               "must be within 1000..2000 m/s")
+        for name in ("background", "seabed_strength", "surface_strength", "speckle",
+                     "ringdown_fraction", "noise_line_probability", "noise_line_level"):
+            value = getattr(self, name)
+            _check(0 <= value <= 1, name, value, "must be within 0..1")
+        _check(self.ringdown_min_m >= 0, "ringdown_min_m", self.ringdown_min_m, "must be >= 0")
+        _check(0 < self.vertical_beam_deg < 180, "vertical_beam_deg", self.vertical_beam_deg,
+               "must be within 0..180")
+        _check(0 < self.horizontal_beam_deg < 90, "horizontal_beam_deg",
+               self.horizontal_beam_deg, "must be within 0..90")
+        self.rng = np.random.default_rng(self.seed)
+        half = math.radians(self.vertical_beam_deg / 2)
+        self._tan_vertical = math.tan(half)
+        self._tan_horizontal = math.tan(math.radians(self.horizontal_beam_deg / 2))
+        self._half_vertical = half
+        grazing = np.linspace(1e-4, math.pi / 2, 2000)
+        self._boundary_peak = float(np.max(self._boundary_shape(grazing)))
+
+    # -- the model ------------------------------------------------------------------------
+
+    def _boundary_shape(self, grazing: np.ndarray) -> np.ndarray:
+        """Echo of a flat boundary against its grazing angle: vertical beam pattern (-3 dB at
+        the beam edge) times Lambert-like sin(grazing) backscatter."""
+        return np.exp(-math.log(2) * (grazing / self._half_vertical) ** 2) * np.sin(grazing)
+
+    def _boundary(self, ranges: np.ndarray, distance: float, strength: float) -> np.ndarray:
+        if strength <= 0 or distance <= 0:
+            return np.zeros_like(ranges)
+        sin_grazing = np.divide(distance, ranges, out=np.full_like(ranges, 2.0), where=ranges > 0)
+        seen = sin_grazing < 1.0
+        shape = np.zeros_like(ranges)
+        shape[seen] = self._boundary_shape(np.arcsin(sin_grazing[seen]))
+        return strength * shape / self._boundary_peak
+
+    def echo_level(self, pose: Pose, device_angle: float, number_of_samples: int,
+                   sample_period: int, speed_of_sound: float | None = None) -> np.ndarray:
+        """Mean echo per sample (fraction of full scale at normal gain), before speckle, gain,
+        noise lines and ring-down: the deterministic part of :meth:`beam`."""
+        c = self.speed_of_sound if speed_of_sound is None else speed_of_sound
+        n = int(number_of_samples)
+        range_m = c * sample_period * TICK_S * n / 2.0
+        ranges = np.arange(n, dtype=np.float64) * (range_m / n)
+        level = np.full(n, self.background)
+        level += self._boundary(ranges, self.water_depth - pose.depth, self.seabed_strength)
+        level += self._boundary(ranges, pose.depth, self.surface_strength)
+        if not self.plumes:
+            return level
+        sx, sy = self.mount.sonar_position(pose)
+        beta = math.radians(self.mount.bearing_deg(pose.heading, device_angle))
+        ux, uy = math.sin(beta), math.cos(beta)          # along the beam
+        half_width = ranges * self._tan_horizontal       # horizontal beam half-width
+        beam_half_height = ranges * self._tan_vertical   # vertical beam half-height
+        for plume in self.plumes:
+            dx, dy = plume.x - sx, plume.y - sy
+            along = dx * ux + dy * uy
+            lateral = abs(dx * uy - dy * ux)
+            edge = 0.1 * plume.radius
+            reach = plume.radius + 6 * edge
+            if (lateral - range_m * self._tan_horizontal > reach or along < -reach
+                    or along > range_m + reach):
+                continue
+            lateral_eff = np.maximum(lateral - half_width, 0.0)
+            distance = np.hypot(ranges - along, lateral_eff)
+            horizontal = 1.0 / (1.0 + np.exp(np.minimum((distance - plume.radius) / edge, 50)))
+            bottom = self.water_depth if plume.bottom_depth is None else plume.bottom_depth
+            overlap = (np.minimum(pose.depth + beam_half_height, bottom)
+                       - np.maximum(pose.depth - beam_half_height, plume.top_depth))
+            inside = float(plume.top_depth <= pose.depth <= bottom)
+            vertical = np.divide(np.maximum(overlap, 0.0), 2 * beam_half_height,
+                                 out=np.full(n, inside), where=beam_half_height > 1e-9)
+            level += plume.density * horizontal * vertical
+        return level
+
+    def ringdown_m(self, range_m: float) -> float:
+        """Length of the saturated near field for a ping of this range."""
+        return max(self.ringdown_min_m, self.ringdown_fraction * range_m)
+
+    def beam(self, pose: Pose, device_angle: float, number_of_samples: int, sample_period: int,
+             speed_of_sound: float | None = None, gain: int = 1) -> np.ndarray:
+        """One ping's intensities (uint8, ``number_of_samples`` long), with speckle and artefacts.
+
+        ``speed_of_sound`` is the water's (defaults to the scene's); ``gain`` the gain_setting.
+        """
+        c = self.speed_of_sound if speed_of_sound is None else speed_of_sound
+        n = int(number_of_samples)
+        if n <= 0:
+            return np.zeros(0, dtype=np.uint8)
+        level = self.echo_level(pose, device_angle, n, sample_period, c)
+        rng = self.rng
+        if self.speckle > 0:
+            fading = rng.rayleigh(_RAYLEIGH_UNIT_MEAN, n)
+            level *= (1.0 - self.speckle) + self.speckle * fading
+        level *= GAIN_FACTORS.get(int(gain), 1.0)
+        if self.noise_line_probability > 0 and rng.random() < self.noise_line_probability:
+            level += self.noise_line_level * (1.0 + 0.25 * rng.standard_normal(n))
+        range_m = c * sample_period * TICK_S * n / 2.0
+        ringdown = self.ringdown_m(range_m)
+        if ringdown > 0:
+            ranges = np.arange(n) * (range_m / n)
+            tail = np.exp(-np.maximum(ranges - ringdown, 0.0) / (0.5 * ringdown))
+            np.maximum(level, tail, out=level)
+        return np.clip(level * 255.0 + 0.5, 0, 255).astype(np.uint8)
+
+    # -- files ------------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scene as a JSON-able dict in the file format :func:`load_scene` reads."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)
+               if f.name not in ("plumes", "mount", "track", "seed")}
+        out["mount"] = asdict(self.mount)
+        out["plumes"] = [asdict(p) for p in self.plumes]
+        track = {"pose": [self.track.pose.x, self.track.pose.y, self.track.pose.heading,
+                          self.track.pose.depth]}
+        if self.track.waypoints:
+            track.update(waypoints=[list(p) for p in self.track.waypoints],
+                         speed=self.track.speed, loop=self.track.loop)
+        out["track"] = track
+        return out
+
+
+def default_scene(seed: int | None = None) -> Scene:
+    """Holyrood-like default: 25 m of water, the vehicle at 20 m depth (5 m altitude), a plume
+    from the seabed to 5 m depth 17 m ahead of the sonar and a fainter, smaller one to port."""
+    return Scene(
+        plumes=(Plume(x=0.0, y=20.0, radius=2.0, density=0.8, top_depth=5.0),
+                Plume(x=-12.0, y=25.0, radius=1.0, density=0.6, top_depth=12.0)),
+        track=Track(pose=Pose(0.0, 0.0, 0.0, 20.0)),
+        seed=seed,
+    )
+
+
+_SCENE_KEYS = {f.name for f in fields(Scene)} - {"plumes", "mount", "track", "seed"}
+_MOUNT_KEYS = {f.name for f in fields(Mount)}
+_PLUME_KEYS = {f.name for f in fields(Plume)}
+_TRACK_KEYS = {"pose", "waypoints", "speed", "loop", "depth", "heading"}
+
+
+def scene_from_dict(data: dict[str, Any], seed: int | None = None, source: str = "scene") -> Scene:
+    """Build a Scene from the file format (see docs/simulator.md); unknown keys are errors."""
+    try:
+        if not isinstance(data, dict):
+            raise SceneError("the top level must be an object/table")
+        unknown = set(data) - _SCENE_KEYS - {"plumes", "mount", "track", "seed"}
+        if unknown:
+            raise SceneError(f"unknown key(s) {sorted(unknown)}")
+        values = {k: _number(k, v) for k, v in data.items() if k in _SCENE_KEYS}
+        mount = data.get("mount", {})
+        _known(mount, _MOUNT_KEYS, "mount")
+        values["mount"] = Mount(**{k: (_bool(k, v) if k == "clockwise" else _number(k, v))
+                                   for k, v in mount.items()})
+        plumes = []
+        for i, plume in enumerate(data.get("plumes", [])):
+            _known(plume, _PLUME_KEYS, f"plumes[{i}]")
+            for key in ("x", "y"):
+                if key not in plume:
+                    raise SceneError(f"plumes[{i}] needs '{key}'")
+            try:
+                plumes.append(Plume(**{k: (None if v is None else _number(k, v))
+                                       for k, v in plume.items()}))
+            except SceneError as exc:
+                raise SceneError(f"plumes[{i}].{exc}") from None
+        values["plumes"] = plumes
+        values["track"] = _track(data.get("track", {}))
+        file_seed = data.get("seed")
+        values["seed"] = seed if seed is not None else (
+            None if file_seed is None else int(_number("seed", file_seed)))
+        return Scene(**values)
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None
+
+
+def _known(table: Any, keys: set[str], where: str) -> None:
+    if not isinstance(table, dict):
+        raise SceneError(f"{where} must be an object/table")
+    unknown = set(table) - keys
+    if unknown:
+        raise SceneError(f"unknown key(s) {sorted(unknown)} in {where}")
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise SceneError(f"{key} = {value!r} is not a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise SceneError(f"{key} = {value!r} is not a number") from None
+
+
+def _bool(key: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("1", "true", "yes", "on"):
+        return True
+    if text in ("0", "false", "no", "off"):
+        return False
+    raise SceneError(f"{key} = {value!r} is not a boolean")
+
+
+def _track(data: Any) -> Track:
+    _known(data, _TRACK_KEYS, "track")
+    pose = data.get("pose", [0.0, 0.0, 0.0, 20.0])
+    if isinstance(pose, str):
+        pose = [p for p in pose.replace(",", " ").split()]
+    if len(pose) != 4:
+        raise SceneError(f"track.pose = {pose!r} needs 4 values: x, y, heading, depth")
+    x, y, heading, depth = (_number("track.pose", v) for v in pose)
+    heading = _number("track.heading", data.get("heading", heading))
+    depth = _number("track.depth", data.get("depth", depth))
+    waypoints = data.get("waypoints", [])
+    if isinstance(waypoints, str):
+        waypoints = parse_waypoints(waypoints)
+    points = []
+    for point in waypoints:
+        if len(point) != 2:
+            raise SceneError(f"track.waypoints: {point!r} is not an x, y pair")
+        points.append((_number("track.waypoints", point[0]), _number("track.waypoints", point[1])))
+    return Track(pose=Pose(x, y, heading, depth), waypoints=tuple(points),
+                 speed=_number("track.speed", data.get("speed", 1.5)),
+                 loop=_bool("track.loop", data.get("loop", True)))
+
+
+def parse_waypoints(text: str) -> list[tuple[float, float]]:
+    """``"0,0 ; 0,100 ; 20,100"`` (pairs separated by ';' or whitespace) -> [(x, y), ...]."""
+    points = []
+    for item in text.replace(";", " ").split():
+        parts = item.split(",")
+        if len(parts) != 2:
+            raise SceneError(f"waypoint {item!r} is not 'x,y'")
+        points.append((_number("waypoint", parts[0]), _number("waypoint", parts[1])))
+    return points
+
+
+def _ini_to_dict(text: str, source: str) -> dict[str, Any]:
+    parser = configparser.ConfigParser(inline_comment_prefixes=("#",))
+    parser.optionxform = str
+    try:
+        parser.read_string(text, source)
+    except configparser.Error as exc:
+        raise SceneError(f"{source}: {exc}") from None
+    data: dict[str, Any] = {}
+    plumes = []
+    for section in parser.sections():
+        values = dict(parser[section])
+        name = section.strip().lower()
+        if name == "scene":
+            data.update(values)
+        elif name in ("mount", "track"):
+            data[name] = values
+        elif name == "plume" or name.startswith("plume "):
+            plumes.append({k: (None if v.strip().lower() == "seabed" else v)
+                           for k, v in values.items()})
+        else:
+            raise SceneError(f"{source}: unknown section [{section}]")
+    if plumes:
+        data["plumes"] = plumes
+    return data
+
+
+def load_scene(path: str | Path, seed: int | None = None) -> Scene:
+    """Read a scene from JSON (``.json``) or INI (anything else). ``seed`` overrides the file's."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file {path}: {exc.strerror}") from None
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SceneError(f"{path}: not valid JSON: {exc}") from None
+    else:
+        data = _ini_to_dict(text, str(path))
+    return scene_from_dict(data, seed=seed, source=str(path))

@@ -1,4 +1,5 @@
-"""Build script: the Cython block-clustering kernel, and the apps/ shells as auvplume.apps.*.
+"""Build script: the Cython block-clustering kernel, the apps/ shells as auvplume.apps.*, and
+the missions/ folder as auvplume.missions (so `auvplume demo` finds them after `pip install .`).
 
 Metadata lives in pyproject.toml; this file only says what setuptools cannot read from it.
 """
@@ -18,13 +19,18 @@ extensions = [
     )
 ]
 
-package_dir = {"": "src", "auvplume.apps": "apps"}
+package_dir = {"": "src", "auvplume.apps": "apps", "auvplume.missions": "missions"}
 package_dir.update({f"auvplume.apps.{name}": f"apps/{name}" for name in APPS})
 
 setup(
     package_dir=package_dir,
-    packages=find_packages("src") + ["auvplume.apps"] + [f"auvplume.apps.{name}" for name in APPS],
-    package_data={"auvplume.apps.iPing360Device": ["Ping360.ini"], "auvplume.apps": ["*/README.md"]},
+    packages=find_packages("src") + ["auvplume.apps", "auvplume.missions"]
+    + [f"auvplume.apps.{name}" for name in APPS],
+    package_data={
+        "auvplume.apps.iPing360Device": ["Ping360.ini"],
+        "auvplume.apps": ["*/README.md", "*/*.moos"],
+        "auvplume.missions": ["*/*.moos", "*/*.bhv", "*/*.ini", "*/*.json", "*/README.md", "README.md"],
+    },
     include_package_data=True,
     ext_modules=cythonize(extensions, language_level=3),
     zip_safe=False,

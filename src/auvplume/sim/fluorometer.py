@@ -1,0 +1,91 @@
+"""A UviLux PAH/CDOM fluorometer in a dissolved-hydrocarbon plume downstream of a seep.
+
+The field is a steady advected plume: from the seep the dissolved fraction drifts with the
+current, decays along it with e-folding length ``decay_length_m`` and spreads across it
+(width growing linearly with distance), in a layer of ``layer_thickness_m`` around
+``layer_depth_m``. Upstream of the source it falls off within ``upstream_length_m``. The peak
+is at the seep, which is where a water sample should be taken.
+
+Readings are the field plus Gaussian sensor noise in QSU, with UviLux-style quality flags
+(thesis Appendix C.5.1): bit 0 ADC clipping above ``clip_qsu``, bit 2 low signal, bit 6 a random
+sampling error with probability ``error_rate``. Seedable.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ADC_CLIPPING = 1 << 0
+LOW_SIGNAL = 1 << 2
+SAMPLING_ERROR = 1 << 6
+
+
+@dataclass
+class PlumeField:
+    seep_x: float = 60.0
+    seep_y: float = 30.0
+    current_towards_deg: float = 90.0   # compass direction the water flows to
+    peak_qsu: float = 8.0               # PAH above background at the seep
+    background_qsu: float = 1.0
+    decay_length_m: float = 60.0
+    upstream_length_m: float = 6.0
+    source_width_m: float = 6.0
+    spread_per_m: float = 0.15
+    layer_depth_m: float = 30.0
+    layer_thickness_m: float = 12.0
+    cdom_fraction: float = 0.3          # CDOM excess as a fraction of the PAH excess
+    cdom_background_qsu: float = 5.0
+
+    def excess(self, x, y, depth):
+        """PAH above background (QSU) at local x, y (m) and depth (m); numpy-broadcastable."""
+        rad = math.radians(self.current_towards_deg)
+        dx, dy = np.asarray(x, float) - self.seep_x, np.asarray(y, float) - self.seep_y
+        along = dx * math.sin(rad) + dy * math.cos(rad)
+        across = dx * math.cos(rad) - dy * math.sin(rad)
+        downstream = np.maximum(along, 0.0)
+        width = self.source_width_m + self.spread_per_m * downstream
+        along_factor = np.where(along >= 0, np.exp(-downstream / self.decay_length_m),
+                                np.exp(along / self.upstream_length_m))
+        layer = np.exp(-0.5 * ((np.asarray(depth, float) - self.layer_depth_m) / self.layer_thickness_m) ** 2)
+        return self.peak_qsu * along_factor * np.exp(-0.5 * (across / width) ** 2) \
+            * (self.source_width_m / width) * layer
+
+
+@dataclass
+class Reading:
+    pah_qsu: float
+    cdom_qsu: float
+    pah_flag: int
+    cdom_flag: int
+
+
+class UviLuxSimulator:
+    """Sample a :class:`PlumeField` as the PAH and CDOM UviLux sensors would."""
+
+    def __init__(self, field: PlumeField | None = None, noise_qsu: float = 0.15, clip_qsu: float = 50.0,
+                 low_signal_qsu: float = 0.05, error_rate: float = 0.01, seed: int | None = 0):
+        self.field = field or PlumeField()
+        self.noise_qsu = noise_qsu
+        self.clip_qsu = clip_qsu
+        self.low_signal_qsu = low_signal_qsu
+        self.error_rate = error_rate
+        self.rng = np.random.default_rng(seed)
+
+    def read(self, x: float, y: float, depth: float) -> Reading:
+        excess = float(self.field.excess(x, y, depth))
+        pah = self.field.background_qsu + excess + self.rng.normal(0.0, self.noise_qsu)
+        cdom = self.field.cdom_background_qsu + self.field.cdom_fraction * excess \
+            + self.rng.normal(0.0, self.noise_qsu)
+        return Reading(pah, cdom, self._flag(pah), self._flag(cdom))
+
+    def _flag(self, value: float) -> int:
+        flag = 0
+        if value >= self.clip_qsu:
+            flag |= ADC_CLIPPING
+        if value <= self.low_signal_qsu:
+            flag |= LOW_SIGNAL
+        if self.rng.random() < self.error_rate:
+            flag |= SAMPLING_ERROR
+        return flag

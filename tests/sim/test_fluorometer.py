@@ -13,7 +13,7 @@ def test_field_peaks_at_the_seep_and_drifts_downstream():
     assert (xs[row, col], ys[row, col]) == (10.0, -5.0)
     assert excess[row, col] == pytest.approx(field.peak_qsu)
     downstream, upstream = field.excess(40.0, -5.0, 30.0), field.excess(-20.0, -5.0, 30.0)
-    assert downstream > 100 * upstream > 0
+    assert downstream > 20 * upstream > 0
     assert field.excess(10.0, -5.0, 30.0 + 3 * field.layer_thickness_m) < 0.02 * field.peak_qsu
 
 

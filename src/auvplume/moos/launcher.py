@@ -1,0 +1,374 @@
+"""``auvplume launch mission.moos``: pAntler for the embedded MOOS.
+
+Reads ``ProcessConfig = ANTLER`` the way pAntler does (moos-ivp-formats.md §3.3, moos-protocol.md
+§13.5): blanks are removed from each ``Run = PROGRAM @ opt=value, ... ~ MOOSNAME`` line; options
+``NewConsole``, ``InhibitMOOSParams``, ``Path``, ``ExtraProcessParams``, ``XConfig``; block keys
+``MSBetweenLaunches`` (default 1000 ms), ``ExecutablePath`` (default ``SYSTEMPATH``). Each child
+gets ``PROGRAM mission ALIAS [extra...]`` in its own process group. ``Run = MOOSDB`` starts
+``python -m auvplume db mission ALIAS`` unless a real ``MOOSDB`` is found where the program would
+be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``. ``--NAME=value`` arguments overload mission lines as pAntler does (the children get
+``mission.moos++``).
+
+Differences from pAntler, on purpose:
+
+* after starting the DB the launcher waits until it accepts connections instead of only
+  sleeping, so apps do not start against a DB that is not listening yet;
+* ``Run = X ~ ALIAS`` without ``@`` is accepted (pAntler would run a program named ``X~ALIAS``);
+* a child that dies (non-zero exit or a signal) stops the others and the launcher exits 1 naming
+  it (``--keep-going`` keeps the others running and still exits 1 at the end); a child that
+  exits 0 is reported and the rest keep running;
+* ``NewConsole = true`` opens an xterm only when one is available and $DISPLAY is set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig
+
+PROG = "auvplume launch"
+
+
+def say(text: str) -> None:
+    print(f"[{PROG}] {text}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class RunSpec:
+    """One ``Run =`` line, parsed."""
+
+    program: str
+    alias: str
+    options: dict[str, str] = field(default_factory=dict)
+    line: str = ""
+
+    def option(self, name: str, default: str | None = None) -> str | None:
+        return self.options.get(name.lower(), default)
+
+    def flag(self, name: str) -> bool:
+        value = (self.option(name) or "").lower()
+        return value == "true" or (value.replace(".", "", 1).isdigit() and float(value) > 0)
+
+
+def parse_run_line(value: str) -> RunSpec:
+    """``PROGRAM @ opt=v, opt=v ~ ALIAS`` with pAntler's blank removal."""
+    compact = "".join(value.split())
+    alias = None
+    if "@" in compact:
+        program, rest = compact.split("@", 1)
+    else:
+        program, rest = compact, ""
+        if "~" in program:
+            program, alias_part = program.split("~", 1)
+            alias = alias_part.split(",", 1)[0]
+    options_text = rest
+    if "~" in rest:
+        options_text, alias_part = rest.split("~", 1)
+        alias = alias_part.split(",", 1)[0]
+    if not program:
+        raise ConfigError(f"Run = {value!r} names no program")
+    options: dict[str, str] = {}
+    for item in filter(None, options_text.split(",")):
+        key, _, val = item.partition("=")
+        options[key.lower()] = val
+    return RunSpec(program, alias or Path(program).name, options, value)
+
+
+@dataclass
+class Child:
+    spec: RunSpec
+    argv: list[str]
+    popen: subprocess.Popen | None = None
+    is_db: bool = False
+    reported: bool = False
+
+    @property
+    def label(self) -> str:
+        return f"{self.spec.program} ~ {self.spec.alias}"
+
+
+def _find_program(program: str, spec: RunSpec, block: ProcessConfig) -> str | None:
+    where = spec.option("Path")
+    if where is None or where.upper() == "SYSTEM":
+        exe_path = block.get("ExecutablePath", "SYSTEMPATH")
+        where = None if exe_path.upper() == "SYSTEMPATH" else "".join(exe_path.split())
+    if "/" in program:
+        return program if os.access(program, os.X_OK) else None
+    if where is not None:
+        candidate = Path(where).expanduser() / program
+        return str(candidate) if candidate.is_file() and os.access(candidate, os.X_OK) else None
+    return shutil.which(program)
+
+
+def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None = None,
+                   xterm_ok: bool | None = None) -> tuple[list[Child], list[str]]:
+    """The children to start and any warnings; raises ConfigError for what cannot run."""
+    block = mission.process_config("ANTLER")
+    if not block:
+        raise ConfigError(f"no ProcessConfig = ANTLER block in {mission.path}")
+    warnings: list[str] = []
+    children: list[Child] = []
+    if xterm_ok is None:
+        xterm_ok = bool(os.environ.get("DISPLAY")) and shutil.which("xterm") is not None
+    for value, line in block.entries("Run"):
+        try:
+            spec = parse_run_line(value)
+        except ConfigError as err:
+            raise ConfigError(f"{err} ({line.where()})") from None
+        if "@" not in value and "~" in value:
+            warnings.append(f"{line.where()}: 'Run = {value}' has '~' but no '@'; pAntler would run "
+                            f"a program named {''.join(value.split())!r}")
+        if only is not None and spec.alias not in only and spec.program not in only:
+            continue
+        extra: list[str] = []
+        extra_name = spec.option("ExtraProcessParams")
+        if extra_name:
+            extra_value = block.get(extra_name)
+            if extra_value is None:
+                raise ConfigError(f"ExtraProcessParams = {extra_name} but the ANTLER block has no "
+                                  f"{extra_name} parameter ({line.where()})")
+            extra = [item for item in "".join(extra_value.split()).split(",") if item]
+        moos_params = [] if spec.flag("InhibitMOOSParams") else [mission_arg, spec.alias]
+        found = _find_program(spec.program, spec, block)
+        is_db = False
+        if spec.program == "MOOSDB" and found is None:
+            argv = [sys.executable, "-m", "auvplume", "db", *moos_params, "--exit-with-parent", *extra]
+            is_db = True
+        elif spec.program == "pLogger" and found is None:
+            argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]
+        elif found is None:
+            raise ConfigError(f"program {spec.program!r} not found "
+                              f"(Run line at {line.where()}; searched {_search_text(spec, block)})")
+        else:
+            argv = [found, *moos_params, *extra]
+            is_db = spec.program == "MOOSDB"
+        if spec.flag("NewConsole"):
+            if xterm_ok:
+                xconfig = spec.option("XConfig")
+                xargs = []
+                if xconfig and block.get(xconfig):
+                    xargs = [a for a in "".join(block.get(xconfig).split()).split(",") if a]
+                argv = ["xterm", *(xargs or ["-T", spec.alias]), "-e", *argv]
+            else:
+                warnings.append(f"{spec.alias}: NewConsole = true but no xterm/DISPLAY; running in this console")
+        children.append(Child(spec, argv, is_db=is_db))
+    return children, warnings
+
+
+def _search_text(spec: RunSpec, block: ProcessConfig) -> str:
+    where = spec.option("Path") or block.get("ExecutablePath", "SYSTEMPATH")
+    return "$PATH" if where.upper() in ("SYSTEM", "SYSTEMPATH") else where
+
+
+def overload_mission(path: Path, overloads: list[tuple[str, str]]) -> Path:
+    """pAntler's ``--NAME=value``: write ``mission.moos++`` with NAME's lines replaced."""
+    lines = path.read_text(encoding="utf-8", errors="surrogateescape").splitlines()
+    out: list[str] = []
+    done: set[str] = set()
+    for line in lines:
+        name = "".join(line.split()).partition("=")[0]
+        match = next((ov for ov in overloads if ov[0] == name), None)
+        if match is None:
+            out.append(line)
+            continue
+        out.append(f"// overloaded by {PROG}: {line}")
+        out.append(f"{match[0]} = {match[1]}")
+        done.add(match[0])
+    missing = [f"{name} = {value}" for name, value in overloads if name not in done]
+    target = path.with_name(path.name + "++")
+    target.write_text("\n".join(missing + out) + "\n", encoding="utf-8", errors="surrogateescape")
+    return target
+
+
+def wait_for_db(host: str, port: int, child: Child, timeout: float = 15.0) -> bool:
+    host = "127.0.0.1" if host.lower() == "localhost" else host
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if child.popen.poll() is not None:
+            return False
+        try:
+            with socket.create_connection((host, port), timeout=0.5):
+                return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+
+
+class Launcher:
+    def __init__(self, children: list[Child], between_launches: float, db_address: tuple[str, int],
+                 keep_going: bool = False, grace: float = 5.0):
+        self.children = children
+        self.between = between_launches
+        self.db_address = db_address
+        self.keep_going = keep_going
+        self.grace = grace
+        self.stop_requested: int | None = None
+        self.failed: list[str] = []
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.stop_requested = signum
+
+    def run(self) -> int:
+        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+        try:
+            return self._run()
+        finally:
+            self.stop_all()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+
+    def _run(self) -> int:
+        for index, child in enumerate(self.children):
+            if self.stop_requested is not None:
+                break
+            if index and self.between > 0:
+                self._sleep(self.between)
+            try:
+                child.popen = subprocess.Popen(child.argv, start_new_session=True)
+            except OSError as err:
+                say(f"cannot start {child.label}: {err}")
+                self.failed.append(child.spec.alias)
+                return 1
+            say(f"[{child.popen.pid}] Process: {child.label} launched")
+            if child.is_db and not wait_for_db(*self.db_address, child):
+                code = child.popen.poll()
+                say(f"MOOSDB ~ {child.spec.alias} is not accepting connections on "
+                    f"{self.db_address[0]}:{self.db_address[1]}" + (f" (exited with {code})" if code is not None else ""))
+                self.failed.append(child.spec.alias)
+                return 1
+            if self._check_children():
+                return 1
+        while self.stop_requested is None:
+            if self._check_children():
+                return 1
+            if all(c.popen is None or c.popen.poll() is not None for c in self.children):
+                if self.failed:
+                    say(f"finished; these died: {', '.join(self.failed)}")
+                    return 1
+                say("every process has quit")
+                return 0
+            time.sleep(0.1)
+        say(f"stopping every process ({signal.Signals(self.stop_requested).name})")
+        return 1 if self.failed else 0
+
+    def _sleep(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while self.stop_requested is None and time.monotonic() < deadline:
+            time.sleep(min(0.05, seconds))
+
+    def _check_children(self) -> bool:
+        """Report children that quit; True when the launch must stop (a child died)."""
+        for child in self.children:
+            if child.popen is None or child.reported:
+                continue
+            code = child.popen.poll()
+            if code is None:
+                continue
+            child.reported = True
+            if code == 0:
+                say(f"[{child.popen.pid}] Process: {child.label} has quit")
+                continue
+            how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with code {code}"
+            say(f"[{child.popen.pid}] Process: {child.label} died: it {how}")
+            self.failed.append(child.spec.alias)
+            if not self.keep_going:
+                say(f"stopping the others because {child.spec.alias} died")
+                return True
+        return False
+
+    def stop_all(self) -> None:
+        """SIGTERM every running child's process group (the DB last), SIGKILL after the grace."""
+        apps = [c for c in self.children if not c.is_db]
+        dbs = [c for c in self.children if c.is_db]
+        for group in (apps, dbs):
+            running = [c for c in reversed(group) if c.popen is not None and c.popen.poll() is None]
+            for child in running:
+                _signal_group(child.popen, signal.SIGTERM)
+            deadline = time.monotonic() + self.grace
+            for child in running:
+                try:
+                    child.popen.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    say(f"{child.label} ignored SIGTERM; killing it")
+                    _signal_group(child.popen, signal.SIGKILL)
+                    child.popen.wait()
+        for child in self.children:  # anything left in the children's groups
+            if child.popen is not None:
+                _signal_group(child.popen, signal.SIGKILL)
+
+
+def _signal_group(popen: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(popen.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description=(
+        "Launch the processes of a mission's ProcessConfig = ANTLER block, as pAntler does. "
+        "Run = MOOSDB starts the embedded DB unless a real MOOSDB is found. Ctrl-C or SIGTERM "
+        "stops every child. Arguments --NAME=value overload mission lines (children get mission.moos++)."))
+    p.add_argument("mission", help="mission file (.moos)")
+    p.add_argument("only", nargs="?", help="launch only these MOOS names (blank or comma separated)")
+    p.add_argument("--dry-run", action="store_true", help="print the commands and exit")
+    p.add_argument("--keep-going", action="store_true",
+                   help="keep the other processes running when one dies (still exit 1 at the end)")
+    p.add_argument("--grace", type=float, default=5.0, help="seconds between SIGTERM and SIGKILL (default 5)")
+    p.add_argument("--quiet", "--terse", action="store_true", help="(accepted for pAntler compatibility)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    overloads: list[tuple[str, str]] = []
+    rest: list[str] = []
+    known = {"--dry-run", "--keep-going", "--quiet", "--terse", "--help", "-h"}
+    for arg in argv:
+        if arg.startswith("--") and "=" in arg and not arg.startswith("--grace="):
+            name, _, value = arg[2:].partition("=")
+            overloads.append((name, value))
+        elif arg.startswith("--") and arg not in known and arg != "--grace":
+            print(f"{PROG}: incomplete overloading of parameter {arg!r} (use --NAME=value)", file=sys.stderr)
+            return 2
+        else:
+            rest.append(arg)
+    args = build_parser().parse_intermixed_args(rest)
+    mission_path = Path(args.mission)
+    try:
+        mission_arg = args.mission
+        if overloads:
+            mission_path = overload_mission(mission_path, overloads)
+            mission_arg = str(mission_path)
+        mission = MissionFile.load(mission_path)
+        only = set(args.only.replace(",", " ").split()) if args.only else None
+        children, warnings = build_children(mission, mission_arg, only)
+        between = mission.process_config("ANTLER").get_float("MSBetweenLaunches", 1000.0, lo=0) / 1000.0
+        db_address = (mission.server_host, mission.server_port)
+    except (ConfigError, OSError) as err:
+        print(f"{PROG}: {err}", file=sys.stderr)
+        return 2
+    for warning in mission.warnings + warnings:
+        say(f"warning: {warning}")
+    if not children:
+        print(f"{PROG}: nothing to launch in {mission_path}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        for child in children:
+            print(shlex.join(child.argv))
+        return 0
+    return Launcher(children, between, db_address, args.keep_going, args.grace).run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

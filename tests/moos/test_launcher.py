@@ -1,0 +1,190 @@
+"""`auvplume launch`: real child processes, the embedded DB, stopping and failure reporting."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from auvplume.moos.launcher import parse_run_line
+from auvplume.testing import Watcher, auvplume_command, free_port, run_process
+
+CHILD = """#!{python}
+import json, os, sys, time
+out = os.path.join({out!r}, os.path.basename(sys.argv[0]) + "-" + (sys.argv[2] if len(sys.argv) > 2 else "x") + ".json")
+with open(out + ".tmp", "w") as f:
+    json.dump({{"argv": sys.argv[1:], "pid": os.getpid()}}, f)
+os.rename(out + ".tmp", out)
+if os.path.basename(sys.argv[0]) == "crasher":
+    time.sleep(0.5)
+    sys.exit(3)
+for _ in range(600):
+    time.sleep(0.1)
+"""
+
+
+def make_programs(tmp_path: Path, names=("pAlpha", "pBeta", "crasher")) -> Path:
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in names:
+        path = bin_dir / name
+        path.write_text(CHILD.format(python=sys.executable, out=str(out)))
+        path.chmod(0o755)
+    return bin_dir
+
+
+def write_mission(tmp_path: Path, port: int, runs: str, extra: str = "") -> Path:
+    mission = tmp_path / "m.moos"
+    mission.write_text(f"""ServerHost = localhost
+ServerPort = {port}
+Community = launchtest
+
+ProcessConfig = ANTLER
+{{
+  MSBetweenLaunches = 50
+  ExecutablePath = {tmp_path / 'bin'}
+{runs}
+  Args = one,two
+{extra}
+}}
+""")
+    return mission
+
+
+def wait_for_files(out: Path, count: int, proc, timeout=20.0) -> dict[str, dict]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = {p.name: json.loads(p.read_text()) for p in out.glob("*.json")}
+        if len(found) >= count:
+            return found
+        assert proc.alive(), proc.output()
+        time.sleep(0.05)
+    raise TimeoutError(f"children did not start: {list(out.iterdir())}\n{proc.output()}")
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is dead for our purposes
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def wait_dead(pids, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not any(alive(p) for p in pids):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"still alive: {[p for p in pids if alive(p)]}")
+
+
+def test_parse_run_line():
+    spec = parse_run_line("pLogger       @ NewConsole = false ~ LOG2")
+    assert (spec.program, spec.alias, spec.option("newconsole")) == ("pLogger", "LOG2", "false")
+    spec = parse_run_line("../bin/pX @ NewConsole=true, ExtraProcessParams=P, InhibitMOOSParams=true")
+    assert spec.program == "../bin/pX" and spec.alias == "pX" and spec.flag("InhibitMOOSParams")
+    assert parse_run_line("MOOSDB").alias == "MOOSDB"
+    assert parse_run_line("pA ~ B").alias == "B"
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_launch_runs_db_and_apps_and_stops_them_all(tmp_path, sig):
+    make_programs(tmp_path)
+    port = free_port()
+    mission = write_mission(tmp_path, port, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false
+  Run = pBeta  @ NewConsole = false ~ pBeta_2
+  Run = pBeta  @ NewConsole = false, ExtraProcessParams = Args ~ pBeta_3
+  Run = pAlpha @ InhibitMOOSParams = true, ExtraProcessParams = Args
+""")
+    with run_process(auvplume_command("launch", mission), cwd=tmp_path) as proc:
+        found = wait_for_files(tmp_path / "out", 4, proc)
+        assert found["pAlpha-pAlpha.json"]["argv"] == [str(mission), "pAlpha"]
+        assert found["pBeta-pBeta_2.json"]["argv"] == [str(mission), "pBeta_2"]
+        assert found["pBeta-pBeta_3.json"]["argv"] == [str(mission), "pBeta_3", "one", "two"]
+        assert found["pAlpha-two.json"]["argv"] == ["one", "two"]        # InhibitMOOSParams
+        with Watcher(port, name="probe") as watcher:                      # the embedded DB serves
+            watcher.notify("LAUNCH_TEST", 1.0)
+        pids = [info["pid"] for info in found.values()]
+        proc.signal(sig)
+        assert proc.wait(15) == 0, proc.output()
+        wait_dead(pids)
+        with pytest.raises(OSError):
+            Watcher(port, name="late", timeout=0.5)
+        out = proc.output()
+        assert "pBeta ~ pBeta_2 launched" in out and "stopping every process" in out
+
+
+@pytest.mark.timeout(60)
+def test_a_child_that_dies_stops_the_launch_and_is_named(tmp_path):
+    make_programs(tmp_path)
+    port = free_port()
+    mission = write_mission(tmp_path, port, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false
+  Run = crasher @ NewConsole = false ~ pCrash
+""")
+    with run_process(auvplume_command("launch", mission), cwd=tmp_path) as proc:
+        found = wait_for_files(tmp_path / "out", 2, proc)
+        assert proc.wait(20) == 1
+        out = proc.output()
+        assert "crasher ~ pCrash died: it exited with code 3" in out
+        wait_dead([info["pid"] for info in found.values()])
+
+
+def test_dry_run_prints_commands_and_prefers_a_real_moosdb(tmp_path):
+    bin_dir = make_programs(tmp_path, ("pAlpha", "MOOSDB"))
+    mission = write_mission(tmp_path, 9000, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false ~ A1
+""")
+    result = subprocess.run(auvplume_command("launch", mission, "--dry-run"), capture_output=True, text=True,
+                            timeout=30)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == [f"{bin_dir}/MOOSDB {mission} MOOSDB", f"{bin_dir}/pAlpha {mission} A1"]
+    (bin_dir / "MOOSDB").unlink()
+    result = subprocess.run(auvplume_command("launch", mission, "--dry-run", "A1 MOOSDB"),
+                            capture_output=True, text=True, timeout=30)
+    first = result.stdout.splitlines()[0]
+    assert first.endswith(f"-m auvplume db {mission} MOOSDB --exit-with-parent")
+
+
+def test_overloads_write_a_plus_plus_copy(tmp_path):
+    make_programs(tmp_path, ("pAlpha",))
+    mission = write_mission(tmp_path, 9000, "  Run = pAlpha @ NewConsole = false\n")
+    mission.write_text("MOOSTimeWarp = 1\n" + mission.read_text())
+    result = subprocess.run(auvplume_command("launch", mission, "--MOOSTimeWarp=10", "--dry-run"),
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0, result.stderr
+    copy = Path(str(mission) + "++")
+    assert result.stdout.split() == [str(tmp_path / "bin" / "pAlpha"), str(copy), "pAlpha"]
+    from auvplume.moos.mission import MissionFile
+    assert MissionFile.load(copy).time_warp == 10.0
+
+
+def test_errors_are_clear(tmp_path):
+    make_programs(tmp_path, ("pAlpha",))
+    mission = write_mission(tmp_path, 9000, "  Run = pMissing @ NewConsole = false\n")
+    result = subprocess.run(auvplume_command("launch", mission), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "'pMissing' not found" in result.stderr and "m.moos:9" in result.stderr
+    mission.write_text("ServerPort = 9000\n")
+    result = subprocess.run(auvplume_command("launch", mission), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "no ProcessConfig = ANTLER" in result.stderr
+    mission = write_mission(tmp_path, 9000, "  Run = pAlpha @ ExtraProcessParams = Nope\n")
+    result = subprocess.run(auvplume_command("launch", mission), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "no Nope parameter" in result.stderr

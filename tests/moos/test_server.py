@@ -156,3 +156,255 @@ def test_golden_client_streams_get_the_real_replies(shared_dir, loop_thread):
     # under warp 10 the DB clock in the TIMING echoes is unix time x 10
     warped = codec.PacketDecoder().feed(results["timewarp"]["a"]["bytes"])[1][0]
     assert abs(warped.double / 10 - time.time()) < 60
+
+
+# --- semantics, against `auvplume db` running as a process -------------------------------------
+
+class RawClient:
+    """A hand-driven client: explicit packets in, packets out (for sync and server requests)."""
+
+    def __init__(self, port: int, name: str, asynchronous: bool = True):
+        self.name = name
+        self.sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+        self.decoder = codec.PacketDecoder()
+        self.sock.sendall(codec.handshake_bytes(name, time.time(), asynchronous))
+        self.welcome = self.read()[0]
+
+    def read(self, timeout: float = 5.0) -> list[Message]:
+        self.sock.settimeout(timeout)
+        while True:
+            if self._ready:
+                return self._ready.pop(0)
+            data = self.sock.recv(1 << 20)
+            if not data:
+                raise ConnectionError("closed by the DB")
+            self._ready.extend(self.decoder.feed(data))
+
+    _ready: list
+
+    def __new__(cls, *args, **kwargs):
+        obj = super().__new__(cls)
+        obj._ready = []
+        return obj
+
+    def nothing_within(self, seconds: float) -> bool:
+        try:
+            self.read(seconds)
+        except socket.timeout:
+            return True
+        return False
+
+    def send(self, *messages: Message) -> None:
+        for m in messages:
+            if m.msg_type not in (MsgType.TIMING,):
+                m.source = m.source or self.name
+        self.sock.sendall(codec.encode_packet(list(messages)))
+
+    def request(self, key: str) -> list[Message]:
+        self.send(Message(MsgType.SERVER_REQUEST, DataType.STRING, key, id=-2, time=time.time()))
+        return [m for m in self.read() if m.id == -2]
+
+    def close(self):
+        self.sock.close()
+
+
+def notify(key, value, source="", **kw) -> Message:
+    if isinstance(value, bytes):
+        return Message(MsgType.NOTIFY, DataType.BINARY, key, source=source, time=time.time(), payload=value, **kw)
+    if isinstance(value, str):
+        return Message(MsgType.NOTIFY, DataType.STRING, key, source=source, time=time.time(),
+                       payload=value.encode(), **kw)
+    return Message(MsgType.NOTIFY, DataType.DOUBLE, key, source=source, time=time.time(), double=value, **kw)
+
+
+@pytest.fixture(scope="module")
+def db():
+    with MoosDB(None, "--community", "semantics") as running:
+        yield running
+
+
+def test_current_value_on_register_and_relay_keeps_the_writer_fields(db):
+    with Watcher(db.port, name="early_pub") as pub:
+        pub.notify("SEM_EARLY", 42.0, time=1234.5)
+        with Watcher(db.port, ["SEM_EARLY", "SEM_LATE"], name="late_sub") as sub:
+            early = sub.wait_for("SEM_EARLY")
+            assert (early.id, early.double, early.source, early.time, early.community) == \
+                (-1, 42.0, "early_pub", 1234.5, "semantics")
+            pub.notify("SEM_LATE", "text")
+            late = sub.wait_for("SEM_LATE")
+            assert late.id == pub._next_id - 1 and late.text == "text" and late.source == "early_pub"
+            assert sub.welcome.community == "semantics"
+
+
+def test_interval_drops_writes_in_between_and_reregistering_changes_it(db):
+    with Watcher(db.port, name="thr_pub") as pub, Watcher(db.port, name="thr_sub") as sub:
+        sub.register("SEM_THR", interval=60.0)
+        sub.register("SEM_MARK")
+        time.sleep(0.2)
+        for i in range(10):
+            pub.notify("SEM_THR", float(i))
+        pub.notify("SEM_MARK", 1.0)
+        sub.wait_for("SEM_MARK")
+        assert [m.double for m in sub.messages("SEM_THR")] == [0.0]
+        sub.register("SEM_THR", interval=0.0)     # replaces the interval; replays the current value
+        sub.wait_for("SEM_THR", lambda m: m.double == 9.0 and m.id == -1)
+        for i in range(10, 15):
+            pub.notify("SEM_THR", float(i))
+        sub.wait_for("SEM_THR", lambda m: m.double == 14.0)
+        assert [m.double for m in sub.messages("SEM_THR")] == [0.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0]
+
+
+def test_type_is_fixed_at_first_write_and_string_binary_do_not_mix(db):
+    with Watcher(db.port, ["SEM_Y*"], name="type_sub") as sub, Watcher(db.port, name="type_pub") as pub:
+        time.sleep(0.2)
+        pub.notify("SEM_YD", 1.0)
+        pub.notify("SEM_YD", "no")
+        pub.notify("SEM_YS", "yes")
+        pub.notify("SEM_YS", b"no")
+        pub.notify("SEM_YB", b"\x00yes")
+        pub.notify("SEM_YB", "no")
+        pub.notify("SEM_YEND", 0.0)
+        sub.wait_for("SEM_YEND")
+        got = [(m.key, m.data_type) for m in sub.messages() if m.key.startswith("SEM_Y")]
+        assert got == [("SEM_YD", "D"), ("SEM_YS", "S"), ("SEM_YB", "B"), ("SEM_YEND", "D")]
+    assert 'Attempting to update var "SEM_YB" which is type B with data type S' in db.output()
+
+
+def test_wildcards_match_writer_and_name_and_unregister_keeps_the_filter(db):
+    with Watcher(db.port, name="wc_pub_1") as pub, Watcher(db.port, name="other") as other, \
+            Watcher(db.port, name="wc_sub") as sub:
+        pub.notify("SEM_W_OLD", 1.0)
+        time.sleep(0.2)
+        sub.register_wildcard("SEM_W_*", app_pattern="wc_pub_?")
+        sub.wait_for("SEM_W_OLD")                         # existing variable, matched at once
+        other.notify("SEM_W_OTHER", 1.0)                  # writer does not match the app pattern
+        spec = codec.format_wildcard("SEM_W_*", "wc_pub_?", 0)
+        sub.send(Message(MsgType.WILDCARD_UNREGISTER, DataType.STRING, "wc_sub", 99, "wc_sub",
+                         payload=spec.encode()))
+        time.sleep(0.2)
+        pub.notify("SEM_W_OLD", 2.0)                      # unsubscribed
+        pub.notify("SEM_W_NEW", 3.0)                      # new variable: the filter still applies
+        sub.wait_for("SEM_W_NEW")
+        assert [m.double for m in sub.messages("SEM_W_OLD")] == [1.0]
+        assert sub.messages("SEM_W_OTHER") == []
+
+
+def test_duplicate_name_is_poisoned_and_the_first_keeps_working(db):
+    with Watcher(db.port, ["SEM_DUP"], name="dup") as first:
+        with pytest.raises(ConnectionError, match='A client of this name \\("dup"\\) already exists'):
+            Watcher(db.port, name="dup")
+        with Watcher(db.port, name="dup_pub") as pub:
+            pub.notify("SEM_DUP", 5.0)
+            assert first.wait_for("SEM_DUP").double == 5.0
+
+
+def test_own_writes_echo_back_and_unregister_stops_them(db):
+    raw = RawClient(db.port, "self_echo")
+    raw.send(Message(MsgType.REGISTER, DataType.DOUBLE, "SEM_SELF", 0, time=time.time(), double=0.0))
+    assert raw.nothing_within(0.3)                    # an async client gets no empty replies
+    raw.send(notify("SEM_SELF", 7.0, id=1))
+    reply = raw.read()
+    assert [(m.key, m.double, m.id) for m in reply] == [("SEM_SELF", 7.0, 1)]
+    raw.send(Message(MsgType.UNREGISTER, DataType.DOUBLE, "SEM_SELF", 2, time=time.time(), double=0.0),
+             notify("SEM_SELF", 8.0, id=3))
+    assert raw.nothing_within(0.5)
+    raw.close()
+
+
+def test_server_requests_all_var_summary_proc_summary(db):
+    raw = RawClient(db.port, "asker")
+    raw.send(notify("SEM_Q_B", "b", id=0), notify("SEM_Q_A", 1.0, id=1),
+             Message(MsgType.REGISTER, DataType.DOUBLE, "SEM_Q_A", 2, time=time.time(), double=0.0))
+    raw.read()                                            # the echo of SEM_Q_A
+    everything = raw.request("ALL")
+    names = [m.key for m in everything]
+    assert names == sorted(names, reverse=True) and {"SEM_Q_A", "SEM_Q_B", "DB_EVENT"} <= set(names)
+    a = next(m for m in everything if m.key == "SEM_Q_A")
+    assert (a.data_type, a.double, a.source, a.id) == ("D", 1.0, "asker", -2)
+    (summary,) = raw.request("VAR_SUMMARY")
+    assert summary.text.split(",") == sorted(names) and summary.source == "MOOSDB_semantics"
+    procs = {m.text.split(":", 1)[0]: m.text for m in raw.request("PROC_SUMMARY")}
+    assert procs["asker"] == "asker:SUBSCRIBED=,SEM_Q_A,PUBLISHED=,SEM_Q_A,SEM_Q_B"
+    raw.close()
+
+
+def test_sync_client_gets_null_first_replies_and_no_pushes(db):
+    sync = RawClient(db.port, "old_sync", asynchronous=False)
+    sync.send(codec.null_message(source="old_sync"))
+    head, *rest = sync.read()
+    assert head.msg_type == MsgType.NULL and abs(head.double - time.time()) < 60 and rest == []
+    sync.send(Message(MsgType.REGISTER, DataType.DOUBLE, "SEM_SYNC", 0, time=time.time(), double=0.0))
+    assert [m.msg_type for m in sync.read()] == [MsgType.NULL]
+    with Watcher(db.port, name="sync_pub") as pub:
+        pub.notify("SEM_SYNC", 3.0)
+        assert sync.nothing_within(0.5)                  # sync clients are never pushed to
+    sync.send(codec.null_message(source="old_sync"))
+    reply = sync.read()
+    assert [(m.msg_type, m.key) for m in reply] == [(MsgType.NULL, ""), (MsgType.NOTIFY, "SEM_SYNC")]
+    sync.close()
+
+
+def test_timing_is_echoed_only_when_first(db):
+    raw = RawClient(db.port, "timer")
+    raw.send(codec.timing_message(time.time() - 0.25))
+    (echo,) = raw.read()
+    assert echo.key == codec.TIMING_KEY and abs(echo.double - time.time()) < 60 and echo.double_aux == 0.0
+    raw.send(codec.null_message(source="timer"), codec.timing_message(time.time()))
+    assert raw.nothing_within(0.5)                       # a TIMING anywhere else is ignored
+    raw.close()
+
+
+def test_db_variables_and_events(db):
+    with Watcher(db.port, ["DB_CLIENTS", "DB_RWSUMMARY", "DB_TIME", "DB_UPTIME", "DB_QOS", "DB_EVENT",
+                           "DB_VARSUMMARY"], name="dbvars") as w:
+        w.register("SEM_DBV")
+        with Watcher(db.port, name="passing"):
+            w.wait_for("DB_EVENT", lambda m: m.text == "connected=passing")
+        w.wait_for("DB_EVENT", lambda m: m.text == "disconnected=passing")
+        clients = w.wait_for("DB_CLIENTS", lambda m: "dbvars," in m.text, timeout=6)
+        assert clients.source == "MOOSDB_semantics" and clients.text.endswith(",")
+        now = w.wait_for("DB_TIME", timeout=6)
+        assert abs(now.double - time.time()) < 60
+        assert w.wait_for("DB_UPTIME").double > 0
+        w.wait_for("DB_RWSUMMARY", lambda m: "dbvars=" in m.text and "SEM_DBV" in m.text, timeout=6)
+        w.wait_for("DB_VARSUMMARY", lambda m: "SEM_DBV" in m.text, timeout=6)
+        w.wait_for("DB_QOS", lambda m: "dbvars=" in m.text, timeout=8)
+
+
+def test_db_clear_resets_values(loop_thread):
+    raw = RawClient(loop_thread.start_db().port, "clearer")
+    raw.send(notify("SEM_CLR", 1.0, id=0))
+    raw.send(Message(MsgType.SERVER_REQUEST, DataType.STRING, "DB_CLEAR", id=-2, time=time.time()))
+    raw.send(Message(MsgType.REGISTER, DataType.DOUBLE, "SEM_CLR", 1, time=time.time(), double=0.0))
+    assert raw.nothing_within(0.5)                       # no current value after the clear
+    raw.close()
+
+
+def test_response_option_sets_the_consolidation_period_and_warp_scales_the_clock():
+    with MoosDB(None, "--response", "slow*:250,other:50", "--warp", "10") as warped:
+        slow = RawClient(warped.port, "slow_one")
+        slow.send(codec.timing_message(time.time() * 10))
+        (echo,) = slow.read()
+        assert echo.double_aux == 0.25 and abs(echo.double / 10 - time.time()) < 60
+        fast = RawClient(warped.port, "fast")
+        fast.send(codec.timing_message(time.time() * 10))
+        assert fast.read()[0].double_aux == 0.0
+        assert abs(fast.welcome.time / 10 - time.time()) < 60
+        slow.close()
+        fast.close()
+
+
+def test_mission_file_supplies_port_and_community(tmp_path):
+    from auvplume.testing import auvplume_command, run_process, wait_for_port
+
+    port = free_port()
+    mission = tmp_path / "db.moos"
+    mission.write_text(f"// test mission\nServerPort = {port}\nCommunity = from_file\nMOOSTimeWarp = 1\n")
+    with run_process(auvplume_command("db", mission, "--lifetime", "60", "--exit-with-parent"),
+                     log_path=tmp_path / "db.log") as proc:
+        wait_for_port(port, alive=proc.alive)
+        with Watcher(port, name="mission_reader") as w:
+            assert w.welcome.community == "from_file"
+    with run_process(auvplume_command("db", mission, "--warp", "-1"), log_path=tmp_path / "bad.log") as proc:
+        assert proc.wait(20) == 2
+        assert "time warp" in proc.output()

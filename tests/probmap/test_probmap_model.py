@@ -235,6 +235,19 @@ class TestQualityGate:
         gate.add_flag(11.0, 8)
         assert gate.release() == [(10.0, 1.0, None)]
 
+    def test_closely_spaced_readings_take_their_own_flag(self):
+        gate = QualityGate(tolerance_s=0.5)
+        for i in range(20):
+            t = 100.0 + 0.01 * i
+            if i % 2:
+                gate.add_reading(t, float(i), None)
+                gate.add_flag(t, i % 4 == 1)  # flag after the reading for odd i
+            else:
+                gate.add_flag(t, 0)
+                gate.add_reading(t, float(i), None)
+        kept = [value for _, value, _ in gate.release()]
+        assert kept == [float(i) for i in range(20) if i % 4 != 1]
+
     def test_mask_selects_the_bits_that_count(self):
         gate = QualityGate(tolerance_s=0.0, mask=0b1)
         gate.add_flag(0.0, 0b100)

@@ -2,9 +2,11 @@
 
 The UviLux interface publishes each reading and its bit-packed quality flag as two separate
 MOOS variables (thesis C.5.1), so either may arrive first. A reading waits ``tolerance_s``
-(MOOS time) for its flag; the flag that applies is the latest one stamped no later than the
-reading's time plus the tolerance. A reading with any bit of ``mask`` set in that flag is
-rejected. Before any flag has arrived, readings are accepted: not every sensor reports flags.
+(MOOS time) for its flag. The flag that applies is the one stamped nearest to the reading's
+time within the tolerance (a flag with the reading's own time stamp is its own), else the
+latest flag before the reading (the sensor's last known state). A reading with any bit of
+``mask`` set in that flag is rejected. Before any flag has arrived, readings are accepted: not
+every sensor reports flags.
 """
 from __future__ import annotations
 
@@ -56,10 +58,7 @@ class QualityGate:
         self._pending = self._pending[len(ready):]
         accepted = []
         for reading in ready:
-            at = bisect.bisect_right(self._flag_times, reading.time + self.tolerance_s)
-            # a reading older than every remembered flag takes the oldest one
-            flag = self._flags[max(at - 1, 0)] if self._flags else 0
-            if flag & self.mask:
+            if self._flag_for(reading.time) & self.mask:
                 self.rejected += 1
             else:
                 self.accepted += 1
@@ -67,10 +66,23 @@ class QualityGate:
         self._forget_old_flags()
         return accepted
 
+    def _flag_for(self, time: float) -> int:
+        if not self._flags:
+            return 0
+        times = self._flag_times
+        first = bisect.bisect_left(times, time - self.tolerance_s)
+        end = bisect.bisect_right(times, time + self.tolerance_s)
+        if first < end:
+            nearest = min(range(first, end), key=lambda i: (abs(times[i] - time), times[i]))
+        else:
+            # the sensor's last state; a reading older than every remembered flag takes the oldest
+            nearest = max(bisect.bisect_right(times, time) - 1, 0)
+        return self._flags[nearest]
+
     def _forget_old_flags(self) -> None:
-        """Keep the flags a pending or future reading may still need: the latest one at or
-        before the oldest pending reading, and everything after it."""
-        horizon = self._pending[0].time if self._pending else math.inf
+        """Keep the flags a pending or future reading may still need: those within the
+        tolerance of the oldest pending reading or later, and the latest one before them."""
+        horizon = (self._pending[0].time if self._pending else math.inf) - self.tolerance_s
         keep_from = max(bisect.bisect_right(self._flag_times, horizon) - 1, 0)
         del self._flag_times[:keep_from]
         del self._flags[:keep_from]

@@ -1,0 +1,160 @@
+"""The DB as an OS process under bad clients, silence, back-pressure and a crash-restart."""
+from __future__ import annotations
+
+import socket
+import struct
+import time
+
+import pytest
+
+from auvplume.moos import codec
+from auvplume.moos.codec import DataType, Message, MsgType
+from auvplume.testing import MoosDB, Watcher
+
+
+def closed_by_peer(sock: socket.socket, timeout: float = 5.0) -> tuple[bool, bytes]:
+    """(True, bytes received) once the DB closes the connection; (False, ...) on timeout."""
+    sock.settimeout(timeout)
+    got = b""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            data = sock.recv(65536)
+        except socket.timeout:
+            break
+        except ConnectionResetError:
+            return True, got
+        if not data:
+            return True, got
+        got += data
+    return False, got
+
+
+def handshaken(port: int, name: str) -> socket.socket:
+    sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+    sock.sendall(codec.handshake_bytes(name, time.time()))
+    welcome = codec.PacketDecoder().feed(sock.recv(4096))
+    assert welcome[0][0].msg_type == MsgType.WELCOME
+    return sock
+
+
+def still_serving(pub: Watcher, sub: Watcher, value: float) -> None:
+    pub.notify("FAULT_ALIVE", value)
+    assert sub.wait_for("FAULT_ALIVE", lambda m: m.double == value).source == pub.name
+
+
+@pytest.fixture(scope="module")
+def db():
+    with MoosDB() as running:
+        yield running
+
+
+@pytest.fixture
+def pair(db):
+    with Watcher(db.port, ["FAULT_ALIVE", "DB_EVENT"], name="f_sub") as sub, \
+            Watcher(db.port, name="f_pub") as pub:
+        yield pub, sub
+
+
+GARBAGE = {
+    "text instead of the protocol string": b"GET / HTTP/1.1\r\nHost: x\r\n\r\n" + b"\0" * 8,
+    "absurd packet length after the handshake": b"hello world, not a MOOS packet at all",
+    "packet shorter than its header": struct.pack("<iiB", 5, 0, 0) + b"\0" * 16,
+    "string length past the message end": None,    # malformed() edits a valid packet
+    "message count larger than the packet": None,
+}
+
+
+def malformed(kind: str) -> bytes:
+    good = bytearray(codec.encode_packet([Message(MsgType.NOTIFY, DataType.STRING, "FAULT_X", 0,
+                                                  "bad_client", time=time.time(), payload=b"abc")]))
+    if kind == "string length past the message end":
+        struct.pack_into("<i", good, 9 + 10, 1_000_000)
+    else:
+        struct.pack_into("<i", good, 4, 3)
+    return bytes(good)
+
+
+@pytest.mark.parametrize("kind", list(GARBAGE))
+def test_garbage_drops_that_connection_only(db, pair, kind):
+    pub, sub = pair
+    if kind == "text instead of the protocol string":
+        bad = socket.create_connection(("127.0.0.1", db.port), timeout=5)
+        bad.sendall(GARBAGE[kind])
+    else:
+        bad = handshaken(db.port, "bad_client")
+        sub.wait_for("DB_EVENT", lambda m: m.text == "connected=bad_client")
+        bad.sendall(GARBAGE[kind] or malformed(kind))
+    closed, reply = closed_by_peer(bad)
+    bad.close()
+    assert closed and reply == b""
+    if kind != "text instead of the protocol string":
+        sub.wait_for("DB_EVENT", lambda m: m.text == "disconnected=bad_client")
+    still_serving(pub, sub, float(len(kind)))
+    assert pub.connected and sub.connected
+
+
+def test_errors_are_reported_on_the_db_console(db, pair):
+    bad = handshaken(db.port, "noisy_client")
+    bad.sendall(b"\xff" * 64)
+    assert closed_by_peer(bad)[0]
+    bad.close()
+    pub, sub = pair
+    still_serving(pub, sub, 99.0)
+    text = db.output()
+    assert 'malformed data from "noisy_client"' in text
+    assert "Incompatible wire protocol" in text
+
+
+def test_empty_name_packet_is_poisoned(db):
+    sock = socket.create_connection(("127.0.0.1", db.port), timeout=5)
+    sock.sendall(codec.PROTOCOL_STRING + codec.pack_encoded([]))
+    closed, reply = closed_by_peer(sock)
+    sock.close()
+    (poison,) = codec.PacketDecoder().feed(reply)[0]
+    assert closed and poison.msg_type == MsgType.POISON
+    assert poison.text == "Failed to read receive client's name"
+
+
+def test_silent_clients_are_dropped_after_the_timeout_talking_ones_are_not():
+    with MoosDB(None, "--timeout", "1") as db, Watcher(db.port, ["DB_EVENT"], name="chatty") as chatty:
+        quiet = handshaken(db.port, "quiet_one")
+        half = socket.create_connection(("127.0.0.1", db.port), timeout=5)
+        half.sendall(codec.PROTOCOL_STRING[:10])           # never finishes the handshake
+        started = time.monotonic()
+        assert closed_by_peer(quiet, 10)[0]
+        assert time.monotonic() - started > 0.9
+        chatty.wait_for("DB_EVENT", lambda m: m.text == "disconnected=quiet_one")
+        assert closed_by_peer(half, 10)[0]                 # the 5 s handshake limit
+        assert chatty.connected                            # its 1 s heartbeats keep it alive
+        assert 'Disconnecting "quiet_one" after 1 seconds of silence' in db.output()
+        quiet.close()
+        half.close()
+
+
+def test_a_client_that_never_reads_does_not_stall_the_others(db, pair):
+    pub, sub = pair
+    stuck = handshaken(db.port, "stuck_reader")
+    stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    stuck.sendall(codec.encode_packet([Message(MsgType.REGISTER, DataType.DOUBLE, "FAULT_FLOOD", 0,
+                                               "stuck_reader", time=time.time(), double=0.0)]))
+    ping = bytes(1224)
+    for _ in range(4000):                                  # ~5 MB the stuck client never reads
+        pub.notify("FAULT_FLOOD", ping)
+    still_serving(pub, sub, 1224.0)
+    stuck.close()
+
+
+def test_killed_db_restarts_cleanly_on_the_same_port():
+    with MoosDB() as db:
+        with Watcher(db.port, ["FAULT_R"], name="before") as w:
+            w.notify("FAULT_R", 1.0)
+            w.wait_for("FAULT_R")
+            db.kill()                                     # SIGKILL with live connections
+            with pytest.raises(ConnectionError):
+                w.wait_for("FAULT_R", lambda m: m.double == 2.0, timeout=5)
+        db.start()                                        # same port, TIME_WAIT sockets or not
+        with Watcher(db.port, ["FAULT_R"], name="before") as again:
+            again.notify("FAULT_R", 2.0)
+            assert again.wait_for("FAULT_R").double == 2.0
+        assert db.output().count("listening on") == 2

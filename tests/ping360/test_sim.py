@@ -255,11 +255,13 @@ def test_garbage_is_skipped_and_the_device_keeps_answering(udp_sim):
     client.send(rng.integers(0, 256, 500, dtype=np.uint8).tobytes())
     client.send(bytes(corrupt))
     client.send(b"BR\xff\xff")                     # a header claiming 65535 bytes
+    client.send(m.build_frame(m.TRANSDUCER, bytes(13)))   # one byte short, valid checksum
     client.send(b"U" + good[:5])                   # autobaud byte and half a frame ...
     client.send(good[5:])                          # ... completed by the next datagram
     assert m.decode_message(client.wait_for(m.DEVICE_INFORMATION))["device_type"] == 2
     stats = sim.stats()
-    assert stats["bad_checksums"] >= 1 and stats["discarded_bytes"] >= 500
+    assert stats["bad_checksums"] >= 1 and stats["discarded_bytes"] >= 500 + 23
+    assert stats["pings"] == 0 and stats["requests"] == 1
 
 
 def test_brping_driver_talks_to_the_udp_device(udp_sim):
@@ -474,27 +476,59 @@ def test_cli_print_scene_is_a_loadable_scene_file(tmp_path, capsys):
 # -- pose from a MOOSDB ------------------------------------------------------------------------
 
 
-def test_pose_from_moosdb():
-    moos = pytest.importorskip("auvplume.moos")
-    testing = pytest.importorskip("auvplume.testing")
-    if not hasattr(moos, "comms") or not hasattr(testing, "MoosDB"):
-        pytest.skip("the MOOS client or auvplume.testing.MoosDB has not landed yet")
-    from auvplume.ping360.sim import MoosPose
+NAV = dict(NAV_X=100.0, NAV_Y=80.0, NAV_HEADING=0.0, NAV_DEPTH=20.0)
 
-    port = testing.free_port()
-    with testing.MoosDB(port):
-        publisher = moos.comms()
-        publisher.run("localhost", port, "nav")
-        assert publisher.wait_until_connected(5000)
-        source = MoosPose("localhost", port, initial=Pose(0, 0, 0, 5))
+
+def test_pose_from_moosdb():
+    from auvplume.ping360.sim import MoosPose
+    from auvplume.testing import MoosDB, Watcher
+
+    with MoosDB() as db:
+        publisher = Watcher(db.port, name="nav")
+        source = MoosPose("localhost", db.port, initial=Pose(0, 0, 0, 5))
         try:
+            assert source.pose_at(0) == Pose(0, 0, 0, 5)
             deadline = time.monotonic() + 10
-            wanted = Pose(12.0, -4.0, 90.0, 18.0)
+            wanted = Pose(100.0, 80.0, 0.0, 20.0)
             while time.monotonic() < deadline and source.pose_at(0) != wanted:
-                for name, value in zip(MoosPose.VARIABLES, (12.0, -4.0, 90.0, 18.0)):
+                for name, value in NAV.items():
                     publisher.notify(name, value)
-                time.sleep(0.2)
+                time.sleep(0.1)
             assert source.pose_at(0) == wanted
         finally:
             source.close()
-            publisher.close(True)
+            publisher.close()
+
+
+def test_cli_takes_the_pose_from_a_moosdb(tmp_path):
+    from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
+
+    scene = tmp_path / "scene.json"
+    scene.write_text(json.dumps({"plumes": [{"x": 100, "y": 100, "radius": 1.5}],
+                                 "noise_line_probability": 0}))
+    threshold = 0.3 * 255
+    r = np.arange(1200) * 30.0 / 1200
+    band = (r > 15.8) & (r < 18.2)
+    with MoosDB() as db:
+        cmd = auvplume_command("ping360", "sim", "--udp", "0", "--scene", scene, "--seed", 1,
+                               "--speedup", 20, "--moos-port", db.port, "--duration", 60)
+        with run_process(cmd, log_path=tmp_path / "sim.log") as proc:
+            line = proc.wait_for_output("udp 127.0.0.1:")
+            port = int(line.split("udp 127.0.0.1:")[1].split()[0])
+            client = UdpClient(("127.0.0.1", port))
+            publisher = Watcher(db.port, name="nav")
+            try:
+                # the scene's own pose (the origin) sees no plume ahead
+                first = m.decode_ping(client.request(transducer(200), m.DEVICE_DATA))
+                assert (first.data[band] > threshold).mean() < 0.1
+                deadline = time.monotonic() + 15
+                seen = 0.0
+                while time.monotonic() < deadline and seen < 0.7:
+                    for name, value in NAV.items():
+                        publisher.notify(name, value)
+                    ping = m.decode_ping(client.request(transducer(200), m.DEVICE_DATA))
+                    seen = (ping.data[band] > threshold).mean()
+                assert seen > 0.7   # 17 m ahead of the sonar at NAV_X, NAV_Y + 3 m
+            finally:
+                client.close()
+                publisher.close()

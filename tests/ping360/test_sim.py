@@ -218,6 +218,33 @@ def test_transducer_interrupts_auto_transmit(udp_sim):
     assert not [f for f in client.frames if m.frame_message_id(f) == m.AUTO_DEVICE_DATA]
 
 
+def test_requests_during_auto_transmit_are_answered_and_the_scan_goes_on(udp_sim):
+    sim, client = udp_sim(speedup=200.0)
+    client.send(auto_transmit(100, 300, 1))
+    client.collect(m.AUTO_DEVICE_DATA, 2)
+    for _ in range(20):
+        client.send(m.encode_general_request(m.DEVICE_INFORMATION))
+    infos = client.collect(m.DEVICE_INFORMATION, 20)
+    assert len(infos) == 20
+    angles = [m.decode_ping(f).angle for f in client.collect(m.AUTO_DEVICE_DATA, 10)]
+    assert all(b - a == 1 for a, b in zip(angles, angles[1:]))
+
+
+def test_reset_stops_the_scan_without_reply(udp_sim):
+    sim, client = udp_sim(speedup=200.0)
+    client.send(auto_transmit(100, 300, 1))
+    client.collect(m.AUTO_DEVICE_DATA, 2)
+    client.send(m.encode_message(m.RESET, bootloader=0))
+    # the next reply is to a later request: nothing was sent for the reset itself
+    data = m.decode_message(client.request(m.encode_general_request(m.DEVICE_DATA), m.DEVICE_DATA))
+    assert data["sample_period"] == 88          # back to the power-on settings
+    time.sleep(0.2)
+    client._pull()
+    client._pull()
+    assert not [f for f in client.frames
+                if m.frame_message_id(f) in (m.AUTO_DEVICE_DATA, m.ACK, m.NACK)]
+
+
 def test_legacy_firmware_nacks_auto_transmit_and_motor_off(udp_sim):
     sim, client = udp_sim(firmware="3.1.1")
     version = m.decode_message(

@@ -105,6 +105,11 @@ _LIMITS = {  # field: (lo, hi) accepted in transducer/auto_transmit
 }
 
 
+# Power-on settings: Ping Viewer's 2 m default range at the firmware's 740 kHz.
+DEFAULT_SETTINGS = dict(mode=1, gain_setting=1, transmit_duration=11, sample_period=88,
+                        transmit_frequency=740, number_of_samples=1200)
+
+
 class _Device:
     """One emulated Ping360 behind one link: protocol state machine on its own thread."""
 
@@ -114,8 +119,7 @@ class _Device:
         self.name, self.scene, self._scene_lock = name, scene, scene_lock
         self._pose, self._send, self._log = pose, send, log
         self.firmware, self.timing, self.speedup = firmware, timing, speedup
-        self.settings = dict(mode=1, gain_setting=1, transmit_duration=11, sample_period=88,
-                             transmit_frequency=740, number_of_samples=1200)
+        self.settings = dict(DEFAULT_SETTINGS)
         self.head_angle = 0
         self._auto: dict | None = None      # auto_transmit fields while scanning
         self._sweep: SectorScan | None = None
@@ -150,12 +154,13 @@ class _Device:
         while not self._stop.is_set():
             wait = LOOP_POLL_S
             if self._auto is not None:
-                wait = min(wait, max(0.0, self._next_auto_at - time.monotonic()))
-            try:
-                frame = self._inbox.get(timeout=wait)
-            except queue.Empty:
-                if self._auto is not None and time.monotonic() >= self._next_auto_at:
+                wait = self._next_auto_at - time.monotonic()
+                if wait <= 0:  # a due scan ping goes first, even when requests keep coming
                     self._auto_ping()
+                    continue
+            try:
+                frame = self._inbox.get(timeout=min(wait, LOOP_POLL_S))
+            except queue.Empty:
                 continue
             try:
                 self._handle(frame)
@@ -286,8 +291,7 @@ class _Device:
     def _reset(self, fields: dict) -> None:
         """The device reboots: the scan stops, the settings return to defaults, no reply."""
         self._auto = None
-        self.settings = dict(mode=1, gain_setting=1, transmit_duration=11, sample_period=88,
-                             transmit_frequency=740, number_of_samples=1200)
+        self.settings = dict(DEFAULT_SETTINGS)
 
 
 # --------------------------------------------------------------------------------------------

@@ -197,6 +197,14 @@ def test_auto_transmit_sweeps_back_and_forth_across_zero(udp_sim, num_steps):
     assert angles == scan(350, 50, num_steps, len(angles))   # the driver's SectorScan agrees
     assert {350, 50} <= set(angles) and (num_steps > 1 or {399, 0} <= set(angles))
     assert all(brping_decode(f).angle == a for f, a in zip(frames, angles))
+    # the detector's end-of-sweep tracker sees one sweep per pass, ending at (within a step of)
+    # each edge
+    from auvplume.detection.sweep import SweepTracker
+
+    tracker = SweepTracker(350, 50, num_steps)
+    ends = [a for a in angles if tracker.update(a)]
+    assert len(ends) == 2
+    assert 0 <= 50 - ends[0] < num_steps and ends[1] == 350
     # motor_off ends the stream: after the ack nothing more comes
     ack = m.decode_message(client.request(m.encode_motor_off(), m.ACK))
     assert ack["acked_id"] == m.MOTOR_OFF

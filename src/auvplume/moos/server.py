@@ -18,6 +18,7 @@ import os
 import socket
 import sys
 import time as _time
+import traceback
 from collections import deque
 from datetime import datetime
 
@@ -498,6 +499,8 @@ class Connection(asyncio.Protocol):
                     return
         except codec.ProtocolError as err:
             self.drop(f"malformed data from {self.describe()}: {err}")
+        except Exception:  # a bug must cost one connection, not the DB
+            self.drop(f"error handling data from {self.describe()}:\n{traceback.format_exc()}")
 
     def _read_protocol(self, data: bytes) -> bytes:
         self._prefix += data

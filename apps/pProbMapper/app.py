@@ -1,0 +1,327 @@
+"""pProbMapper: a probability map of oil from PAH fluorescence; the sample (and fallback survey)
+waypoint generator.
+
+A thin MOOS shell over ``auvplume.probmap`` with the interface of the thesis' app (Appendix
+C.5.7). Readings taken while SEARCH_ACTIVE or SURVEY_ACTIVE is 'true' are paired with their
+quality flags and placed at the vehicle's position on a local grid. GEN_FLUOR_SURVEY_WAYPOINTS_CMD
+asks for one survey waypoint at the highest PAH reading of the search; SURVEY_COMPLETE asks for
+the sample waypoint at the most probable cell, and saves the map (PNG and CSV).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from auvplume import moos as pymoos
+from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.mission import ConfigError
+from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
+from auvplume.survey import format_polygon
+
+PAH = "UVILUX_PAH_FLUORESCENCE"
+CDOM = "UVILUX_CDOM_FLUORESCENCE"
+FLAG_SUFFIX = "_QUALITY_FLAG"
+PAH_FLAG = "UVILUX_PAH" + FLAG_SUFFIX
+CDOM_FLAG = "UVILUX_CDOM" + FLAG_SUFFIX
+
+
+def default_log_dir() -> str:
+    return "/log" if Path("/log").is_dir() else "."
+
+
+def text_of(msg) -> str:
+    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
+    return msg.binary_data().decode("utf-8", errors="replace")
+
+
+def is_true(msg) -> bool:
+    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
+    if msg.is_double():
+        return msg.double() == 1.0
+    return text_of(msg).strip().lower() == "true"
+
+
+class ProbMapper(MOOSApp):
+    NAME = "pProbMapper"
+    SUMMARY = "Maps the probability of oil from PAH fluorescence and publishes the sample waypoint"
+
+    PARAMETERS = [
+        Param("cell_size", "double", 5.0, "Grid cell size, m (cells aligned to the local origin)"),
+        Param("plume_shift", "double", 3.0, "Plume model: a plume reading is the background raised "
+              "by this many noise standard deviations"),
+        Param("prior_probability", "double", 0.01, "Prior probability of oil in a cell"),
+        Param("min_probability", "double", 0.9, "A sample waypoint needs a cell at least this probable"),
+        Param("smoothing", "double", 5.0, "Standard deviation (m) of the Gaussian that shares a "
+              "reading's evidence with nearby cells; 0 = off"),
+        Param("max_effective_readings", "double", 10.0, "Evidence per cell is capped at this many "
+              "readings (successive readings are correlated)"),
+        Param("min_noise", "double", 0.01, "Lower bound of the background noise estimate, QSU"),
+        Param("min_background_readings", "int", 20, "Search readings needed to estimate the "
+              "background from the search alone (else all readings are used)"),
+        Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
+              "nearest to it within this many seconds (else the last one before it)"),
+        Param("quality_flag_mask", "int", f"0x{ALL_BITS:X}", "Quality flag bits that reject a reading "
+              "(decimal or 0x hex; default all bits)"),
+        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in the waypoint strings"),
+        Param("log_dir", "string", "/log if it exists, else the working directory",
+              "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and .csv)"),
+    ]
+
+    SUBSCRIBES = [
+        Var(PAH, "double", "PAH fluorescence, QSU: the map's input"),
+        Var(CDOM, "double", "CDOM fluorescence, QSU: mapped and exported, not used for the probability"),
+        Var(PAH_FLAG, "double", "Bit-packed UviLux quality flags of the PAH sensor; a reading with "
+            "a flag set is not used (and is counted)"),
+        Var(CDOM_FLAG, "double", "Quality flags of the CDOM sensor, likewise"),
+        Var("SEARCH_ACTIVE", "string", "'true' while the search runs: readings are recorded"),
+        Var("SURVEY_ACTIVE", "string", "'true' while the surveys run: readings are recorded"),
+        Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true': publish one survey waypoint at "
+            "the highest PAH reading of the search (once)"),
+        Var("SURVEY_COMPLETE", "string", "'true': compute the map, publish the sample waypoint, "
+            "save the map (once)"),
+        Var("NAV_X", "double", "Vehicle easting in the local frame, m (where readings are placed)"),
+        Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
+    ]
+
+    PUBLISHES = [
+        Var("SURVEY_UPDATES", "string", "The fallback survey waypoint: 'polygon = x,y : x,y' "
+            "(written twice for the waypoint behaviour)"),
+        Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
+        Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
+        Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint: 'polygon = x,y : x,y' "
+            "(two waypoints, the first is used)"),
+        Var("SAMPLE_REQ", "string", "'true' with a sample waypoint, 'false' when no cell reaches "
+            "min_probability"),
+        Var("RETURN_REQ", "string", "'true' when there is no survey or sample waypoint"),
+    ]
+
+    # -- start-up ------------------------------------------------------------------------------
+
+    def on_startup(self, config, mission) -> None:
+        get = config
+        self.map_config = MapConfig(
+            cell_size_m=get.get_float("cell_size", 5.0, lo=1e-3),
+            plume_shift_sigmas=get.get_float("plume_shift", 3.0, lo=1e-3),
+            prior_probability=get.get_float("prior_probability", 0.01, lo=1e-9, hi=1 - 1e-9),
+            min_probability=get.get_float("min_probability", 0.9, lo=1e-9, hi=1 - 1e-9),
+            smoothing_m=get.get_float("smoothing", 5.0, lo=0.0),
+            max_effective_readings=get.get_float("max_effective_readings", 10.0, lo=1e-3),
+            min_noise=get.get_float("min_noise", 0.01, lo=1e-12),
+            min_background_readings=get.get_int("min_background_readings", 20, lo=1),
+        )
+        tolerance = get.get_float("quality_flag_tolerance", 0.5, lo=0.0, hi=60.0)
+        mask = self._mask(config)
+        self.decimals = get.get_int("waypoint_decimals", 2, lo=0, hi=6)
+        log_dir = Path(get.get("log_dir") or default_log_dir()).expanduser()
+        if not log_dir.is_dir():
+            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r} is not a directory ({config.source})")
+        self.log_dir = log_dir
+        self.map = FluorescenceMap(self.map_config)
+        self.gates = {PAH: QualityGate(tolerance, mask), CDOM: QualityGate(tolerance, mask)}
+        self.flag_of = {PAH_FLAG: PAH, CDOM_FLAG: CDOM}
+        self.ignored_inactive = {PAH: 0, CDOM: 0}
+        self.ignored_no_position = {PAH: 0, CDOM: 0}
+        self.invalid = {PAH: 0, CDOM: 0}
+        self.search_active = False
+        self.survey_active = False
+        self.nav_x: float | None = None
+        self.nav_y: float | None = None
+        self.survey_done = False
+        self.sample_done = False
+        self.saved: list[Path] = []
+        self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
+        self.sample_result = "waiting for SURVEY_COMPLETE"
+        self.last_error = ""
+        self._handlers = {
+            PAH: self._on_reading,
+            CDOM: self._on_reading,
+            PAH_FLAG: self._on_flag,
+            CDOM_FLAG: self._on_flag,
+            "SEARCH_ACTIVE": lambda msg: setattr(self, "search_active", is_true(msg)),
+            "SURVEY_ACTIVE": lambda msg: setattr(self, "survey_active", is_true(msg)),
+            "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": self._on_survey_command,
+            "SURVEY_COMPLETE": self._on_survey_complete,
+            "NAV_X": lambda msg: self._on_nav(msg, "nav_x"),
+            "NAV_Y": lambda msg: self._on_nav(msg, "nav_y"),
+        }
+
+    @staticmethod
+    def _mask(config) -> int:
+        text = config.get("quality_flag_mask")
+        if text is None:
+            return ALL_BITS
+        try:
+            mask = int(text.strip(), 0)
+        except ValueError:
+            mask = -1
+        if mask < 0:
+            raise ConfigError(f"parameter 'quality_flag_mask' = {text!r} is not a non-negative integer "
+                              f"({config.source})")
+        return mask
+
+    # -- mail ----------------------------------------------------------------------------------
+
+    def on_mail(self, msg) -> None:
+        handler = self._handlers.get(msg.key())
+        if handler is not None:
+            handler(msg)
+
+    def _number(self, msg) -> float | None:
+        text = repr(msg.double()) if msg.is_double() else repr(text_of(msg)[:40])
+        try:
+            value = msg.double() if msg.is_double() else float(text_of(msg))
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            self._error(f"{msg.key()}: expected a finite number, got {text} (skipped)")
+            return None
+        return value
+
+    def _on_nav(self, msg, attribute: str) -> None:
+        value = self._number(msg)
+        if value is not None:
+            setattr(self, attribute, value)
+
+    def _on_flag(self, msg) -> None:
+        # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)
+        value = msg.double() if msg.is_double() else _float_or_nan(text_of(msg))
+        self.gates[self.flag_of[msg.key()]].add_flag(msg.time(), value)
+
+    def _on_reading(self, msg) -> None:
+        sensor = msg.key()
+        if not (self.search_active or self.survey_active):
+            self.ignored_inactive[sensor] += 1
+            return
+        value = self._number(msg)
+        if value is None:
+            self.invalid[sensor] += 1
+            return
+        if self.nav_x is None or self.nav_y is None:
+            if not self.ignored_no_position[sensor]:
+                self.report_run_warning(f"{sensor} before NAV_X/NAV_Y: readings ignored until a position arrives")
+            self.ignored_no_position[sensor] += 1
+            return
+        phase = SEARCH if self.search_active else SURVEY
+        self.gates[sensor].add_reading(msg.time(), value, (self.nav_x, self.nav_y, phase))
+
+    def _release(self, now: float | None) -> None:
+        """Move readings whose quality flag is settled into the map (all of them when now is None)."""
+        for sensor, gate in self.gates.items():
+            add = self.map.add_pah if sensor == PAH else self.map.add_cdom
+            for _, value, (x, y, phase) in gate.release(now):
+                add(x, y, value, phase)
+
+    # -- the two commands ----------------------------------------------------------------------
+
+    def _on_survey_command(self, msg) -> None:
+        if self.survey_done or not is_true(msg):
+            return
+        self.survey_done = True
+        self._release(None)
+        peak = self.map.peak(SEARCH)
+        if peak is None:
+            self.notify("RETURN_REQ", "true")
+            self.survey_result = "no search reading: RETURN_REQ = true"
+            self.report_event(self.survey_result)
+            return
+        update = format_polygon([(peak.x, peak.y)], self.decimals)
+        self.notify("SURVEY_UPDATES", update)
+        self.notify("NUM_SURVEY_WAYPOINTS", "1")
+        self.notify("SURVEY_REQ", "true")
+        self.survey_result = f"survey at the search's highest PAH {peak.value:.3g} QSU: {update}"
+        self.report_event(self.survey_result)
+
+    def _on_survey_complete(self, msg) -> None:
+        if self.sample_done or not is_true(msg):
+            return
+        self.sample_done = True
+        self._release(None)
+        try:
+            result = self.map.compute()
+            best = result.most_probable(self.map_config.min_probability) if result is not None else None
+        except Exception as exc:  # reported; the vehicle is sent home rather than left loitering
+            traceback.print_exc(file=sys.stderr)
+            self._error(f"probability map failed: {type(exc).__name__}: {exc}")
+            result, best = None, None
+        if best is None:
+            self.notify("SAMPLE_REQ", "false")
+            self.notify("RETURN_REQ", "true")
+            top = float(result.probability.max()) if result is not None else 0.0
+            self.sample_result = (f"no cell reaches P = {self.map_config.min_probability:g} "
+                                  f"(highest {top:.3f}): SAMPLE_REQ = false, RETURN_REQ = true")
+        else:
+            x, y, probability = best
+            update = format_polygon([(x, y)], self.decimals)
+            self.notify("FLUORESCENCE_WAYPOINTS", update)
+            self.notify("SAMPLE_REQ", "true")
+            self.sample_result = f"sample at P = {probability:.3f}: {update}"
+        self.report_event(self.sample_result)
+        if result is not None:
+            self._save(result, [best[:2]] if best else [])
+
+    def _save(self, result, marks) -> None:
+        stem = self.log_dir / time.strftime("prob_map_%Y%m%d_%H%M%S")
+        try:
+            self.saved = [save_png(result, stem.with_suffix(".png"), marks), save_csv(result, stem.with_suffix(".csv"))]
+        except OSError as exc:
+            self._error(f"could not save the map: {exc}")
+            return
+        self.report_event(f"map saved: {self.saved[0]} and {self.saved[1].name}")
+
+    # -- loop, shutdown, appcast ---------------------------------------------------------------
+
+    def iterate(self) -> None:
+        self._release(pymoos.time())
+
+    def on_quit(self) -> None:
+        self._release(None)
+        if not self.saved and self.map.num_readings:
+            result = self.map.compute()
+            if result is not None:
+                self._save(result, [])
+
+    def _error(self, text: str) -> None:
+        self.last_error = text
+        self.report_run_warning(text)
+
+    def build_report(self) -> str:
+        background = self.map.background()
+        nav = ("not received" if self.nav_x is None or self.nav_y is None
+               else f"x={self.nav_x:.1f} y={self.nav_y:.1f}")
+        phase = "search" if self.search_active else "survey" if self.survey_active else "not recording"
+        lines = [
+            f"Phase: {phase}   Nav: {nav}",
+            f"PAH readings in the map: {self.map.num_readings} (search {self.map.count(SEARCH)}, "
+            f"survey {self.map.count(SURVEY)})",
+            "Background: " + ("none yet" if background is None else
+                              f"{background.level:.4g} +- {background.noise:.3g} QSU "
+                              f"from {background.count} {background.phase} readings"),
+        ]
+        for sensor, gate in self.gates.items():
+            lines.append(f"{sensor}: used {gate.accepted}, flagged {gate.rejected}, waiting {gate.pending}, "
+                         f"outside search/survey {self.ignored_inactive[sensor]}, "
+                         f"no position {self.ignored_no_position[sensor]}, invalid {self.invalid[sensor]}")
+        lines += [f"Survey waypoint: {self.survey_result}", f"Sample waypoint: {self.sample_result}"]
+        if self.saved:
+            lines.append(f"Map: {self.saved[0]}")
+        if self.last_error:
+            lines += ["", f"Last error: {self.last_error}"]
+        return "\n".join(lines)
+
+
+def _float_or_nan(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_app(ProbMapper, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

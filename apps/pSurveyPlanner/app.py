@@ -1,0 +1,221 @@
+"""pSurveyPlanner: turns the plume detections of the search phase into survey waypoints.
+
+A thin MOOS shell over ``auvplume.survey`` with the interface of the thesis' app (Appendix
+C.5.6). While SEARCH_ACTIVE is 'true' every cluster in PLUME_DETECTOR_CLUSTER_CENTERS_LIST is
+recorded; when SEARCH_COMPLETE becomes 'true' the clusters are grouped into survey areas no
+wider than SURVEY_AREA_WIDTH and the area centres are published, nearest to the vehicle first.
+With nothing recorded, pProbMapper is asked for a fluorescence-based survey waypoint instead.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import traceback
+
+from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.survey import Detection, format_polygon, parse_cluster_list, plan_survey
+
+STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
+STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
+DEFAULT_SURVEY_AREA_WIDTH = 40.0
+
+
+def text_of(msg) -> str:
+    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
+    return msg.binary_data().decode("utf-8", errors="replace")
+
+
+def is_true(msg) -> bool:
+    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
+    if msg.is_double():
+        return msg.double() == 1.0
+    return text_of(msg).strip().lower() == "true"
+
+
+class SurveyPlanner(MOOSApp):
+    NAME = "pSurveyPlanner"
+    SUMMARY = "Groups the search phase's plume detections into survey areas and publishes their waypoints"
+
+    PARAMETERS = [
+        Param("survey_area_width", "double", DEFAULT_SURVEY_AREA_WIDTH,
+              "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives"),
+        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in SURVEY_UPDATES"),
+    ]
+
+    SUBSCRIBES = [
+        Var("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "string", "Clusters of the last sector scan, "
+            "x1,y1,r1:x2,y2,r2 (local frame, m); recorded while SEARCH_ACTIVE is 'true'"),
+        Var("SEARCH_ACTIVE", "string", "'true' while the search phase runs: clusters are recorded"),
+        Var("SEARCH_COMPLETE", "string", "'true' once the search is over: the waypoints are "
+            "computed and published (once)"),
+        Var("SURVEY_AREA_WIDTH", "double", "Width of the area one survey covers, m: no group of "
+            "clusters is wider (overrides survey_area_width)"),
+        Var("NAV_X", "double", "Vehicle easting in the local frame, m (start of the greedy order)"),
+        Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
+    ]
+
+    PUBLISHES = [
+        Var("SURVEY_UPDATES", "string", "The survey waypoints, nearest first: "
+            "'polygon = X1,Y1 : X2,Y2' (a single waypoint is written twice)"),
+        Var("NUM_SURVEY_WAYPOINTS", "double", "Number of survey waypoints"),
+        Var("SURVEY_REQ", "string", "'true' once the survey waypoints are published"),
+        Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true' when the search recorded no "
+            "cluster: pProbMapper makes the survey waypoint"),
+        Var("SURVEY_PLANNER_STATE_STRING", "string", "DB_CONNECTED, STANDBY or ACTIVE"),
+        Var("SURVEY_PLANNER_STATE_NUM", "double", "1 DB_CONNECTED, 2 STANDBY, 3 ACTIVE"),
+        Var("SURVEY_PLANNER_STATUS_STRING", "string", "GOOD, DB_REGISTRATION_ERROR or PROCESSING_ERROR"),
+        Var("SURVEY_PLANNER_STATUS_NUM", "double", "1 GOOD, -1 DB_REGISTRATION_ERROR, -2 PROCESSING_ERROR"),
+    ]
+
+    # -- start-up ------------------------------------------------------------------------------
+
+    def on_startup(self, config, mission) -> None:
+        self.survey_area_width = config.get_float("survey_area_width", DEFAULT_SURVEY_AREA_WIDTH, lo=1e-3)
+        self.decimals = config.get_int("waypoint_decimals", 2, lo=0, hi=6)
+        self.states = self.state_vars("SURVEY_PLANNER", STATES, STATUSES, "DB_CONNECTED")
+        self.detections: list[Detection] = []
+        self.list_messages = 0
+        self.search_active = False
+        self.completed = False
+        self.nav_x: float | None = None
+        self.nav_y: float | None = None
+        self.waypoints: list[tuple[float, float]] = []
+        self.result = "waiting for SEARCH_COMPLETE"
+        self.last_error = ""
+        self._handlers = {
+            "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": self._on_cluster_list,
+            "SEARCH_ACTIVE": self._on_search_active,
+            "SEARCH_COMPLETE": self._on_search_complete,
+            "SURVEY_AREA_WIDTH": self._on_survey_area_width,
+            "NAV_X": lambda msg: self._on_nav(msg, "nav_x"),
+            "NAV_Y": lambda msg: self._on_nav(msg, "nav_y"),
+        }
+
+    def on_connect(self) -> None:
+        self.states.set_state("DB_CONNECTED")
+        registered = [self.register(name) for name in self.subscriptions()]
+        if not all(registered):
+            self._processing_error("could not register for the subscriptions", "DB_REGISTRATION_ERROR")
+            return
+        if self.states.status == "DB_REGISTRATION_ERROR":
+            self.states.set_status("GOOD")
+        self._update_state()
+
+    # -- mail ----------------------------------------------------------------------------------
+
+    def on_mail(self, msg) -> None:
+        handler = self._handlers.get(msg.key())
+        if handler is not None:
+            handler(msg)
+            self._update_state()
+
+    def _number(self, msg) -> float | None:
+        text = repr(msg.double()) if msg.is_double() else repr(text_of(msg)[:40])
+        try:
+            value = msg.double() if msg.is_double() else float(text_of(msg))
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            self._processing_error(f"{msg.key()}: expected a finite number, got {text}")
+            return None
+        return value
+
+    def _on_cluster_list(self, msg) -> None:
+        if not self.search_active:
+            return
+        if msg.is_double():
+            self._processing_error(f"{msg.key()}: expected a string, got the number {msg.double()}")
+            return
+        detections, errors = parse_cluster_list(text_of(msg))
+        self.list_messages += 1
+        self.detections.extend(detections)
+        for error in errors:
+            self._processing_error(f"{msg.key()}: {error} (skipped)")
+        if not errors and self.states.status == "PROCESSING_ERROR":
+            self.states.set_status("GOOD")
+
+    def _on_search_active(self, msg) -> None:
+        self.search_active = is_true(msg)
+
+    def _on_survey_area_width(self, msg) -> None:
+        value = self._number(msg)
+        if value is None:
+            return
+        if value <= 0:
+            self._processing_error(f"SURVEY_AREA_WIDTH must be > 0, got {value:g}; "
+                                   f"keeping {self.survey_area_width:g} m")
+            return
+        self.survey_area_width = value
+
+    def _on_nav(self, msg, attribute: str) -> None:
+        value = self._number(msg)
+        if value is not None:
+            setattr(self, attribute, value)
+
+    def _on_search_complete(self, msg) -> None:
+        if self.completed or not is_true(msg):
+            return
+        self.completed = True
+        if not self.detections:
+            self.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
+            self.result = "no cluster recorded: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"
+            self.report_event(self.result)
+            return
+        if self.nav_x is None or self.nav_y is None:
+            self.report_run_warning("no NAV_X/NAV_Y received: ordering the waypoints from the origin")
+        start = (self.nav_x or 0.0, self.nav_y or 0.0)
+        try:
+            waypoints = plan_survey(self.detections, self.survey_area_width, start)
+            update = format_polygon(waypoints, self.decimals)
+        except Exception as exc:  # reported, and the vehicle still gets a fallback request
+            traceback.print_exc(file=sys.stderr)
+            self._processing_error(f"survey planning failed: {type(exc).__name__}: {exc}")
+            self.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
+            self.result = "planning failed: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"
+            return
+        self.waypoints = [tuple(p) for p in waypoints.tolist()]
+        self.notify("SURVEY_UPDATES", update)
+        self.notify("NUM_SURVEY_WAYPOINTS", len(self.waypoints))
+        self.notify("SURVEY_REQ", "true")
+        self.result = (f"{len(self.detections)} clusters -> {len(self.waypoints)} survey waypoints "
+                       f"(width {self.survey_area_width:g} m)")
+        self.report_event(f"{self.result}: {update}")
+
+    # -- state and status ----------------------------------------------------------------------
+
+    def _update_state(self) -> None:
+        if self.states.status == "DB_REGISTRATION_ERROR":
+            return
+        self.states.set_state("ACTIVE" if self.search_active else "STANDBY")
+
+    def _processing_error(self, text: str, status: str = "PROCESSING_ERROR") -> None:
+        self.last_error = text
+        self.report_run_warning(text)
+        if self.states.status != "DB_REGISTRATION_ERROR":
+            self.states.set_status(status)
+
+    def iterate(self) -> None:
+        self._update_state()
+
+    def build_report(self) -> str:
+        nav = ("not received" if self.nav_x is None or self.nav_y is None
+               else f"x={self.nav_x:.1f} y={self.nav_y:.1f}")
+        lines = [
+            f"State: {self.states.state}   Status: {self.states.status}",
+            f"Search active: {str(self.search_active).lower()}   Survey area width: {self.survey_area_width:g} m",
+            f"Cluster lists recorded: {self.list_messages}   Clusters recorded: {len(self.detections)}",
+            f"Nav: {nav}",
+            f"Result: {self.result}",
+        ]
+        lines += [f"  {i}: x={x:.2f} y={y:.2f}" for i, (x, y) in enumerate(self.waypoints, 1)]
+        if self.last_error:
+            lines += ["", f"Last error: {self.last_error}"]
+        return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_app(SurveyPlanner, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""pProbMapper as a real process on the embedded MOOSDB: survey and sample waypoints, flags, files."""
+from __future__ import annotations
+
+import csv
+import re
+import sys
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from auvplume.testing import MoosDB, Watcher, run_app
+
+OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
+           "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
+TIMEOUT = 30.0
+CELL = 5.0
+BACKGROUND, NOISE = 1.0, 0.15
+POLYGON = re.compile(r"^polygon = (-?[\d.]+),(-?[\d.]+) : (-?[\d.]+),(-?[\d.]+)$")
+
+
+def write_mission(path, port, log_dir):
+    path.write_text(
+        f"ServerHost = 127.0.0.1\nServerPort = {port}\nCommunity = test\n\n"
+        "ProcessConfig = pProbMapper\n{\n  AppTick = 10\n  CommsTick = 10\n"
+        f"  cell_size = {CELL}\n  log_dir = {log_dir}\n}}\n"
+    )
+    return path
+
+
+class Vehicle:
+    """Plays the mission's part: flags, positions and fluorometer readings, in order."""
+
+    def __init__(self, watcher):
+        self.w = watcher
+        self.t = watcher.moos_time()
+
+    def flag(self, name, value):
+        self.w.notify(name, value)
+
+    def read(self, x, y, pah, pah_flag=0, flag_after=False):
+        """One position and PAH reading, its quality flag stamped with the reading's time."""
+        self.t += 0.01
+        self.w.notify("NAV_X", float(x))
+        self.w.notify("NAV_Y", float(y))
+        messages = [("UVILUX_PAH_FLUORESCENCE", float(pah)), ("UVILUX_PAH_QUALITY_FLAG", float(pah_flag))]
+        for name, value in reversed(messages) if not flag_after else messages:
+            self.w.notify(name, value, time=self.t)
+
+
+@pytest.fixture
+def mapper(tmp_path):
+    log_dir = tmp_path / "maps"
+    log_dir.mkdir()
+    with MoosDB() as db:
+        mission = write_mission(tmp_path / "mapper.moos", db.port, log_dir)
+        with Watcher(db.port, OUTPUTS) as watcher:
+            cmd = [sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission]
+            with run_app(cmd, log_path=tmp_path / "pProbMapper.log") as app:
+                # the first appcast comes after the subscriptions: from then on no mail is lost
+                watcher.wait_for("APPCAST", lambda m: "proc=pProbMapper" in m.text, timeout=TIMEOUT)
+                yield Vehicle(watcher), watcher, app, log_dir
+
+
+def field(peak, amplitude=3.0, width=8.0):
+    def pah(x, y):
+        return amplitude * np.exp(-((x - peak[0]) ** 2 + (y - peak[1]) ** 2) / (2 * width**2))
+
+    return pah
+
+
+def lines(ys, x0, x1, step=1.5):
+    for y in ys:
+        for x in np.arange(x0, x1 + 1e-9, step):
+            yield float(x), float(y)
+
+
+def fly(vehicle, positions, excess, rng):
+    for x, y in positions:
+        vehicle.read(x, y, BACKGROUND + excess(x, y) + rng.normal(0, NOISE))
+
+
+def polygon_point(text):
+    match = POLYGON.match(text)
+    assert match, text
+    x1, y1, x2, y2 = map(float, match.groups())
+    assert (x1, y1) == (x2, y2), "the single waypoint is written twice"
+    return x1, y1
+
+
+def test_survey_waypoint_at_the_highest_search_reading(mapper):
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(0)
+    vehicle.read(0.0, 0.0, 500.0)  # before any phase: ignored
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    for x, y in lines([0.0, 20.0], -30, 30):
+        pah = 9.0 if (x, y) == (12.0, 20.0) else BACKGROUND + rng.normal(0, NOISE)
+        vehicle.read(x, y, pah)
+    vehicle.read(-6.0, 0.0, 40.0, pah_flag=1)  # flagged (ADC clipping): not used
+    vehicle.read(-3.0, 0.0, 30.0, pah_flag=4, flag_after=True)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.read(30.0, 30.0, 300.0)  # between phases: ignored
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    vehicle.read(31.0, 31.0, 200.0)  # survey phase: recorded but not a search reading
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    w.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
+    assert w.wait_for("SURVEY_REQ", timeout=TIMEOUT).text == "true"
+    assert w.latest("SURVEY_UPDATES").text == "polygon = 12,20 : 12,20"
+    number = w.latest("NUM_SURVEY_WAYPOINTS")
+    assert (number.data_type, number.text) == ("S", "1")
+    assert w.messages("RETURN_REQ") == []
+
+
+def test_no_reading_means_return(mapper):
+    vehicle, w, app, _ = mapper
+    vehicle.read(5.0, 5.0, 3.0)  # no phase active
+    w.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
+    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
+    assert w.messages("SURVEY_UPDATES") == [] and w.messages("SURVEY_REQ") == []
+
+
+def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
+    vehicle, w, app, log_dir = mapper
+    rng = np.random.default_rng(1)
+    peak = (33.0, -12.0)
+    excess = field(peak)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-32.0, 8.1, 6.0), 13, 53), excess, rng)
+    # a clipped patch far from the plume: flagged, so it must not attract the sample
+    for x, y in lines([-40.0], -45, -35):
+        vehicle.read(x, y, 50.0, pah_flag=1, flag_after=True)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    vehicle.read(-40.0, -40.0, 80.0)  # after the survey: ignored
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
+    x, y = polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text)
+    assert abs(x - peak[0]) <= CELL and abs(y - peak[1]) <= CELL
+    assert w.messages("RETURN_REQ") == []
+    # the map files appear once the result is published
+    table = _wait_for_files(log_dir, "prob_map_*.csv")
+    png = cv2.imread(str(next(log_dir.glob("prob_map_*.png"))))
+    assert png is not None
+    with table.open() as stream:
+        rows = list(csv.DictReader(stream))
+    best = max(rows, key=lambda r: float(r["log_odds"]))
+    assert (float(best["x_m"]), float(best["y_m"])) == (x, y)
+    # readings counted: the search, the survey, not the flagged or inactive ones
+    used = sum(int(r["count"]) for r in rows)
+    assert used == 4 * 41 + 7 * 27
+
+
+def test_flat_field_sends_the_vehicle_home(mapper):
+    vehicle, w, app, log_dir = mapper
+    rng = np.random.default_rng(2)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-40.0, 0.0, 40.0], -50, 50, step=3.0), lambda x, y: 0.0, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-20.0, 20.1, 6.0), -20, 20), lambda x, y: 0.0, rng)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "false"
+    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
+    assert w.messages("FLUORESCENCE_WAYPOINTS") == []
+    _wait_for_files(log_dir, "prob_map_*.csv")
+    assert app.alive()
+
+
+def _wait_for_files(directory, pattern, timeout=TIMEOUT):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        found = sorted(directory.glob(pattern))
+        if found and found[-1].stat().st_size > 0:
+            return found[-1]
+        time.sleep(0.05)
+    raise TimeoutError(f"no {pattern} in {directory}")
+
+
+def test_readme_tables_and_example_match_the_code(repo_dir):
+    from auvplume.apps.pProbMapper.app import ProbMapper
+    from auvplume.moos.mission import MissionFile
+
+    app_dir = repo_dir / "apps" / "pProbMapper"
+    assert ProbMapper.markdown_tables() in (app_dir / "README.md").read_text()
+    example = MissionFile.load(app_dir / "example.moos").process_config("pProbMapper")
+    keys = {key.lower() for key, _ in example.items()}
+    documented = {p.name.lower() for p in ProbMapper.PARAMETERS} | {"apptick", "commstick"}
+    assert keys == documented - {"log_dir"}  # log_dir is machine-specific, shown commented out
+
+
+def test_bad_configuration_stops_with_a_clear_error(tmp_path):
+    mission = tmp_path / "bad.moos"
+    mission.write_text("ServerPort = 9\nCommunity = t\nProcessConfig = pProbMapper\n{\n  cell_size = -2\n}\n")
+    with run_app([sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission],
+                 log_path=tmp_path / "bad.log") as app:
+        assert app.wait(timeout=TIMEOUT) == 1
+        assert "cell_size" in app.output()

@@ -101,11 +101,12 @@ class AppCast:
 
     @classmethod
     def from_string(cls, text: str) -> "AppCast":
-        """Parse an APPCAST value (string2AppCast), e.g. to check what an app posted."""
+        """Parse an APPCAST value (like string2AppCast, but keeping every character so that
+        ``AppCast.from_string(s).to_string() == s`` for what MOOS-IvP apps post)."""
         cast = cls(max_events=1000, max_run_warnings=1000)
         for pair in text.split(OUTER):
             param, _, value = pair.partition("=")
-            param, value = param.strip(), value.strip()
+            param = param.strip()
             if param == "proc":
                 cast.proc = value
             elif param == "iter":
@@ -113,19 +114,18 @@ class AppCast:
             elif param == "node":
                 cast.node = value
             elif param == "messages":
-                cast.messages = "".join(line + "\n" for line in value.split(INNER)[:-1]) \
-                    if value.endswith(INNER) else "\n".join(value.split(INNER))
+                cast.messages = "".join(line + "\n" for line in value.split(INNER)[:-1])
             elif param == "config_warnings":
-                cast.config_warnings = [w.strip() for w in value.split(INNER) if w.strip()]
+                cast.config_warnings = value.split(INNER) if value else []
             elif param == "events":
-                cast.events.extend(e.strip() for e in value.split(INNER) if e.strip())
+                cast.events.extend(value.split(INNER) if value else [])
             elif param == "run_warning_total":
                 cast.run_warning_count = int(value or 0)
             elif param == "run_warnings":
                 for item in value.split(INNER):
-                    count, _, warning = item.strip().partition(":")
-                    if warning:
-                        cast.run_warnings[warning.strip()] = max(0, int(count or 0))
+                    count, _, warning = item.partition(":")
+                    if count.strip().isdigit():
+                        cast.run_warnings[warning] = int(count)
         return cast
 
 

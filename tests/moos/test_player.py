@@ -1,0 +1,191 @@
+"""`auvplume replay`: log -> replay -> log round trips and replay semantics, with real processes."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from auvplume.moos.alog import ALogWriter, read_alog
+from auvplume.moos.codec import DataType, Message, MsgType
+from auvplume.moos.player import split_source
+from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
+
+pytestmark = pytest.mark.timeout(120)
+
+ALPHA = ("data/moos-examples/alog/moosivp-pr51-s1_alpha-2025/MOOSLog_19_6_2025_____17_34_50/"
+         "MOOSLog_19_6_2025_____17_34_50.alog")
+VARS = ["NAV_X", "TEXT", "NUMSTR", "EMPTY", "MODE", "PING", "MULTI"]
+
+
+def logger_mission(tmp_path: Path) -> Path:
+    mission = tmp_path / "logger.moos"
+    mission.write_text("ProcessConfig = pLogger\n{\n  LogAuxSrc = true\n  FileTimeStamp = false\n}\n")
+    return mission
+
+
+def run_logged(tmp_path: Path, name: str, action) -> Path:
+    """Run ``action(db)`` against a fresh DB while a logger records VARS; returns the alog."""
+    out = tmp_path / name
+    out.mkdir()
+    with MoosDB() as db:
+        cmd = auvplume_command("log", logger_mission(tmp_path), "--port", db.port, "--path", out,
+                               "--file", name, "--vars", *VARS)
+        with run_process(cmd, cwd=out) as logger:
+            with Watcher(db.port, subscribe=["LOGGER_DIRECTORY"], name=f"probe_{name}") as w:
+                w.wait_for("LOGGER_DIRECTORY", timeout=20)
+                action(db)
+            # wait for the logger to have written everything it was sent
+            deadline = time.monotonic() + 20
+            alog = out / name / f"{name}.alog"
+            expected = getattr(action, "expected", None)
+            while expected is not None and time.monotonic() < deadline:
+                if len(read_alog(alog, report=False).entries) >= expected:
+                    break
+                time.sleep(0.05)
+            logger.signal(signal.SIGTERM)
+            assert logger.wait(10) == 0, logger.output()
+    return alog
+
+
+def publish_originals(db):
+    with Watcher(db.port, name="pHelmIvP") as w:
+        t = w.moos_time()
+        for i in range(40):
+            w.notify("NAV_X", i * 0.25, time=t + i * 0.01)
+            w.notify("TEXT", f"value {i}, with = signs # and !@#", time=t + i * 0.01)
+            w.notify("NUMSTR", "12", time=t + i * 0.01)
+            w.notify("EMPTY", "", time=t + i * 0.01)
+            w.send(Message(MsgType.NOTIFY, DataType.STRING, "MODE", id=1000 + i, source="pHelmIvP",
+                           source_aux="63:loiter", time=t + i * 0.01, payload=b"ACTIVE:LOITERING"))
+            w.notify("PING", bytes([i]) * 1224 + b"\n\x00", time=t + i * 0.01)
+            w.notify("MULTI", f"line one\nline two {i}", time=t + i * 0.01)
+        # Closing before the DB has read everything could reset the connection and lose the tail:
+        # wait for our own last message to come back.
+        w.register("PUBLISHED_ALL")
+        w.notify("PUBLISHED_ALL", 1.0)
+        w.wait_for("PUBLISHED_ALL", timeout=10)
+
+
+publish_originals.expected = 40 * len(VARS)
+
+
+def entries_of(alog: Path):
+    return [e for e in read_alog(alog).entries if e.name in VARS]
+
+
+@pytest.mark.parametrize("warp", ["0", "20"])
+def test_log_replay_log_gives_the_same_entries(tmp_path, warp):
+    first = run_logged(tmp_path, "first", publish_originals)
+    original = entries_of(first)
+    assert len(original) == 40 * len(VARS)
+
+    def replay(db):
+        result = subprocess.run(auvplume_command("replay", first, "--port", db.port, "--warp", warp,
+                                                 "--no-progress"), capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert f"published {len(read_alog(first).entries)} of" in result.stderr
+
+    replay.expected = len(original)
+    second = run_logged(tmp_path, "second", replay)
+    again = entries_of(second)
+    assert [(e.name, e.source, e.value) for e in again] == [(e.name, e.source, e.value) for e in original]
+    # stamps are the scheduled times: the logged spacing, divided by the warp
+    scale = 1.0 if warp == "0" else 1.0 / float(warp)
+    for a, b in zip(original, again):
+        assert (b.time - again[0].time) == pytest.approx((a.time - original[0].time) * scale, abs=2e-5)
+    types = {e.name: e.data_type for e in again}
+    assert types["NUMSTR"] == "string" and types["PING"] == "binary" and types["NAV_X"] == "double"
+    assert {e.source for e in again if e.name == "MODE"} == {"pHelmIvP:63:loiter"}
+
+
+def write_synthetic_log(path: Path, marked: bool = True) -> Path:
+    with ALogWriter(path, 1000.0, mark_datatype=marked) as w:
+        w.write_relative(-0.5, "EARLY", "uSimMarine", "before the logger")
+        w.write_relative(0.0, "NUMSTR", "pA", "1e5")
+        w.write_relative(0.0, "NAV_X", "uSimMarine", 1.5)
+        w.write_relative(0.25, "MODE", "pHelmIvP:HELM_MODE@shore", "ACTIVE")
+        w.write_relative(0.5, "PING", "iPing360", bytes(range(200)) * 6 + bytes(24))
+        w.write_relative(0.75, "EMPTY", "pA", "")
+        w.write_relative(1.0, "NAV_X", "uSimMarine", 2.5)
+    return path
+
+
+def test_replay_publishes_types_sources_and_playback_time(tmp_path):
+    alog = write_synthetic_log(tmp_path / "syn.alog")
+    with MoosDB() as db:
+        with Watcher(db.port, subscribe=["EARLY", "NUMSTR", "NAV_X", "MODE", "PING", "EMPTY",
+                                         "PLAYBACK_DB_TIME"]) as w:
+            result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "4",
+                                                     "--no-progress"), capture_output=True, text=True, timeout=60)
+            assert result.returncode == 0, result.stderr
+            last = w.wait_for("NAV_X", lambda m: m.double == 2.5, timeout=10)
+            w.wait_for("PLAYBACK_DB_TIME", lambda m: m.double == 1001.0, timeout=10)
+            got = {m.key: m for m in w.mail if m.key != "PLAYBACK_DB_TIME"}
+            assert got["EARLY"].text == "before the logger"                  # negative times replayed
+            assert got["NUMSTR"].data_type == DataType.STRING and got["NUMSTR"].text == "1e5"
+            assert got["PING"].data_type == DataType.BINARY and got["PING"].payload == bytes(range(200)) * 6 + bytes(24)
+            assert got["EMPTY"].data_type == DataType.STRING and got["EMPTY"].text == ""
+            mode = got["MODE"]
+            assert (mode.source, mode.source_aux, mode.text) == ("pHelmIvP", "HELM_MODE", "ACTIVE")
+            assert split_source("pHelmIvP:HELM_MODE@shore") == ("pHelmIvP", "HELM_MODE", "shore")
+            assert got["NAV_X"].source == "uSimMarine"
+            early = got["EARLY"]
+            assert last.time - early.time == pytest.approx(1.5 / 4, abs=1e-6)   # warp 4
+            clock = [m for m in w.mail if m.key == "PLAYBACK_DB_TIME"]
+            assert clock and all(999.5 <= m.double <= 1001.0 for m in clock) and clock[0].source == "uPlayback"
+
+
+def test_start_end_and_excluded_sources(tmp_path):
+    alog = write_synthetic_log(tmp_path / "syn.alog")
+    with MoosDB() as db:
+        with Watcher(db.port, subscribe=["EARLY", "NUMSTR", "NAV_X", "MODE", "PING", "EMPTY"]) as w:
+            result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "0",
+                                                     "--start", "0", "--end", "0.8", "--exclude-source",
+                                                     "uSimMarine", "--no-progress"),
+                                    capture_output=True, text=True, timeout=60)
+            assert result.returncode == 0, result.stderr
+            w.wait_for("EMPTY", timeout=10)
+            w.poke()
+            time.sleep(0.3)
+            assert sorted({m.key for m in w.mail}) == ["EMPTY", "MODE", "NUMSTR", "PING"]
+
+
+def test_real_log_replays_completely(shared_file, tmp_path):
+    alog = shared_file(ALPHA)
+    log = read_alog(alog)
+    nav_x = [e.value for e in log.sorted_entries() if e.name == "NAV_X"]
+    with MoosDB() as db:
+        with Watcher(db.port, subscribe=["NAV_X", "DEPLOY"]) as w:
+            result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "0",
+                                                     "--no-progress"), capture_output=True, text=True, timeout=90)
+            assert result.returncode == 0, result.stderr
+            assert f"published {len(log.entries)} of {len(log.entries)}" in result.stderr
+            w.wait_for("NAV_X", lambda m: len(w.messages("NAV_X")) >= len(nav_x), timeout=20)
+            assert [m.double for m in w.messages("NAV_X")] == nav_x
+            deploy = w.messages("DEPLOY")
+            assert deploy[0].source == "pHelmIvP" and deploy[0].source_aux == "HELM_VAR_INIT"
+
+
+def test_sigint_stops_a_slow_replay(tmp_path):
+    alog = tmp_path / "long.alog"
+    with ALogWriter(alog, 0.0) as w:
+        for i in range(100):
+            w.write_relative(i * 1.0, "TICK", "pA", float(i))
+    with MoosDB() as db:
+        with run_process(auvplume_command("replay", alog, "--port", db.port, "--no-progress")) as player:
+            player.wait_for_output("connected", timeout=20)
+            player.signal(signal.SIGINT)
+            assert player.wait(10) == 130
+            assert "stopped before the end" in player.output()
+
+
+def test_bad_arguments(tmp_path):
+    result = subprocess.run(auvplume_command("replay", tmp_path / "none.alog"), capture_output=True, text=True,
+                            timeout=30)
+    assert result.returncode == 2 and "none.alog" in result.stderr
+    result = subprocess.run(auvplume_command("replay", tmp_path / "none.alog", "--warp", "-1"),
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "--warp" in result.stderr

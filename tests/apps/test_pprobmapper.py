@@ -151,6 +151,13 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     # readings counted: the search, the survey, not the flagged or inactive ones
     used = sum(int(r["count"]) for r in rows)
     assert used == 4 * 41 + 7 * 27
+    # the appcast says the same
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "Sample waypoint: sample at P" in m.text, timeout=TIMEOUT,
+                      since=since)
+    assert f"UVILUX_PAH_FLUORESCENCE: used {used}, flagged 7," in cast.text
+    assert "outside search/survey 1," in cast.text
 
 
 def test_flat_field_sends_the_vehicle_home(mapper):

@@ -123,6 +123,12 @@ def test_many_clusters_grouped_by_width_and_ordered_greedily(planner):
     # greedy from (250,10): (235,0), (200,0), (90,60), (10,-2.5)
     assert w.latest("SURVEY_UPDATES").text == "polygon = 235,0 : 200,0 : 90,60 : 10,-2.5"
     assert w.latest("NUM_SURVEY_WAYPOINTS").double == 4.0
+    since = len(w.mail)
+    w.register("APPCAST")
+    w.notify("APPCAST_REQ", "node=all,app=pSurveyPlanner,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "6 clusters -> 4 survey waypoints" in m.text,
+                      timeout=TIMEOUT, since=since)
+    assert "Cluster lists recorded: 4" in cast.text
 
 
 def test_survey_area_width_mail_overrides_the_default(planner):

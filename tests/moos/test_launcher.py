@@ -188,3 +188,24 @@ def test_errors_are_clear(tmp_path):
     mission = write_mission(tmp_path, 9000, "  Run = pAlpha @ ExtraProcessParams = Nope\n")
     result = subprocess.run(auvplume_command("launch", mission), capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and "no Nope parameter" in result.stderr
+
+
+def test_macro_arguments_expand_a_template_first(tmp_path):
+    make_programs(tmp_path, ("pAlpha",))
+    template = tmp_path / "meta.moos"
+    template.write_text(f"""ServerPort = $(PORT)
+Community = $(VNAME)
+ProcessConfig = ANTLER
+{{
+  ExecutablePath = {tmp_path / 'bin'}
+#ifdef SIM yes
+  Run = pAlpha @ NewConsole = false ~ pAlpha_%(VNAME)
+#endif
+}}
+""")
+    result = subprocess.run(auvplume_command("launch", template, "PORT=9123", "VNAME=abe", "SIM=yes", "--dry-run"),
+                            capture_output=True, text=True, timeout=30, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    target = tmp_path / "targ_meta.moos"
+    assert result.stdout.split() == [str(tmp_path / "bin" / "pAlpha"), str(target), "pAlpha_ABE"]
+    assert "ServerPort = 9123" in target.read_text()

@@ -144,9 +144,10 @@ def test_start_end_and_excluded_sources(tmp_path):
         with Watcher(db.port, subscribe=["EARLY", "NUMSTR", "NAV_X", "MODE", "PING", "EMPTY"]) as w:
             result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "0",
                                                      "--start", "0", "--end", "0.8", "--exclude-source",
-                                                     "uSimMarine", "--no-progress"),
+                                                     "uSimMarine", "--progress"),
                                     capture_output=True, text=True, timeout=60)
             assert result.returncode == 0, result.stderr
+            assert "replay: 100%" in result.stderr and "4/4" in result.stderr     # the tqdm bar
             w.wait_for("EMPTY", timeout=10)
             w.poke()
             time.sleep(0.3)

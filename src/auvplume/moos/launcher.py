@@ -6,7 +6,9 @@ Reads ``ProcessConfig = ANTLER`` the way pAntler does (moos-ivp-formats.md §3.3
 ``MSBetweenLaunches`` (default 1000 ms), ``ExecutablePath`` (default ``SYSTEMPATH``). Each child
 gets ``PROGRAM mission ALIAS [extra...]`` in its own process group. ``Run = MOOSDB`` starts
 ``python -m auvplume db mission ALIAS`` unless a real ``MOOSDB`` is found where the program would
-be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``. ``--NAME=value`` arguments overload mission lines as pAntler does (the children get
+be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``.
+``NAME=value`` arguments make the mission an nsplug template expanded into ``./targ_<mission>``
+first (what moos-ivp launch scripts do with nsplug before pAntler). ``--NAME=value`` arguments overload mission lines as pAntler does (the children get
 ``mission.moos++``).
 
 Differences from pAntler, on purpose:
@@ -34,7 +36,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig
+from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig, preprocess
 
 PROG = "auvplume launch"
 
@@ -190,6 +192,13 @@ def overload_mission(path: Path, overloads: list[tuple[str, str]]) -> Path:
     return target
 
 
+def expand_template(path: Path, macros: dict[str, str]) -> Path:
+    """nsplug step of a launch script: ``targ_<name>`` in the current directory."""
+    target = Path.cwd() / f"targ_{path.name}"
+    target.write_text(preprocess(path, macros), encoding="utf-8", errors="surrogateescape")
+    return target
+
+
 def wait_for_db(host: str, port: int, child: Child, timeout: float = 15.0) -> bool:
     host = "127.0.0.1" if host.lower() == "localhost" else host
     deadline = time.monotonic() + timeout
@@ -318,7 +327,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description=(
         "Launch the processes of a mission's ProcessConfig = ANTLER block, as pAntler does. "
         "Run = MOOSDB starts the embedded DB unless a real MOOSDB is found. Ctrl-C or SIGTERM "
-        "stops every child. Arguments --NAME=value overload mission lines (children get mission.moos++)."))
+        "stops every child. Arguments --NAME=value overload mission lines (children get mission.moos++); "
+        "arguments NAME=value expand the mission as an nsplug template first (children get "
+        "./targ_<mission>)."))
     p.add_argument("mission", help="mission file (.moos)")
     p.add_argument("only", nargs="?", help="launch only these MOOS names (blank or comma separated)")
     p.add_argument("--dry-run", action="store_true", help="print the commands and exit")
@@ -332,6 +343,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     overloads: list[tuple[str, str]] = []
+    macros: dict[str, str] = {}
     rest: list[str] = []
     known = {"--dry-run", "--keep-going", "--quiet", "--terse", "--help", "-h"}
     for arg in argv:
@@ -341,12 +353,19 @@ def main(argv: list[str] | None = None) -> int:
         elif arg.startswith("--") and arg not in known and arg != "--grace":
             print(f"{PROG}: incomplete overloading of parameter {arg!r} (use --NAME=value)", file=sys.stderr)
             return 2
+        elif not arg.startswith("-") and "=" in arg:
+            name, _, value = arg.partition("=")
+            macros[name] = value
         else:
             rest.append(arg)
     args = build_parser().parse_intermixed_args(rest)
     mission_path = Path(args.mission)
     try:
         mission_arg = args.mission
+        if macros:
+            mission_path = expand_template(mission_path, macros)
+            mission_arg = str(mission_path)
+            say(f"expanded {args.mission} into {mission_path}")
         if overloads:
             mission_path = overload_mission(mission_path, overloads)
             mission_arg = str(mission_path)

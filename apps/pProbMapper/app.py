@@ -116,8 +116,10 @@ class ProbMapper(MOOSApp):
         mask = self._mask(config)
         self.decimals = get.get_int("waypoint_decimals", 2, lo=0, hi=6)
         log_dir = Path(get.get("log_dir") or default_log_dir()).expanduser()
-        if not log_dir.is_dir():
-            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r} is not a directory ({config.source})")
+        try:
+            log_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r}: {exc} ({config.source})") from None
         self.log_dir = log_dir
         self.map = FluorescenceMap(self.map_config)
         self.gates = {PAH: QualityGate(tolerance, mask), CDOM: QualityGate(tolerance, mask)}

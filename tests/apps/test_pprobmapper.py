@@ -51,8 +51,7 @@ class Vehicle:
 
 @pytest.fixture
 def mapper(tmp_path):
-    log_dir = tmp_path / "maps"
-    log_dir.mkdir()
+    log_dir = tmp_path / "maps" / "new"  # created by the app
     with MoosDB() as db:
         mission = write_mission(tmp_path / "mapper.moos", db.port, log_dir)
         with Watcher(db.port, OUTPUTS) as watcher:

@@ -202,8 +202,10 @@ class Ping360Device:
         self._lock = threading.RLock()
         self._parser = m.FrameParser()
         self.state = CLOSED
-        self.last_error = ""
+        self._last_error = ""
+        self.error_count = 0          # bumped with every new last_error, even a repeated text
         self.device_information: dict | None = None
+        self.device_information_frame: bytes | None = None   # as received (logs start with it)
         self.protocol_version: tuple[int, int, int] | None = None
         self.auto_transmit = False
         self.transmit_angle: int | None = None
@@ -226,6 +228,15 @@ class Ping360Device:
     @classmethod
     def serial(cls, port: str, baudrate: int = 115200, **kwargs) -> Ping360Device:
         return cls(SerialLink(port, baudrate), **kwargs)
+
+    @property
+    def last_error(self) -> str:
+        return self._last_error
+
+    @last_error.setter
+    def last_error(self, text: str) -> None:
+        self._last_error = text
+        self.error_count += 1
 
     @property
     def bad_checksums(self) -> int:
@@ -440,6 +451,7 @@ class Ping360Device:
             self.last_error = f"undecodable message from the sonar: {exc}"
             return None
         if message_id == m.DEVICE_INFORMATION:
+            self.device_information_frame = frame
             self._on_device_information(message.fields)
         elif message_id == m.PROTOCOL_VERSION:
             f = message.fields
@@ -465,13 +477,15 @@ class Ping360Device:
     def _on_nack(self, fields: dict) -> None:
         self.counts["nacks"] += 1
         nacked = fields["nacked_id"]
-        text = fields["nack_message"].decode("ascii", "replace")
-        self.last_error = f"sonar refused message {nacked}: {text}"
-        if nacked == m.AUTO_TRANSMIT and self.state == TRANSMITTING and self.force_auto_transmit is None:
+        error = f"sonar refused message {nacked}: {fields['nack_message'].decode('ascii', 'replace')}"
+        if (nacked == m.AUTO_TRANSMIT and self.auto_transmit and self.state == TRANSMITTING
+                and self.force_auto_transmit is None):
             self.auto_transmit = False        # firmware claims it but refuses: go legacy
-            self.last_error += " (falling back to one transducer message per ping)"
+            self.last_error = error + " (falling back to one transducer message per ping)"
             self._request_ping(self._next_angle())
-        elif nacked in (m.TRANSDUCER, m.AUTO_TRANSMIT) and self.state == TRANSMITTING:
+            return
+        self.last_error = error
+        if nacked in (m.TRANSDUCER, m.AUTO_TRANSMIT) and self.state == TRANSMITTING:
             self._expect("retry_after_nack", self.timeouts.nack_pause)
 
     def _on_ping(self, frame: bytes, message_id: int) -> bytes | None:

@@ -20,7 +20,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Detection:
-    """One cluster as reported, with where the vehicle was when its sweep ended."""
+    """One cluster as reported, with where the vehicle was when the beam through its centre came."""
 
     scan: int
     time: float            # MOOS time at which the sweep was published

@@ -1,0 +1,493 @@
+"""pPlumeDetector: finds plume-like high-density clusters in Ping360 sweeps and publishes them.
+
+A thin MOOS shell over ``auvplume.detection`` with the interface of the thesis' app (Appendix
+C.5.4). Pings are range-gated and segmented as they arrive (cheap, on the mail thread); a finished
+sweep is handed as a consistent snapshot (segmented beams and the navigation recorded with each)
+to a worker thread that grids, clusters and georeferences it, so mail keeps flowing meanwhile.
+Results are published from the app thread.
+"""
+from __future__ import annotations
+
+import dataclasses
+import queue
+import sys
+import threading
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from auvplume import moos as pymoos
+from auvplume.detection import Detector, DetectorConfig, NavState, SonarMount
+from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.mission import ConfigError
+from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
+
+try:  # installed as auvplume.apps.pPlumeDetector; also importable straight from apps/
+    from .products import Detection, ProductWriter, default_log_dir
+except ImportError:  # pragma: no cover - run as a script
+    from products import Detection, ProductWriter, default_log_dir
+
+STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
+STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_ERROR": -3}
+
+# Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
+SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
+                  "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
+OTHER_INPUTS = ("NAV_X", "NAV_Y", "NAV_HEADING", "LAT_ORIGIN", "LONG_ORIGIN",
+                "PLUME_DETECTOR_CSV_WRITE_CMD")
+TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
+TRACK_MAX_POINTS = 200_000
+
+
+def sonar_prefix(value: str) -> str:
+    """iPing360Device's rule: a non-empty prefix gets a trailing underscore, empty means none."""
+    value = value.strip()
+    return value if not value or value.endswith("_") else value + "_"
+
+
+@dataclass
+class _Job:
+    scan: int
+    detector: Detector
+    sweep: object
+
+
+@dataclass
+class _Outcome:
+    job: _Job
+    result: object | None
+    error: str | None = None          # the sweep could not be processed
+    product_error: str | None = None  # it was processed, but its images/text were not saved
+
+
+class SweepWorker:
+    """One thread that processes sweeps in order, so clustering never blocks the mail."""
+
+    def __init__(self, products: ProductWriter):
+        self.products = products
+        self._jobs: queue.Queue[_Job | None] = queue.Queue()
+        self._done: queue.Queue[_Outcome] = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="pPlumeDetector-sweeps", daemon=True)
+        self._thread.start()
+
+    @property
+    def backlog(self) -> int:
+        return self._jobs.qsize()
+
+    def submit(self, job: _Job) -> None:
+        self._jobs.put(job)
+
+    def finished(self) -> list[_Outcome]:
+        out = []
+        while True:
+            try:
+                out.append(self._done.get_nowait())
+            except queue.Empty:
+                return out
+
+    def stop(self, timeout: float) -> bool:
+        """Finish the sweeps already queued (up to ``timeout`` s); True when all were done."""
+        self._jobs.put(None)
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        while (job := self._jobs.get()) is not None:
+            self._done.put(self._process(job))
+
+    def _process(self, job: _Job) -> _Outcome:
+        try:
+            result = job.detector.process(job.sweep)
+        except Exception as exc:  # a bad sweep is reported and skipped; the app keeps running
+            traceback.print_exc(file=sys.stderr)
+            return _Outcome(job, None, error=f"scan {job.scan}: {type(exc).__name__}: {exc}")
+        try:
+            self.products.save_sweep(job.scan, job.sweep, result)
+            self.products.save_text(job.scan, result)
+        except Exception as exc:
+            return _Outcome(job, result, product_error=f"scan {job.scan} products: {exc}")
+        return _Outcome(job, result)
+
+
+class PlumeDetector(MOOSApp):
+    NAME = "pPlumeDetector"
+    SUMMARY = "Detects plume-like clusters in Ping360 sector scans and publishes their positions"
+
+    PARAMETERS = [
+        Param("sonar_prefix", "string", "SONAR", "Prefix of the sonar variables ('' for none); "
+              "an underscore is appended as iPing360Device does"),
+        Param("segmentation_threshold", "double", 30.0, "Segmentation threshold, percent of full "
+              "scale (0-255); samples above it are positive detections"),
+        Param("block_width", "double", 1.0, "Clustering block width, metres"),
+        Param("min_fill", "double", 30.0, "Minimum fill threshold of a high-density block, percent"),
+        Param("noise_range", "double", 2.0, "Range-gate: samples nearer than this (m) are zeroed"),
+        Param("image_width", "int", 400, "Width (= height) of the Cartesian grid, pixels"),
+        Param("instrument_offset_x", "double", 3.0, "Sonar position forward of the nav reference, m"),
+        Param("instrument_offset_y", "double", 0.0, "Sonar position starboard of the nav reference, m"),
+        Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post"),
+        Param("clustering_method", "string", "block", "block (the thesis' block clustering) or dbscan"),
+        Param("sonar_bow_angle", "double", 200.0, "Device angle (gradians) that points at the bow; "
+              "200 when the head is mounted with 0 aft"),
+        Param("sonar_clockwise", "bool", True, "Device angles increase clockwise seen from above"),
+        Param("ping_timeout", "double", 5.0, "Seconds without pings while ACTIVE before TIMEOUT"),
+        Param("save_images", "bool", True, "Save the per-sweep images and Scan_N_Data.txt"),
+        Param("log_dir", "string", None, "Where the plume_detector_data_<time> directory is "
+              "created (default: /log if it exists, else the working directory)"),
+        Param("view_circles", "bool", True, "Post VIEW_CIRCLE so pMarineViewer draws the detections"),
+    ]
+
+    SUBSCRIBES = [
+        Var("[PREFIX_]NUMBER_OF_SAMPLES", "double", "Samples per ping; pings of another length are refused"),
+        Var("[PREFIX_]NUM_STEPS", "double", "Gradians between pings (default 1)"),
+        Var("[PREFIX_]START_ANGLE_GRADS", "double", "Sector start angle, gradians (required)"),
+        Var("[PREFIX_]STOP_ANGLE_GRADS", "double", "Sector stop angle, gradians (required)"),
+        Var("[PREFIX_]RANGE", "double", "Sonar range, m (used when a ping's own range is unknown)"),
+        Var("[PREFIX_]PING_DATA", "binary", "Raw 2300 device_data or 2301 auto_device_data frame"),
+        Var("[PREFIX_]TRANSMIT_ENABLE", "double", "1 while the sonar pings: STANDBY -> ACTIVE"),
+        Var("[PREFIX_]SPEED_OF_SOUND", "double", "Speed of sound, m/s (default 1500)"),
+        Var("NAV_X", "double", "Vehicle easting in the local frame, m"),
+        Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
+        Var("NAV_HEADING", "double", "Vehicle heading, degrees true"),
+        Var("LAT_ORIGIN", "double", "Local frame origin latitude (else the LatOrigin global)"),
+        Var("LONG_ORIGIN", "double", "Local frame origin longitude (else the LongOrigin global)"),
+        Var("PLUME_DETECTOR_CSV_WRITE_CMD", "double", "1: write the CSV of all cluster centres so far"),
+    ]
+
+    PUBLISHES = [
+        Var("PLUME_DETECTOR_NUM_SCANS", "double", "Sector scans completed"),
+        Var("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", "double", "Clustering block width, pixels"),
+        Var("PLUME_DETECTOR_CLUSTER_<N>_X_M", "double", "Cluster N centre easting (local frame), m; "
+            "N = 1..num_cluster_outputs, largest radius first, 0 when fewer clusters"),
+        Var("PLUME_DETECTOR_CLUSTER_<N>_Y_M", "double", "Cluster N centre northing (local frame), m"),
+        Var("PLUME_DETECTOR_CLUSTER_<N>_RADIUS_M", "double", "Cluster N radius, m"),
+        Var("PLUME_DETECTOR_NUM_CLUSTERS", "double", "Clusters detected in the last sector scan"),
+        Var("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "string", "All clusters of the last scan, largest "
+            "first: x1,y1,r1:x2,y2,r2 (2 decimals; empty when none)"),
+        Var("PLUME_DETECTOR_STATE_STRING", "string", "DB_CONNECTED, STANDBY or ACTIVE"),
+        Var("PLUME_DETECTOR_STATE_NUM", "double", "1 DB_CONNECTED, 2 STANDBY, 3 ACTIVE"),
+        Var("PLUME_DETECTOR_STATUS_STRING", "string", "GOOD, DB_REGISTRATION_ERROR, TIMEOUT or "
+            "PROCESSING_ERROR"),
+        Var("PLUME_DETECTOR_STATUS_NUM", "double", "1 GOOD, -1 DB_REGISTRATION_ERROR, -2 TIMEOUT, "
+            "-3 PROCESSING_ERROR"),
+        Var("PLUME_DETECTOR_CLUSTERING_TIME_SECS", "double", "Clustering time of the last scan, s"),
+        Var("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", "double", "Grid, cluster and georeference "
+            "time of the last scan, s (posted last for each scan)"),
+        Var("VIEW_CIRCLE", "string", "One circle per cluster output for pMarineViewer "
+            "(label plume_<N>; inactive when unused)"),
+    ]
+
+    # -- start-up ------------------------------------------------------------------------------
+
+    def on_startup(self, config, mission) -> None:
+        prefix = sonar_prefix(config.get("sonar_prefix", "SONAR"))
+        self.detector_config = DetectorConfig(
+            segmentation_threshold_percent=config.get_float("segmentation_threshold", 30.0, lo=0.0, hi=100.0),
+            block_width_m=config.get_float("block_width", 1.0, lo=0.01),
+            min_fill_percent=config.get_float("min_fill", 30.0, lo=0.0, hi=100.0),
+            noise_range_m=config.get_float("noise_range", 2.0, lo=0.0),
+            image_width_px=config.get_int("image_width", 400, lo=16, hi=4096),
+            instrument_offset_x_m=config.get_float("instrument_offset_x", 3.0),
+            instrument_offset_y_m=config.get_float("instrument_offset_y", 0.0),
+            clustering_method=config.get_choice("clustering_method", ["block", "dbscan"], "block"),
+            mount=SonarMount(bow_angle_grads=config.get_float("sonar_bow_angle", 200.0, lo=0.0, hi=399.999),
+                             clockwise=config.get_bool("sonar_clockwise", True)),
+        )
+        self.num_outputs = config.get_int("num_cluster_outputs", 5, lo=0, hi=100)
+        self.ping_timeout = config.get_float("ping_timeout", 5.0, lo=0.01)
+        self.view_circles = config.get_bool("view_circles", True)
+        log_dir = Path(config.get("log_dir") or default_log_dir()).expanduser()
+        save_images = config.get_bool("save_images", True)
+        unknown = config.unused_keys()
+        if unknown:
+            raise ConfigError(f"unknown parameter {unknown[0]!r} in ProcessConfig = {config.name} "
+                              f"of {config.source}" + (f" (also: {', '.join(unknown[1:])})" if unknown[1:] else ""))
+        if not log_dir.is_dir():
+            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r} is not a directory ({config.source})")
+
+        self.sonar = {suffix: prefix + suffix for suffix in SONAR_SUFFIXES}
+        self.products = ProductWriter(log_dir, save_images=save_images)
+        self.worker = SweepWorker(self.products)
+
+        # Sonar settings as last received (None: not yet).
+        self.start_grads: int | None = None
+        self.stop_grads: int | None = None
+        self.num_steps = 1
+        self.num_samples: int | None = None
+        self.range_m: float | None = None
+        self.speed_of_sound = self.detector_config.speed_of_sound
+        self.transmit_enable = False
+        self.lat_origin = mission.lat_origin if mission is not None else None
+        self.long_origin = mission.long_origin if mission is not None else None
+        self.nav = NavState(0.0, 0.0, 0.0)
+        self.nav_received = False
+
+        self.detector: Detector | None = None
+        self._detector_key: tuple | None = None
+        # published on every change and again after every (re)connect
+        self.flags = self.state_vars("PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
+        self.num_scans = 0
+        self.last_ping_time: float | None = None
+        self.active_since: float | None = None
+        self.last_clusters: list = []
+        self.last_error = ""
+        self.detections: list[Detection] = []
+        self.track: list[tuple[float, float]] = []
+        self._circles_posted = 0
+
+        self._handlers = {
+            self.sonar["PING_DATA"]: self._on_ping_data,
+            self.sonar["START_ANGLE_GRADS"]: lambda v: self._set_sector(start=int(round(v))),
+            self.sonar["STOP_ANGLE_GRADS"]: lambda v: self._set_sector(stop=int(round(v))),
+            self.sonar["NUM_STEPS"]: lambda v: self._set_sector(steps=max(1, int(round(v)))),
+            self.sonar["NUMBER_OF_SAMPLES"]: lambda v: setattr(self, "num_samples", int(round(v))),
+            self.sonar["RANGE"]: lambda v: setattr(self, "range_m", float(v)),
+            self.sonar["SPEED_OF_SOUND"]: lambda v: setattr(self, "speed_of_sound", float(v)),
+            self.sonar["TRANSMIT_ENABLE"]: lambda v: setattr(self, "transmit_enable", v >= 0.5),
+            "NAV_X": lambda v: self._set_nav(x=v),
+            "NAV_Y": lambda v: self._set_nav(y=v),
+            "NAV_HEADING": lambda v: self._set_nav(heading=v),
+            "LAT_ORIGIN": lambda v: setattr(self, "lat_origin", float(v)),
+            "LONG_ORIGIN": lambda v: setattr(self, "long_origin", float(v)),
+            "PLUME_DETECTOR_CSV_WRITE_CMD": self._on_csv_command,
+        }
+
+    def subscriptions(self) -> list[str]:
+        return list(self.sonar.values()) + list(OTHER_INPUTS)
+
+    def on_connect(self) -> None:
+        registered = [self.register(name) for name in self.subscriptions()]
+        if not all(registered):
+            self.report_run_warning("could not register for every input variable")
+            self.flags.set_status("DB_REGISTRATION_ERROR")
+            return
+        if self.flags.status == "DB_REGISTRATION_ERROR":
+            self.flags.set_status("GOOD")
+        self._update_state()
+
+    # -- mail ----------------------------------------------------------------------------------
+
+    def on_mail(self, msg) -> None:
+        self._publish_finished()
+        name = msg.key()
+        handler = self._handlers.get(name)
+        if handler is None:
+            return
+        if name == self.sonar["PING_DATA"]:
+            handler(msg)
+        else:
+            value = self._number(msg)
+            if value is not None:
+                handler(value)
+        self._update_state()
+
+    def _number(self, msg) -> float | None:
+        if msg.is_double():
+            return msg.double()
+        try:
+            return float(msg.string())
+        except (ValueError, UnicodeDecodeError):
+            self.report_run_warning(f"{msg.key()}: expected a number, got {msg.binary_data()[:40]!r}")
+            return None
+
+    def _set_sector(self, start=None, stop=None, steps=None) -> None:
+        if start is not None:
+            self.start_grads = start % 400
+        if stop is not None:
+            self.stop_grads = stop % 400
+        if steps is not None:
+            self.num_steps = steps
+        if self.detector is not None and self.start_grads is not None and self.stop_grads is not None:
+            self.detector.set_sector(self.start_grads, self.stop_grads, self.num_steps)
+
+    def _set_nav(self, x=None, y=None, heading=None) -> None:
+        self.nav = NavState(self.nav.x if x is None else float(x), self.nav.y if y is None else float(y),
+                            self.nav.heading if heading is None else float(heading))
+        self.nav_received = True
+        if heading is None:
+            last = self.track[-1] if self.track else None
+            if last is None or np.hypot(self.nav.x - last[0], self.nav.y - last[1]) >= TRACK_SPACING_M:
+                if len(self.track) < TRACK_MAX_POINTS:
+                    self.track.append((self.nav.x, self.nav.y))
+
+    def _on_csv_command(self, value: float) -> None:
+        if value != 1:
+            return
+        try:
+            path = self.products.write_csv(self.detections)
+        except OSError as exc:
+            self.report_run_warning(f"could not write the cluster centres CSV: {exc}")
+            return
+        self.report_event(f"wrote {len(self.detections)} cluster centres to {path}")
+
+    def _on_ping_data(self, msg) -> None:
+        if self.flags.state != "ACTIVE":
+            return
+        self.last_ping_time = pymoos.time()
+        name = msg.key()
+        try:
+            ping = decode_ping(msg.binary_data())
+        except MalformedPing as exc:
+            self._processing_error(f"{name}: {exc}")
+            return
+        if self.num_samples is not None and ping.number_of_samples != self.num_samples:
+            self._processing_error(f"{name}: ping has {ping.number_of_samples} samples, "
+                                   f"{self.sonar['NUMBER_OF_SAMPLES']} is {self.num_samples}")
+            return
+        if ping.message_id == AUTO_DEVICE_DATA and ping.num_steps:
+            sector = (ping.start_angle % 400, ping.stop_angle % 400, max(1, ping.num_steps))
+            if sector != (self.start_grads, self.stop_grads, self.num_steps):
+                self._set_sector(*sector)
+        try:
+            sweep = self._current_detector().add_ping(ping, self.nav)
+        except Exception as exc:  # reported and skipped, the next ping is handled as usual
+            traceback.print_exc(file=sys.stderr)
+            self._processing_error(f"{name} at angle {ping.angle}: {type(exc).__name__}: {exc}")
+            return
+        self.flags.set_status("GOOD")
+        if sweep is not None:
+            self.num_scans += 1
+            self.notify("PLUME_DETECTOR_NUM_SCANS", self.num_scans)
+            self.worker.submit(_Job(self.num_scans, self.detector, sweep))
+
+    def _processing_error(self, text: str) -> None:
+        self.last_error = text
+        self.report_run_warning(text)
+        self.flags.set_status("PROCESSING_ERROR")
+
+    def _current_detector(self) -> Detector:
+        """The detector for the current settings; rebuilt (dropping a partial sweep) when they change."""
+        origin = None
+        if self.lat_origin is not None and self.long_origin is not None:
+            origin = (self.lat_origin, self.long_origin)
+        key = (self.range_m, self.speed_of_sound, origin)
+        if self.detector is None or key != self._detector_key:
+            config = self.detector_config
+            if self.range_m is not None:
+                config = dataclasses.replace(config, range_m=self.range_m)
+            config = dataclasses.replace(config, speed_of_sound=self.speed_of_sound)
+            self.detector = Detector(config, origin=origin)
+            self.detector.set_sector(self.start_grads, self.stop_grads, self.num_steps)
+            self._detector_key = key
+        return self.detector
+
+    # -- state and status ----------------------------------------------------------------------
+
+    def _configured(self) -> bool:
+        return self.start_grads is not None and self.stop_grads is not None
+
+    def _update_state(self) -> None:
+        if self.flags.status == "DB_REGISTRATION_ERROR":
+            return
+        if not self._configured():
+            wanted = "DB_CONNECTED"
+        else:
+            wanted = "ACTIVE" if self.transmit_enable else "STANDBY"
+        if wanted == "ACTIVE" and self.flags.state != "ACTIVE":
+            self.active_since = pymoos.time()
+        if wanted != "ACTIVE" and self.flags.status == "TIMEOUT":
+            self.flags.set_status("GOOD")  # a quiet sonar is no timeout when it is meant to be
+        self.flags.set_state(wanted)
+
+    # -- results -------------------------------------------------------------------------------
+
+    def iterate(self) -> None:
+        self._publish_finished()
+        if self.flags.state == "ACTIVE" and self.flags.status in ("GOOD", "PROCESSING_ERROR"):
+            since = self.last_ping_time if self.last_ping_time is not None else self.active_since
+            if since is not None and pymoos.time() - since > self.ping_timeout:
+                self.report_run_warning(f"no {self.sonar['PING_DATA']} for {self.ping_timeout:g} s")
+                self.flags.set_status("TIMEOUT")
+
+    def _publish_finished(self) -> None:
+        for outcome in self.worker.finished():
+            if outcome.error is not None:
+                self._processing_error(outcome.error)
+                continue
+            if outcome.product_error is not None:
+                self.report_run_warning(outcome.product_error)
+            self._publish_result(outcome.job, outcome.result)
+
+    def _publish_result(self, job: _Job, result) -> None:
+        clusters = list(result.clusters)
+        self.last_clusters = clusters
+        self.notify("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", result.block_width_px)
+        self.notify("PLUME_DETECTOR_CLUSTERING_TIME_SECS", result.clustering_secs)
+        self.notify("PLUME_DETECTOR_NUM_CLUSTERS", len(clusters))
+        self.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", centers_list(clusters))
+        for n in range(1, self.num_outputs + 1):
+            c = clusters[n - 1] if n <= len(clusters) else None
+            self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_X_M", c.x_m if c else 0.0)
+            self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_Y_M", c.y_m if c else 0.0)
+            self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_RADIUS_M", c.radius_m if c else 0.0)
+        if self.view_circles:
+            self._post_circles(clusters)
+        self.notify("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", result.total_secs)
+        now = pymoos.time()
+        for c in clusters:
+            auv = job.sweep.nav_at(c.device_angle)  # the vehicle when the beam saw the centre
+            self.detections.append(Detection(job.scan, now, c.x_m, c.y_m, c.radius_m, c.lat, c.lon,
+                                             auv.x, auv.y, auv.heading))
+
+    def _post_circles(self, clusters) -> None:
+        shown = min(len(clusters), self.num_outputs)
+        for n in range(1, shown + 1):
+            c = clusters[n - 1]
+            self.notify("VIEW_CIRCLE", f"x={c.x_m:.2f},y={c.y_m:.2f},radius={max(c.radius_m, 0.1):.2f},"
+                        f"label=plume_{n},edge_color=orange,fill_color=orange,fill_transparency=0.3")
+        for n in range(shown + 1, self._circles_posted + 1):
+            self.notify("VIEW_CIRCLE", f"x=0,y=0,radius=1,label=plume_{n},active=false")
+        self._circles_posted = shown
+
+    # -- shutdown and appcast ------------------------------------------------------------------
+
+    def on_quit(self) -> None:
+        if not self.worker.stop(timeout=30.0):
+            print(f"{self.alias}: sweeps still being processed at exit were dropped", file=sys.stderr)
+        for outcome in self.worker.finished():
+            if outcome.result is not None:
+                self._publish_result(outcome.job, outcome.result)
+        try:
+            if self.detections:
+                self.products.write_csv(self.detections)
+            picture = self.products.write_track_picture(np.array(self.track, float), self.detections)
+        except OSError as exc:
+            print(f"{self.alias}: could not write the track picture: {exc}", file=sys.stderr)
+            return
+        if picture is not None:
+            print(f"{self.alias}: track picture {picture}", file=sys.stderr)
+
+    def build_report(self) -> str:
+        sector = ("unknown" if not self._configured()
+                  else f"{self.start_grads}-{self.stop_grads} grads, step {self.num_steps}")
+        lines = [
+            f"State: {self.flags.state}   Status: {self.flags.status}",
+            f"Sector: {sector}   Range: {self.range_m if self.range_m is not None else 'from pings'} m"
+            f"   Transmit: {'on' if self.transmit_enable else 'off'}",
+            f"Scans: {self.num_scans}   Queued sweeps: {self.worker.backlog}"
+            f"   Detections so far: {len(self.detections)}",
+            f"Nav: x={self.nav.x:.1f} y={self.nav.y:.1f} hdg={self.nav.heading:.1f}"
+            + ("" if self.nav_received else " (no nav received yet)"),
+            f"Products: {self.products.root}",
+            "",
+            "Clusters of the last scan (largest first):",
+        ]
+        lines += [f"  {i}: x={c.x_m:.2f} y={c.y_m:.2f} r={c.radius_m:.2f}"
+                  for i, c in enumerate(self.last_clusters, 1)] or ["  none"]
+        if self.last_error:
+            lines += ["", f"Last error: {self.last_error}"]
+        return "\n".join(lines)
+
+
+def centers_list(clusters) -> str:
+    """PLUME_DETECTOR_CLUSTER_CENTERS_LIST: ``x,y,r:x,y,r`` with 2 decimals, in the given order."""
+    return ":".join(f"{c.x_m:.2f},{c.y_m:.2f},{c.radius_m:.2f}" for c in clusters)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_app(PlumeDetector, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

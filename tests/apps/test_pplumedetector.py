@@ -1,0 +1,289 @@
+"""pPlumeDetector as a process: a real MOOSDB, the app in its own process, a test client.
+
+The test client (``auvplume.testing.Watcher``) publishes the sonar settings, navigation and raw
+PING_DATA frames, as iPing360Device and pNodeReporter would, and records what the app posts.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from auvplume.detection import Detector, DetectorConfig, NavState
+from auvplume.moos.mission import MissionFile
+from auvplume.ping360.log import read_log
+from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping, decode_ping, encode_ping
+from auvplume.ping360.scene import Plume, Pose, Scene
+from auvplume.ping360.settings import SectorScan, samples_and_period
+from auvplume.testing import MoosDB, Watcher, run_process
+
+from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list
+
+APP = [sys.executable, "-m", "auvplume.apps.pPlumeDetector.app"]
+OUTPUTS = ["PLUME_DETECTOR_*", "VIEW_CIRCLE"]
+LAT0, LON0 = 47.389271, -53.134431
+
+
+def mission(tmp_path: Path, port: int, **params) -> Path:
+    """A mission file with a pPlumeDetector block; params are written as key = value."""
+    lines = [f"ServerHost = localhost", f"ServerPort = {port}", "Community = plume",
+             f"LatOrigin = {LAT0}", f"LongOrigin = {LON0}", "",
+             "ProcessConfig = pPlumeDetector", "{", "  AppTick = 20", "  CommsTick = 20",
+             f"  log_dir = {tmp_path}"]
+    lines += [f"  {key} = {value}" for key, value in params.items()]
+    lines += ["}", ""]
+    path = tmp_path / "detector.moos"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def start(tmp_path, db, **params):
+    return run_process(APP + [mission(tmp_path, db.port, **params)], log_path=tmp_path / "app.log")
+
+
+def configure(client: Watcher, start_grads: int, stop_grads: int, samples: int, range_m: float,
+              transmit: bool = True) -> None:
+    client.notify("SONAR_NUMBER_OF_SAMPLES", samples)
+    client.notify("SONAR_NUM_STEPS", 1)
+    client.notify("SONAR_RANGE", range_m)
+    client.notify("SONAR_SPEED_OF_SOUND", 1500)
+    client.notify("SONAR_START_ANGLE_GRADS", start_grads)
+    client.notify("SONAR_STOP_ANGLE_GRADS", stop_grads)
+    if transmit:
+        client.notify("SONAR_TRANSMIT_ENABLE", 1)
+
+
+def text(message) -> str:
+    return message.payload.decode()
+
+
+def wait_for_scans(client: Watcher, count: int, timeout: float = 60.0) -> list[str]:
+    """Wait until ``count`` sweeps have been published; their CLUSTER_CENTERS_LIST values."""
+    client.wait_for("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS",
+                    lambda m: len(client.messages("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS")) >= count,
+                    timeout=timeout)
+    return [text(m) for m in client.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")]
+
+
+def wait_for_file(path: Path, timeout: float = 20.0) -> Path:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{path} was not written within {timeout:g} s")
+        time.sleep(0.05)
+    return path
+
+
+def tyler_frames(path: Path) -> list[bytes]:
+    return [r.frame for r in read_log(path) if r.message_id in (2300, 2301)]
+
+
+# --------------------------------------------------------------------------------------------
+# interface
+
+
+def test_readme_tables_are_the_code_tables(repo_dir):
+    readme = (repo_dir / "apps" / "pPlumeDetector" / "README.md").read_text()
+    assert PlumeDetector.markdown_tables() in readme
+
+
+def test_every_c54_publication_is_declared():
+    declared = {v.name for v in PlumeDetector.PUBLISHES}
+    c54 = {"PLUME_DETECTOR_NUM_SCANS", "PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH",
+           "PLUME_DETECTOR_CLUSTER_<N>_X_M", "PLUME_DETECTOR_CLUSTER_<N>_Y_M",
+           "PLUME_DETECTOR_CLUSTER_<N>_RADIUS_M", "PLUME_DETECTOR_NUM_CLUSTERS",
+           "PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "PLUME_DETECTOR_STATE_STRING",
+           "PLUME_DETECTOR_STATE_NUM", "PLUME_DETECTOR_STATUS_STRING", "PLUME_DETECTOR_STATUS_NUM",
+           "PLUME_DETECTOR_CLUSTERING_TIME_SECS", "PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS"}
+    assert c54 <= declared
+
+
+@pytest.mark.parametrize("line,key", [
+    ("segmentation_treshold = 30", "segmentation_treshold"),
+    ("min_fill = lots", "min_fill"),
+    ("clustering_method = kmeans", "clustering_method"),
+    ("image_width = 0", "image_width"),
+])
+def test_bad_parameter_stops_the_app_naming_the_key(tmp_path, line, key):
+    key_name, value = (s.strip() for s in line.split("="))
+    path = mission(tmp_path, 1, **{key_name: value})
+    with run_process(APP + [path], log_path=tmp_path / "app.log") as app:
+        code = app.wait(30)
+        out = app.output()
+    assert code != 0
+    assert key in out and "Traceback" not in out, out
+
+
+# --------------------------------------------------------------------------------------------
+# a real recording: SampleTylerData (5 m pool sector scan, a compact target ~2.5 m ahead)
+
+TYLER_PARAMS = dict(block_width=0.25, min_fill=30, noise_range=1.0, instrument_offset_x=0.0,
+                    num_cluster_outputs=3)
+
+
+def offline_sweeps(frames, **config) -> list:
+    detector = Detector(DetectorConfig(**config), origin=(LAT0, LON0))
+    detector.set_sector(150, 250, 1)
+    results = []
+    for frame in frames:
+        result = detector.feed(decode_ping(frame), NavState(0.0, 0.0, 0.0))
+        if result is not None:
+            results.append(result)
+    return results
+
+
+def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
+    frames = tyler_frames(shared_file("data/ping360/duke_robosub/SampleTylerData.bin"))
+    expected = offline_sweeps(frames, block_width_m=0.25, min_fill_percent=30.0, noise_range_m=1.0,
+                              instrument_offset_x_m=0.0, range_m=5.0)
+    assert len(expected) >= 3 and any(r.clusters for r in expected)
+
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, **TYLER_PARAMS, save_images="false") as app:
+        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+        assert text(state) == "DB_CONNECTED"
+        client.notify("NAV_X", 0.0)
+        client.notify("NAV_Y", 0.0)
+        client.notify("NAV_HEADING", 0.0)
+        configure(client, 150, 250, 1200, 5.0, transmit=False)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY")
+        client.notify("SONAR_TRANSMIT_ENABLE", 1)
+        client.wait_for("PLUME_DETECTOR_STATE_NUM", lambda m: m.double == 3)
+        for frame in frames:
+            client.notify("SONAR_PING_DATA", frame)
+        published = wait_for_scans(client, len(expected))
+        assert app.alive()
+
+    assert published == [centers_list(r.clusters) for r in expected]
+    scans = [m.double for m in client.messages("PLUME_DETECTOR_NUM_SCANS")]
+    assert scans == list(range(1, len(expected) + 1))
+    counts = [m.double for m in client.messages("PLUME_DETECTOR_NUM_CLUSTERS")]
+    assert counts == [len(r.clusters) for r in expected]
+    # the target: about 2.5 m out at device angle ~195, i.e. just port of dead ahead
+    best = max((c for r in expected for c in r.clusters), key=lambda c: c.radius_m)
+    assert math.hypot(best.x_m, best.y_m) == pytest.approx(2.55, abs=0.3)
+    assert -0.6 < best.x_m < 0.2
+    # zero-filled outputs beyond the clusters found, largest first otherwise
+    last = expected[-1].clusters
+    for n in range(1, 4):
+        radius = client.messages(f"PLUME_DETECTOR_CLUSTER_{n}_RADIUS_M")[-1].double
+        assert radius == (pytest.approx(last[n - 1].radius_m) if n <= len(last) else 0.0)
+    assert client.messages("PLUME_DETECTOR_CLUSTER_4_X_M") == []
+
+
+# --------------------------------------------------------------------------------------------
+# the simulator's scene: a plume at a known position, a moving vehicle
+
+
+PLUME = Plume(x=6.0, y=17.0, radius=1.2, density=0.8)
+SIM_RANGE, SIM_SAMPLES = 20.0, 600
+
+
+def sim_pings(scene: Scene, poses, angles):
+    """(pose, 2301 frame) pairs as iPing360Device would publish them in auto-transmit mode."""
+    samples, period = samples_and_period(SIM_RANGE, SIM_SAMPLES)
+    for pose, angle in zip(poses, angles):
+        data = scene.beam(pose, angle, samples, period)
+        ping = Ping(AUTO_DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data,
+                    start_angle=150, stop_angle=250, num_steps=1, delay=0)
+        yield pose, encode_ping(ping)
+
+
+def vehicle_poses(count: int, heading: float = 20.0, step_m: float = 0.02):
+    h = math.radians(heading)
+    return [Pose(i * step_m * math.sin(h), i * step_m * math.cos(h), heading, 20.0) for i in range(count)]
+
+
+def publish_ping(client: Watcher, pose: Pose, frame: bytes) -> None:
+    client.notify("NAV_X", pose.x)
+    client.notify("NAV_Y", pose.y)
+    client.notify("NAV_HEADING", pose.heading)
+    client.notify("SONAR_PING_DATA", frame)
+
+
+def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
+    scene = Scene(plumes=[PLUME], seed=7)
+    scan = SectorScan(150, 250, 1)
+    angles = [scan.next() if hasattr(scan, "next") else next(scan) for _ in range(201)]
+    pings = list(sim_pings(scene, vehicle_poses(len(angles)), angles))
+
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        for pose, frame in pings:
+            publish_ping(client, pose, frame)
+        lists = wait_for_scans(client, 2)
+        client.notify("PLUME_DETECTOR_CSV_WRITE_CMD", 1)
+        data_dirs = list(tmp_path.glob("plume_detector_data_*"))
+        assert len(data_dirs) == 1
+        root = data_dirs[0]
+        csv_path = wait_for_file(root / "cluster_centers.csv")
+        circles = [text(m) for m in client.messages("VIEW_CIRCLE")]
+        assert app.alive()
+        app.stop(grace=20)  # SIGTERM: the app finishes its sweeps and draws the track picture
+    log = (tmp_path / "app.log").read_text()
+    assert "Traceback" not in log, log
+
+    for listed in lists:
+        x, y, r = (float(v) for v in listed.split(":")[0].split(","))
+        assert math.hypot(x - PLUME.x, y - PLUME.y) < 0.5, lists
+        assert 0.5 < r < 3.0
+    assert client.messages("PLUME_DETECTOR_CLUSTER_1_X_M")[-1].double == pytest.approx(x, abs=0.01)
+    assert client.messages("PLUME_DETECTOR_CLUSTER_1_Y_M")[-1].double == pytest.approx(y, abs=0.01)
+    assert any("label=plume_1" in c and f"x={x:.2f}" in c for c in circles)
+    assert client.messages("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH")[-1].double == 11  # 1 m at 20 m / 400 px
+    assert all(m.double >= 0 for m in client.messages("PLUME_DETECTOR_CLUSTERING_TIME_SECS"))
+
+    # products: both image sets and the text for each sweep, the CSV, and the track picture at exit
+    for n in (1, 2):
+        assert (root / "orig_images" / f"Scan_{n}_Im2_Segmented_Warped.png").exists()
+        assert (root / "viewable_images" / f"Scan_{n}_Img5_Clustered.png").exists()
+        data = (root / "viewable_images" / f"Scan_{n}_Data.txt").read_text()
+        assert f"Num Clusters: {len(lists[n - 1].split(':'))}" in data
+    rows = csv_path.read_text().splitlines()
+    assert rows[0].startswith("scan,") and len(rows) - 1 == sum(len(s.split(":")) for s in lists)
+    assert (root / "track_detections.png").stat().st_size > 1000
+
+
+def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(tmp_path):
+    scene = Scene(plumes=[PLUME], seed=3)
+    pings = list(sim_pings(scene, vehicle_poses(3), [150, 151, 152]))
+    good = pings[0][1]
+    bad_checksum = good[:-1] + bytes([good[-1] ^ 0xFF])
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        for junk in (bad_checksum, b"not a ping at all"):
+            mark = len(client.mail)
+            client.notify("SONAR_PING_DATA", junk)
+            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR", since=mark)
+            assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == -3
+            publish_ping(client, *pings[1])
+            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark)
+            assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == 1
+        assert app.alive()
+
+
+def test_timeout_when_pings_stop_while_active(tmp_path):
+    scene = Scene(plumes=[PLUME], seed=4)
+    pings = list(sim_pings(scene, vehicle_poses(2), [150, 151]))
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, ping_timeout=0.5) as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        publish_ping(client, *pings[0])
+        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "TIMEOUT")
+        assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == -2
+        mark = len(client.mail)
+        publish_ping(client, *pings[1])
+        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark)
+        # transmit off: STANDBY, and no timeout while the sonar is meant to be quiet
+        client.notify("SONAR_TRANSMIT_ENABLE", 0)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark)
+        assert app.alive()

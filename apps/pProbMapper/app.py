@@ -101,21 +101,20 @@ class ProbMapper(MOOSApp):
     # -- start-up ------------------------------------------------------------------------------
 
     def on_startup(self, config, mission) -> None:
-        get = config
         self.map_config = MapConfig(
-            cell_size_m=get.get_float("cell_size", 5.0, lo=1e-3),
-            plume_shift_sigmas=get.get_float("plume_shift", 3.0, lo=1e-3),
-            prior_probability=get.get_float("prior_probability", 0.01, lo=1e-9, hi=1 - 1e-9),
-            min_probability=get.get_float("min_probability", 0.9, lo=1e-9, hi=1 - 1e-9),
-            smoothing_m=get.get_float("smoothing", 5.0, lo=0.0),
-            max_effective_readings=get.get_float("max_effective_readings", 10.0, lo=1e-3),
-            min_noise=get.get_float("min_noise", 0.01, lo=1e-12),
-            min_background_readings=get.get_int("min_background_readings", 20, lo=1),
+            cell_size_m=config.get_float("cell_size", 5.0, lo=1e-3),
+            plume_shift_sigmas=config.get_float("plume_shift", 3.0, lo=1e-3),
+            prior_probability=config.get_float("prior_probability", 0.01, lo=1e-9, hi=1 - 1e-9),
+            min_probability=config.get_float("min_probability", 0.9, lo=1e-9, hi=1 - 1e-9),
+            smoothing_m=config.get_float("smoothing", 5.0, lo=0.0),
+            max_effective_readings=config.get_float("max_effective_readings", 10.0, lo=1e-3),
+            min_noise=config.get_float("min_noise", 0.01, lo=1e-12),
+            min_background_readings=config.get_int("min_background_readings", 20, lo=1),
         )
-        tolerance = get.get_float("quality_flag_tolerance", 0.5, lo=0.0, hi=60.0)
+        tolerance = config.get_float("quality_flag_tolerance", 0.5, lo=0.0, hi=60.0)
         mask = self._mask(config)
-        self.decimals = get.get_int("waypoint_decimals", 2, lo=0, hi=6)
-        log_dir = Path(get.get("log_dir") or default_log_dir()).expanduser()
+        self.decimals = config.get_int("waypoint_decimals", 2, lo=0, hi=6)
+        log_dir = Path(config.get("log_dir") or default_log_dir()).expanduser()
         try:
             log_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

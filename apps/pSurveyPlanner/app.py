@@ -194,9 +194,6 @@ class SurveyPlanner(MOOSApp):
         if self.states.status != "DB_REGISTRATION_ERROR":
             self.states.set_status(status)
 
-    def iterate(self) -> None:
-        self._update_state()
-
     def build_report(self) -> str:
         nav = ("not received" if self.nav_x is None or self.nav_y is None
                else f"x={self.nav_x:.1f} y={self.nav_y:.1f}")

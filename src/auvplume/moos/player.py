@@ -34,7 +34,9 @@ import threading
 import time as _time
 from pathlib import Path
 
-from auvplume import moos as pymoos
+# The embedded client, whatever AUVPLUME_MOOS says: faking sources needs its extensions
+# (make_message, fake_source, post, server_request), and it talks to a real MOOSDB as well.
+from auvplume.moos import client as pymoos
 from auvplume.moos.alog import LogEntry, read_alog
 
 PROG = "auvplume replay"

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from auvplume.detection import Detector, DetectorConfig, NavState
-from auvplume.moos.mission import MissionFile
+from auvplume.moos.alog import read_alog
 from auvplume.ping360.log import read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping, decode_ping, encode_ping
 from auvplume.ping360.scene import Plume, Pose, Scene
 from auvplume.ping360.settings import SectorScan, samples_and_period
-from auvplume.testing import MoosDB, Watcher, run_process
+from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 
 from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list
 
@@ -208,7 +208,7 @@ def publish_ping(client: Watcher, pose: Pose, frame: bytes) -> None:
 def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     scene = Scene(plumes=[PLUME], seed=7)
     scan = SectorScan(150, 250, 1)
-    angles = [scan.next() if hasattr(scan, "next") else next(scan) for _ in range(201)]
+    angles = [next(scan) for _ in range(201)]
     pings = list(sim_pings(scene, vehicle_poses(len(angles)), angles))
 
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
@@ -287,3 +287,66 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
         client.notify("SONAR_TRANSMIT_ENABLE", 0)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark)
         assert app.alive()
+
+
+# --------------------------------------------------------------------------------------------
+# a logged run replayed: `auvplume log` records sonar + nav, `auvplume replay` plays it back
+
+
+def offline_from_alog(alog_path: Path) -> list[str]:
+    """The detections of a logged run computed without MOOS: the log's entries in time order."""
+    detector = Detector(DetectorConfig(), origin=(LAT0, LON0))
+    nav = {"NAV_X": 0.0, "NAV_Y": 0.0, "NAV_HEADING": 0.0}
+    sector = {}
+    lists = []
+    for entry in read_alog(alog_path).sorted_entries():
+        if entry.name in nav:
+            nav[entry.name] = float(entry.value)
+        elif entry.name in ("SONAR_START_ANGLE_GRADS", "SONAR_STOP_ANGLE_GRADS"):
+            sector[entry.name] = int(entry.value)
+            if len(sector) == 2:
+                detector.set_sector(sector["SONAR_START_ANGLE_GRADS"], sector["SONAR_STOP_ANGLE_GRADS"])
+        elif entry.name == "SONAR_PING_DATA":
+            result = detector.feed(decode_ping(entry.value),
+                                   NavState(nav["NAV_X"], nav["NAV_Y"], nav["NAV_HEADING"]))
+            if result is not None:
+                lists.append(centers_list(result.clusters))
+    return lists
+
+
+def record_sim_run(tmp_path: Path) -> Path:
+    scene = Scene(plumes=[PLUME, Plume(x=-4.0, y=16.0, radius=0.8, density=0.7)], seed=11)
+    scan = SectorScan(150, 250, 1)
+    angles = [next(scan) for _ in range(301)]
+    pings = list(sim_pings(scene, vehicle_poses(len(angles), heading=-10.0), angles))
+    log_dir = tmp_path / "logs"
+    logger_cmd = auvplume_command("log", "--path", log_dir, "--file", "SIM", "--no-timestamp", "--wildcard")
+    with MoosDB() as db, Watcher(db.port, subscribe=["LOGGER_DIRECTORY"], name="iPing360Device") as sonar, \
+            run_process(logger_cmd + ["--port", db.port], log_path=tmp_path / "logger.log"):
+        sonar.wait_for("LOGGER_DIRECTORY", timeout=30)
+        configure(sonar, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        for pose, frame in pings:
+            publish_ping(sonar, pose, frame)
+        sonar.notify("TEST_RECORDING_DONE", 1)
+        alog = log_dir / "SIM" / "SIM.alog"
+        deadline = time.monotonic() + 30
+        while not (alog.exists() and "TEST_RECORDING_DONE" in alog.read_text(errors="replace")):
+            assert time.monotonic() < deadline, f"the logger did not record the run in {alog}"
+            time.sleep(0.1)
+    return alog
+
+
+def test_replayed_log_gives_the_offline_detections(tmp_path):
+    alog = record_sim_run(tmp_path)
+    expected = offline_from_alog(alog)
+    assert len(expected) >= 2 and all(expected[1:]), expected
+
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+        with run_process(auvplume_command("replay", alog, "--port", db.port, "--warp", "4"),
+                         log_path=tmp_path / "replay.log") as player:
+            assert player.wait(60) == 0, player.output()
+        published = wait_for_scans(client, len(expected))
+        assert app.alive()
+    assert published == expected

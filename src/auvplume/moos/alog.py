@@ -27,11 +27,11 @@ import sys
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Union
+from typing import Union
 
 __all__ = [
     "LogEntry", "ALogHeader", "ALog", "MalformedLine", "read_alog", "ALogWriter",
-    "format_entry", "log_root_name", "BANNER_RULE",
+    "format_entry", "banner", "log_root_name", "BANNER_RULE",
 ]
 
 Value = Union[float, str, bytes]
@@ -386,7 +386,3 @@ class ALogWriter:
     def __exit__(self, *exc):
         self.close()
 
-
-def iter_entries(path, **kwargs) -> Iterator[LogEntry]:
-    """The entries of a log in file order."""
-    return iter(read_alog(path, **kwargs).entries)

@@ -188,3 +188,13 @@ def test_continuation_after_double_is_kept_as_string_join(tmp_path):
 def test_missing_log_file_raises(tmp_path):
     with pytest.raises(OSError):
         read_alog(tmp_path / "nothing.alog")
+
+
+def test_gzipped_logs_read_too(shared_file, tmp_path):
+    import gzip
+
+    source = shared_file(ALPHA)
+    packed = tmp_path / "x.alog.gz"
+    packed.write_bytes(gzip.compress(source.read_bytes()))
+    assert [(e.time, e.name, e.value) for e in read_alog(packed).entries] == \
+        [(e.time, e.name, e.value) for e in read_alog(source).entries]

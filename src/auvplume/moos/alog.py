@@ -21,6 +21,7 @@ The one trailing space pLogger appends to strings is removed (uPlayback keeps it
 
 from __future__ import annotations
 
+import gzip
 import os
 import re
 import sys
@@ -171,10 +172,12 @@ def _parse_value(raw: str, marked: bool) -> tuple[Value, str | None]:
 
 
 def read_alog(path, *, blog=None, report=True) -> ALog:
-    """Read an .alog (or .xlog). Binary placeholders are resolved against the .blog named in
+    """Read an .alog (or .xlog, or a gzipped .alog.gz). Binary placeholders are resolved against the .blog named in
     them, next to the log (or ``blog`` if given)."""
     path = Path(path)
     data = path.read_bytes()
+    if path.suffix == ".gz":  # CompressAlogs = true writes <root>.alog.gz (the .blog stays plain)
+        data = gzip.decompress(data)
     text = data.decode("utf-8", errors="surrogateescape")
     header = ALogHeader()
     entries: list[LogEntry] = []

@@ -30,6 +30,7 @@ from auvplume.moos import codec
 from auvplume.moos.codec import DataType, Message, MsgType
 
 LOCALHOST = "127.0.0.1"
+HEARTBEAT_PERIOD = 0.5   # Watcher's TIMING period: well inside any client timeout >= 1 s
 
 
 def free_port() -> int:
@@ -155,7 +156,15 @@ class MoosDB:
     ``MoosDB()`` picks a free port; extra arguments go to ``auvplume db`` (for example
     ``"--warp", "10"`` or a mission file). ``kill()`` and ``start()`` let a test crash and restart
     the DB on the same port.
+
+    With ``AUVPLUME_MOOSDB=/path/to/MOOSDB`` in the environment the real MOOSDB runs instead
+    (``--community/--warp/--timeout/--response`` are translated to its options), so that the same
+    tests can check the real DB. It listens on every interface and does not stop by itself if
+    the test process is killed.
     """
+
+    REAL_OPTIONS = {"--community": "--moos_community", "--warp": "--moos_time_warp",
+                    "--timeout": "--moos_timeout", "--response": "--response"}
 
     def __init__(self, port: int | None = None, *args, log_path=None, lifetime: float = 900.0,
                  startup_timeout: float = 15.0):
@@ -171,8 +180,24 @@ class MoosDB:
         self.process: Process | None = None
 
     def command(self) -> list[str]:
+        real = os.environ.get("AUVPLUME_MOOSDB")
+        if real:
+            return [real, *self._real_args(), f"--moos_port={self.port}", "--moos_suicide_disable",
+                    "--moos_no_colour", f"--audit_port={free_port()}"]
         return auvplume_command("db", *self.args, "--port", self.port, "--host", self.host,
                                 "--exit-with-parent", "--lifetime", f"{self.lifetime:g}")
+
+    def _real_args(self) -> list[str]:
+        out, args = [], iter(self.args)
+        for arg in args:
+            name, sep, value = arg.partition("=")
+            if name in self.REAL_OPTIONS:
+                out.append(f"{self.REAL_OPTIONS[name]}={value if sep else next(args)}")
+            elif arg.startswith("-"):
+                raise ValueError(f"{arg} has no equivalent for the real MOOSDB")
+            else:
+                out.append(arg)
+        return out
 
     def start(self) -> "MoosDB":
         self.process = Process(self.command(), self.log_path)
@@ -317,7 +342,7 @@ class Watcher:
         try:
             while not self._closed:
                 now = time.monotonic()
-                if now - self._last_beat >= 1.0:
+                if now - self._last_beat >= HEARTBEAT_PERIOD:
                     self._last_beat = now
                     self.send(codec.timing_message(self.moos_time()))
                 try:

@@ -1,6 +1,7 @@
 """The DB as an OS process under bad clients, silence, back-pressure and a crash-restart."""
 from __future__ import annotations
 
+import os
 import socket
 import struct
 import time
@@ -10,6 +11,9 @@ import pytest
 from auvplume.moos import codec
 from auvplume.moos.codec import DataType, Message, MsgType
 from auvplume.testing import MoosDB, Watcher
+
+pytestmark = pytest.mark.skipif(bool(os.environ.get("AUVPLUME_MOOSDB")),
+                                reason="checks auvplume db's own fault handling, which the real MOOSDB lacks")
 
 
 def closed_by_peer(sock: socket.socket, timeout: float = 5.0) -> tuple[bool, bytes]:
@@ -117,17 +121,17 @@ def test_empty_name_packet_is_poisoned(db):
 
 
 def test_silent_clients_are_dropped_after_the_timeout_talking_ones_are_not():
-    with MoosDB(None, "--timeout", "1") as db, Watcher(db.port, ["DB_EVENT"], name="chatty") as chatty:
+    with MoosDB(None, "--timeout", "2") as db, Watcher(db.port, ["DB_EVENT"], name="chatty") as chatty:
         quiet = handshaken(db.port, "quiet_one")
         half = socket.create_connection(("127.0.0.1", db.port), timeout=5)
         half.sendall(codec.PROTOCOL_STRING[:10])           # never finishes the handshake
         started = time.monotonic()
         assert closed_by_peer(quiet, 10)[0]
-        assert time.monotonic() - started > 0.9
+        assert time.monotonic() - started > 1.9
         chatty.wait_for("DB_EVENT", lambda m: m.text == "disconnected=quiet_one")
         assert closed_by_peer(half, 10)[0]                 # the 5 s handshake limit
         assert chatty.connected                            # its 1 s heartbeats keep it alive
-        assert 'Disconnecting "quiet_one" after 1 seconds of silence' in db.output()
+        assert 'Disconnecting "quiet_one" after 2 seconds of silence' in db.output()
         quiet.close()
         half.close()
 

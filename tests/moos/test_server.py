@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
+import shutil
 import socket
 import threading
 import time
@@ -86,11 +88,11 @@ def replay_connection(port: int, c2s: bytes, events: list[dict], t0: float, out:
         closed_by_db.wait(10)      # the DB ends this one: wait for it
     elif client_eof is not None:
         time.sleep(max(0.0, t0 + client_eof - time.monotonic()) + 0.05)
+    by_db, closed_at = closed_by_db.is_set(), time.monotonic() - t0
     sock.shutdown(socket.SHUT_RDWR)
     sock.close()
     thread.join(2)
-    out[label] = {"bytes": bytes(received), "closed_by_db": closed_by_db.is_set(),
-                  "closed_at": time.monotonic() - t0}
+    out[label] = {"bytes": bytes(received), "closed_by_db": by_db, "closed_at": closed_at}
 
 
 def structure(message: dict | Message) -> tuple:
@@ -408,3 +410,31 @@ def test_mission_file_supplies_port_and_community(tmp_path):
     with run_process(auvplume_command("db", mission, "--warp", "-1"), log_path=tmp_path / "bad.log") as proc:
         assert proc.wait(20) == 2
         assert "time warp" in proc.output()
+
+
+def moos_tool(name: str) -> str:
+    """A real libMOOS program from $AUVPLUME_MOOS_BIN or PATH, or skip."""
+    found = shutil.which(name, path=os.environ.get("AUVPLUME_MOOS_BIN") or None)
+    if not found:
+        pytest.skip(f"{name} (real MOOS) not found; set AUVPLUME_MOOS_BIN to a core-moos bin directory")
+    return found
+
+
+def test_real_libmoos_clients_work_through_our_db(db, tmp_path):
+    from auvplume.testing import run_process
+
+    umm = moos_tool("umm")
+    common = [f"--moos_port={db.port}", "--moos_suicide_disable", "--moos_no_colour"]
+    with run_process([umm, *common, "--moos_name=umm_pub", "-p=UMM_X@20,UMM_B:1224@10"],
+                     log_path=tmp_path / "pub.log"), \
+            run_process([umm, *common, "--moos_name=umm_sub", "-s=FROM_WATCHER", "--verbose"],
+                        log_path=tmp_path / "sub.log") as sub, \
+            Watcher(db.port, ["UMM_X", "UMM_B", "DB_EVENT"], name="interop") as w:
+        assert w.wait_for("UMM_X").source == "umm_pub"
+        binary = w.wait_for("UMM_B")
+        assert binary.data_type == DataType.BINARY and len(binary.payload) == 1224
+        w.wait_for("DB_EVENT", lambda m: m.text == "connected=umm_sub")
+        for i in range(3):
+            w.notify("FROM_WATCHER", f"hello libMOOS {i}")
+            time.sleep(0.2)
+        sub.wait_for_output("hello libMOOS 2")

@@ -288,3 +288,18 @@ def test_firmware_rule():
     assert not firmware_supports_auto_transmit(3, 3, 0)
     assert not firmware_supports_auto_transmit(3, 1, 1)
     assert firmware_supports_auto_transmit(4, 0, 0)
+
+
+def test_first_ping_allows_for_the_head_travelling_half_a_turn():
+    # real-time simulator: the head starts at 0 and needs ~1.1 s to reach 190
+    with Ping360Simulator(udp_port=0, firmware=LEGACY_FW, speedup=1.0, seed=1, log=None) as sim:
+        settings = SonarSettings(range_m=2.0, number_of_samples=200, start_angle=190, stop_angle=194,
+                                 num_steps=2)
+        device = Ping360Device.udp(*sim.udp_address, settings=settings,
+                                   timeouts=Timeouts(reply=0.3))
+        device.connect()
+        device.start()
+        pings = collect(device, 3)
+        assert [p.angle for p in pings[:3]] == [190, 192, 194]
+        assert device.counts["timeouts"] == 0
+        device.close()

@@ -539,9 +539,12 @@ class Ping360Device:
     def _request_ping(self, angle: int | None) -> None:
         if angle is None:
             angle = self._next_angle()
-        previous = self._requested_angle if self._requested_angle is not None else angle
-        steps = abs(angle - previous) % GRADS_PER_TURN
-        travel = min(steps, GRADS_PER_TURN - steps) * MOTOR_S_PER_GRAD
+        head = self.transmit_angle if self.transmit_angle is not None else self._requested_angle
+        if head is None:
+            travel = GRADS_PER_TURN / 2 * MOTOR_S_PER_GRAD      # head position unknown
+        else:
+            steps = abs(angle - head) % GRADS_PER_TURN
+            travel = min(steps, GRADS_PER_TURN - steps) * MOTOR_S_PER_GRAD
         self._requested_angle = angle
         self._write(self.settings.transducer(angle))
         self._expect("device_data", self.timeouts.reply + travel + self._listen_s())

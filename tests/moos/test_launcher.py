@@ -209,3 +209,51 @@ ProcessConfig = ANTLER
     target = tmp_path / "targ_meta.moos"
     assert result.stdout.split() == [str(tmp_path / "bin" / "pAlpha"), str(target), "pAlpha_ABE"]
     assert "ServerPort = 9123" in target.read_text()
+
+
+@pytest.mark.timeout(90)
+def test_a_python_app_under_the_launcher_with_db_and_logger(tmp_path):
+    """The whole stack: embedded DB, logger and a real MOOSApp started as `python -m ...`."""
+    from auvplume.moos.alog import read_alog
+
+    port = free_port()
+    mission = tmp_path / "stack.moos"
+    python = Path(sys.executable)
+    mission.write_text(f"""ServerHost = localhost
+ServerPort = {port}
+Community  = stack
+
+ProcessConfig = ANTLER
+{{
+  MSBetweenLaunches = 0
+  Run = MOOSDB  @ NewConsole = false
+  Run = pLogger @ NewConsole = false
+  Run = {python.name} @ Path = {python.parent}, InhibitMOOSParams = true, ExtraProcessParams = Planner ~ pSurveyPlanner_1
+  Planner = -m, auvplume.apps.pSurveyPlanner.app, {mission}, pSurveyPlanner_1
+}}
+
+ProcessConfig = pLogger
+{{
+  File = STACK
+  FileTimeStamp = false
+  WildCardLogging = true
+}}
+""")
+    alog = tmp_path / "STACK" / "STACK.alog"
+
+    def planner_logged():
+        return alog.exists() and any(e.source == "pSurveyPlanner_1"
+                                     for e in read_alog(alog, report=False).entries)
+
+    with run_process(auvplume_command("launch", mission), cwd=tmp_path) as launcher:
+        deadline = time.monotonic() + 40
+        while not planner_logged():
+            assert launcher.alive(), launcher.output()
+            assert time.monotonic() < deadline, launcher.output()
+            time.sleep(0.2)
+        launcher.signal(signal.SIGTERM)
+        assert launcher.wait(20) == 0, launcher.output()
+    log = read_alog(alog)
+    assert not log.malformed
+    events = {e.value for e in log.entries if e.name == "DB_EVENT"}
+    assert "connected=pSurveyPlanner_1" in events and "connected=pLogger" in events

@@ -22,7 +22,7 @@ if pymoos.backend != "embedded":
 class Mailbox:
     """A client plus the mail its callback fetched, with a wait helper."""
 
-    def __init__(self, port: int, name: str, registrations=(), on_mail=None):
+    def __init__(self, port: int, name: str, registrations=(), hook=None):
         self.mail: list = []
         self.cond = threading.Condition()
         self.comms = pymoos.comms()
@@ -30,9 +30,16 @@ class Mailbox:
         self.connects = 0
         self.registrations = list(registrations)
         self.comms.set_on_connect_callback(self._on_connect)
-        self.comms.set_on_mail_callback(on_mail or self._on_mail)
+        self.hook = hook
+        self.comms.set_on_mail_callback(self._on_mail)
+        self.sync_var = f"{name.upper()}_SYNC"
+        self.registrations.append((self.sync_var, 0))
         self.comms.run("127.0.0.1", port, name)
         assert self.comms.wait_until_connected(5000), f"{name} did not connect"
+        # the DB handles a client's packets in order: once our own write comes back, the
+        # registrations sent before it are in place
+        assert self.comms.notify(self.sync_var, 1.0)
+        self.wait(lambda: self.named(self.sync_var), what=self.sync_var)
 
     def _on_connect(self):
         self.connects += 1
@@ -41,10 +48,12 @@ class Mailbox:
         return True
 
     def _on_mail(self):
-        mail = self.comms.fetch()
-        with self.cond:
-            self.mail.extend(mail)
-            self.cond.notify_all()
+        for m in self.comms.fetch():
+            with self.cond:
+                self.mail.append(m)
+                self.cond.notify_all()
+            if self.hook is not None:
+                self.hook(m)                # may raise: that is the callback raising
         return True
 
     def named(self, name: str) -> list:
@@ -142,16 +151,16 @@ def test_two_processes_exchange_doubles_strings_and_binary(db, tmp_path):
 
 
 def test_wildcard_registration_takes_new_variables_by_pattern(db):
-    sub = Mailbox(db.port, "wild_sub", [("WILD_*", "*", 0)])
-    pub = Mailbox(db.port, "wild_pub")
+    sub = Mailbox(db.port, "wc_sub", [("WILD_*", "*", 0)])
+    pub = Mailbox(db.port, "wc_pub")
     try:
         pub.comms.notify("WILD_1", 1.0)
         pub.comms.notify("WILD_2", "two")
         pub.comms.notify("TAME_1", 3.0)
         pub.comms.notify("WILD_END", 0.0)
         sub.wait(lambda: sub.named("WILD_END"), what="WILD_END")
-        assert [m.name() for m in sub.mail] == ["WILD_1", "WILD_2", "WILD_END"]
-        assert sub.comms.get_registered() == set()      # wildcards are not plain registrations
+        assert [m.name() for m in sub.mail if m.name() != sub.sync_var] == ["WILD_1", "WILD_2", "WILD_END"]
+        assert sub.comms.get_registered() == {sub.sync_var}   # wildcards are not plain registrations
         assert not sub.comms.is_registered_for("WILD_1")
     finally:
         sub.close()
@@ -213,29 +222,18 @@ def test_time_warp_multiplies_every_wire_time(tmp_path):
 
 
 def test_exception_in_a_callback_is_printed_and_the_client_keeps_going(db, capfd):
-    seen = []
-    holder = {}
+    def explode(msg):
+        if msg.name() == "BOOM":
+            raise RuntimeError("callback blew up on purpose")
 
-    def on_mail():
-        for m in holder["box"].comms.fetch():
-            seen.append(m.name())
-            if m.name() == "BOOM":
-                raise RuntimeError("callback blew up on purpose")
-        return True
-
-    box = holder["box"] = Mailbox.__new__(Mailbox)
-    Mailbox.__init__(box, db.port, "boom_sub", [("BOOM", 0), ("AFTER", 0)], on_mail=on_mail)
+    box = Mailbox(db.port, "boom_sub", [("BOOM", 0), ("AFTER", 0)], hook=explode)
     pub = Mailbox(db.port, "boom_pub")
     try:
         pub.comms.notify("BOOM", 1.0)
-        deadline = time.monotonic() + 5
-        while "BOOM" not in seen and time.monotonic() < deadline:
-            time.sleep(0.02)
+        box.wait(lambda: box.named("BOOM"), what="BOOM")
         for i in range(3):
             pub.comms.notify("AFTER", float(i))
-        while seen.count("AFTER") < 3 and time.monotonic() < deadline + 5:
-            time.sleep(0.02)
-        assert seen.count("AFTER") == 3
+        box.wait(lambda: len(box.named("AFTER")) == 3, what="3 x AFTER")
         assert box.comms.is_connected()
     finally:
         box.close()

@@ -760,7 +760,6 @@ class comms(base_async_comms):
         with self._state_lock:
             self._connected = True
         self._msgs_sent = 0
-        self._connected_event.set()
         self._say(f"connected to the MOOSDB at {self.get_description()} (community {self._community})")
         if self._on_connect is not None:
             try:
@@ -768,6 +767,8 @@ class comms(base_async_comms):
                     self._say("the on-connect callback returned False")
             except Exception:
                 _report_callback_error("on-connect")
+        # after on-connect, so that wait_until_connected() also means "registrations queued"
+        self._connected_event.set()
         connection.reader = threading.Thread(target=self._reading_loop, args=(connection,),
                                              name=f"{self._name} reading thread", daemon=True)
         connection.reader.start()

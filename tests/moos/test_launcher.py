@@ -162,6 +162,11 @@ def test_dry_run_prints_commands_and_prefers_a_real_moosdb(tmp_path):
                             capture_output=True, text=True, timeout=30)
     first = result.stdout.splitlines()[0]
     assert first.endswith(f"-m auvplume db {mission} MOOSDB --exit-with-parent")
+    # a ServerHost other than the loopback: the embedded DB listens on every interface
+    mission.write_text(mission.read_text().replace("ServerHost = localhost", "ServerHost = 192.0.2.7"))
+    result = subprocess.run(auvplume_command("launch", mission, "--dry-run"), capture_output=True, text=True,
+                            timeout=30)
+    assert result.stdout.splitlines()[0].endswith("MOOSDB --exit-with-parent --host 0.0.0.0")
 
 
 def test_overloads_write_a_plus_plus_copy(tmp_path):

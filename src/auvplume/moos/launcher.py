@@ -144,7 +144,11 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
         found = _find_program(spec.program, spec, block)
         is_db = False
         if spec.program == "MOOSDB" and found is None:
-            argv = [sys.executable, "-m", "auvplume", "db", *moos_params, "--exit-with-parent", *extra]
+            # Apps connect to ServerHost: unless it is this machine's loopback, listen on every
+            # interface, as MOOSDB does.
+            local = mission.server_host.lower() in ("localhost", "127.0.0.1")
+            host_args = [] if local else ["--host", "0.0.0.0"]
+            argv = [sys.executable, "-m", "auvplume", "db", *moos_params, "--exit-with-parent", *host_args, *extra]
             is_db = True
         elif spec.program == "pLogger" and found is None:
             argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]

@@ -183,13 +183,13 @@ PLUME = Plume(x=6.0, y=17.0, radius=1.2, density=0.8)
 SIM_RANGE, SIM_SAMPLES = 20.0, 600
 
 
-def sim_pings(scene: Scene, poses, angles):
+def sim_pings(scene: Scene, poses, angles, sector=(150, 250)):
     """(pose, 2301 frame) pairs as iPing360Device would publish them in auto-transmit mode."""
     samples, period = samples_and_period(SIM_RANGE, SIM_SAMPLES)
     for pose, angle in zip(poses, angles):
         data = scene.beam(pose, angle, samples, period)
         ping = Ping(AUTO_DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data,
-                    start_angle=150, stop_angle=250, num_steps=1, delay=0)
+                    start_angle=sector[0], stop_angle=sector[1], num_steps=1, delay=0)
         yield pose, encode_ping(ping)
 
 
@@ -287,6 +287,30 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
         client.notify("SONAR_TRANSMIT_ENABLE", 0)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark)
         assert app.alive()
+
+
+def test_mail_keeps_flowing_while_a_sweep_is_clustered(tmp_path):
+    """A slow sweep (DBSCAN on a fine grid) must not hold up the pings of the next one."""
+    scene = Scene(plumes=[Plume(x=0.0, y=13.0, radius=2.0, density=0.9)], seed=5)
+    scan = SectorScan(190, 210, 1)
+    angles = [next(scan) for _ in range(41)]  # two sweeps: 190 -> 210 -> 190
+    pings = list(sim_pings(scene, [Pose(0.0, 0.0, 0.0, 20.0)] * len(angles), angles, sector=(190, 210)))
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, clustering_method="dbscan", image_width=1200, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        configure(client, 190, 210, SIM_SAMPLES, SIM_RANGE)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        for pose, frame in pings:
+            publish_ping(client, pose, frame)
+        wait_for_scans(client, 2, timeout=120)
+        assert app.alive()
+    order = [(m.key, m.double) for m in client.mail
+             if m.key in ("PLUME_DETECTOR_NUM_SCANS", "PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS")]
+    second_sweep = order.index(("PLUME_DETECTOR_NUM_SCANS", 2.0))
+    first_result = [key for key, _ in order].index("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS")
+    assert second_sweep < first_result, order
+    centre = [float(v) for v in text(client.latest("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")).split(",")[:2]]
+    assert math.hypot(centre[0], centre[1] - 13.0) < 0.5
 
 
 # --------------------------------------------------------------------------------------------

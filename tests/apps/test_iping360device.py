@@ -195,6 +195,9 @@ def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
         assert text(w.latest("STATE")) == "DB Connected"
         assert text(w.latest("LOG_STATUS")) == "Disabled"
         assert app.alive()
+        mark = s.mark()
+        assert app.stop() == 0
+        s.wait_state("DB Disconnected", since=mark, timeout=5)
 
 
 @pytest.mark.parametrize("firmware, message_id", [(LEGACY_FW, DEVICE_DATA), (AUTO_FW, AUTO_DEVICE_DATA)])

@@ -5,12 +5,13 @@ PING_DATA frames, as iPing360Device and pNodeReporter would, and records what th
 """
 from __future__ import annotations
 
+import csv
 import math
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
+import pyproj
 import pytest
 
 from auvplume.detection import Detector, DetectorConfig, NavState
@@ -25,7 +26,8 @@ from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list
 
 APP = [sys.executable, "-m", "auvplume.apps.pPlumeDetector.app"]
 OUTPUTS = ["PLUME_DETECTOR_*", "VIEW_CIRCLE"]
-LAT0, LON0 = 47.389271, -53.134431
+LAT0, LON0 = 47.389271, -53.134431    # Holyrood, Newfoundland
+SCOTT_INLET = (71.376350, -70.076860)
 
 
 def mission(tmp_path: Path, port: int, **params) -> Path:
@@ -76,6 +78,16 @@ def wait_for_file(path: Path, timeout: float = 20.0) -> Path:
             raise TimeoutError(f"{path} was not written within {timeout:g} s")
         time.sleep(0.05)
     return path
+
+
+def assert_latlon_matches(rows, origin) -> None:
+    """CSV lat/lon agree with the local x/y from ``origin`` (an independent geodesic, 0.1 m)."""
+    geod = pyproj.Geod(ellps="WGS84")
+    for row in rows:
+        x, y = float(row["x_m"]), float(row["y_m"])
+        lon, lat, _ = geod.fwd(origin[1], origin[0], math.degrees(math.atan2(x, y)), math.hypot(x, y))
+        north, east = (lat - float(row["lat"])) * 111_000, (lon - float(row["lon"])) * 111_000 * math.cos(math.radians(lat))
+        assert math.hypot(north, east) < 0.1, row
 
 
 def tyler_frames(path: Path) -> list[bytes]:
@@ -157,8 +169,14 @@ def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
             client.notify("SONAR_PING_DATA", frame)
         published = wait_for_scans(client, len(expected))
         assert app.alive()
+        app.stop(grace=20)
 
     assert published == [centers_list(r.clusters) for r in expected]
+    root, = tmp_path.glob("plume_detector_data_*")
+    assert not (root / "viewable_images").exists()  # save_images = false
+    rows = list(csv.DictReader((root / "cluster_centers.csv").open()))
+    assert len(rows) == sum(len(r.clusters) for r in expected)
+    assert_latlon_matches(rows, (LAT0, LON0))  # the mission's LatOrigin/LongOrigin
     scans = [m.double for m in client.messages("PLUME_DETECTOR_NUM_SCANS")]
     assert scans == list(range(1, len(expected) + 1))
     counts = [m.double for m in client.messages("PLUME_DETECTOR_NUM_CLUSTERS")]
@@ -213,6 +231,8 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
 
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
         client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.notify("LAT_ORIGIN", SCOTT_INLET[0])  # overrides the mission's LatOrigin/LongOrigin
+        client.notify("LONG_ORIGIN", SCOTT_INLET[1])
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
         for pose, frame in pings:
@@ -245,8 +265,9 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
         assert (root / "viewable_images" / f"Scan_{n}_Img5_Clustered.png").exists()
         data = (root / "viewable_images" / f"Scan_{n}_Data.txt").read_text()
         assert f"Num Clusters: {len(lists[n - 1].split(':'))}" in data
-    rows = csv_path.read_text().splitlines()
-    assert rows[0].startswith("scan,") and len(rows) - 1 == sum(len(s.split(":")) for s in lists)
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) == sum(len(s.split(":")) for s in lists)
+    assert_latlon_matches(rows, SCOTT_INLET)
     assert (root / "track_detections.png").stat().st_size > 1000
 
 
@@ -257,6 +278,8 @@ def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(t
     bad_checksum = good[:-1] + bytes([good[-1] ^ 0xFF])
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
         client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.notify("LAT_ORIGIN", SCOTT_INLET[0])  # overrides the mission's LatOrigin/LongOrigin
+        client.notify("LONG_ORIGIN", SCOTT_INLET[1])
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
         for junk in (bad_checksum, b"not a ping at all"):
@@ -374,3 +397,59 @@ def test_replayed_log_gives_the_offline_detections(tmp_path):
         published = wait_for_scans(client, len(expected))
         assert app.alive()
     assert published == expected
+
+
+def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
+    scene = Scene(plumes=[PLUME], seed=9)
+    scan = SectorScan(150, 250, 1)
+    angles = [next(scan) for _ in range(201)]
+    pings = list(sim_pings(scene, vehicle_poses(len(angles)), angles))
+    db = MoosDB().start()
+    try:
+        with start(tmp_path, db, save_images="false") as app:
+            with Watcher(db.port, subscribe=OUTPUTS) as client:
+                client.wait_for("PLUME_DETECTOR_STATE_STRING")
+                configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+                client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+                for pose, frame in pings[:101]:
+                    publish_ping(client, pose, frame)
+                wait_for_scans(client, 1)
+            db.kill()
+            db.start()  # same port: the app reconnects and says where it is
+            with Watcher(db.port, subscribe=OUTPUTS) as client:
+                state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+                assert text(state) == "ACTIVE"
+                for pose, frame in pings[101:]:
+                    publish_ping(client, pose, frame)
+                lists = wait_for_scans(client, 1)
+                assert client.latest("PLUME_DETECTOR_NUM_SCANS").double == 2
+                assert app.alive()
+    finally:
+        db.stop()
+    x, y, _ = (float(v) for v in lists[-1].split(":")[0].split(","))
+    assert math.hypot(x - PLUME.x, y - PLUME.y) < 0.5
+
+
+def test_interface_and_example_are_printed_from_the_tables(tmp_path):
+    with run_process(APP + ["--interface"], log_path=tmp_path / "interface.log") as proc:
+        assert proc.wait(30) == 0
+        interface = proc.output()
+    for var in PlumeDetector.SUBSCRIBES + PlumeDetector.PUBLISHES:
+        assert var.name in interface
+    with run_process(APP + ["--example"], log_path=tmp_path / "example.log") as proc:
+        assert proc.wait(30) == 0
+        example = proc.output()
+    for param in PlumeDetector.PARAMETERS:
+        assert f"  {param.name} =" in example
+
+
+def test_the_example_mission_runs(tmp_path, repo_dir):
+    example = repo_dir / "apps" / "pPlumeDetector" / "example.moos"
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            run_process(APP + [example, f"--moos_port={db.port}"], cwd=tmp_path,
+                        log_path=tmp_path / "app.log") as app:
+        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+        assert text(state) == "DB_CONNECTED"
+        assert client.wait_for("PLUME_DETECTOR_STATUS_STRING").payload == b"GOOD"
+        assert app.alive()
+    assert "config warning" not in (tmp_path / "app.log").read_text()

@@ -181,3 +181,43 @@ def test_bad_configuration_is_reported(tmp_path):
                             timeout=30, cwd=tmp_path)
     assert result.returncode == 2
     assert "DoublePrecision" in result.stderr and "bad.moos:3" in result.stderr
+
+
+def test_sync_log_table(tmp_path):
+    mission = tmp_path / "sync.moos"
+    mission.write_text("""ProcessConfig = pLogger
+{
+  FileTimeStamp = false
+  File = SYNC
+  SyncLog = true @ 0.2
+  Log = NAV_X @ 0
+  Log = NAV_Y @ 0
+  Log = NOTE @ 0
+  Log = SKIPPED @ 0 NOSYNC
+}
+""")
+    with MoosDB() as db:
+        cmd = auvplume_command("log", mission, "--port", db.port, "--path", tmp_path)
+        with run_process(cmd, cwd=tmp_path) as logger:
+            slog = tmp_path / "SYNC" / "SYNC.slog"
+            with Watcher(db.port, subscribe=["LOGGER_DIRECTORY"]) as w:
+                w.wait_for("LOGGER_DIRECTORY", timeout=20)
+                w.notify("NAV_X", 1.25)
+                w.notify("NOTE", "strings are NaN")
+                wait_until(lambda: " 1.25 " in slog.read_text(), what="a NAV_X row", proc=logger)
+                rows_before = len(slog.read_text().splitlines())
+                wait_until(lambda: len(slog.read_text().splitlines()) > rows_before + 2, what="more rows",
+                           proc=logger)
+            logger.signal(signal.SIGTERM)
+            assert logger.wait(10) == 0
+    lines = slog.read_text().splitlines()
+    assert lines[0] == "%" * 59 and lines[3].startswith("%% LOGSTART")
+    assert lines[5:10] == ["%%   (1) TIME ", "%%   (2) NAV_X", "%%   (3) NAV_Y", "%%   (4) NOTE", "%" * 56]
+    assert lines[10] == f"{'%% TIME':<18} {'NAV_X':<18} {'NAV_Y':<18} {'NOTE':<18} "
+    assert lines[11].startswith("%% TIME            [")
+    data = [line.split() for line in lines if not line.startswith("%")]
+    assert all(len(row) == 4 for row in data)
+    with_x = [row for row in data if row[1] != "NaN"]
+    assert len(with_x) == 1 and with_x[0][1] == "1.25"           # printed once: only when fresh
+    assert all(row[2] == "NaN" and row[3] == "NaN" for row in data)
+    assert float(data[-1][0]) > float(data[0][0])

@@ -5,8 +5,9 @@ It reads ``ProcessConfig = pLogger`` (or the alias' block) with pLogger's keys
 ``WildCardLogging``, ``WildCardPattern``, ``WildCardOmitPattern``, ``WildcardExclusionLog``,
 ``AsyncLog``, ``File``, ``Path`` (or global ``GlobalLogPath``), ``FileTimeStamp``,
 ``UTCLogDirectories``, ``LogAuxSrc``, ``MarkExternalCommunityMessages``, ``MarkDataType``,
-``DoublePrecision``, ``LoggingDirectorySummaryFile``. It writes ``<Path>/<root>/<root>.alog``
-(banner, pLogger's columns), ``.blog`` (binary payloads, always created), ``.ylog``
+``DoublePrecision``, ``LoggingDirectorySummaryFile``, ``SyncLog = true @ P``. It writes
+``<Path>/<root>/<root>.alog`` (banner, pLogger's columns), ``.blog`` (binary payloads, always
+created), ``.slog`` (with SyncLog: the table of the ``Log =`` doubles every P s), ``.ylog``
 (MOOS_DEBUG/MOOS_SYSTEM), ``.xlog`` (with WildcardExclusionLog), ``._moos`` (banner + the mission
 file), and copies files posted as ``PLOGGER_CMD = COPY_FILE_REQUEST = path``. ``LOGGER_RESTART``
 opens a new session; ``LOGGER_DIRECTORY`` is published on connect and every 10 s.
@@ -21,7 +22,7 @@ Differences from pLogger, on purpose:
   every second, so the first value of a new variable is not missed; the explicit ``Log =``
   periods are then applied here (a variable is logged at most once per PERIOD of message time);
 * ``NOSYNC``/``MONITOR`` are matched case-insensitively;
-* ``SyncLog`` (.slog) and ``CompressAlogs`` are not implemented: a warning says so.
+* ``CompressAlogs`` and the slog's ``DynamicSyncLogColumns`` are not implemented: a warning says so.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig
 PROG = "auvplume log"
 DEFAULT_PERIOD = 2.0
 DIRECTORY_PERIOD = 10.0
+MIN_SYNC_PERIOD = 0.1
 SYSTEM_VARS = ("MOOS_DEBUG", "MOOS_SYSTEM")
 
 
@@ -55,6 +57,7 @@ class LogRequest:
     name: str
     period: float
     monitor: bool = False
+    sync: bool = True           # a column of the .slog unless NOSYNC
 
 
 def parse_log_request(value: str) -> LogRequest:
@@ -62,6 +65,7 @@ def parse_log_request(value: str) -> LogRequest:
     compact = "".join(value.split())
     name, _, rest = compact.partition("@")
     monitor = "MONITOR" in rest.upper()
+    sync = "NOSYNC" not in rest.upper()
     period_text = rest.split(",", 1)[0]
     for word in ("NOSYNC", "MONITOR"):
         period_text = period_text.replace(word, "").replace(word.lower(), "")
@@ -73,7 +77,7 @@ def parse_log_request(value: str) -> LogRequest:
             raise ConfigError(f"Log = {value!r}: period {period_text!r} is not a number") from None
     if not name:
         raise ConfigError(f"Log = {value!r} names no variable")
-    return LogRequest(name, max(0.0, period), monitor)
+    return LogRequest(name, max(0.0, period), monitor, sync)
 
 
 @dataclass
@@ -93,6 +97,7 @@ class Settings:
     mark_datatype: bool
     precision: int
     summary_file: str
+    sync_period: float | None    # None: no .slog
     warnings: list[str]
 
     @classmethod
@@ -126,8 +131,9 @@ class Settings:
         path = mission.global_value("GlobalLogPath") if mission is not None else None
         if path is None:
             path = conf("get", "Path", "./")
-        if block is not None and _synclog_true(block):
-            warnings.append("SyncLog (.slog) is not implemented; only the .alog is written")
+        sync_period = _sync_period(block) if block is not None else None
+        if block is not None and conf("get_int", "DynamicSyncLogColumns", 0) > 0:
+            warnings.append("DynamicSyncLogColumns is not implemented; the .slog has only the Log = columns")
         if conf("get_bool", "CompressAlogs", False):
             warnings.append("CompressAlogs is not implemented; the .alog is written uncompressed")
         settings = cls(
@@ -142,6 +148,7 @@ class Settings:
             mark_datatype=conf("get_bool", "MarkDataType", False),
             precision=conf("get_int", "DoublePrecision", 5),
             summary_file=conf("get", "LoggingDirectorySummaryFile", "./.LastOpenedMOOSLogDirectory"),
+            sync_period=sync_period,
             warnings=warnings,
         )
         return settings
@@ -153,9 +160,71 @@ class Settings:
         return any(fnmatch.fnmatchcase(name, p) for p in self.omit)
 
 
-def _synclog_true(block: ProcessConfig) -> bool:
-    value = block.get("SyncLog")
-    return value is not None and "".join(value.split()).split("@", 1)[0].lower() == "true"
+def _sync_period(block: ProcessConfig) -> float | None:
+    """``SyncLog = true [@ P]``: P seconds (default 1, at least 0.1), or None when off."""
+    entries = block.entries("SyncLog")
+    if not entries:
+        return None
+    value, line = entries[0]
+    flag, _, period = "".join(value.split()).partition("@")
+    if flag.lower() != "true":
+        return None
+    if not period:
+        return 1.0
+    try:
+        return max(MIN_SYNC_PERIOD, float(period))
+    except ValueError:
+        raise ConfigError(f"SyncLog = {value!r}: period {period!r} is not a number ({line.where()})") from None
+
+
+class SyncLog:
+    """pLogger's .slog: a row every period, one 18-wide column per ``Log =`` variable; a value
+    only if it is a double that changed since the previous row, else NaN (§1.5)."""
+
+    WIDTH = 18
+
+    def __init__(self, path: Path, shown: str, logstart: float, names: list[str], rel_time: float):
+        self.names = names
+        self.values: dict[str, float | None] = {}
+        self.fresh: set[str] = set()
+        self.rows = 0
+        self.file = open(path, "w", encoding="utf-8", errors="surrogateescape")
+        self.file.write(banner(shown, logstart))
+        self.file.write("%%   (1) TIME \n")
+        for k, name in enumerate(names, start=2):
+            self.file.write(f"%%   ({k}) {name}\n")
+        self.file.write("%" * 56 + "\n")
+        self._labels(rel_time)
+        self.file.flush()
+
+    def update(self, name: str, value) -> None:
+        if name in self.names:
+            self.values[name] = value if isinstance(value, float) else None
+            self.fresh.add(name)
+
+    def _labels(self, rel_time: float) -> None:
+        w = self.WIDTH
+        self.file.write(f"{'%% TIME':<{w}} " + "".join(f"{n:<{w}} " for n in self.names) + "\n")
+        stamp = f"[{rel_time:7.2f}]"
+        self.file.write(f"{'%% TIME':<{w}} " + f"{stamp:<{w}} " * len(self.names) + "\n")
+
+    def row(self, rel_time: float) -> None:
+        w = self.WIDTH
+        cells = []
+        for name in self.names:
+            value = self.values.get(name)
+            cells.append(f"{value:<{w}.6g} " if name in self.fresh and value is not None else f"{'NaN':<{w}} ")
+        self.file.write(f"{rel_time:<{w}.7g} " + "".join(cells) + "\n")
+        self.fresh.clear()
+        self.rows += 1
+        if self.rows % 30 == 1:  # pLogger labels again after rows 1, 31, 61...
+            self._labels(rel_time)
+
+    def flush(self) -> None:
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
 
 
 class Session:
@@ -183,6 +252,11 @@ class Session:
             self.xlog = ALogWriter(base / f"{root}.xlog", logstart, with_banner=False,
                                    double_precision=settings.precision, mark_datatype=settings.mark_datatype,
                                    blog_path=base / f"{root}.blog")
+        self.slog = None
+        if settings.sync_period is not None:
+            columns = [r.name for r in settings.requests.values() if r.sync]
+            self.slog = SyncLog(base / f"{root}.slog", f"{name}.slog", logstart, columns,
+                                pymoos.time() - logstart)
         self.ylog = open(base / f"{root}.ylog", "w", encoding="utf-8", errors="surrogateescape")
         self.ylog.write(banner(f"{name}.ylog", logstart))
         self.ylog.flush()
@@ -224,14 +298,16 @@ class Session:
 
     def flush(self) -> None:
         self.alog.flush()
-        if self.xlog is not None:
-            self.xlog.flush()
+        for extra in (self.xlog, self.slog):
+            if extra is not None:
+                extra.flush()
         self.ylog.flush()
 
     def close(self) -> None:
         self.alog.close()
-        if self.xlog is not None:
-            self.xlog.close()
+        for extra in (self.xlog, self.slog):
+            if extra is not None:
+                extra.close()
         self.ylog.close()
 
 
@@ -299,6 +375,8 @@ class Logger:
         if self.settings.async_log or destination is self.session.xlog:
             destination.write(msg.time(), name, source, value)
             self.lines += 1
+        if self.session.slog is not None:
+            self.session.slog.update(name, value)
         if name in SYSTEM_VARS:
             self.session.write_system(msg.time() - self.logstart, name, msg.source(), value)
 
@@ -354,8 +432,14 @@ class Logger:
         self.comms.run(self.host, self.port, self.name)
         started = _time.monotonic()
         next_directory = started + DIRECTORY_PERIOD
+        next_row = pymoos.time()
         try:
-            while not stop.wait(0.1):
+            while not stop.wait(0.05):
+                if self.settings.sync_period is not None and pymoos.time() >= next_row:
+                    next_row = pymoos.time() + self.settings.sync_period
+                    with self.lock:
+                        self.session.slog.row(pymoos.time() - self.logstart)
+                        self.session.slog.flush()
                 if self.restart_requested:
                     self.restart_requested = False
                     self.restart()
@@ -420,7 +504,7 @@ def main(argv: list[str] | None = None) -> int:
         community = mission.community if mission else None
         if block is not None and mission is not None:
             for key in block.unused_keys():
-                if key.lower() not in ("synclog", "compressalogs", "dynamicsynclogcolumns"):
+                if key.lower() not in ("compressalogs", "dynamicsynclogcolumns"):
                     say(f"warning: unknown parameter {key!r} in ProcessConfig = {block.name}")
         for warning in settings.warnings:
             say(f"warning: {warning}")

@@ -324,3 +324,13 @@ def test_app_clock_follows_the_time_warp(app_script, tmp_path):
                 assert abs(m.time - 4 * time.time()) < 4 * 5
             app.signal(signal.SIGTERM)
             assert app.wait(10) == 0
+
+
+def test_app_exits_when_the_db_refuses_its_name(app_script, db, tmp_path):
+    mission = write_mission(tmp_path, db.port)
+    with Watcher(db.port, [], name="pEcho_taken"):
+        out = subprocess.run([sys.executable, str(app_script), str(mission), "--moos_name=pEcho_taken"],
+                             capture_output=True, text=True, timeout=30)
+    assert out.returncode == 1
+    assert 'A client of this name ("pEcho_taken") already exists' in out.stderr
+    assert "the MOOS client stopped" in out.stderr

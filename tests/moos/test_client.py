@@ -296,3 +296,21 @@ def test_extensions_unregister_and_server_request(db):
     finally:
         sub.close()
         pub.close()
+
+
+def test_a_poisoned_client_gives_up_for_good(db, capfd):
+    first = Mailbox(db.port, "dup_name")
+    second = pymoos.comms()
+    second.set_quiet(True)
+    second.set_on_connect_callback(lambda: True)
+    try:
+        second.run("127.0.0.1", db.port, "dup_name")
+        deadline = time.monotonic() + 10
+        while second.is_running() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert not second.is_running() and not second.is_connected()
+        assert first.comms.is_connected()
+    finally:
+        second.close(True)
+        first.close()
+    assert 'A client of this name ("dup_name") already exists' in capfd.readouterr().err

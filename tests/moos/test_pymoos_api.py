@@ -321,3 +321,39 @@ def test_notify_bytes_match_pymoos(db, shared_file):
     assert [m.time for m in explicit] == [1234567890.5]
     assert all(abs(m.time - time.time()) < 30 for m in mine if m.source_aux != "aux_info")
     assert all(m.data_type == DataType.BINARY for m in mine if m.key == "GOLDEN_B")
+
+
+SWITCH_CHECK = (
+    "import auvplume.moos as m, sys; "
+    "print(m.backend, m.comms.__module__, m.time.__module__, sorted(set(m.__all__) - {'backend'})[:3])"
+)
+
+
+def test_auvplume_moos_pymoos_selects_an_importable_pymoos(tmp_path):
+    """With AUVPLUME_MOOS=pymoos the package re-exports whatever module ``import pymoos`` finds
+    (a stand-in module here: the real one needs libMOOS); without one it warns and falls back."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "pymoos.py").write_text(
+        "class comms: pass\nclass moos_msg: pass\nclass moos_msg_list(list): pass\n"
+        "class base_comms_object: pass\nclass base_sync_comms(base_comms_object): pass\n"
+        "class base_async_comms(base_sync_comms): pass\n"
+        "def time(apply_timewartping=True): return 0.0\nlocal_time = time\n"
+        "def set_moos_timewarp(warp): return True\ndef get_moos_timewarp(): return 1.0\n"
+        "def is_little_end_in(): return True\n")
+    env = dict(os.environ, AUVPLUME_MOOS="pymoos", PYTHONPATH=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", SWITCH_CHECK], env=env, capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[:3] == ["pymoos", "pymoos", "pymoos"]
+
+    env = dict(os.environ, AUVPLUME_MOOS="pymoos", PYTHONPATH=str(tmp_path / "empty"))
+    out = subprocess.run([sys.executable, "-c", SWITCH_CHECK], env=env, capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0 and out.stdout.split()[:2] == ["embedded", "auvplume.moos.client"]
+    assert "pymoos cannot be imported" in out.stderr
+
+    env = {k: v for k, v in os.environ.items() if k != "AUVPLUME_MOOS"}
+    env["PYTHONPATH"] = str(tmp_path)
+    out = subprocess.run([sys.executable, "-c", SWITCH_CHECK], env=env, capture_output=True, text=True, timeout=30)
+    assert out.stdout.split()[0] == "embedded" and out.stderr == ""

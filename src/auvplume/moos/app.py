@@ -383,7 +383,8 @@ class MOOSApp:
         self.comms.run(host, int(port), self.moos_name)
         status = 0
         try:
-            self._loop()
+            if not self._loop():
+                status = 1
         finally:
             try:
                 self.on_quit()
@@ -406,7 +407,8 @@ class MOOSApp:
             self._wake.set()
         return True
 
-    def _loop(self) -> None:
+    def _loop(self) -> bool:
+        """Run until stop(); False if the MOOS client gave up for good (the DB refused the name)."""
         warp = _moos.get_moos_timewarp()
         period = 1.0 / (self.app_tick * warp)
         min_gap = 1.0 / (self.max_app_tick * warp) if self.max_app_tick > 0 else 0.0
@@ -415,6 +417,10 @@ class MOOSApp:
         last_iterate = -math.inf
         mail_since_iterate = False
         while not self._stopping:
+            if not self.comms.is_running():
+                print(f"{self.alias}: the MOOS client stopped (is another process called "
+                      f"{self.moos_name!r} connected?); exiting", file=sys.stderr, flush=True)
+                return False
             if self._connect_pending:
                 self._connect_pending = False
                 self._handle_connect()
@@ -437,6 +443,7 @@ class MOOSApp:
             timeout = min(_WAIT_SLICE, max(0.0, wake_at - _time.monotonic()))
             if timeout > 0 and self._wake.wait(timeout):
                 self._wake.clear()
+        return True
 
     def _handle_connect(self) -> None:
         self._sent_registrations.clear()
@@ -711,7 +718,7 @@ def run_app(app_cls: type[MOOSApp], argv: list[str] | None = None) -> int:
     """``App file.moos [alias] [options]``: print a table, or configure, connect and run.
 
     Exit status: 0 after a signal or a printed table, 1 for a configuration error (its message
-    names the key and the file), 2 for a bad command line.
+    names the key and the file) or when the MOOSDB refused the app's name, 2 for a bad command line.
     """
     argv = sys.argv[1:] if argv is None else list(argv)
     name = app_cls.NAME

@@ -1,0 +1,472 @@
+"""The plume detector (thesis ch. 3): pings and navigation in, georeferenced clusters out.
+
+Per ping (cheap, :meth:`Detector.add_ping`): range-gating (Eq. 3.1-3.2) and segmentation,
+stored by device angle with the navigation at that moment. Per sweep (heavy,
+:meth:`Detector.process`, thread-safe): grid conversion, clustering and georeferencing of a
+snapshot, so a MOOS app can process one sweep on a worker thread while pings keep arriving.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from auvplume.detection.clustering import METHODS, ClusterResult, cluster
+from auvplume.detection.geometry import (
+    FULL_TURN,
+    NavState,
+    PolarGrid,
+    SonarMount,
+    body_to_local,
+    image_to_instrument,
+    instrument_bearing_grads,
+)
+from auvplume.detection.sweep import SweepTracker
+
+SAMPLE_TICK_S = 25e-9
+
+
+@dataclass
+class DetectorConfig:
+    """The detector's parameters (thesis Table 3.1), with the thesis' values as defaults.
+
+    Attributes
+    ----------
+    segmentation_threshold_percent : float
+        A sample is a positive detection when strictly greater than this share of 255.
+    block_width_m : float
+        Clustering block width in metres.
+    min_fill_percent : float
+        A block is high-density when more than this share of its pixels is positive.
+    noise_range_m : float
+        Samples nearer than this are zeroed (the transmit ring-down).
+    image_width_px : int
+        Width of the square Cartesian grid.
+    instrument_offset_x_m, instrument_offset_y_m : float
+        Sonar position from the navigation reference: metres forward and to starboard.
+    range_m : float
+        Sonar range, used when a ping's own range is unknown (no sample period).
+    speed_of_sound : float
+        m/s, for a ping's range from its sample period (Eq. 3.2).
+    clustering_method : {"block", "dbscan"}
+    mount : SonarMount
+    """
+
+    segmentation_threshold_percent: float = 30.0
+    block_width_m: float = 1.0
+    min_fill_percent: float = 30.0
+    noise_range_m: float = 2.0
+    image_width_px: int = 400
+    instrument_offset_x_m: float = 3.0
+    instrument_offset_y_m: float = 0.0
+    range_m: float = 15.0
+    speed_of_sound: float = 1500.0
+    clustering_method: str = "block"
+    mount: SonarMount = SonarMount()
+
+    def __post_init__(self):
+        def need(ok, name, what):
+            if not ok:
+                raise ValueError(f"DetectorConfig.{name} must be {what}, got {getattr(self, name)!r}")
+
+        def finite(name):
+            value = getattr(self, name)
+            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+        for name in ("segmentation_threshold_percent", "min_fill_percent"):
+            need(finite(name) and 0 <= getattr(self, name) <= 100, name, "a percentage 0..100")
+        for name in ("block_width_m", "range_m", "speed_of_sound"):
+            need(finite(name) and getattr(self, name) > 0, name, "a positive number")
+        need(finite("noise_range_m") and self.noise_range_m >= 0, "noise_range_m", "a number >= 0")
+        for name in ("instrument_offset_x_m", "instrument_offset_y_m"):
+            need(finite(name), name, "a finite number")
+        need(isinstance(self.image_width_px, int) and not isinstance(self.image_width_px, bool)
+             and self.image_width_px >= 8, "image_width_px", "a whole number of pixels >= 8")
+        need(self.clustering_method in METHODS, "clustering_method", f"one of {', '.join(METHODS)}")
+        need(isinstance(self.mount, SonarMount), "mount", "a SonarMount")
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """One detection, georeferenced.
+
+    Attributes
+    ----------
+    x_m, y_m : float
+        Centre in local metres east and north (Eq. 3.6-3.13).
+    radius_m : float
+        Eq. 3.14.
+    lat, lon : float or None
+        Centre in degrees (WGS84), when the detector knows the mission origin.
+    row, col, radius_px : float
+        Centre and radius in grid pixels.
+    sonar_range_m : float
+        Distance of the centre from the sonar.
+    device_angle : int
+        The scanned beam nearest the centre, whose navigation placed it.
+    """
+
+    x_m: float
+    y_m: float
+    radius_m: float
+    lat: float | None
+    lon: float | None
+    row: float
+    col: float
+    radius_px: float
+    sonar_range_m: float = math.nan
+    device_angle: int = -1
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """A finished sweep: a consistent snapshot that :meth:`Detector.process` works from.
+
+    Attributes
+    ----------
+    segmented : ndarray of uint8, shape (400, n_samples)
+        Segmented beams (0/1), row = device angle; zero where no beam was received.
+    intensities : ndarray of uint8, shape (400, n_samples)
+        The range-gated intensities of the same beams.
+    present : ndarray of bool, shape (400,)
+        Device angles received in this sweep.
+    nav : ndarray of float64, shape (400, 3)
+        x, y, heading recorded with each beam (NaN where absent); see :meth:`nav_at`.
+    angles : tuple of int
+        Device angles in the order received.
+    range_m : float
+        Sonar range of the beams.
+    scan_index : int
+        1 for the detector's first sweep, 2 for the next...
+    complete : bool
+        True when the sweep ran limit to limit (or a whole turn); False for the first sweep
+        when it began mid-sector, after a jump of the head or a settings change, and for
+        :meth:`Detector.flush`.
+    num_steps : int
+        Gradians between beams; gaps narrower than a step are filled from the nearest beam.
+    """
+
+    segmented: np.ndarray
+    intensities: np.ndarray
+    present: np.ndarray
+    nav: np.ndarray
+    angles: tuple
+    range_m: float
+    scan_index: int
+    complete: bool
+    num_steps: int = 1
+
+    def nav_at(self, angle: int) -> NavState:
+        x, y, heading = self.nav[angle]
+        return NavState(float(x), float(y), float(heading))
+
+
+@dataclass
+class SweepResult:
+    """What the detector found in one sweep.
+
+    Attributes
+    ----------
+    scan_index : int
+    clusters : list of Cluster
+        Sorted by radius, largest first.
+    cluster_result : ClusterResult
+        The clustering images, on the grid.
+    grid : ndarray of uint8
+        The segmented Cartesian grid that was clustered (0/1, bow up, starboard right).
+    intensity_grid : ndarray of uint8
+        The range-gated intensities on the same grid, for pictures (computed when first read).
+    block_width_px : int
+    clustering_secs, total_secs : float
+        Time spent clustering, and in all of :meth:`Detector.process`.
+    range_m : float
+    complete : bool
+        As :attr:`Sweep.complete`.
+    """
+
+    scan_index: int
+    clusters: list
+    cluster_result: ClusterResult
+    grid: np.ndarray
+    block_width_px: int
+    clustering_secs: float
+    total_secs: float
+    range_m: float = math.nan
+    complete: bool = True
+    _intensity_grid: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def intensity_grid(self) -> np.ndarray:
+        if callable(self._intensity_grid):
+            self._intensity_grid = self._intensity_grid()
+        return self._intensity_grid
+
+
+def ping_range_m(sample_period: int, num_samples: int, speed_of_sound: float) -> float:
+    """Total range of a ping from its sample period in 25 ns ticks (Eq. 3.2).
+
+    Examples
+    --------
+    >>> round(ping_range_m(222, 1200, 1500.0), 3)
+    4.995
+    """
+    return SAMPLE_TICK_S * sample_period * speed_of_sound * num_samples / 2.0
+
+
+def range_gate(intensities: np.ndarray, noise_range_m: float, range_m: float) -> np.ndarray:
+    """A copy with the samples within ``noise_range_m`` of the sonar zeroed (Eq. 3.1).
+
+    Examples
+    --------
+    >>> range_gate(np.full(10, 200, np.uint8), noise_range_m=1.2, range_m=5.0)
+    array([  0,   0, 200, 200, 200, 200, 200, 200, 200, 200], dtype=uint8)
+    """
+    gated = np.array(intensities, dtype=np.uint8, copy=True)
+    n_noise = int(noise_range_m / range_m * len(gated))
+    gated[: max(0, n_noise)] = 0
+    return gated
+
+
+def segment(intensities: np.ndarray, threshold_percent: float) -> np.ndarray:
+    """1 where an intensity is strictly greater than ``threshold_percent`` of 255, else 0.
+
+    Examples
+    --------
+    >>> segment(np.array([76, 77, 255, 0], np.uint8), 30.0)   # 30 % of 255 = 76.5
+    array([0, 1, 1, 0], dtype=uint8)
+    """
+    return (np.asarray(intensities) > threshold_percent / 100.0 * 255.0).view(np.uint8)
+
+
+class _Buffer:
+    """The sweep being accumulated."""
+
+    def __init__(self, num_samples: int, range_m: float):
+        self.num_samples = num_samples
+        self.range_m = range_m
+        self.segmented = np.zeros((FULL_TURN, num_samples), np.uint8)
+        self.intensities = np.zeros((FULL_TURN, num_samples), np.uint8)
+        self.present = np.zeros(FULL_TURN, bool)
+        self.nav = np.full((FULL_TURN, 3), np.nan)
+        self.angles: list[int] = []
+        self.whole = True  # no settings change or jump cut it short
+
+    def store(self, angle, gated, segmented, nav: NavState):
+        self.intensities[angle] = gated
+        self.segmented[angle] = segmented
+        self.present[angle] = True
+        self.nav[angle] = (nav.x, nav.y, nav.heading)
+        self.angles.append(angle)
+
+    def to_sweep(self, scan_index: int, complete: bool, num_steps: int) -> Sweep:
+        return Sweep(self.segmented, self.intensities, self.present, self.nav, tuple(self.angles),
+                     self.range_m, scan_index, complete, num_steps)
+
+
+class Detector:
+    """Feed pings and navigation; get clusters per sweep (thesis Fig. 3.3).
+
+    Parameters
+    ----------
+    config : DetectorConfig, optional
+    origin : (lat, lon), optional
+        Mission origin (MOOS ``LatOrigin``, ``LongOrigin``); without it clusters have no lat/lon.
+
+    Notes
+    -----
+    :meth:`add_ping` and :meth:`set_sector` change the detector and belong to one thread;
+    :meth:`process` only reads its :class:`Sweep` and the configuration, so sweeps can be
+    processed on another thread (or several) while pings keep arriving.
+
+    Examples
+    --------
+    A 5 m sweep from 150 to 250 gradians with a strong echo 2.5 m out at device angle 195:
+
+    >>> from types import SimpleNamespace as Ping
+    >>> config = DetectorConfig(block_width_m=0.25, noise_range_m=0.5, instrument_offset_x_m=0.0)
+    >>> detector = Detector(config)
+    >>> detector.set_sector(150, 250)
+    >>> def ping(angle):
+    ...     data = np.zeros(1200, np.uint8)
+    ...     if 190 <= angle <= 200:
+    ...         data[560:640] = 200
+    ...     return Ping(angle=angle, data=data, sample_period=222)
+    >>> results = [detector.feed(ping(a), NavState(0.0, 0.0, 0.0)) for a in range(150, 251)]
+    >>> result = results[-1]
+    >>> len(result.clusters), round(result.clusters[0].sonar_range_m, 1)
+    (1, 2.5)
+    """
+
+    def __init__(self, config: DetectorConfig | None = None, origin: tuple[float, float] | None = None):
+        self.config = config if config is not None else DetectorConfig()
+        self.origin = origin
+        self._local_grid = None
+        if origin is not None:
+            from auvplume.geodesy import LocalGrid
+
+            self._local_grid = LocalGrid(float(origin[0]), float(origin[1]))
+        self.tracker = SweepTracker()
+        self.num_steps = 1
+        self._buffer: _Buffer | None = None
+        self.scan_count = 0
+        self.ignored_pings = 0  # pings without data (head moves with transmit = 0)
+
+    # -- accumulation (one thread) -------------------------------------------------------------
+
+    def set_sector(self, start_grads=None, stop_grads=None, num_steps: int = 1) -> None:
+        """Sector limits (device gradians, clockwise from start to stop) and the step.
+
+        ``None`` limits end sweeps on reversals and whole turns only. The sweep in progress is
+        dropped.
+        """
+        self.tracker = SweepTracker(start_grads, stop_grads, num_steps)
+        self.num_steps = self.tracker.num_steps
+        self._buffer = None
+
+    def add_ping(self, ping, nav: NavState) -> Sweep | None:
+        """Gate, segment and store one ping; the finished :class:`Sweep` when it ends one.
+
+        ``ping`` needs ``angle`` (device gradians), ``data`` (uint8 samples) and
+        ``sample_period`` (25 ns ticks; 0 or None: use ``config.range_m``), as
+        :class:`auvplume.ping360.messages.Ping` has. A ping without data is ignored; a bad one
+        raises ValueError and leaves the detector as it was.
+        """
+        data = np.asarray(ping.data)
+        if data.dtype != np.uint8 or data.ndim != 1:
+            data = np.frombuffer(bytes(ping.data), np.uint8)
+        angle = ping.angle
+        if isinstance(angle, bool) or not isinstance(angle, (int, np.integer)) or not 0 <= angle < FULL_TURN:
+            raise ValueError(f"ping angle must be a whole number of gradians 0..399, got {angle!r}")
+        angle = int(angle)
+        if len(data) == 0:
+            self.ignored_pings += 1
+            return None
+        config = self.config
+        sample_period = getattr(ping, "sample_period", None)
+        if sample_period:
+            range_m = ping_range_m(sample_period, len(data), config.speed_of_sound)
+        else:
+            range_m = config.range_m
+        if not (math.isfinite(range_m) and range_m > 0):
+            raise ValueError(f"ping range must be positive, got {range_m!r} m")
+        gated = range_gate(data, config.noise_range_m, range_m)
+        segmented = segment(gated, config.segmentation_threshold_percent)
+
+        done = self.tracker.update(angle)
+        buffer = self._buffer
+        if buffer is None or self.tracker.restarted:
+            buffer = self._buffer = _Buffer(len(data), range_m)
+        elif buffer.num_samples != len(data) or buffer.range_m != range_m:
+            # Settings changed: the beams so far cannot share a grid with this one.
+            buffer = self._buffer = _Buffer(len(data), range_m)
+            buffer.whole = False
+        buffer.store(angle, gated, segmented, nav)
+        if not done:
+            return None
+        self.scan_count += 1
+        sweep = buffer.to_sweep(self.scan_count, self.tracker.last_sweep_full and buffer.whole,
+                                self.num_steps)
+        self._buffer = _Buffer(len(data), range_m)
+        if self.tracker.turned:  # the turning beam also begins the next sweep
+            self._buffer.store(angle, gated, segmented, nav)
+        return sweep
+
+    def flush(self) -> Sweep | None:
+        """The sweep in progress, marked incomplete (e.g. at the end of a log), or None."""
+        buffer, self._buffer = self._buffer, None
+        if buffer is None or not buffer.angles:
+            return None
+        self.scan_count += 1
+        return buffer.to_sweep(self.scan_count, False, self.num_steps)
+
+    def feed(self, ping, nav: NavState) -> SweepResult | None:
+        """:meth:`add_ping` then, when a sweep ends, :meth:`process` (for offline use)."""
+        sweep = self.add_ping(ping, nav)
+        return None if sweep is None else self.process(sweep)
+
+    # -- processing (thread-safe) --------------------------------------------------------------
+
+    @staticmethod
+    def _beam_sources(present: np.ndarray, num_steps: int) -> np.ndarray:
+        """For each device angle, the received beam that stands for it (-1: none).
+
+        With ``num_steps`` > 1 the head skips angles; each is filled from the nearest beam within
+        half a step, so the grid has no radial gaps.
+        """
+        angles = np.arange(FULL_TURN)
+        source = np.where(present, angles, -1)
+        best = np.where(present, 0, FULL_TURN)
+        for offset in range(1, num_steps // 2 + 1):
+            for sign in (-1, 1):
+                candidate = (angles + sign * offset) % FULL_TURN
+                better = present[candidate] & (offset < best)
+                source = np.where(better, candidate, source)
+                best = np.where(better, offset, best)
+        return source
+
+    def process(self, sweep: Sweep) -> SweepResult:
+        """Grid, cluster and georeference a sweep (thesis steps 3-5)."""
+        started = time.perf_counter()
+        config = self.config
+        width = config.image_width_px
+        source = self._beam_sources(sweep.present, sweep.num_steps)
+        rows = source[config.mount.device_angle_of_grid_row()]
+        rows = rows[np.r_[FULL_TURN - 1, 0:FULL_TURN, 0]]  # wrapped by one row each side
+        missing = rows < 0
+        rows = np.where(missing, 0, rows)
+        polar = sweep.segmented[rows]
+        polar[missing] = 0
+        gridder = PolarGrid.get(sweep.segmented.shape[1], width)
+        grid = gridder.convert_wrapped(polar)
+
+        def intensity_grid():
+            polar_intensity = sweep.intensities[rows]
+            polar_intensity[missing] = 0
+            return gridder.convert_wrapped(polar_intensity)
+
+        clustering_started = time.perf_counter()
+        result = cluster(grid, sweep.range_m, config.block_width_m, config.min_fill_percent,
+                         config.clustering_method)
+        clustering_secs = time.perf_counter() - clustering_started
+
+        clusters = [self._georeference(sweep, source, row, col, radius)
+                    for (row, col), radius in zip(result.centers, result.radii)]
+        clusters.sort(key=lambda c: c.radius_px, reverse=True)
+        return SweepResult(
+            scan_index=sweep.scan_index,
+            clusters=clusters,
+            cluster_result=result,
+            grid=grid,
+            block_width_px=result.block_width_px,
+            clustering_secs=clustering_secs,
+            total_secs=time.perf_counter() - started,
+            range_m=sweep.range_m,
+            complete=sweep.complete,
+            _intensity_grid=intensity_grid,
+        )
+
+    def _georeference(self, sweep: Sweep, source: np.ndarray, row, col, radius_px) -> Cluster:
+        config = self.config
+        width = config.image_width_px
+        forward, starboard = image_to_instrument(row, col, width, sweep.range_m)
+        bearing = instrument_bearing_grads(forward, starboard)
+        angle = int(round(config.mount.device_angle(bearing))) % FULL_TURN
+        beam = int(source[angle])
+        if beam < 0:  # not scanned in this sweep: the nearest beam that was
+            scanned = np.flatnonzero(sweep.present)
+            distance = np.abs((scanned - angle + FULL_TURN // 2) % FULL_TURN - FULL_TURN // 2)
+            beam = int(scanned[np.argmin(distance)])
+        nav = sweep.nav_at(beam)
+        east, north = body_to_local(forward + config.instrument_offset_x_m,
+                                    starboard + config.instrument_offset_y_m, nav)
+        lat = lon = None
+        if self._local_grid is not None:
+            lat, lon = (float(v) for v in self._local_grid.to_latlon(east, north))
+        k = 2.0 * sweep.range_m / width
+        return Cluster(
+            x_m=float(east), y_m=float(north), radius_m=float(radius_px * k), lat=lat, lon=lon,
+            row=float(row), col=float(col), radius_px=float(radius_px),
+            sonar_range_m=float(math.hypot(forward, starboard)), device_angle=beam,
+        )

@@ -1,0 +1,321 @@
+"""``auvplume demo``: the simulated Scott Inlet mission, end to end, on the embedded MOOS.
+
+It expands ``missions/sim`` with nsplug macros into an output folder, launches it with
+``auvplume launch`` under time warp, follows the mission's MODE live, stops everything when the
+helm posts ``MISSION = complete``, then reads the pLogger .alog back and summarises: sonar
+detections, survey waypoints, the sample waypoint and the true seep, ending with
+``sample waypoint error: <metres> m``; and it draws the mission (``mission.png``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from auvplume.missions import MISSIONS_DIR
+from auvplume.moos.mission import preprocess
+
+SIM_DIR = MISSIONS_DIR / "sim"
+PHASE_VARIABLES = ("MODE", "MISSION", "PLUME_DETECTOR_NUM_CLUSTERS", "SURVEY_UPDATES",
+                   "FLUORESCENCE_WAYPOINTS", "RETURN_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="auvplume demo",
+        description="Run the simulated plume mission (Search -> Survey -> Sample) on the embedded "
+                    "MOOS, then summarise it and draw it.")
+    parser.add_argument("--out", type=Path, default=Path("auvplume_demo"),
+                        help="output folder for the expanded mission, logs and picture (default: %(default)s)")
+    parser.add_argument("--warp", type=float, default=10.0, help="MOOS time warp (default: %(default)s)")
+    parser.add_argument("--seep", default="70,8", help="true seep position x,y in local metres (default: %(default)s)")
+    parser.add_argument("--search-points", default="0,0 : 140,0 : 140,70 : 0,70",
+                        help="search waypoints (default: %(default)s)")
+    parser.add_argument("--no-sonar-target", action="store_true",
+                        help="no bubble plume for the sonar: exercises the fluorescence-survey fallback")
+    parser.add_argument("--no-fluorescence", action="store_true",
+                        help="no PAH signal: the mission ends with RETURN_REQ")
+    parser.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
+    parser.add_argument("--timeout", type=float, default=300.0,
+                        help="give up after this many wall-clock seconds (default: %(default)s)")
+    parser.add_argument("--define", action="append", default=[], metavar="MACRO=VALUE",
+                        help="extra nsplug macro for the mission files (repeatable)")
+    parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    return parser
+
+
+def expand_mission(out: Path, defines: dict[str, str]) -> Path:
+    """Write the nsplug-expanded mission and behaviours into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "logs").mkdir(exist_ok=True)
+    moos = out / "targ_plume_sim.moos"
+    moos.write_text(preprocess(SIM_DIR / "plume_sim.moos", defines))
+    (out / "plume_sim.bhv").write_text(preprocess(SIM_DIR / "plume_sim.bhv", defines))
+    return moos
+
+
+@dataclass
+class Summary:
+    seep: tuple[float, float]
+    track: list[tuple[float, float]] = field(default_factory=list)
+    detections: list[tuple[float, float, float]] = field(default_factory=list)
+    survey_waypoints: list[tuple[float, float]] = field(default_factory=list)
+    survey_source: str = ""
+    sample_waypoint: tuple[float, float] | None = None
+    pah: list[tuple[float, float, float]] = field(default_factory=list)
+    modes: list[str] = field(default_factory=list)
+    return_requested_by: str = ""
+    mission_complete: bool = False
+
+    @property
+    def sample_error_m(self) -> float | None:
+        if self.sample_waypoint is None:
+            return None
+        return math.dist(self.sample_waypoint, self.seep)
+
+
+def _points(polygon: str) -> list[tuple[float, float]]:
+    from auvplume.sim.geometry import PointSpecError, parse_points
+
+    text = polygon.split("=", 1)[1] if polygon.strip().lower().startswith(("polygon", "points")) else polygon
+    try:
+        return parse_points(text)
+    except PointSpecError:
+        return []
+
+
+def summarise(alog_path: Path, seep: tuple[float, float]) -> Summary:
+    """Read the mission's .alog into what the demo reports."""
+    from auvplume.moos.alog import read_alog
+
+    log = read_alog(alog_path, report=False)
+    summary = Summary(seep)
+    x = y = None
+    search_active = False
+    for entry in log.sorted_entries():
+        name, value = entry.name, entry.value
+        if name == "NAV_X":
+            x = value
+        elif name == "NAV_Y":
+            y = value
+            if x is not None:
+                summary.track.append((x, y))
+        elif name == "SEARCH_ACTIVE":
+            search_active = value == "true"
+        elif name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and value and search_active:
+            for item in str(value).split(":"):
+                try:
+                    cx, cy, r = (float(v) for v in item.split(","))
+                except ValueError:
+                    continue
+                summary.detections.append((cx, cy, r))
+        elif name == "SURVEY_UPDATES":
+            summary.survey_waypoints = list(dict.fromkeys(_points(str(value))))
+            summary.survey_source = entry.src
+        elif name == "FLUORESCENCE_WAYPOINTS":
+            points = _points(str(value))
+            summary.sample_waypoint = points[0] if points else None
+        elif name == "UVILUX_PAH_FLUORESCENCE" and x is not None and y is not None:
+            summary.pah.append((x, y, float(value)))
+        elif name == "MODE" and (not summary.modes or summary.modes[-1] != value):
+            summary.modes.append(str(value))
+        elif name == "RETURN_REQ" and value == "true" and not summary.return_requested_by:
+            summary.return_requested_by = entry.src
+        elif name == "MISSION" and value == "complete":
+            summary.mission_complete = True
+    return summary
+
+
+def report(summary: Summary, preamble: list[str] = ()) -> str:
+    """The demo's summary; its last line is ``sample waypoint error: <metres> m``."""
+    lines = ["", "auvplume demo: simulated Scott Inlet mission", "=" * 46, *preamble]
+    phases = [m.split(":")[-1] for m in summary.modes if m.startswith("ACTIVE")]
+    compact = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+    lines.append(f"modes flown:         {' -> '.join(compact) or 'none'}")
+    lines.append(f"mission complete:    {'yes' if summary.mission_complete else 'NO'}")
+    lines.append(f"track:               {len(summary.track)} nav fixes")
+    if summary.detections:
+        mx = sum(d[0] for d in summary.detections) / len(summary.detections)
+        my = sum(d[1] for d in summary.detections) / len(summary.detections)
+        lines.append(f"sonar detections:    {len(summary.detections)} clusters during search, "
+                     f"mean at ({mx:.1f}, {my:.1f}) m")
+    else:
+        lines.append("sonar detections:    none during search")
+    if summary.survey_waypoints:
+        points = " : ".join(f"{px:.1f},{py:.1f}" for px, py in summary.survey_waypoints)
+        lines.append(f"survey waypoints:    {points}  (from {summary.survey_source})")
+    else:
+        lines.append("survey waypoints:    none")
+    lines.append(f"PAH readings:        {len(summary.pah)}")
+    if summary.return_requested_by and summary.sample_waypoint is None:
+        lines.append(f"return requested by: {summary.return_requested_by}")
+    lines.append(f"true seep:           {summary.seep[0]:.1f}, {summary.seep[1]:.1f}")
+    if summary.sample_waypoint is not None:
+        sx, sy = summary.sample_waypoint
+        lines.append(f"sample waypoint:     {sx:.1f}, {sy:.1f}")
+        lines.append(f"sample waypoint error: {summary.sample_error_m:.2f} m")
+    else:
+        lines.append("sample waypoint:     none")
+        lines.append("sample waypoint error: n/a m")
+    return "\n".join(lines)
+
+
+def draw(summary: Summary, path: Path, survey_width: float, survey_height: float) -> None:
+    """Track, detections, survey areas, PAH readings, sample point and truth, as a PNG."""
+    import cv2
+    import numpy as np
+
+    xs = [p[0] for p in summary.track] + [summary.seep[0]]
+    ys = [p[1] for p in summary.track] + [summary.seep[1]]
+    for wx, wy in summary.survey_waypoints:
+        xs += [wx - survey_width / 2, wx + survey_width / 2]
+        ys += [wy - survey_height / 2, wy + survey_height / 2]
+    x0, x1, y0, y1 = min(xs) - 15, max(xs) + 15, min(ys) - 15, max(ys) + 15
+    scale = 900.0 / max(x1 - x0, y1 - y0)
+    width, height = int((x1 - x0) * scale) + 1, int((y1 - y0) * scale) + 1 + 120
+    image = np.full((height, width, 3), 255, np.uint8)
+
+    def px(x, y):
+        return int(round((x - x0) * scale)), int(round((y1 - y) * scale))
+
+    if summary.pah:
+        values = np.array([v for _, _, v in summary.pah])
+        lo, hi = np.percentile(values, 5), max(np.percentile(values, 99.5), np.percentile(values, 5) + 1e-6)
+        colours = cv2.applyColorMap(np.clip((values - lo) / (hi - lo) * 255, 0, 255).astype(np.uint8)[:, None],
+                                    cv2.COLORMAP_VIRIDIS)[:, 0]
+        for (x, y, _), colour in zip(summary.pah, colours):
+            cv2.circle(image, px(x, y), 3, tuple(int(c) for c in colour), -1)
+    if len(summary.track) > 1:
+        cv2.polylines(image, [np.array([px(x, y) for x, y in summary.track], np.int32)], False, (90, 90, 90), 1,
+                      cv2.LINE_AA)
+    for wx, wy in summary.survey_waypoints:
+        cv2.rectangle(image, px(wx - survey_width / 2, wy + survey_height / 2),
+                      px(wx + survey_width / 2, wy - survey_height / 2), (200, 120, 0), 2)
+    for cx, cy, r in summary.detections:
+        cv2.circle(image, px(cx, cy), max(2, int(r * scale)), (0, 0, 220), 1, cv2.LINE_AA)
+    cv2.drawMarker(image, px(*summary.seep), (0, 170, 255), cv2.MARKER_STAR, 22, 2)
+    if summary.sample_waypoint is not None:
+        cv2.drawMarker(image, px(*summary.sample_waypoint), (0, 160, 0), cv2.MARKER_TILTED_CROSS, 22, 3)
+    legend = [("track", (90, 90, 90)), ("sonar detections", (0, 0, 220)), ("survey areas", (200, 120, 0)),
+              ("PAH readings (low..high)", (84, 140, 33)), ("sample waypoint", (0, 160, 0)),
+              ("true seep", (0, 170, 255))]
+    top = height - 115
+    for i, (text, colour) in enumerate(legend):
+        y = top + 18 * i
+        cv2.rectangle(image, (12, y - 10), (28, y + 2), colour, -1)
+        cv2.putText(image, text, (36, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    if summary.sample_error_m is not None:
+        cv2.putText(image, f"sample waypoint error: {summary.sample_error_m:.2f} m", (width // 2, top),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.imwrite(str(path), image)
+
+
+def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool) -> bool:
+    """Follow MODE and the planners' outputs until MISSION = complete; True if it completed."""
+    from auvplume import moos as pymoos
+
+    seen: dict[str, str] = {}
+    done = False
+    comms = pymoos.comms()
+
+    def on_connect():
+        for name in PHASE_VARIABLES:
+            comms.register(name, 0)
+        return True
+
+    def on_mail():
+        nonlocal done
+        for msg in comms.fetch():
+            value = f"{msg.double():g}" if msg.is_double() else msg.string()
+            if seen.get(msg.key()) == value:
+                continue
+            seen[msg.key()] = value
+            if not quiet:
+                print(f"  [{time.strftime('%H:%M:%S')}] {msg.key()} = {value}", flush=True)
+            if msg.key() == "MISSION" and value == "complete":
+                done = True
+        return True
+
+    comms.set_on_connect_callback(on_connect)
+    comms.set_on_mail_callback(on_mail)
+    comms.run("127.0.0.1", port, "uDemoWatch")
+    deadline = time.monotonic() + timeout
+    try:
+        while not done and time.monotonic() < deadline and launch.poll() is None:
+            time.sleep(0.2)
+    finally:
+        comms.close(True)
+    return done
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from auvplume.testing import free_port
+
+    try:
+        seep = tuple(float(v) for v in args.seep.split(","))
+        assert len(seep) == 2
+    except (ValueError, AssertionError):
+        print(f"auvplume demo: --seep must be x,y, got {args.seep!r}", file=sys.stderr)
+        return 2
+    out = args.out.resolve()
+    if (out / "logs").exists():
+        shutil.rmtree(out / "logs")
+    moos_port, ping_port = free_port(), free_port()
+    defines = {"MOOS_PORT": str(moos_port), "PING_PORT": str(ping_port), "WARP": f"{args.warp:g}",
+               "SEEP_X": f"{seep[0]:g}", "SEEP_Y": f"{seep[1]:g}", "SEED": str(args.seed),
+               "LOG_DIR": str(out / "logs"), "SEARCH_POINTS": args.search_points}
+    if args.no_sonar_target:
+        defines["PLUME_DENSITY"] = "0"
+    if args.no_fluorescence:
+        defines["PAH_PEAK"] = "0"
+    for item in args.define:
+        name, eq, value = item.partition("=")
+        if not eq:
+            print(f"auvplume demo: --define needs MACRO=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        defines[name] = value
+    mission = expand_mission(out, defines)
+    if not args.quiet:
+        print(f"auvplume demo: mission in {out}, MOOSDB on 127.0.0.1:{moos_port}, warp {args.warp:g}")
+    launch_log = open(out / "launch.log", "wb")
+    started = time.monotonic()
+    launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission)], cwd=out,
+                              stdout=launch_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                              start_new_session=True)
+    try:
+        completed = _watch(moos_port, launch, args.timeout, args.quiet)
+    finally:
+        if launch.poll() is None:
+            launch.send_signal(signal.SIGINT)
+            try:
+                launch.wait(20)
+            except subprocess.TimeoutExpired:
+                launch.kill()
+        launch_log.close()
+    wall = time.monotonic() - started
+    alogs = sorted((out / "logs").rglob("*.alog"))
+    if not alogs:
+        print(f"auvplume demo: no .alog was written; see {out / 'launch.log'}", file=sys.stderr)
+        return 1
+    summary = summarise(alogs[-1], seep)
+    survey_width = float(defines.get("SURVEY_WIDTH", 40))
+    draw(summary, out / "mission.png", survey_width, survey_width)
+    print(report(summary, [f"wall time:           {wall:.0f} s at warp {args.warp:g}",
+                           f"log:                 {alogs[-1]}",
+                           f"picture:             {out / 'mission.png'}"]))
+    if not completed:
+        print(f"auvplume demo: the mission did not complete within {args.timeout:g} s; "
+              f"see {out / 'launch.log'}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,129 @@
+"""uSimAUV: the vehicle and its helm in simulation, flying the mission's own .bhv file.
+
+It stands in for pHelmIvP, the vehicle's control computer and pBSDOverride: a kinematic AUV
+(auvplume.sim.vehicle) steered by the helm stand-in (auvplume.sim.helm), publishing NAV_* at
+AppTick and every mode and flag the behaviours post, in the order they post them.
+"""
+from __future__ import annotations
+
+from auvplume.moos.app import REQUIRED, MOOSApp, Param, Var, run_app
+from auvplume.moos.bhv import BehaviorFile
+from auvplume.moos.mission import ConfigError
+from auvplume.geodesy import LocalGrid
+from auvplume.sim.helm import Helm, Nav
+from auvplume.sim.vehicle import KinematicVehicle, VehicleLimits
+
+
+class USimAUV(MOOSApp):
+    NAME = "uSimAUV"
+    SUMMARY = "Kinematic AUV flying a .bhv mission (stand-in for pHelmIvP + vehicle + pBSDOverride)"
+    PARAMETERS = [
+        Param("behaviors", "string", REQUIRED, "The .bhv file to fly (relative to the mission file)"),
+        Param("start_pos", "string", "0,0", "Start position x,y in local metres"),
+        Param("start_heading", "double", 0.0, "Start heading, compass degrees"),
+        Param("water_depth", "double", 60.0, "Water depth for NAV_ALTITUDE, metres"),
+        Param("deploy_delay", "double", 2.0, "Seconds before DEPLOY=true / MOOS_MANUAL_OVERRIDE=false"),
+        Param("max_turn_rate", "double", 20.0, "Turn-rate limit, degrees per second"),
+        Param("ownship", "string", "community name", "Name used for $[OWNSHIP] in flags"),
+    ]
+    SUBSCRIBES = [Var("<every variable the .bhv reads>", "string|double",
+                      "Conditions and updates of the behaviours, e.g. SURVEY_UPDATES, SAMPLE_REQ")]
+    PUBLISHES = [
+        Var("NAV_X", "double", "East of the origin, metres"),
+        Var("NAV_Y", "double", "North of the origin, metres"),
+        Var("NAV_HEADING", "double", "Compass degrees"),
+        Var("NAV_SPEED", "double", "m/s"),
+        Var("NAV_DEPTH", "double", "metres"),
+        Var("NAV_ALTITUDE", "double", "metres above the seabed"),
+        Var("NAV_LAT", "double", "degrees"),
+        Var("NAV_LONG", "double", "degrees"),
+        Var("MODE", "string", "The helm's hierarchical mode, e.g. ACTIVE:SEARCH:SEARCH_WAYPOINT"),
+        Var("<every flag of the .bhv>", "string|double", "initialize lines, run/idle/end/wpt flags"),
+        Var("DESIRED_HEADING", "double", "Course of the behaviour in charge"),
+        Var("DESIRED_SPEED", "double", "m/s"),
+        Var("DESIRED_DEPTH", "double", "metres"),
+        Var("IVPHELM_STATE", "string", "DRIVE or PARK"),
+    ]
+
+    def on_startup(self, config, mission):
+        path = self.param("behaviors")
+        bhv_path = (mission.path.parent / path).resolve()
+        if not path or not bhv_path.is_file():
+            raise ConfigError(f"behaviors = {path!r} in ProcessConfig = {config.name} of {config.source}: "
+                              "needs an existing .bhv file (relative to the mission file)")
+        self.helm = Helm(BehaviorFile.load(bhv_path, {}), ownship=config.get("ownship") or mission.community)
+        x, _, y = (config.get("start_pos") or "0,0").partition(",")
+        try:
+            start = Nav(float(x), float(y), config.get_float("start_heading", 0.0))
+        except ValueError:
+            raise ConfigError(f"start_pos in ProcessConfig = {config.name} of {config.source} must be x,y, "
+                              f"got {config.get('start_pos')!r}") from None
+        self.vehicle = KinematicVehicle(start, VehicleLimits(
+            max_turn_rate_dps=config.get_float("max_turn_rate", 20.0, lo=1.0)))
+        self.water_depth = config.get_float("water_depth", 60.0, lo=0.0)
+        self.deploy_delay = config.get_float("deploy_delay", 2.0, lo=0.0)
+        self.grid = LocalGrid.from_mission(mission)
+        self.started = None
+        self.last_time = None
+        self.deployed = False
+        for message in self.helm.warnings:
+            self.report_config_warning(message)
+
+    def subscriptions(self):
+        return sorted(self.helm.file.variables_read())
+
+    def on_mail(self, msg):
+        self.helm.post(msg.key(), msg.double() if msg.is_double() else msg.string())
+
+    def iterate(self):
+        now = self.curr_time
+        if self.started is None:
+            self.started, self.last_time = now, now
+        if not self.deployed and now - self.started >= self.deploy_delay:
+            for name, value in (("MOOS_MANUAL_OVERRIDE", "false"), ("DEPLOY", "true")):
+                self.helm.post(name, value)
+                self.notify(name, value)
+            self.deployed = True
+        posts, course = self.helm.step(now, self.vehicle.nav)
+        for name, value in posts:
+            self.notify(name, value)
+        dt, self.last_time = now - self.last_time, now
+        nav = self.vehicle.step(dt, course and course.heading, course.speed if course else 0.0,
+                                self.helm.desired_depth)
+        self.publish_nav(nav)
+        park = str(self.helm.vars.get("MOOS_MANUAL_OVERRIDE", "true")).lower() == "true"
+        self.notify("IVPHELM_STATE", "PARK" if park else "DRIVE")
+        if course is not None:
+            self.notify("DESIRED_HEADING", course.heading)
+            self.notify("DESIRED_SPEED", course.speed)
+        if self.helm.desired_depth is not None:
+            self.notify("DESIRED_DEPTH", self.helm.desired_depth)
+
+    def publish_nav(self, nav: Nav) -> None:
+        for name, value in (("NAV_X", nav.x), ("NAV_Y", nav.y), ("NAV_HEADING", nav.heading),
+                            ("NAV_SPEED", nav.speed), ("NAV_DEPTH", nav.depth),
+                            ("NAV_ALTITUDE", max(0.0, self.water_depth - nav.depth))):
+            self.notify(name, value)
+        if self.grid is not None:
+            lat, lon = self.grid.to_latlon(nav.x, nav.y)
+            self.notify("NAV_LAT", lat)
+            self.notify("NAV_LONG", lon)
+
+    def build_report(self):
+        nav = self.vehicle.nav
+        running = [s.behavior.name for s in self.helm.states if s.running]
+        return "\n".join([
+            f"MODE: {self.helm.vars.get('MODE', '')}",
+            f"Nav: x={nav.x:.1f} y={nav.y:.1f} hdg={nav.heading:.0f} spd={nav.speed:.2f} "
+            f"depth={nav.depth:.1f}",
+            f"Running behaviours: {', '.join(running) or 'none'}",
+            f"Mission: {self.helm.vars.get('MISSION', '')}",
+        ])
+
+
+def main(argv=None) -> int:
+    return run_app(USimAUV, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

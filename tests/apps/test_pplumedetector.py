@@ -90,7 +90,8 @@ def assert_latlon_matches(rows, origin) -> None:
         assert math.hypot(north, east) < 0.1, row
 
 
-def tyler_frames(path: Path) -> list[bytes]:
+def log_frames(path: Path) -> list[bytes]:
+    """The ping frames of a Ping Viewer log, in order."""
     return [r.frame for r in read_log(path) if r.message_id in (2300, 2301)]
 
 
@@ -149,7 +150,7 @@ def offline_sweeps(frames, **config) -> list:
 
 
 def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
-    frames = tyler_frames(shared_file("data/ping360/duke_robosub/SampleTylerData.bin"))
+    frames = log_frames(shared_file("data/ping360/duke_robosub/SampleTylerData.bin"))
     expected = offline_sweeps(frames, block_width_m=0.25, min_fill_percent=30.0, noise_range_m=1.0,
                               instrument_offset_x_m=0.0, range_m=5.0)
     assert len(expected) >= 3 and any(r.clusters for r in expected)
@@ -216,11 +217,11 @@ def vehicle_poses(count: int, heading: float = 20.0, step_m: float = 0.02):
     return [Pose(i * step_m * math.sin(h), i * step_m * math.cos(h), heading, 20.0) for i in range(count)]
 
 
-def publish_ping(client: Watcher, pose: Pose, frame: bytes) -> None:
+def publish_ping(client: Watcher, pose: Pose, frame: bytes, prefix: str = "SONAR") -> None:
     client.notify("NAV_X", pose.x)
     client.notify("NAV_Y", pose.y)
     client.notify("NAV_HEADING", pose.heading)
-    client.notify("SONAR_PING_DATA", frame)
+    client.notify(f"{prefix}_PING_DATA", frame)
 
 
 def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
@@ -270,6 +271,30 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     assert_latlon_matches(rows, SCOTT_INLET)
     assert (root / "track_detections.png").stat().st_size > 1000
 
+
+@pytest.mark.parametrize("firmware, prefix", [("3.3.1", "SONAR"), ("3.1.1", "PING360")])
+def test_simulator_recordings_place_the_plume(tmp_path, repo_dir, firmware, prefix):
+    """iPing360Device's recordings of the simulator (2301 and 2300 pings, sector 190-210 in
+    steps of 2, 25 m): the default scene's plume is 20 m north of the vehicle at the origin."""
+    path = repo_dir / "tests" / "fixtures" / "ping360" / f"sim_{firmware}_sector190-210.bin"
+    if not path.exists():
+        pytest.skip(f"{path} not found")
+    frames = log_frames(path)
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, sonar_prefix=prefix, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        for name, value in [("NUMBER_OF_SAMPLES", 200), ("NUM_STEPS", 2), ("RANGE", 25),
+                            ("START_ANGLE_GRADS", 190), ("STOP_ANGLE_GRADS", 210), ("TRANSMIT_ENABLE", 1)]:
+            client.notify(f"{prefix}_{name}", value)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        publish_ping(client, Pose(0.0, 0.0, 0.0), frames[0], prefix)
+        for frame in frames[1:]:
+            client.notify(f"{prefix}_PING_DATA", frame)
+        lists = wait_for_scans(client, 3)
+        assert app.alive()
+    for listed in lists:
+        x, y, r = (float(v) for v in listed.split(":")[0].split(","))
+        assert math.hypot(x - 0.0, y - 20.0) < 0.5 and 2.0 < r < 4.5, lists
 
 def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(tmp_path):
     scene = Scene(plumes=[PLUME], seed=3)

@@ -146,18 +146,23 @@ def test_types_survive_with_marks_and_short_numeric_strings_without(tmp_path):
     for marked in (True, False):
         path = tmp_path / f"m{marked}.alog"
         with ALogWriter(path, 0.0, mark_datatype=marked) as writer:
-            for i, (_, value) in enumerate(values):
-                writer.write(float(i), "V", "src", value)
+            for i, (kind, value) in enumerate(values):
+                writer.write(float(i), "V" if kind == "S" else "W", "src", value)
         got = [e.value for e in read_alog(path).entries]
         if marked:
             assert got == [v for _, v in values]
             assert [type(v) for v in got] == [type(v) for _, v in values]
         else:
-            # short numeric strings are recognised by the missing double padding; a string as long
-            # as a padded double cannot be told apart and comes back as a number
+            # short numeric strings are recognised by the missing double padding
             assert got[:4] == ["12", "1e5", "-", "2.00000"] and got[4] == 12.0 and got[5] == ""
             assert got[6] == "lead and trail "        # leading blanks merge with the padding
-            assert got[7] == 1750334612.05388
+            # as long as a padded double, but V also holds strings: a variable keeps one type
+            assert got[7] == "1750334612.05388"
+        path = tmp_path / f"d{marked}.alog"
+        with ALogWriter(path, 0.0, mark_datatype=marked) as writer:
+            writer.write(0.0, "NUM", "src", 12.0)
+            writer.write(1.0, "LONGSTR", "src", "1750334612.05388")
+        assert [e.value for e in read_alog(path).entries] == [12.0, "1750334612.05388" if marked else 1750334612.05388]
 
 
 def test_malformed_lines_are_reported_and_skipped(tmp_path, capsys):

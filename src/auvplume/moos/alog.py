@@ -16,7 +16,8 @@ reader honours it exactly. Without marks a value that looks like a number is a d
 when the line proves it was a string: pLogger pads doubles to 12 columns, so a numeric value
 shorter than 12 characters followed by a single space was written as a string. uPlayback
 turns every numeric-looking string into a double; we do not when the file tells us otherwise.
-The one trailing space pLogger appends to strings is removed (uPlayback keeps it).
+And since a MOOS variable never changes type, a variable that reads as both string and double
+is all strings. The one trailing space pLogger appends to strings is removed (uPlayback keeps it).
 """
 
 from __future__ import annotations
@@ -185,6 +186,7 @@ def read_alog(path, *, blog=None, report=True) -> ALog:
     blogs = _BlogReader(path.parent, Path(blog) if blog is not None else None)
     # A multi-line string is kept open until a line that starts a new entry.
     pending: list | None = None   # [entry, parts]
+    guessed: list[tuple[LogEntry, str]] = []   # doubles inferred from unmarked text
 
     def close_pending():
         nonlocal pending
@@ -223,14 +225,26 @@ def read_alog(path, *, blog=None, report=True) -> ALog:
             entries.append(entry)
             if isinstance(entry.value, str):
                 pending = [entry, [raw]]
+            elif isinstance(entry.value, float) and not header.datatype_marking:
+                guessed.append((entry, raw))
         close_pending()
     finally:
         blogs.close()
+    _make_types_consistent(entries, guessed)
     if report and malformed:
         print(f"{path}: {len(malformed)} malformed line(s) skipped", file=sys.stderr)
         for bad in malformed[:10]:
             print(f"  line {bad.lineno}: {bad.reason}: {bad.text[:120]!r}", file=sys.stderr)
     return ALog(path, header, entries, malformed)
+
+
+def _make_types_consistent(entries: list[LogEntry], guessed: list[tuple[LogEntry, str]]) -> None:
+    """A MOOS variable never changes type (the DB refuses it), so a variable read as both
+    string and double holds strings that merely looked numeric: give those back their text."""
+    strings = {e.name for e in entries if isinstance(e.value, str)}
+    for entry, raw in guessed:
+        if entry.name in strings:
+            entry.value = raw[:-1] if raw.endswith(" ") else raw
 
 
 def _read_header_line(line: str, header: ALogHeader) -> None:

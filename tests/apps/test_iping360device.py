@@ -13,7 +13,7 @@ import pytest
 
 from auvplume.ping360.log import read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, DEVICE_INFORMATION, decode_ping
-from auvplume.ping360.settings import SectorScan, in_sector, samples_and_period
+from auvplume.ping360.settings import SectorScan, samples_and_period
 from auvplume.ping360.sim import Ping360Simulator
 from auvplume.testing import MoosDB, Watcher, run_process
 
@@ -105,8 +105,7 @@ def test_every_variable_over_udp_with_auto_transmit(tmp_path, db):
                 assert p.message_id == AUTO_DEVICE_DATA
                 assert (p.gain_setting, p.transmit_frequency, p.sample_period, p.number_of_samples,
                         p.start_angle, p.stop_angle, p.num_steps) == (2, 800, period, n, 390, 10, 2)
-            assert [p.angle for p in pings[:25]] == list(itertools.islice(SectorScan(390, 10, 2), 25)) or \
-                all(in_sector(p.angle, 390, 10) for p in pings)
+            assert [p.angle for p in pings[:25]] == list(itertools.islice(SectorScan(390, 10, 2), 25))
             grads = [m.double for m in w.messages("PING360_TRANSMIT_ANGLE_GRADS")]
             degs = [m.double for m in w.messages("PING360_TRANSMIT_ANGLE_DEGS")]
             assert set(grads) <= {float(p.angle) for p in s.pings()}
@@ -133,7 +132,7 @@ def test_every_variable_over_udp_with_auto_transmit(tmp_path, db):
             status = text(s.wait("LOG_STATUS", lambda m: text(m).startswith("Logging"), since=mark))
             logged = s.wait_pings(20, since=s.mark())
             s.set(DEBUG_ENABLE=1)
-            app.wait_for_output(" angle ", timeout=10)
+            app.wait_for_output("ping 2301 mode 1 gain 2 angle ", timeout=10)
             s.set(DEBUG_ENABLE=0)
             mark = s.mark()
             s.set(LOG_ENABLE=0)

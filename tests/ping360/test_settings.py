@@ -90,6 +90,8 @@ def test_sector_passes():
     assert sector_angles(350, 50, 7)[-3:] == [41, 48, 50]         # stop is always reached
     assert len(sector_angles(350, 50)) == 101
     assert sector_angles(0, 0, 10) == list(range(0, 400, 10))     # full turn
+    assert sector_angles(0, 399) == list(range(400))               # Ping Viewer's full turn
+    assert sector_angles(200, 199, 100) == [200, 300, 0, 100]
     assert in_sector(0, 350, 50) and in_sector(50, 350, 50) and not in_sector(51, 350, 50)
     assert not in_sector(200, 350, 50) and in_sector(200, 150, 250) and in_sector(7, 7, 7)
 
@@ -99,6 +101,8 @@ def test_sector_scan_goes_back_and_forth_without_repeating_edges():
     assert list(itertools.islice(scan, 14)) == [398, 399, 0, 1, 2, 1, 0, 399, 398, 399, 0, 1, 2, 1]
     scan = SectorScan(10, 10, 100)                                 # full turn keeps going clockwise
     assert list(itertools.islice(scan, 6)) == [10, 110, 210, 310, 10, 110]
+    scan = SectorScan(0, 399, 1)
+    assert list(itertools.islice(scan, 402))[398:] == [398, 399, 0, 1]
     scan = SectorScan(5, 5 + 1, 3)
     assert list(itertools.islice(scan, 4)) == [5, 6, 5, 6]
     scan = SectorScan(100, 200, 10)

@@ -86,10 +86,11 @@ def sector_angles(start: int, stop: int, num_steps: int = 1) -> list[int]:
     """One pass over the clockwise arc start -> stop, both inclusive, every ``num_steps`` grads.
 
     The arc crosses 0 when start > stop; the stop angle ends the pass even when it is not a whole
-    number of steps from the start. start == stop means the whole turn (400 grads).
+    number of steps from the start. start == stop, or an arc of 399 grads (0 -> 399, as Ping
+    Viewer sends for a full turn), means the whole turn (400 grads).
     """
     span = (stop - start) % GRADS_PER_TURN
-    if span == 0:
+    if span in (0, GRADS_PER_TURN - 1):
         return [(start + k) % GRADS_PER_TURN for k in range(0, GRADS_PER_TURN, num_steps)]
     angles = [(start + k) % GRADS_PER_TURN for k in range(0, span + 1, num_steps)]
     if angles[-1] != stop % GRADS_PER_TURN:
@@ -101,12 +102,12 @@ class SectorScan:
     """Endless transmit angles for a sector: start -> stop, back to start, and so on.
 
     The edges are not repeated (…49, 50, 49…), as the real sector logs show. A full turn
-    (start == stop) keeps turning clockwise through 399 -> 0.
+    (start == stop, or 0 -> 399) keeps turning clockwise through 399 -> 0.
     """
 
     def __init__(self, start: int, stop: int, num_steps: int = 1) -> None:
         self.start, self.stop, self.num_steps = start, stop, num_steps
-        self.full_turn = (stop - start) % GRADS_PER_TURN == 0
+        self.full_turn = (stop - start) % GRADS_PER_TURN in (0, GRADS_PER_TURN - 1)
         self._pass = sector_angles(start, stop, num_steps)
         self._index = 0
         self._forward = True

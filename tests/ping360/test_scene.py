@@ -191,6 +191,10 @@ def test_noise_lines_are_radial_and_low_level():
     body = beam[r > 3.0]
     assert (body > 0.10 * 255).mean() > 0.95     # seen at a 10 % threshold (Fig. 4.14) ...
     assert (body > 0.30 * 255).mean() < 0.05     # ... but not at 30 %
+    # over the default seabed ring (5 m altitude, peak near 27 m) a line still stays below 30 %
+    ringed = Scene(noise_line_probability=1.0, seed=3)
+    beams = np.array([ringed.beam(Pose(), a, N, SP30) for a in range(100)])
+    assert (beams[:, r > 20.0] > 0.30 * 255).mean() < 0.06
     rare = Scene(noise_line_probability=0.1, noise_line_level=0.2, speckle=0.0, background=0.0,
                  seabed_strength=0.0, seed=4)
     hits = sum(rare.beam(Pose(), 100, N, SP30)[N // 2:].mean() > 25 for _ in range(1000))
@@ -302,3 +306,34 @@ def test_track_constant_and_waypoints():
     p = looped.pose_at(15.0)  # 10 m out, 5 m back: heading south
     assert (p.x, p.y, p.heading) == pytest.approx((0, 5, 180))
     assert looped.pose_at(20.0).y == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("heading,plume_xy,sector,angle", [
+    (0.0, (0.0, 20.0), (150, 250), 200),
+    (90.0, (3.0, -17.0), (250, 350), 300),
+    (180.0, (17.0, -3.0), (50, 150), 100),
+    (90.0, (15.0, 12.0), (100, 200), 150),
+    (45.0, (-10.0, 10.0), (40, 140), 87),
+])
+def test_the_detector_finds_the_plume_where_the_scene_put_it(heading, plume_xy, sector, angle):
+    """The contract with auvplume.detection: same mount, same offsets, same range convention."""
+    from auvplume.detection import Detector, DetectorConfig, NavState
+    from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping
+
+    scene = Scene(plumes=[Plume(*plume_xy, radius=2.0, density=0.8)], seed=5)
+    pose = Pose(0.0, 0.0, heading, 20.0)
+    detector = Detector(DetectorConfig())
+    start, stop = sector
+    detector.set_sector(start, stop)
+    results = []
+    for a in range(start, stop + 1):
+        ping = Ping(AUTO_DEVICE_DATA, 1, 1, a, 80, SP30, 750, N, scene.beam(pose, a, N, SP30),
+                    start, stop, 1, 0)
+        result = detector.feed(ping, NavState(pose.x, pose.y, pose.heading))
+        if result is not None:
+            results.append(result)
+    assert len(results) == 1
+    (found,) = results[0].clusters
+    assert (found.x_m, found.y_m) == pytest.approx(plume_xy, abs=0.3)
+    assert abs(found.device_angle - angle) <= 1
+    assert 1.5 < found.radius_m < 4.0

@@ -351,6 +351,31 @@ def test_plume_shows_at_its_device_angle_and_range(udp_sim, heading, plume_xy, a
         assert (beam.data[band] > threshold).mean() < 0.1
 
 
+def test_detector_places_the_simulated_plume(udp_sim):
+    """End to end: auto-transmit frames off the wire into auvplume.detection."""
+    from auvplume.detection import Detector, DetectorConfig, NavState
+
+    heading, plume = 90.0, (3.0, -17.0)             # east-bound, plume to starboard
+    scene = Scene(plumes=[Plume(*plume, radius=2.0, density=0.8)], seed=8)
+    sim, client = udp_sim(scene=scene, speedup=200.0,
+                          pose_source=Track(pose=Pose(0.0, 0.0, heading, 20.0)))
+    detector = Detector(DetectorConfig())
+    detector.set_sector(250, 350)
+    client.send(auto_transmit(250, 350, 2))
+    nav = NavState(0.0, 0.0, heading)
+    results = []
+    deadline = time.monotonic() + 20
+    while not results and time.monotonic() < deadline:
+        ping = m.decode_ping(client.wait_for(m.AUTO_DEVICE_DATA))
+        result = detector.feed(ping, nav)
+        if result is not None:
+            results.append(result)
+    client.send(m.encode_motor_off())
+    (found,) = results[0].clusters
+    assert (found.x_m, found.y_m) == pytest.approx(plume, abs=0.3)
+    assert abs(found.device_angle - 300) <= 2
+
+
 def test_scripted_track_moves_the_plume_through_the_beam(udp_sim):
     # driving north at 1 m/s (simulated) towards a plume 40 m ahead: its range shrinks
     scene = Scene(plumes=[Plume(0.0, 43.0, radius=1.0, density=0.9)], seed=3, speckle=0.0,

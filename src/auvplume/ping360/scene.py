@@ -160,13 +160,13 @@ class Scene:
     water_depth: float = 25.0           # flat seabed, metres below the surface
     speed_of_sound: float = 1500.0      # true sound speed in the water (m/s)
     background: float = 0.03            # volume reverberation floor (fraction of full scale)
-    seabed_strength: float = 0.15       # peak of the seabed ring
-    surface_strength: float = 0.15      # peak of the surface ring
+    seabed_strength: float = 0.1        # peak of the seabed ring
+    surface_strength: float = 0.1       # peak of the surface ring
     speckle: float = 1.0                # 0: none .. 1: fully Rayleigh, multiplicative
     ringdown_fraction: float = 0.035    # saturated near field, fraction of the range ...
     ringdown_min_m: float = 0.1         # ... but at least this long
     noise_line_probability: float = 0.02  # chance that a ping carries an electrical-noise line
-    noise_line_level: float = 0.2       # its level (fraction of full scale, ±25 % jitter)
+    noise_line_level: float = 0.2       # floor it puts under the beam (±25 % jitter)
     vertical_beam_deg: float = 25.0
     horizontal_beam_deg: float = 2.0
     mount: Mount = field(default_factory=Mount)
@@ -271,7 +271,10 @@ class Scene:
             level *= (1.0 - self.speckle) + self.speckle * fading
         level *= GAIN_FACTORS.get(int(gain), 1.0)
         if self.noise_line_probability > 0 and rng.random() < self.noise_line_probability:
-            level += self.noise_line_level * (1.0 + 0.25 * rng.standard_normal(n))
+            # the interference sets a floor under the echo: a radial line seen at a 10 %
+            # segmentation threshold but not at 30 %, whatever lies along it (Fig. 4.14)
+            np.maximum(level, self.noise_line_level * (1.0 + 0.25 * rng.standard_normal(n)),
+                       out=level)
         range_m = c * sample_period * TICK_S * n / 2.0
         ringdown = self.ringdown_m(range_m)
         if ringdown > 0:

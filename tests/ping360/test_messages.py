@@ -77,7 +77,7 @@ def test_malformed_pings_are_refused_with_reasons():
         decode_ping(frame[:-1])
     with pytest.raises(MalformedPing, match="not a ping"):
         decode_ping(m.encode_ack(2601))
-    with pytest.raises(MalformedPing, match="no echo data"):
+    with pytest.raises(m.EmptyPing, match="no echo data"):
         decode_ping(m.encode_message(DEVICE_DATA, number_of_samples=1200))
     with pytest.raises(MalformedPing, match="shorter"):
         decode_ping(b"BR")

@@ -7,7 +7,8 @@ import sys
 from collections import Counter
 
 from . import log as pvlog
-from .messages import (DEVICE_INFORMATION, PING_IDS, MalformedPing, decode_message, decode_ping)
+from .messages import (DEVICE_INFORMATION, PING_IDS, EmptyPing, MalformedPing, decode_message,
+                       decode_ping)
 from .settings import GRADS_PER_TURN
 
 
@@ -46,11 +47,11 @@ def summarise(path: str, speed_of_sound: float = 1500.0) -> dict:
             continue
         try:
             ping = decode_ping(record.frame)
-        except MalformedPing as exc:
-            if "no echo data" in str(exc):
-                empty += 1
-            else:
-                malformed += 1
+        except EmptyPing:
+            empty += 1
+            continue
+        except MalformedPing:
+            malformed += 1
             continue
         angles.append(ping.angle)
         settings[(ping.message_id, ping.mode, ping.gain_setting, ping.transmit_duration,

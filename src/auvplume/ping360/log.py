@@ -20,7 +20,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import BinaryIO, Iterator
 
-from .messages import PING_IDS, FrameParser, MalformedPing, Ping, decode_ping, frame_message_id
+from .messages import (PING_IDS, EmptyPing, FrameParser, MalformedPing, Ping, decode_ping,
+                       frame_message_id)
 
 log = logging.getLogger(__name__)
 
@@ -221,12 +222,11 @@ class LogReader:
                 continue
             try:
                 yield decode_ping(record.frame)
+            except EmptyPing:
+                self.empty_pings += 1          # reply to a transmit=0 transducer message
             except MalformedPing as exc:
-                if "no echo data" in str(exc):
-                    self.empty_pings += 1      # reply to a transmit=0 transducer message
-                else:
-                    self.malformed_pings += 1
-                    log.warning("%s: skipped a ping: %s", self.path, exc)
+                self.malformed_pings += 1
+                log.warning("%s: skipped a ping: %s", self.path, exc)
 
 
 def read_log(path: str | os.PathLike) -> LogReader:

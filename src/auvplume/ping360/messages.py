@@ -56,6 +56,10 @@ class MalformedPing(ValueError):
     """A frame that is not a usable 2300/2301 ping (bad framing, checksum, lengths or no data)."""
 
 
+class EmptyPing(MalformedPing):
+    """A well-formed ping without echo data: the reply to a transducer message with transmit=0."""
+
+
 @dataclass(frozen=True)
 class _Layout:
     name: str
@@ -298,7 +302,7 @@ def decode_ping(frame: bytes) -> Ping:
          n_samples, data_length) = values
         extra = dict(start_angle=start, stop_angle=stop, num_steps=steps, delay=delay)
     if len(data) == 0:
-        raise MalformedPing(f"ping {message_id} at angle {angle} carries no echo data")
+        raise EmptyPing(f"ping {message_id} at angle {angle} carries no echo data")
     if data_length != len(data) or n_samples != len(data):
         raise MalformedPing(f"ping {message_id} at angle {angle}: number_of_samples {n_samples}"
                             f" and data_length {data_length} disagree with the {len(data)}"

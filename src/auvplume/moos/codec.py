@@ -85,36 +85,41 @@ class Message:
         return self.payload.decode("utf-8", "surrogateescape")
 
 
-_HEAD = struct.Struct("<iiBB")
+_HEAD = struct.Struct("<iiBBi")        # length, id, msg type, data type, source length
 _INT = struct.Struct("<i")
-_DOUBLES = struct.Struct("<ddd")
+_TAIL = struct.Struct("<dddi")         # time, double, double aux, value length
 _PACKET_HEAD = struct.Struct("<iiB")
+_CHARS = tuple(chr(i) for i in range(256))
 
 
 def _utf8(text: str) -> bytes:
     return text.encode("utf-8", "surrogateescape")
 
 
-def _code(char: str, what: str) -> int:
-    if len(char) != 1 or ord(char) > 255:
-        raise ValueError(f"{what} must be one character, got {char!r}")
-    return ord(char)
-
-
 def encode_message(m: Message) -> bytes:
-    source, aux, community, key = _utf8(m.source), _utf8(m.source_aux), _utf8(m.community), _utf8(m.key)
-    payload = bytes(m.payload) if not isinstance(m.payload, bytes) else m.payload
-    length = MESSAGE_FIXED_SIZE + len(source) + len(aux) + len(community) + len(key) + len(payload)
+    # Hot path of both ends: no helper calls, five packs, one join.
+    text = m.source
+    source = text.encode("utf-8", "surrogateescape") if text else b""
+    text = m.source_aux
+    aux = text.encode("utf-8", "surrogateescape") if text else b""
+    text = m.community
+    community = text.encode("utf-8", "surrogateescape") if text else b""
+    text = m.key
+    key = text.encode("utf-8", "surrogateescape") if text else b""
+    payload = m.payload
+    if type(payload) is not bytes:
+        payload = bytes(payload)
+    n_source, n_aux, n_community, n_key, n_payload = len(source), len(aux), len(community), len(key), len(payload)
     pack = _INT.pack
-    return b"".join((
-        _HEAD.pack(length, m.id, _code(m.msg_type, "msg_type"), _code(m.data_type, "data_type")),
-        pack(len(source)), source,
-        pack(len(aux)), aux,
-        pack(len(community)), community,
-        pack(len(key)), key,
-        _DOUBLES.pack(m.time, m.double, m.double_aux),
-        pack(len(payload)), payload,
-    ))
+    try:
+        head = _HEAD.pack(MESSAGE_FIXED_SIZE + n_source + n_aux + n_community + n_key + n_payload,
+                          m.id, ord(m.msg_type), ord(m.data_type), n_source)
+        tail = _TAIL.pack(m.time, m.double, m.double_aux, n_payload)
+    except (TypeError, struct.error) as err:
+        raise ValueError(f"cannot encode {m!r}: {err} (msg_type and data_type are single "
+                         f"characters, id an int, times and values floats)") from None
+    return b"".join((head, source, pack(n_aux), aux, pack(n_community), community, pack(n_key), key,
+                     tail, payload))
 
 
 def pack_encoded(encoded: list[bytes]) -> bytes:
@@ -127,14 +132,8 @@ def encode_packet(messages: list[Message]) -> bytes:
     return pack_encoded([encode_message(m) for m in messages])
 
 
-def _read_str(buf, pos: int, end: int) -> tuple[bytes, int]:
-    if pos + 4 > end:
-        raise ProtocolError("message truncated inside a string length")
-    (n,) = _INT.unpack_from(buf, pos)
-    pos += 4
-    if n < 0 or pos + n > end:
-        raise ProtocolError(f"string length {n} runs past the end of its message")
-    return bytes(buf[pos:pos + n]), pos + n
+def _overrun(field: str, n: int, pos: int) -> ProtocolError:
+    return ProtocolError(f"{field} length {n} at offset {pos} runs past the end of its message")
 
 
 def decode_message(buf, pos: int = 0, end: int | None = None) -> tuple[Message, int]:
@@ -143,26 +142,42 @@ def decode_message(buf, pos: int = 0, end: int | None = None) -> tuple[Message, 
         end = len(buf)
     if pos + MESSAGE_FIXED_SIZE > end:
         raise ProtocolError("message shorter than the 54-byte minimum")
-    length, msg_id, msg_type, data_type = _HEAD.unpack_from(buf, pos)
+    length, msg_id, msg_type, data_type, n = _HEAD.unpack_from(buf, pos)
     stop = pos + length
     if length < MESSAGE_FIXED_SIZE or stop > end:
         raise ProtocolError(f"message length {length} is impossible here ({end - pos} bytes left)")
-    p = pos + 10
-    source, p = _read_str(buf, p, stop)
-    aux, p = _read_str(buf, p, stop)
-    community, p = _read_str(buf, p, stop)
-    key, p = _read_str(buf, p, stop)
-    if p + 24 > stop:
-        raise ProtocolError("message truncated inside its doubles")
-    time, double, double_aux = _DOUBLES.unpack_from(buf, p)
-    payload, p = _read_str(buf, p + 24, stop)
-    if p != stop:
-        raise ProtocolError(f"message length {length} disagrees with its fields ({p - pos} bytes)")
-    return Message(
-        chr(msg_type), chr(data_type), key.decode("utf-8", "surrogateescape"), msg_id,
-        source.decode("utf-8", "surrogateescape"), aux.decode("utf-8", "surrogateescape"),
-        community.decode("utf-8", "surrogateescape"), time, double, double_aux, payload,
-    ), stop
+    unpack = _INT.unpack_from
+    # each string: check it and the next length field fit, then slice
+    p = pos + 14
+    q = p + n
+    if n < 0 or q + 4 > stop:
+        raise _overrun("source", n, p - 4)
+    source = str(buf[p:q], "utf-8", "surrogateescape") if n else ""
+    (n,) = unpack(buf, q)
+    p = q + 4
+    q = p + n
+    if n < 0 or q + 4 > stop:
+        raise _overrun("source aux", n, p - 4)
+    aux = str(buf[p:q], "utf-8", "surrogateescape") if n else ""
+    (n,) = unpack(buf, q)
+    p = q + 4
+    q = p + n
+    if n < 0 or q + 4 > stop:
+        raise _overrun("community", n, p - 4)
+    community = str(buf[p:q], "utf-8", "surrogateescape") if n else ""
+    (n,) = unpack(buf, q)
+    p = q + 4
+    q = p + n
+    if n < 0 or q + 28 > stop:
+        raise _overrun("key", n, p - 4)
+    key = str(buf[p:q], "utf-8", "surrogateescape") if n else ""
+    time, double, double_aux, n = _TAIL.unpack_from(buf, q)
+    p = q + 28
+    q = p + n
+    if n < 0 or q != stop:
+        raise ProtocolError(f"value length {n} at offset {p - 4} disagrees with the message length {length}")
+    return Message(_CHARS[msg_type], _CHARS[data_type], key, msg_id, source, aux, community,
+                   time, double, double_aux, bytes(buf[p:q])), stop
 
 
 def decode_packet(packet) -> list[Message]:

@@ -117,6 +117,7 @@ class Settings:
             requests[request.name] = request
         for name in extra_vars:
             requests.setdefault(name, LogRequest(name, 0.0))
+
         def conf(method, key, default):
             return default if block is None else getattr(block, method)(key, default)
 

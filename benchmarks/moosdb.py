@@ -15,7 +15,7 @@ and every DB figure is printed with its ratio to that baseline.
 
     python benchmarks/moosdb.py                  # everything, ~1 minute
     python benchmarks/moosdb.py --client raw --kind binary --mode paced
-    python benchmarks/moosdb.py --db "MOOSDB --moos_port={port}"   # another DB (e.g. the real one)
+    python benchmarks/moosdb.py --db "MOOSDB --moos_port={port} --moos_quiet"   # the real DB too
 """
 from __future__ import annotations
 
@@ -206,12 +206,13 @@ def child_command(args, role: str, port: int, client: str, kind: str, mode: str,
         (["--direct"] if direct else [])
 
 
-def run_case(args, client: str, kind: str, mode: str, direct: bool = False) -> dict:
+def run_case(args, client: str, kind: str, mode: str, db_command: str | None = None,
+             direct: bool = False) -> dict:
     port = free_port()
     db = None
     if not direct:
-        if args.db:
-            cmd = shlex.split(args.db.format(port=port))
+        if db_command:
+            cmd = shlex.split(db_command.format(port=port))
         else:
             cmd = [sys.executable, "-m", "auvplume", "db", "--port", str(port), "--quiet", "--lifetime", "600"]
         db = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -240,7 +241,8 @@ def main(argv=None) -> int:
     p.add_argument("--count", type=int, default=40000, help="flood: messages to send")
     p.add_argument("--size", type=int, default=1224, help="binary message size in bytes")
     p.add_argument("--batch", type=int, default=64, help="flood, raw client: messages per packet")
-    p.add_argument("--db", help="command running another DB, with {port} (default: auvplume db)")
+    p.add_argument("--db", action="append", default=[],
+                   help="also benchmark this DB command, with {port} (for example the real MOOSDB); repeatable")
     p.add_argument("--role", choices=["pub", "sub"], help=argparse.SUPPRESS)
     p.add_argument("--port", type=int, help=argparse.SUPPRESS)
     p.add_argument("--direct", action="store_true", help=argparse.SUPPRESS)
@@ -261,20 +263,23 @@ def main(argv=None) -> int:
     modes = ["paced", "flood"] if args.mode == "all" else [args.mode]
     print(f"MOOSDB relay benchmark ({os.cpu_count()} CPUs); binary messages are {args.size} bytes; "
           f"paced = {args.rate:g} msg/s offered for {args.seconds:g} s, flood = {args.count} messages\n")
-    print(f"{'case':<34}{'msg/s':>10}{'x direct':>10}{'median ms':>11}{'p95 ms':>9}{'lost':>7}")
+    print(f"{'case':<40}{'msg/s':>10}{'x direct':>10}{'median ms':>11}{'p95 ms':>9}{'lost':>7}")
     failures = []
     for kind in kinds:
         for mode in modes:
             base = run_case(args, "raw", kind, mode, direct=True)
-            print(f"{f'{kind} {mode} direct (no DB)':<34}{base['rate']:>10.0f}{1.0:>10.2f}"
+            print(f"{f'{kind} {mode} direct (no DB)':<40}{base['rate']:>10.0f}{1.0:>10.2f}"
                   f"{base['median_ms']:>11.2f}{base['p95_ms']:>9.2f}{base['lost']:>7}")
             for client in clients:
-                r = run_case(args, client, kind, mode)
-                print(f"{f'{kind} {mode} {client} via DB':<34}{r['rate']:>10.0f}{r['rate'] / base['rate']:>10.2f}"
-                      f"{r['median_ms']:>11.2f}{r['p95_ms']:>9.2f}{r['lost']:>7}", flush=True)
-                if kind == "binary" and mode == "paced" and (
-                        r["lost"] or r["rate"] < 0.95 * args.rate or r["median_ms"] > TARGET_MEDIAN_MS):
-                    failures.append(f"{client}: {r}")
+                for db_command in [None, *args.db]:
+                    label = "auvplume db" if db_command is None else os.path.basename(shlex.split(db_command)[0])
+                    r = run_case(args, client, kind, mode, db_command)
+                    print(f"{f'{kind} {mode} {client} via {label}':<40}{r['rate']:>10.0f}"
+                          f"{r['rate'] / base['rate']:>10.2f}{r['median_ms']:>11.2f}{r['p95_ms']:>9.2f}"
+                          f"{r['lost']:>7}", flush=True)
+                    if db_command is None and kind == "binary" and mode == "paced" and (
+                            r["lost"] or r["rate"] < 0.95 * args.rate or r["median_ms"] > TARGET_MEDIAN_MS):
+                        failures.append(f"{client}: {r}")
     if args.rate >= TARGET_RATE and "binary" in kinds and "paced" in modes:
         verdict = "MISSED: " + "; ".join(failures) if failures else "met"
         print(f"\ntarget (>= {TARGET_RATE:g} binary msg/s, median <= {TARGET_MEDIAN_MS:g} ms, none lost): {verdict}")

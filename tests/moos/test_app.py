@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from auvplume import moos as _moos
 from auvplume.moos.alog import read_alog
 from auvplume.moos.app import REQUIRED, MOOSApp, Param, StateVars, Var, _parse
 from auvplume.moos.appcast import AppCast, AppCastRequests
@@ -326,6 +327,8 @@ def test_app_clock_follows_the_time_warp(app_script, tmp_path):
             assert app.wait(10) == 0
 
 
+@pytest.mark.skipif(_moos.backend != "embedded", reason="libMOOS keeps its reader thread running after a "
+                    "POISON, so an app on the real pymoos cannot tell and keeps waiting, like a C++ MOOSApp")
 def test_app_exits_when_the_db_refuses_its_name(app_script, db, tmp_path):
     mission = write_mission(tmp_path, db.port)
     with Watcher(db.port, [], name="pEcho_taken"):

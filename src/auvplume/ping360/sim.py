@@ -142,10 +142,6 @@ class _Device:
     def submit(self, frame: bytes) -> None:
         self._inbox.put(frame)
 
-    @property
-    def auto_transmitting(self) -> bool:
-        return self._auto is not None
-
     def _sleep(self, device_seconds: float) -> bool:
         """Wait as the device would; False when stopping."""
         return not self._stop.wait(device_seconds / self.speedup)

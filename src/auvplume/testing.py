@@ -377,11 +377,13 @@ class Watcher:
         ``predicate``; raises TimeoutError listing what did arrive."""
         deadline = time.monotonic() + timeout
         next_poke = time.monotonic() + poll
+        scanned = since
         with self._cond:
             while True:
-                for m in self.mail[since:]:
+                for m in self.mail[scanned:]:
                     if m.key == name and (predicate is None or predicate(m)):
                         return m
+                scanned = max(scanned, len(self.mail))
                 if self._error is not None:
                     raise ConnectionError(f"watcher {self.name} lost the DB: {self._error}")
                 now = time.monotonic()

@@ -162,3 +162,44 @@ def test_killed_db_restarts_cleanly_on_the_same_port():
             again.notify("FAULT_R", 2.0)
             assert again.wait_for("FAULT_R").double == 2.0
         assert db.output().count("listening on") == 2
+
+
+def port_closes(port: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
+        except OSError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_the_db_stops_by_itself_on_sigterm_lifetime_and_parent_death(tmp_path):
+    import signal
+    import subprocess
+
+    from auvplume.testing import auvplume_command, free_port, run_process, wait_for_port
+
+    port = free_port()
+    with run_process(auvplume_command("db", "--port", port), log_path=tmp_path / "term.log") as proc:
+        wait_for_port(port, alive=proc.alive)
+        proc.popen.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0 and "SIGTERM" in proc.output()
+
+    port = free_port()
+    with run_process(auvplume_command("db", "--port", port, "--lifetime", "1"),
+                     log_path=tmp_path / "life.log") as proc:
+        assert proc.wait(20) == 0 and "lifetime of 1 s is over" in proc.output()
+
+    port = free_port()
+    db = " ".join(auvplume_command("db", "--port", port, "--exit-with-parent", "--lifetime", "60"))
+    log = tmp_path / "orphan.log"
+    # the shell starts the DB in the background and exits once it listens: the DB is orphaned
+    subprocess.run(["sh", "-c", f"{db} > {log} 2>&1 & "
+                                f"until grep -q listening {log}; do sleep 0.1; done"], check=True, timeout=30)
+    deadline = time.monotonic() + 15
+    while "its parent process has gone" not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "its parent process has gone" in log.read_text()
+    assert port_closes(port, 10), "the orphaned DB kept listening"

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
+import signal
 import socket
 import sys
 import time as _time
@@ -626,6 +628,10 @@ class Server:
         if self._stop is not None:
             self._stop.set()
 
+    def _terminated(self) -> None:
+        log("MOOSDB stopping: SIGTERM")
+        self.stop()
+
     async def close(self) -> None:
         """Stop listening and hang up on every client."""
         self.stop()
@@ -639,6 +645,9 @@ class Server:
         await self.start()
         log(f"MOOSDB {self.db.name} listening on {self.host}:{self.port} (warp {self.db.warp:g})")
         started = _time.monotonic()
+        loop = asyncio.get_running_loop()
+        with contextlib.suppress(ValueError, RuntimeError, NotImplementedError):   # not the main thread
+            loop.add_signal_handler(signal.SIGTERM, self._terminated)
         try:
             while not self._stop.is_set():
                 try:

@@ -170,12 +170,13 @@ def test_unit_check_of_every_input_range(value_of):
 
 
 def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
+    (tmp_path / "a_file").write_text("not a directory")
     ini = write_ini(tmp_path, port_type="udp", sonar_ip="127.0.0.1", udp_port=9, prefix="",
-                    log_file_dir=tmp_path)
+                    log_file_dir=tmp_path / "a_file" / "logs")
     bad = {"DEVICE_COMMS_ENABLE": 2, "TRANSMIT_ENABLE": 0.5, "START_ANGLE_GRADS": 401,
            "STOP_ANGLE_GRADS": -1, "NUM_STEPS": 11, "GAIN": 3, "RANGE": 0,
            "SPEED_OF_SOUND": 1600, "TRANSMIT_FREQUENCY": 499, "NUMBER_OF_SAMPLES": 0,
-           "LOG_ENABLE": "on", "DEBUG_ENABLE": 2}
+           "LOG_ENABLE": 2, "DEBUG_ENABLE": "on"}   # (a variable keeps its first type)
     assert set(bad) == set(INPUTS)
     with start_app(tmp_path, db, config_file=ini) as app, \
             Watcher(db.port, subscribe=["LAST_ERROR", "STATE", "LOG_STATUS"]) as w:
@@ -194,6 +195,15 @@ def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
         assert text(w.latest("STATE")) == "DB Connected"
         assert text(w.latest("LOG_STATUS")) == "Disabled"
         assert app.alive()
+        # a log directory that cannot be made: LOG_STATUS and LAST_ERROR say so
+        mark = s.mark()
+        s.set(LOG_ENABLE=1)
+        status = text(s.wait("LOG_STATUS", lambda m: text(m).startswith("Error"), since=mark))
+        assert status.startswith("Error (failed to open file in") and "a_file" in status
+        assert "LOG_ENABLE" in text(s.wait("LAST_ERROR", lambda m: "LOG_ENABLE" in text(m), since=mark))
+        mark = s.mark()
+        s.set(LOG_ENABLE=0)
+        s.wait("LOG_STATUS", lambda m: text(m) == "Disabled", since=mark)
         mark = s.mark()
         assert app.stop() == 0
         s.wait_state("DB Disconnected", since=mark, timeout=5)

@@ -223,6 +223,7 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool) -> 
     seen: dict[str, str] = {}
     done = False
     comms = pymoos.comms()
+    comms.set_quiet(quiet)
 
     def on_connect():
         for name in PHASE_VARIABLES:

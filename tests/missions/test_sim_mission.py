@@ -1,0 +1,138 @@
+"""End to end: the simulated mission (missions/sim) on the embedded MOOS, as `auvplume demo` runs it.
+
+A short variant of the demo (one search leg past the seep, 20 m survey areas, warp 20): every
+process is real, they talk through the embedded MOOSDB, pLogger writes the .alog we check.
+"""
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from auvplume.moos.alog import read_alog
+from auvplume.testing import MoosDB, Watcher, run_process
+
+pytestmark = pytest.mark.slow
+
+SEEP = (70.0, 8.0)
+SHORT = ["--warp", "20", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
+         "--define", "LOITER_TIMEOUT=60", "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet",
+         "--timeout", "240"]
+
+
+def run_demo(out: Path, *extra: str) -> tuple[str, Path]:
+    result = subprocess.run([sys.executable, "-m", "auvplume", "demo", "--out", str(out), *SHORT, *extra],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr + (out / "launch.log").read_text()
+    (alog,) = (out / "logs").rglob("*.alog")
+    return result.stdout, alog
+
+
+def points(polygon: str) -> list[tuple[float, float]]:
+    assert polygon.startswith("polygon = ")
+    return [tuple(float(v) for v in p.split(",")) for p in polygon[len("polygon = "):].split(" : ")]
+
+
+def entries(alog: Path):
+    return read_alog(alog, report=False).sorted_entries()
+
+
+def first(log, name, value=None, after=-1.0):
+    return next(e for e in log if e.name == name and (value is None or e.value == value) and e.time > after)
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    return run_demo(out)
+
+
+def test_search_survey_sample_finds_the_seep(full_run):
+    stdout, alog = full_run
+    assert stdout.rstrip().splitlines()[-1].startswith("sample waypoint error: ")
+    error = float(re.search(r"sample waypoint error: ([0-9.]+) m", stdout).group(1))
+    assert error <= 10.0, stdout
+    log = entries(alog)
+    # C.4's sequence, each after the one before
+    search_complete = first(log, "SEARCH_COMPLETE", "true")
+    survey = first(log, "SURVEY_UPDATES", after=search_complete.time - 1e-9)
+    assert survey.src == "pSurveyPlanner"
+    (waypoint, twice) = points(survey.value)
+    assert waypoint == twice  # one survey area: the waypoint-behaviour work-around
+    assert math.dist(waypoint, SEEP) < 5.0
+    assert first(log, "SURVEY_REQ", "true", after=search_complete.time - 1e-9).src == "pSurveyPlanner"
+    survey_mode = first(log, "MODE", "ACTIVE:SURVEY:SURVEY_WAYPOINT")
+    survey_complete = first(log, "SURVEY_COMPLETE", "true", after=survey_mode.time)
+    sample = first(log, "FLUORESCENCE_WAYPOINTS", after=survey_complete.time - 1e-9)
+    assert sample.src == "pProbMapper" and len(points(sample.value)) == 2
+    assert math.dist(points(sample.value)[0], SEEP) <= 10.0
+    sampling = first(log, "WATER_SAMPLER_TRIGGER", 1.0, after=first(log, "SAMPLE_REQ", "true").time)
+    assert first(log, "MISSION", "complete", after=sampling.time).src == "uSimAUV"
+    # the sonar saw the plume during the search, and the detector's outputs are well formed
+    detections = [e for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value
+                  and e.time < search_complete.time]
+    assert detections
+    for entry in detections:
+        for item in entry.value.split(":"):
+            assert re.fullmatch(r"-?\d+\.\d\d,-?\d+\.\d\d,\d+\.\d\d", item)
+
+
+def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
+    _, alog = run_demo(tmp_path, "--no-sonar-target")
+    log = entries(alog)
+    search_complete = first(log, "SEARCH_COMPLETE", "true")
+    command = first(log, "GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true", after=search_complete.time - 1e-9)
+    assert command.src == "pSurveyPlanner"
+    survey = first(log, "SURVEY_UPDATES", after=command.time - 1e-9)
+    assert survey.src == "pProbMapper"
+    assert first(log, "NUM_SURVEY_WAYPOINTS", after=command.time - 1e-9).value == "1"
+    sample = first(log, "FLUORESCENCE_WAYPOINTS")
+    assert math.dist(points(sample.value)[0], SEEP) <= 10.0
+    assert not [e for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value
+                and e.time < search_complete.time]
+
+
+def test_no_signal_at_all_returns_home(tmp_path):
+    _, alog = run_demo(tmp_path, "--no-sonar-target", "--no-fluorescence")
+    log = entries(alog)
+    survey_complete = first(log, "SURVEY_COMPLETE", "true")
+    assert first(log, "SAMPLE_REQ", "false", after=survey_complete.time - 1e-9).src == "pProbMapper"
+    assert first(log, "RETURN_REQ", "true", after=survey_complete.time - 1e-9).src == "pProbMapper"
+    assert not [e for e in log if e.name == "FLUORESCENCE_WAYPOINTS"]
+    assert first(log, "MODE", "ACTIVE:RETURN").time > survey_complete.time
+    assert first(log, "MISSION", "complete")
+
+
+def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(full_run, tmp_path):
+    """Item 5 of the missions issue: `auvplume replay` of the mission's .alog into pPlumeDetector alone."""
+    _, alog = full_run
+    mission = alog.parents[2] / "targ_plume_sim.moos"
+    logged = [e for e in entries(alog) if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value]
+    inputs = ["SONAR_PING_DATA", "NAV_X", "NAV_Y", "NAV_HEADING", "SONAR_NUMBER_OF_SAMPLES",
+              "SONAR_NUM_STEPS", "SONAR_START_ANGLE_GRADS", "SONAR_STOP_ANGLE_GRADS", "SONAR_RANGE",
+              "SONAR_TRANSMIT_ENABLE", "SONAR_SPEED_OF_SOUND"]
+    end = first(entries(alog), "SEARCH_COMPLETE", "true").time
+    with MoosDB() as db, Watcher(db.port, subscribe=["PLUME_DETECTOR_CLUSTER_CENTERS_LIST"]) as watcher:
+        with run_process([sys.executable, "-m", "auvplume.apps.pPlumeDetector.app", mission,
+                          f"--moos_port={db.port}"], log_path=tmp_path / "detector.log") as detector:
+            detector.wait_for_output("connected", timeout=20)
+            time.sleep(1.0)
+            subprocess.run([sys.executable, "-m", "auvplume", "replay", str(alog), "--port", str(db.port),
+                            "--warp", "20", "--end", f"{end:.3f}", "--vars", *inputs, "--no-progress"],
+                           check=True, timeout=240)
+            time.sleep(3.0)
+    replayed = [m.payload.decode() for m in watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST") if m.payload]
+    expected = [e.value for e in logged if e.time <= end]
+    assert len(replayed) == len(expected), (replayed, expected)
+    for got, want in zip(replayed, expected):
+        got_clusters = [tuple(map(float, c.split(","))) for c in got.split(":")]
+        want_clusters = [tuple(map(float, c.split(","))) for c in want.split(":")]
+        assert len(got_clusters) == len(want_clusters)
+        for g, w in zip(got_clusters, want_clusters):
+            # nav interleaving may differ by a message between live and replay: centimetres
+            assert g == pytest.approx(w, abs=0.3)

@@ -20,6 +20,7 @@ from auvplume.ping360.log import read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping, decode_ping, encode_ping
 from auvplume.ping360.scene import Plume, Pose, Scene
 from auvplume.ping360.settings import SectorScan, samples_and_period
+from auvplume.ping360.sim import Ping360Simulator
 from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 
 from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list
@@ -28,6 +29,7 @@ APP = [sys.executable, "-m", "auvplume.apps.pPlumeDetector.app"]
 OUTPUTS = ["PLUME_DETECTOR_*", "VIEW_CIRCLE"]
 LAT0, LON0 = 47.389271, -53.134431    # Holyrood, Newfoundland
 SCOTT_INLET = (71.376350, -70.076860)
+STARTUP = 60.0  # s for a process to import and connect on a loaded machine
 
 
 def mission(tmp_path: Path, port: int, **params) -> Path:
@@ -157,15 +159,15 @@ def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
 
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
             start(tmp_path, db, **TYLER_PARAMS, save_images="false") as app:
-        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         assert text(state) == "DB_CONNECTED"
         client.notify("NAV_X", 0.0)
         client.notify("NAV_Y", 0.0)
         client.notify("NAV_HEADING", 0.0)
         configure(client, 150, 250, 1200, 5.0, transmit=False)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", timeout=30)
         client.notify("SONAR_TRANSMIT_ENABLE", 1)
-        client.wait_for("PLUME_DETECTOR_STATE_NUM", lambda m: m.double == 3)
+        client.wait_for("PLUME_DETECTOR_STATE_NUM", lambda m: m.double == 3, timeout=30)
         for frame in frames:
             client.notify("SONAR_PING_DATA", frame)
         published = wait_for_scans(client, len(expected))
@@ -231,11 +233,11 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     pings = list(sim_pings(scene, vehicle_poses(len(angles)), angles))
 
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         client.notify("LAT_ORIGIN", SCOTT_INLET[0])  # overrides the mission's LatOrigin/LongOrigin
         client.notify("LONG_ORIGIN", SCOTT_INLET[1])
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         for pose, frame in pings:
             publish_ping(client, pose, frame)
         lists = wait_for_scans(client, 2)
@@ -282,11 +284,11 @@ def test_simulator_recordings_place_the_plume(tmp_path, repo_dir, firmware, pref
     frames = log_frames(path)
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
             start(tmp_path, db, sonar_prefix=prefix, save_images="false") as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         for name, value in [("NUMBER_OF_SAMPLES", 200), ("NUM_STEPS", 2), ("RANGE", 25),
                             ("START_ANGLE_GRADS", 190), ("STOP_ANGLE_GRADS", 210), ("TRANSMIT_ENABLE", 1)]:
             client.notify(f"{prefix}_{name}", value)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         publish_ping(client, Pose(0.0, 0.0, 0.0), frames[0], prefix)
         for frame in frames[1:]:
             client.notify(f"{prefix}_PING_DATA", frame)
@@ -302,18 +304,18 @@ def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(t
     good = pings[0][1]
     bad_checksum = good[:-1] + bytes([good[-1] ^ 0xFF])
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         client.notify("LAT_ORIGIN", SCOTT_INLET[0])  # overrides the mission's LatOrigin/LongOrigin
         client.notify("LONG_ORIGIN", SCOTT_INLET[1])
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         for junk in (bad_checksum, b"not a ping at all"):
             mark = len(client.mail)
             client.notify("SONAR_PING_DATA", junk)
-            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR", since=mark)
+            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR", since=mark, timeout=30)
             assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == -3
             publish_ping(client, *pings[1])
-            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark)
+            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark, timeout=30)
             assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == 1
         assert app.alive()
 
@@ -323,17 +325,17 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
     pings = list(sim_pings(scene, vehicle_poses(2), [150, 151]))
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
             start(tmp_path, db, ping_timeout=0.5) as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
         publish_ping(client, *pings[0])
-        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "TIMEOUT")
+        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "TIMEOUT", timeout=30)
         assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == -2
         mark = len(client.mail)
         publish_ping(client, *pings[1])
-        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark)
+        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark, timeout=30)
         # transmit off: STANDBY, and no timeout while the sonar is meant to be quiet
         client.notify("SONAR_TRANSMIT_ENABLE", 0)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark, timeout=30)
         assert app.alive()
 
 
@@ -345,9 +347,9 @@ def test_mail_keeps_flowing_while_a_sweep_is_clustered(tmp_path):
     pings = list(sim_pings(scene, [Pose(0.0, 0.0, 0.0, 20.0)] * len(angles), angles, sector=(190, 210)))
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
             start(tmp_path, db, clustering_method="dbscan", image_width=1200, save_images="false") as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         configure(client, 190, 210, SIM_SAMPLES, SIM_RANGE)
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         for pose, frame in pings:
             publish_ping(client, pose, frame)
         wait_for_scans(client, 2, timeout=120)
@@ -369,16 +371,20 @@ def offline_from_alog(alog_path: Path) -> list[str]:
     """The detections of a logged run computed without MOOS: the log's entries in time order."""
     detector = Detector(DetectorConfig(), origin=(LAT0, LON0))
     nav = {"NAV_X": 0.0, "NAV_Y": 0.0, "NAV_HEADING": 0.0}
-    sector = {}
+    sector = {"SONAR_NUM_STEPS": 1}
+    transmitting = False  # the app only listens to the sonar while TRANSMIT_ENABLE is 1
     lists = []
     for entry in read_alog(alog_path).sorted_entries():
         if entry.name in nav:
             nav[entry.name] = float(entry.value)
-        elif entry.name in ("SONAR_START_ANGLE_GRADS", "SONAR_STOP_ANGLE_GRADS"):
+        elif entry.name in ("SONAR_START_ANGLE_GRADS", "SONAR_STOP_ANGLE_GRADS", "SONAR_NUM_STEPS"):
             sector[entry.name] = int(entry.value)
-            if len(sector) == 2:
-                detector.set_sector(sector["SONAR_START_ANGLE_GRADS"], sector["SONAR_STOP_ANGLE_GRADS"])
-        elif entry.name == "SONAR_PING_DATA":
+            if len(sector) == 3:
+                detector.set_sector(sector["SONAR_START_ANGLE_GRADS"], sector["SONAR_STOP_ANGLE_GRADS"],
+                                    sector["SONAR_NUM_STEPS"])
+        elif entry.name == "SONAR_TRANSMIT_ENABLE":
+            transmitting = float(entry.value) == 1
+        elif entry.name == "SONAR_PING_DATA" and transmitting:
             result = detector.feed(decode_ping(entry.value),
                                    NavState(nav["NAV_X"], nav["NAV_Y"], nav["NAV_HEADING"]))
             if result is not None:
@@ -395,33 +401,82 @@ def record_sim_run(tmp_path: Path) -> Path:
     logger_cmd = auvplume_command("log", "--path", log_dir, "--file", "SIM", "--no-timestamp", "--wildcard")
     with MoosDB() as db, Watcher(db.port, subscribe=["LOGGER_DIRECTORY"], name="iPing360Device") as sonar, \
             run_process(logger_cmd + ["--port", db.port], log_path=tmp_path / "logger.log"):
-        sonar.wait_for("LOGGER_DIRECTORY", timeout=30)
+        sonar.wait_for("LOGGER_DIRECTORY", timeout=STARTUP)
         configure(sonar, 150, 250, SIM_SAMPLES, SIM_RANGE)
         for pose, frame in pings:
             publish_ping(sonar, pose, frame)
         sonar.notify("TEST_RECORDING_DONE", 1)
-        alog = log_dir / "SIM" / "SIM.alog"
-        deadline = time.monotonic() + 30
-        while not (alog.exists() and "TEST_RECORDING_DONE" in alog.read_text(errors="replace")):
-            assert time.monotonic() < deadline, f"the logger did not record the run in {alog}"
-            time.sleep(0.1)
-    return alog
+        wait_until_logged(log_dir / "SIM" / "SIM.alog", "TEST_RECORDING_DONE")
+    return log_dir / "SIM" / "SIM.alog"
+
+
+def wait_until_logged(alog: Path, marker: str, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not (alog.exists() and marker in alog.read_text(errors="replace")):
+        assert time.monotonic() < deadline, f"the logger did not record {marker} in {alog}"
+        time.sleep(0.1)
+
+
+def replay_into_detector(tmp_path: Path, alog: Path, count: int) -> list[str]:
+    """`auvplume replay` the log into a fresh MOOSDB with pPlumeDetector; its sweeps' lists."""
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp_path, db, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
+        with run_process(auvplume_command("replay", alog, "--port", db.port, "--warp", "4"),
+                         log_path=tmp_path / "replay.log") as player:
+            assert player.wait(60) == 0, player.output()
+        published = wait_for_scans(client, count)
+        assert app.alive()
+    return published
 
 
 def test_replayed_log_gives_the_offline_detections(tmp_path):
     alog = record_sim_run(tmp_path)
     expected = offline_from_alog(alog)
     assert len(expected) >= 2 and all(expected[1:]), expected
+    assert replay_into_detector(tmp_path, alog, len(expected)) == expected
 
-    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
-            start(tmp_path, db, save_images="false") as app:
-        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
-        with run_process(auvplume_command("replay", alog, "--port", db.port, "--warp", "4"),
-                         log_path=tmp_path / "replay.log") as player:
-            assert player.wait(60) == 0, player.output()
-        published = wait_for_scans(client, len(expected))
-        assert app.alive()
-    assert published == expected
+
+def test_live_sonar_run_logged_and_replayed(tmp_path):
+    """iPing360Device driving the simulator over UDP, all logged by `auvplume log`; the log
+    replayed into pPlumeDetector gives the offline detections, and the plume where it is."""
+    logs = tmp_path / "logs"
+    with Ping360Simulator(udp_port=0, firmware="3.3.1", speedup=10, seed=21, log=None) as sim:
+        (tmp_path / "Ping360.ini").write_text(
+            f"[parameters]\nport_type = udp\nsonar_ip = 127.0.0.1\nudp_port = {sim.udp_address[1]}\n"
+            "prefix = SONAR\n")
+        with MoosDB() as db, Watcher(db.port, name="uMission",
+                                     subscribe=["LOGGER_DIRECTORY", "SONAR_STATE", "SONAR_PING_DATA"]) as w, \
+                run_process(auvplume_command("log", "--path", logs, "--file", "LIVE", "--no-timestamp",
+                                             "--wildcard", "--port", db.port), log_path=tmp_path / "logger.log"):
+            sonar_mission = tmp_path / "sonar.moos"
+            sonar_mission.write_text(f"ServerHost = localhost\nServerPort = {db.port}\nCommunity = auv\n"
+                                     "ProcessConfig = iPing360Device\n{\n  AppTick = 20\n"
+                                     "  config_file = Ping360.ini\n}\n")
+            with run_process([sys.executable, "-m", "auvplume.apps.iPing360Device.app", sonar_mission],
+                             log_path=tmp_path / "sonar.log"):
+                w.wait_for("LOGGER_DIRECTORY", timeout=STARTUP)
+                w.wait_for("SONAR_STATE", lambda m: text(m) == "DB Connected", timeout=STARTUP)
+                for name, value in [("NAV_X", 0.0), ("NAV_Y", 0.0), ("NAV_HEADING", 0.0),
+                                    ("SONAR_DEVICE_COMMS_ENABLE", 1)]:
+                    w.notify(name, value)
+                w.wait_for("SONAR_STATE", lambda m: text(m) == "Ready to Transmit", timeout=30)
+                configure(w, 190, 210, 200, 25.0, transmit=False)
+                w.notify("SONAR_NUM_STEPS", 2)
+                mark = len(w.mail)
+                w.notify("SONAR_TRANSMIT_ENABLE", 1)
+                w.wait_for("SONAR_PING_DATA", lambda m: len(w.messages("SONAR_PING_DATA")) >= 45,
+                           since=mark, timeout=60)
+                w.notify("SONAR_TRANSMIT_ENABLE", 0)
+                w.notify("TEST_RECORDING_DONE", 1)
+                wait_until_logged(logs / "LIVE" / "LIVE.alog", "TEST_RECORDING_DONE")
+    alog = logs / "LIVE" / "LIVE.alog"
+    expected = offline_from_alog(alog)
+    assert len(expected) >= 3, expected
+    assert replay_into_detector(tmp_path, alog, len(expected)) == expected
+    for listed in expected[1:]:
+        x, y, _ = (float(v) for v in listed.split(":")[0].split(","))
+        assert math.hypot(x, y - 20.0) < 0.5, expected
 
 
 def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
@@ -433,16 +488,16 @@ def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
     try:
         with start(tmp_path, db, save_images="false") as app:
             with Watcher(db.port, subscribe=OUTPUTS) as client:
-                client.wait_for("PLUME_DETECTOR_STATE_STRING")
+                client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
                 configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
-                client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE")
+                client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
                 for pose, frame in pings[:101]:
                     publish_ping(client, pose, frame)
                 wait_for_scans(client, 1)
             db.kill()
             db.start()  # same port: the app reconnects and says where it is
             with Watcher(db.port, subscribe=OUTPUTS) as client:
-                state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+                state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
                 assert text(state) == "ACTIVE"
                 for pose, frame in pings[101:]:
                     publish_ping(client, pose, frame)
@@ -473,8 +528,8 @@ def test_the_example_mission_runs(tmp_path, repo_dir):
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
             run_process(APP + [example, f"--moos_port={db.port}"], cwd=tmp_path,
                         log_path=tmp_path / "app.log") as app:
-        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=30)
+        state = client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         assert text(state) == "DB_CONNECTED"
-        assert client.wait_for("PLUME_DETECTOR_STATUS_STRING").payload == b"GOOD"
+        assert client.wait_for("PLUME_DETECTOR_STATUS_STRING", timeout=30).payload == b"GOOD"
         assert app.alive()
     assert "config warning" not in (tmp_path / "app.log").read_text()

@@ -392,6 +392,17 @@ def offline_from_alog(alog_path: Path) -> list[str]:
     return lists
 
 
+def transmitted_frames(alog_path: Path) -> list[bytes]:
+    """The PING_DATA frames of a log that the app processes (those while TRANSMIT_ENABLE is 1)."""
+    frames, transmitting = [], False
+    for entry in read_alog(alog_path).sorted_entries():
+        if entry.name == "SONAR_TRANSMIT_ENABLE":
+            transmitting = float(entry.value) == 1
+        elif entry.name == "SONAR_PING_DATA" and transmitting:
+            frames.append(entry.value)
+    return frames
+
+
 def record_sim_run(tmp_path: Path) -> Path:
     scene = Scene(plumes=[PLUME, Plume(x=-4.0, y=16.0, radius=0.8, density=0.7)], seed=11)
     scan = SectorScan(150, 250, 1)
@@ -439,7 +450,8 @@ def test_replayed_log_gives_the_offline_detections(tmp_path):
 
 def test_live_sonar_run_logged_and_replayed(tmp_path):
     """iPing360Device driving the simulator over UDP, all logged by `auvplume log`; the log
-    replayed into pPlumeDetector gives the offline detections, and the plume where it is."""
+    replayed into pPlumeDetector gives the detections of `auvplume detect` over the same pings,
+    and the plume where the scene has it (20 m north of the vehicle)."""
     logs = tmp_path / "logs"
     with Ping360Simulator(udp_port=0, firmware="3.3.1", speedup=10, seed=21, log=None) as sim:
         (tmp_path / "Ping360.ini").write_text(
@@ -473,10 +485,28 @@ def test_live_sonar_run_logged_and_replayed(tmp_path):
     alog = logs / "LIVE" / "LIVE.alog"
     expected = offline_from_alog(alog)
     assert len(expected) >= 3, expected
-    assert replay_into_detector(tmp_path, alog, len(expected)) == expected
+    replayed = replay_into_detector(tmp_path, alog, len(expected))
+    assert replayed == expected
     for listed in expected[1:]:
         x, y, _ = (float(v) for v in listed.split(":")[0].split(","))
         assert math.hypot(x, y - 20.0) < 0.5, expected
+
+    # `auvplume detect` over the same pings (the vehicle stood still at the origin)
+    frames = tmp_path / "pings.raw"
+    frames.write_bytes(b"".join(transmitted_frames(alog)))
+    out = tmp_path / "detect"
+    with run_process(auvplume_command("detect", frames, "--nav", 0, 0, 0, "--origin", LAT0, LON0,
+                                      "--no-images", "-q", "-o", out),
+                     log_path=tmp_path / "detect.log") as detect:
+        assert detect.wait(120) == 0, detect.output()
+    rows = list(csv.DictReader((out / "clusters.csv").open()))
+    for scan, listed in enumerate(replayed, start=1):
+        offline = sorted((r for r in rows if int(r["scan_index"]) == scan), key=lambda r: int(r["rank"]))
+        ours = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        assert len(offline) == len(ours), (scan, listed, offline)
+        for (x, y, r), row in zip(ours, offline):
+            assert (x, y, r) == pytest.approx((float(row["x_m"]), float(row["y_m"]), float(row["radius_m"])),
+                                              abs=0.006)
 
 
 def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):

@@ -139,7 +139,8 @@ class PlumeDetector(MOOSApp):
     ]
 
     SUBSCRIBES = [
-        Var("[PREFIX_]NUMBER_OF_SAMPLES", "double", "Samples per ping; pings of another length are refused"),
+        Var("[PREFIX_]NUMBER_OF_SAMPLES", "double", "Samples per ping requested; a ping carrying another "
+            "count is used as it is, with a run warning"),
         Var("[PREFIX_]NUM_STEPS", "double", "Gradians between pings (default 1)"),
         Var("[PREFIX_]START_ANGLE_GRADS", "double", "Sector start angle, gradians (required)"),
         Var("[PREFIX_]STOP_ANGLE_GRADS", "double", "Sector stop angle, gradians (required)"),
@@ -332,9 +333,10 @@ class PlumeDetector(MOOSApp):
             self._processing_error(f"{name}: {exc}")
             return
         if self.num_samples is not None and ping.number_of_samples != self.num_samples:
-            self._processing_error(f"{name}: ping has {ping.number_of_samples} samples, "
-                                   f"{self.sonar['NUMBER_OF_SAMPLES']} is {self.num_samples}")
-            return
+            # The device may change the count to fit its sample period limits; the ping says
+            # what it carries (decode_ping checked that), so it is used as it is.
+            self.report_run_warning(f"{name}: pings carry {ping.number_of_samples} samples, "
+                                    f"{self.sonar['NUMBER_OF_SAMPLES']} is {self.num_samples}")
         if ping.message_id == AUTO_DEVICE_DATA and ping.num_steps:
             sector = (ping.start_angle % 400, ping.stop_angle % 400, max(1, ping.num_steps))
             if sector != (self.start_grads, self.stop_grads, self.num_steps):

@@ -303,21 +303,29 @@ def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(t
     pings = list(sim_pings(scene, vehicle_poses(3), [150, 151, 152]))
     good = pings[0][1]
     bad_checksum = good[:-1] + bytes([good[-1] ^ 0xFF])
+    truncated = good[:len(good) // 2]
+    ping = decode_ping(pings[2][1])
+    other_count = encode_ping(Ping(AUTO_DEVICE_DATA, 1, 1, 152, 20, ping.sample_period, 750, 300,
+                                   ping.data[:300], start_angle=150, stop_angle=250, num_steps=1, delay=0))
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
         client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
-        client.notify("LAT_ORIGIN", SCOTT_INLET[0])  # overrides the mission's LatOrigin/LongOrigin
-        client.notify("LONG_ORIGIN", SCOTT_INLET[1])
         configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
-        for junk in (bad_checksum, b"not a ping at all"):
+        # the next good ping: a normal one, then one with another sample count than
+        # SONAR_NUMBER_OF_SAMPLES (a device may adjust it), which is used as it is
+        for junk, next_good in ((bad_checksum, pings[1][1]), (b"not a ping at all", pings[1][1]),
+                                (truncated, other_count)):
             mark = len(client.mail)
             client.notify("SONAR_PING_DATA", junk)
-            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR", since=mark, timeout=30)
+            client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR",
+                            since=mark, timeout=30)
             assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == -3
-            publish_ping(client, *pings[1])
+            client.notify("SONAR_PING_DATA", next_good)
             client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark, timeout=30)
             assert client.latest("PLUME_DETECTOR_STATUS_NUM").double == 1
         assert app.alive()
+    log = (tmp_path / "app.log").read_text()
+    assert "checksum" in log and "pings carry 300 samples" in log and "Traceback" not in log, log
 
 
 def test_timeout_when_pings_stop_while_active(tmp_path):

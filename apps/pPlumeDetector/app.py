@@ -12,6 +12,7 @@ import dataclasses
 import queue
 import sys
 import threading
+import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ OTHER_INPUTS = ("NAV_X", "NAV_Y", "NAV_HEADING", "LAT_ORIGIN", "LONG_ORIGIN",
                 "PLUME_DETECTOR_CSV_WRITE_CMD")
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 TRACK_MAX_POINTS = 200_000
+MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
 
 
 def sonar_prefix(value: str) -> str:
@@ -60,6 +62,7 @@ class _Outcome:
     result: object | None
     error: str | None = None          # the sweep could not be processed
     product_error: str | None = None  # it was processed, but its images/text were not saved
+    products_secs: float = 0.0        # time spent saving its images and text
 
 
 class SweepWorker:
@@ -103,12 +106,13 @@ class SweepWorker:
         except Exception as exc:  # a bad sweep is reported and skipped; the app keeps running
             traceback.print_exc(file=sys.stderr)
             return _Outcome(job, None, error=f"scan {job.scan}: {type(exc).__name__}: {exc}")
+        started = time.perf_counter()
         try:
             self.products.save_sweep(job.scan, job.sweep, result)
-            self.products.save_text(job.scan, result)
+            self.products.save_text(job.scan, result, total_secs=result.total_secs + time.perf_counter() - started)
         except Exception as exc:
             return _Outcome(job, result, product_error=f"scan {job.scan} products: {exc}")
-        return _Outcome(job, result)
+        return _Outcome(job, result, products_secs=time.perf_counter() - started)
 
 
 class PlumeDetector(MOOSApp):
@@ -173,8 +177,8 @@ class PlumeDetector(MOOSApp):
         Var("PLUME_DETECTOR_STATUS_NUM", "double", "1 GOOD, -1 DB_REGISTRATION_ERROR, -2 TIMEOUT, "
             "-3 PROCESSING_ERROR"),
         Var("PLUME_DETECTOR_CLUSTERING_TIME_SECS", "double", "Clustering time of the last scan, s"),
-        Var("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", "double", "Grid, cluster and georeference "
-            "time of the last scan, s (posted last for each scan)"),
+        Var("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", "double", "Time to grid, cluster, "
+            "georeference and save the images of the last scan, s (posted last for each scan)"),
         Var("VIEW_CIRCLE", "string", "One circle per cluster output for pMarineViewer "
             "(label plume_<N>; inactive when unused)"),
     ]
@@ -396,6 +400,9 @@ class PlumeDetector(MOOSApp):
 
     def iterate(self) -> None:
         self._publish_finished()
+        if self.worker.backlog > MAX_BACKLOG:
+            self.report_run_warning("sweeps arrive faster than they are processed (queued: "
+                                    f"more than {MAX_BACKLOG}); consider a smaller image_width")
         if self.flags.state == "ACTIVE" and self.flags.status in ("GOOD", "PROCESSING_ERROR"):
             since = self.last_ping_time if self.last_ping_time is not None else self.active_since
             if since is not None and pymoos.time() - since > self.ping_timeout:
@@ -409,9 +416,9 @@ class PlumeDetector(MOOSApp):
                 continue
             if outcome.product_error is not None:
                 self.report_run_warning(outcome.product_error)
-            self._publish_result(outcome.job, outcome.result)
+            self._publish_result(outcome.job, outcome.result, outcome.products_secs)
 
-    def _publish_result(self, job: _Job, result) -> None:
+    def _publish_result(self, job: _Job, result, products_secs: float = 0.0) -> None:
         clusters = list(result.clusters)
         self.last_clusters = clusters
         self.notify("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", result.block_width_px)
@@ -425,7 +432,7 @@ class PlumeDetector(MOOSApp):
             self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_RADIUS_M", c.radius_m if c else 0.0)
         if self.view_circles:
             self._post_circles(clusters)
-        self.notify("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", result.total_secs)
+        self.notify("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", result.total_secs + products_secs)
         now = pymoos.time()
         for c in clusters:
             auv = job.sweep.nav_at(c.device_angle)  # the vehicle when the beam saw the centre
@@ -449,7 +456,7 @@ class PlumeDetector(MOOSApp):
             print(f"{self.alias}: sweeps still being processed at exit were dropped", file=sys.stderr)
         for outcome in self.worker.finished():
             if outcome.result is not None:
-                self._publish_result(outcome.job, outcome.result)
+                self._publish_result(outcome.job, outcome.result, outcome.products_secs)
         try:
             if self.detections:
                 self.products.write_csv(self.detections)

@@ -108,8 +108,12 @@ class ProductWriter:
         for name, image in viewable.items():
             self._write_png(self.viewable_dir / f"{prefix}_{name}.png", image)
 
-    def save_text(self, scan: int, result, when: datetime | None = None) -> Path | None:
-        """Scan_N_Data.txt: the sweep summary, then one line per cluster, largest first."""
+    def save_text(self, scan: int, result, total_secs: float | None = None,
+                  when: datetime | None = None) -> Path | None:
+        """Scan_N_Data.txt: the sweep summary, then one line per cluster, largest first.
+
+        ``total_secs`` is the whole time spent on the sweep, images included (the detector's
+        own time when not given)."""
         if not self.save_images:
             return None
         self.viewable_dir.mkdir(parents=True, exist_ok=True)
@@ -118,7 +122,7 @@ class ProductWriter:
             f"Timestamp: {(when or datetime.now()).strftime('%Y-%m-%d %H:%M:%S')}",
             f"Num Clusters: {len(result.clusters)}",
             f"Clustering block width: {result.block_width_px} pixels",
-            f"Total processing time: {result.total_secs} secs",
+            f"Total processing time: {result.total_secs if total_secs is None else total_secs} secs",
             f"Clustering time: {result.clustering_secs} secs",
             "",
         ]

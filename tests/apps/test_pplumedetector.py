@@ -260,7 +260,9 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     assert client.messages("PLUME_DETECTOR_CLUSTER_1_Y_M")[-1].double == pytest.approx(y, abs=0.01)
     assert any("label=plume_1" in c and f"x={x:.2f}" in c for c in circles)
     assert client.messages("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH")[-1].double == 11  # 1 m at 20 m / 400 px
-    assert all(m.double >= 0 for m in client.messages("PLUME_DETECTOR_CLUSTERING_TIME_SECS"))
+    clustering = [m.double for m in client.messages("PLUME_DETECTOR_CLUSTERING_TIME_SECS")]
+    totals = [m.double for m in client.messages("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS")]
+    assert len(clustering) == len(totals) == 2 and all(0 < c < t for c, t in zip(clustering, totals))
 
     # products: both image sets and the text for each sweep, the CSV, and the track picture at exit
     for n in (1, 2):

@@ -314,3 +314,21 @@ def test_a_poisoned_client_gives_up_for_good(db, capfd):
         second.close(True)
         first.close()
     assert 'A client of this name ("dup_name") already exists' in capfd.readouterr().err
+
+
+def test_post_with_fake_source_publishes_under_another_name(db):
+    sub = Mailbox(db.port, "fake_sub", [("FAKED_D", 0), ("FAKED_B", 0)])
+    player = Mailbox(db.port, "fake_player")
+    try:
+        logged = pymoos.make_message("FAKED_D", 4.5, source="pLogged", source_aux="aux", time=1000.0)
+        assert player.comms.post(logged)                   # without fake_source: our own name
+        assert player.comms.fake_source(True)
+        assert player.comms.post(pymoos.make_message("FAKED_B", b"\x00\xff", source="pLogged", time=1001.0))
+        sub.wait(lambda: sub.named("FAKED_D") and sub.named("FAKED_B"), what="FAKED_D and FAKED_B")
+        (first,), (second,) = sub.named("FAKED_D"), sub.named("FAKED_B")
+        assert (first.source(), first.source_aux(), first.double(), first.time()) == ("fake_player", "aux", 4.5, 1000.0)
+        assert (second.source(), second.binary_data(), second.time()) == ("pLogged", b"\x00\xff", 1001.0)
+        assert player.comms.get_published() == {"FAKED_D", player.sync_var}   # binary is not listed
+    finally:
+        sub.close()
+        player.close()

@@ -24,8 +24,9 @@ Differences from pymoos, on purpose:
   like a refused connection; only POISON (duplicate name) stops the client for good;
 * extensions that pymoos does not expose (libMOOS has them): ``unregister`` (plain and
   wildcard; both always send), ``server_request`` (``ALL``, ``VAR_SUMMARY``, ``PROC_SUMMARY``,
-  ``DB_CLEAR``), ``set_on_disconnect_callback``, ``fake_source``, and ``moos_msg`` objects can be
-  built from values with ``make_message`` (for tests and replays).
+  ``DB_CLEAR``), ``set_on_disconnect_callback``, ``post`` with ``fake_source`` (publish a
+  ready-made message under another source), and ``moos_msg`` objects can be built from values
+  with ``make_message`` (for tests and replays).
 
 Not provided: the comms-status monitoring calls (``enable_comms_status_monitoring``,
 ``get_client_comms_status(es)``), which need libMOOS' DB_QOS bookkeeping.
@@ -520,6 +521,18 @@ class comms(base_async_comms):
                     self._server_reply = None
         return moos_msg_list(moos_msg(m) for m in waiter[1])
 
+    def post(self, msg: "moos_msg | Message") -> bool:
+        """Extension (libMOOS ``Post``): queue a ready-made message (``make_message``...).
+
+        Its id is assigned here and its source becomes this client's name, except for a
+        NOTIFY with a source when ``fake_source(True)`` is on (how a log player publishes
+        under the logged names). Returns False when not connected.
+        """
+        message = msg.message if isinstance(msg, moos_msg) else msg
+        if message.msg_type == MsgType.NOTIFY and message.data_type != DataType.BINARY:
+            self._published.add(message.key)
+        return self._post(message)
+
     def _post(self, message: Message) -> bool:
         """Queue a message for the writer (libMOOS ``Post``): stamps source and id."""
         if not self._connected:
@@ -612,7 +625,7 @@ class comms(base_async_comms):
         self._do_time_correction = bool(enable)
 
     def fake_source(self, fake: bool) -> bool:
-        """Extension (libMOOS FakeSource): keep the source of NOTIFY messages made with make_message."""
+        """Extension (libMOOS FakeSource): ``post()`` keeps the source of NOTIFY messages."""
         self._fake_source = bool(fake)
         return True
 

@@ -357,3 +357,28 @@ def test_auvplume_moos_pymoos_selects_an_importable_pymoos(tmp_path):
     env["PYTHONPATH"] = str(tmp_path)
     out = subprocess.run([sys.executable, "-c", SWITCH_CHECK], env=env, capture_output=True, text=True, timeout=30)
     assert out.stdout.split()[0] == "embedded" and out.stderr == ""
+
+
+def test_extensions_write_what_libmoos_writes(db, shared_file):
+    """unregister (both forms) and server_request against moos-golden/cxx_unregister (libMOOS)."""
+    _, golden = golden_packets(shared_file("moos-golden/cxx_unregister/unreg.c2s.bin"))
+    replies = []
+
+    def body(c):
+        assert c.register("GOLDEN_D", 0)
+        assert c.register("GOLDEN_W*", "*", 0)
+        assert c.notify("GOLDEN_D", 1.5)
+        assert c.notify("GOLDEN_W1", "w")
+        time.sleep(0.2)
+        assert c.unregister("GOLDEN_W*", "*")
+        assert c.unregister("GOLDEN_D")
+        assert c.notify("GOLDEN_D", 2.5)
+        assert c.notify("GOLDEN_W1", "w2")
+        time.sleep(0.2)
+        replies.extend(c.server_request("ALL", timeout=5))
+
+    _, packets = split_stream(run_pymoos_scenario(db, "golden_unreg", body=body, seconds=0.3))
+    mine = [m for p in packets[1:] for m in p if m.msg_type != MsgType.TIMING]
+    theirs = [m for p in golden[1:] for m in p if m.msg_type != MsgType.TIMING]
+    assert [without_times(m) for m in mine] == [without_times(m) for m in theirs]
+    assert {"GOLDEN_D", "GOLDEN_W1"} <= {m.name() for m in replies}

@@ -337,3 +337,18 @@ def test_app_exits_when_the_db_refuses_its_name(app_script, db, tmp_path):
     assert out.returncode == 1
     assert 'A client of this name ("pEcho_taken") already exists' in out.stderr
     assert "the MOOS client stopped" in out.stderr
+
+
+@pytest.mark.parametrize("mode", ["1", "2"])
+def test_comms_driven_iterate_modes_deliver_mail(app_script, db, tmp_path, mode):
+    mission = write_mission(tmp_path, db.port)
+    name = f"pEcho_mode{mode}"
+    cmd = [sys.executable, app_script, mission, f"--moos_iterate_mode={mode}", f"--moos_name={name}",
+           "--moos_app_tick=1"]
+    with run_process(cmd, log_path=tmp_path / f"mode{mode}.log") as app:
+        with Watcher(db.port, ["ECHO_OUT", "ECHO_ITER"], name=f"mode{mode}_watch") as w:
+            w.wait_for("ECHO_ITER", lambda m: m.source == name, timeout=15)
+            w.notify("ECHO_IN", 100.0 + int(mode))
+            assert w.wait_for("ECHO_OUT", lambda m: m.source == name and m.double == 2.5 * (100 + int(mode)))
+        app.signal(signal.SIGTERM)
+        assert app.wait(10) == 0, app.output()

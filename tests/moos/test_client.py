@@ -332,3 +332,22 @@ def test_post_with_fake_source_publishes_under_another_name(db):
     finally:
         sub.close()
         player.close()
+
+
+def test_exception_in_on_connect_is_printed_and_the_connection_stays(db, capfd):
+    c = pymoos.comms()
+    c.set_quiet(True)
+
+    def on_connect():
+        c.register("OC_VAR", 0)
+        raise ValueError("on_connect blew up on purpose")
+
+    c.set_on_connect_callback(on_connect)
+    c.run("127.0.0.1", db.port, "oc_client")
+    try:
+        assert c.wait_until_connected(5000)
+        assert c.is_registered_for("OC_VAR") and c.notify("OC_OTHER", 1.0)
+    finally:
+        c.close(True)
+    err = capfd.readouterr().err
+    assert "exception in the on-connect callback" in err and "ValueError: on_connect blew up on purpose" in err

@@ -54,9 +54,11 @@ def db():
 
 
 @pytest.fixture
-def pair(db):
-    with Watcher(db.port, ["FAULT_ALIVE", "DB_EVENT"], name="f_sub") as sub, \
-            Watcher(db.port, name="f_pub") as pub:
+def pair(db, request):
+    # fresh names: the DB may still be processing the previous test's hang-up
+    tag = request.node.name.split("[")[-1].strip("]").replace(" ", "_")[:20]
+    with Watcher(db.port, ["FAULT_ALIVE", "DB_EVENT"], name=f"sub_{tag}") as sub, \
+            Watcher(db.port, name=f"pub_{tag}") as pub:
         yield pub, sub
 
 

@@ -6,9 +6,13 @@ variable type fixed at first write, duplicate-name POISON, TIMING echoes carryin
 consolidation period, NULL-first replies to synchronous clients, pushes to asynchronous clients
 after any NOTIFY, the DB_* variables, server requests and time warp.
 
-Two things differ on purpose: the server binds 127.0.0.1 unless ``--host`` says otherwise (the
-real DB listens on every interface), and there is no 100 ms pause after ``accept``. Pushes made
-while handling several packets in one event-loop turn go out as one packet per client.
+As in the real DB, every packet that holds a NOTIFY is followed by one push packet to each
+asynchronous client with mail waiting. Differences, on purpose: it binds 127.0.0.1 unless
+``--host`` says otherwise (the real DB listens on every interface); there is no 100 ms pause
+after ``accept``; malformed bytes, an empty client name, a client that reads nothing for 6 s or
+lets 256 MB pile up cost that one connection (with a message on stderr) and never the DB;
+``--response`` puts exact client names before globs, as core-moos' comments intend; mail is not
+held for names that are not connected (source faking).
 """
 from __future__ import annotations
 
@@ -159,7 +163,6 @@ class MOOSDB:
         self.latency: dict[str, Latency] = {}
         self.pending: set[Connection] = set()           # sockets not yet through the handshake
         self._push_scheduled = False
-        self._loop: asyncio.AbstractEventLoop | None = None
 
     def time(self) -> float:
         """DB MOOS time: unix time times the warp (the DB's skew is 0)."""
@@ -240,13 +243,11 @@ class MOOSDB:
             out += [codec.encode_message(r) for r in replies]
         if out:
             client.send(codec.pack_encoded(out))
-        if is_notification and not self._push_scheduled:
-            self._push_scheduled = True
-            self._loop.call_soon(self.push_all)
+        if is_notification:
+            self.push_all()
 
     def push_all(self) -> None:
         """Send every asynchronous client its held mail, unprompted."""
-        self._push_scheduled = False
         for name, client in self.clients.items():
             held = self.held.get(name)
             if held and not client.synchronous:
@@ -606,7 +607,6 @@ class Server:
 
     async def start(self) -> int:
         loop = asyncio.get_running_loop()
-        self.db._loop = loop
         self._stop = asyncio.Event()
         self._server = await loop.create_server(lambda: Connection(self.db), self.host, self.port,
                                                 reuse_address=True)

@@ -208,8 +208,11 @@ class PlumeDetector(MOOSApp):
         if unknown:
             raise ConfigError(f"unknown parameter {unknown[0]!r} in ProcessConfig = {config.name} "
                               f"of {config.source}" + (f" (also: {', '.join(unknown[1:])})" if unknown[1:] else ""))
-        if not log_dir.is_dir():
-            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r} is not a directory ({config.source})")
+        try:  # as pLogger does with its Path: made when missing
+            log_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r} is not a usable directory: "
+                              f"{exc.strerror} ({config.source})") from None
 
         self.sonar = {suffix: prefix + suffix for suffix in SONAR_SUFFIXES}
         self.products = ProductWriter(log_dir, save_images=save_images)

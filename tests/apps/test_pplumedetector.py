@@ -23,7 +23,7 @@ from auvplume.ping360.settings import SectorScan, samples_and_period
 from auvplume.ping360.sim import Ping360Simulator
 from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 
-from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list
+from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list, main
 
 APP = [sys.executable, "-m", "auvplume.apps.pPlumeDetector.app"]
 OUTPUTS = ["PLUME_DETECTOR_*", "VIEW_CIRCLE"]
@@ -36,8 +36,8 @@ def mission(tmp_path: Path, port: int, **params) -> Path:
     """A mission file with a pPlumeDetector block; params are written as key = value."""
     lines = [f"ServerHost = localhost", f"ServerPort = {port}", "Community = plume",
              f"LatOrigin = {LAT0}", f"LongOrigin = {LON0}", "",
-             "ProcessConfig = pPlumeDetector", "{", "  AppTick = 20", "  CommsTick = 20",
-             f"  log_dir = {tmp_path}"]
+             "ProcessConfig = pPlumeDetector", "{", "  AppTick = 20", "  CommsTick = 20"]
+    params = {"log_dir": tmp_path, **params}
     lines += [f"  {key} = {value}" for key, value in params.items()]
     lines += ["}", ""]
     path = tmp_path / "detector.moos"
@@ -117,20 +117,26 @@ def test_every_c54_publication_is_declared():
     assert c54 <= declared
 
 
-@pytest.mark.parametrize("line,key", [
-    ("segmentation_treshold = 30", "segmentation_treshold"),
-    ("min_fill = lots", "min_fill"),
-    ("clustering_method = kmeans", "clustering_method"),
-    ("image_width = 0", "image_width"),
-])
-def test_bad_parameter_stops_the_app_naming_the_key(tmp_path, line, key):
-    key_name, value = (s.strip() for s in line.split("="))
-    path = mission(tmp_path, 1, **{key_name: value})
+def test_unknown_parameter_stops_the_app_naming_the_key(tmp_path):
+    path = mission(tmp_path, 1, segmentation_treshold=30)
     with run_process(APP + [path], log_path=tmp_path / "app.log") as app:
-        code = app.wait(30)
+        code = app.wait(60)
         out = app.output()
-    assert code != 0
-    assert key in out and "Traceback" not in out, out
+    assert code == 1
+    assert "unknown parameter 'segmentation_treshold'" in out and str(path) in out, out
+    assert "Traceback" not in out
+
+
+@pytest.mark.parametrize("key,value", [
+    ("min_fill", "lots"), ("min_fill", "120"), ("clustering_method", "kmeans"), ("image_width", "0"),
+    ("image_width", "400.5"), ("sonar_clockwise", "sometimes"), ("block_width", "-1"),
+    ("log_dir", "/dev/null/logs"),
+])
+def test_invalid_parameter_is_a_configuration_error_naming_the_key(tmp_path, capsys, key, value):
+    path = mission(tmp_path, 1, **{key: value})
+    assert main([str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "configuration error" in err and key in err and str(path) in err, err
 
 
 # --------------------------------------------------------------------------------------------

@@ -247,6 +247,10 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
         for pose, frame in pings:
             publish_ping(client, pose, frame)
         lists = wait_for_scans(client, 2)
+        client.register("APPCAST")
+        client.notify("APPCAST_REQ", "node=all,app=all,duration=3.0,key=test,thresh=any")
+        appcast = text(client.wait_for("APPCAST", lambda m: "Scans: 2" in text(m), timeout=30))
+        assert "State: ACTIVE   Status: GOOD" in appcast and "1: x=" in appcast, appcast
         client.notify("PLUME_DETECTOR_CSV_WRITE_CMD", 1)
         data_dirs = list(tmp_path.glob("plume_detector_data_*"))
         assert len(data_dirs) == 1

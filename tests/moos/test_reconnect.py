@@ -34,6 +34,9 @@ RELAY_APP = textwrap.dedent('''
             self.connects += 1
             self.notify("RELAY_CONNECTS", self.connects)
 
+        def on_disconnect(self):
+            print("pRelay on_disconnect after", self.connects, "connects", flush=True)
+
         def on_mail(self, msg):
             self.notify("RELAY_OUT", msg.string())
 
@@ -112,7 +115,9 @@ def test_db_killed_and_restarted(tmp_path):
                 assert w.wait_for("RELAY_OUT", lambda m: m.text == "after", timeout=10)
             relay.signal(signal.SIGTERM)
             assert relay.wait(10) == 0
-            assert "lost the connection to the MOOSDB; reconnecting" in relay.output()
+            log = relay.output()
+            assert "lost the connection to the MOOSDB; reconnecting" in log
+            assert log.count("pRelay on_disconnect after 1 connects") == 1
     finally:
         sub.comms.close(True)
         pub.close(True)

@@ -223,6 +223,10 @@ class MOOSApp:
         for name in self.subscriptions():
             self.register(name)
 
+    def on_disconnect(self) -> None:
+        """After the connection to the DB is lost (noticed within ~0.1 s), on the app thread.
+        Nothing can be published until the next ``on_connect``."""
+
     def subscriptions(self) -> list[str]:
         """Variables to register for on connect: by default the names in SUBSCRIBES."""
         return [var.name for var in self.SUBSCRIBES]
@@ -416,6 +420,7 @@ class MOOSApp:
         next_iterate = _time.monotonic()
         last_iterate = -math.inf
         mail_since_iterate = False
+        was_connected = False
         while not self._stopping:
             if not self.comms.is_running():
                 print(f"{self.alias}: the MOOS client stopped (is another process called "
@@ -424,6 +429,13 @@ class MOOSApp:
             if self._connect_pending:
                 self._connect_pending = False
                 self._handle_connect()
+                was_connected = True
+            elif was_connected and not self.comms.is_connected():
+                was_connected = False
+                try:
+                    self.on_disconnect()
+                except Exception:
+                    self._report_exception("on_disconnect")
             if mode != 0 and self._mail:
                 self._deliver_mail()
                 mail_since_iterate = True

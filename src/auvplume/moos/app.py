@@ -380,7 +380,8 @@ class MOOSApp:
     # -- the loop ---------------------------------------------------------------------------
 
     def run(self, host: str, port: int) -> int:
-        """Connect and loop until ``stop()``; returns the exit status (0)."""
+        """Connect and loop until ``stop()``. Returns the exit status: 0, or 1 when the MOOS
+        client gave up (name refused) or ``on_quit`` raised."""
         self._wake_on_mail = self.iterate_mode != 0
         self.comms.set_on_connect_callback(self._comms_on_connect)
         self.comms.set_on_mail_callback(self._comms_on_mail)

@@ -1,9 +1,11 @@
 """The DB as an OS process under bad clients, silence, back-pressure and a crash-restart."""
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import struct
+import threading
 import time
 
 import pytest
@@ -144,10 +146,23 @@ def test_a_client_that_never_reads_does_not_stall_the_others(db, pair):
     stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stuck.sendall(codec.encode_packet([Message(MsgType.REGISTER, DataType.DOUBLE, "FAULT_FLOOD", 0,
                                                "stuck_reader", time=time.time(), double=0.0)]))
+    talking = threading.Event()
+
+    def heartbeats():                                      # it talks, so silence is not the reason
+        while not talking.wait(0.5):
+            with contextlib.suppress(OSError):
+                stuck.sendall(codec.encode_packet([codec.timing_message(time.time())]))
+
+    threading.Thread(target=heartbeats, daemon=True).start()
     ping = bytes(1224)
     for _ in range(4000):                                  # ~5 MB the stuck client never reads
         pub.notify("FAULT_FLOOD", ping)
     still_serving(pub, sub, 1224.0)
+    # after 6 s of not reading it is hung up on; the others carry on
+    sub.wait_for("DB_EVENT", lambda m: m.text == "disconnected=stuck_reader", timeout=20)
+    still_serving(pub, sub, 1225.0)
+    assert 'Disconnecting "stuck_reader": it has read nothing for 6 s' in db.output()
+    talking.set()
     stuck.close()
 
 

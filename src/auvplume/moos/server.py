@@ -162,7 +162,6 @@ class MOOSDB:
         self.filters: dict[str, set[tuple[str, str, float]]] = {}
         self.latency: dict[str, Latency] = {}
         self.pending: set[Connection] = set()           # sockets not yet through the handshake
-        self._push_scheduled = False
 
     def time(self) -> float:
         """DB MOOS time: unix time times the warp (the DB's skew is 0)."""
@@ -248,7 +247,7 @@ class MOOSDB:
 
     def push_all(self) -> None:
         """Send every asynchronous client its held mail, unprompted."""
-        for name, client in self.clients.items():
+        for name, client in list(self.clients.items()):     # a send may drop a client
             held = self.held.get(name)
             if held and not client.synchronous:
                 client.send(codec.pack_encoded(held))
@@ -559,14 +558,18 @@ class Connection(asyncio.Protocol):
             return
         self.transport.write(packet)
         if self.transport.get_write_buffer_size() > MAX_WRITE_BUFFER:
-            self.drop(f"dropping {self.describe()}: over {MAX_WRITE_BUFFER} bytes waiting to be read")
+            self.drop(f"dropping {self.describe()}: over {MAX_WRITE_BUFFER} bytes waiting to be read", abort=True)
 
-    def drop(self, reason: str | None) -> None:
+    def drop(self, reason: str | None, abort: bool = False) -> None:
+        """Hang up (``abort``: without flushing what the client has not read)."""
         if reason:
             warn(reason)
         if not self.closed:
             self.closed = True
-            self.transport.close()
+            if abort:
+                self.transport.abort()
+            else:
+                self.transport.close()
             self._forget()
 
     def _forget(self) -> None:
@@ -590,7 +593,8 @@ class Connection(asyncio.Protocol):
             if now - self.last_rx > self.db.client_timeout:
                 self.drop(f'Disconnecting "{self.name}" after {self.db.client_timeout:g} seconds of silence')
             elif self.write_paused_since is not None and now - self.write_paused_since > SEND_STALL_TIMEOUT:
-                self.drop(f'Disconnecting "{self.name}": it has read nothing for {SEND_STALL_TIMEOUT:g} s')
+                self.drop(f'Disconnecting "{self.name}": it has read nothing for {SEND_STALL_TIMEOUT:g} s',
+                          abort=True)
         elif now - self.opened > HANDSHAKE_TIMEOUT:
             self.drop(None)
 

@@ -246,8 +246,14 @@ def test_cython_kernel_equals_reference_on_edge_cases():
     staggered[0:3, 12:15] = 1
     staggered[1:4, 2:5] = 1
     cases.append(staggered)
+    # Mostly empty, as sonar grids are: the kernel skips empty rows and unreachable columns.
+    sparse = np.zeros((120, 150), np.uint8)
+    sparse[40:46, 100:108] = 1
+    sparse[90:93, 10:12] = 1
+    sparse[119, 149] = sparse[0, 75] = 1
+    cases.append(sparse)
     for img in cases:
-        for block_m in (3.0, 5.0, 9.0):
+        for block_m in (3.0, 5.0, 9.0, 41.0, 301.0):
             for fill in (0.0, 20.0, 50.0):
                 args = (img.shape[1] / 2.0, block_m, fill)
                 assert_same_result(block_cluster(img, *args), reference_block_cluster(img, *args))

@@ -2,17 +2,23 @@
 """Block-clustering kernel (thesis Algorithm 1) in O(pixels), whatever the block width.
 
 Algorithm 1 sums a block around every positive pixel and paints every high-density block, which
-costs O(pixels x block_width**2). Here both steps are box sums read from summed-area tables
-(``cv2.integral``), so each pixel costs the same at any block width:
+costs O(pixels x block_width**2). Here both steps are box sums kept as running sums (a summed-
+area table built a row at a time: column counts over the block's rows, slid down the image,
+then a prefix sum along the row), so each pixel costs the same at any block width:
 
-1. the table of positives gives each pixel's block fill, clipped to the image (the same as the
-   thesis' zero border padding); a positive pixel is a *core* when its fill is strictly greater
-   than ``min_fill``;
-2. the table of cores marks every pixel whose block holds at least one core: that is the union
-   of the cores' blocks, the high-density-blocks image;
+1. the block fill of every positive pixel, clipped to the image (the same as the thesis' zero
+   border padding); a positive pixel is a *core* when its fill is strictly greater than
+   ``min_fill``;
+2. the same running sums over the cores mark every pixel whose block holds a core: that is the
+   union of the cores' blocks, the high-density-blocks image;
 3. ``cv2.connectedComponents`` (8-connectivity) labels the cluster regions;
-4. one pass renumbers the regions in raster order of their first pixel, masks the cluster pixels
-   and lists them; passes over that list alone give centres and radii.
+4. one pass, a run of equal labels at a time, renumbers the regions in raster order of their
+   first pixel, masks the cluster pixels and sums their coordinates (centres); a pass over the
+   rows holding positives gives the radii.
+
+Sonar grids are mostly empty, so rows without positives (or cores within a block's reach) are
+skipped and the columns are limited to those the positives (cores) can reach; the results are
+those of the whole image.
 
 Call it through :func:`auvplume.detection.block_cluster`, which validates the arguments.
 """
@@ -25,16 +31,13 @@ from libc.math cimport floor, sqrt
 cnp.import_array()
 
 
-cdef inline void window_sums(const int* upper, const int* lower, int* strip, int* out,
+cdef inline void window_sums(const int* column_counts, int* strip, int* out,
                              Py_ssize_t cols, Py_ssize_t pad) noexcept nogil:
-    """out[c] = count in the block around column c, from two rows of a summed-area table.
-
-    ``upper`` and ``lower`` are the table rows just below and at the top of the block, so
-    ``strip[c] = upper[c] - lower[c]`` is the count in the block's rows over columns [0, c).
-    """
+    """out[c] = sum of column_counts over the block around column c, clipped to [0, cols)."""
     cdef Py_ssize_t c, lo, hi
-    for c in range(cols + 1):
-        strip[c] = upper[c] - lower[c]
+    strip[0] = 0
+    for c in range(cols):
+        strip[c + 1] = strip[c] + column_counts[c]
     # Blocks clipped on the left, unclipped, clipped on the right (the middle loop vectorises).
     cdef Py_ssize_t left_end = pad if pad < cols else cols
     cdef Py_ssize_t right_start = cols - pad - 1 if cols - pad - 1 > left_end else left_end
@@ -49,121 +52,213 @@ cdef inline void window_sums(const int* upper, const int* lower, int* strip, int
         out[c] = strip[hi] - strip[lo]
 
 
-cdef inline void mark_cores(const unsigned char* binary, const int* fill, int threshold,
-                            unsigned char* core, Py_ssize_t cols) noexcept nogil:
+cdef inline void add_row(int* counts, const unsigned char* row, Py_ssize_t n) noexcept nogil:
     cdef Py_ssize_t c
-    for c in range(cols):
-        core[c] = binary[c] & (fill[c] > threshold)
+    for c in range(n):
+        counts[c] += row[c] != 0
 
 
-cdef inline void mark_positive(const int* count, unsigned char* out, Py_ssize_t cols) noexcept nogil:
+cdef inline void subtract_row(int* counts, const unsigned char* row, Py_ssize_t n) noexcept nogil:
     cdef Py_ssize_t c
-    for c in range(cols):
-        out[c] = count[c] > 0
+    for c in range(n):
+        counts[c] -= row[c] != 0
 
 
-def block_cluster_kernel(const unsigned char[:, ::1] binary, int pad, double min_fill):
-    """Cluster a C-contiguous 0/1 uint8 image with square blocks of 2*pad+1 pixels.
+def block_cluster_kernel(const unsigned char[:, ::1] image, int pad, double min_fill):
+    """Cluster a C-contiguous uint8 image (non-zero = positive) with blocks of 2*pad+1 pixels.
 
     Returns ``(high_density_blocks, cluster_regions, clusters, centers, radii)``.
     """
-    cdef Py_ssize_t rows = binary.shape[0], cols = binary.shape[1]
-    cdef Py_ssize_t r, c, lo, hi, k, i
+    cdef Py_ssize_t rows = image.shape[0], cols = image.shape[1]
+    cdef Py_ssize_t r, c, i, lo, hi, add, drop
     # Fills are integers: fill > min_fill exactly when fill > floor(min_fill).
     cdef int threshold = <int>floor(min_fill)
-    cdef int label, mapped, next_label, v
+    cdef int label, mapped, next_label, v, count
 
+    # Positives per row, and the columns they span.
+    row_positives_arr = np.zeros(rows, np.int32)
+    cdef int[::1] row_positives = row_positives_arr
+    cdef Py_ssize_t first_col = cols, last_col = -1, n_positive = 0
+    cdef const unsigned char* line
+    for r in range(rows):
+        line = &image[r, 0]
+        count = 0
+        for c in range(cols):
+            count += line[c] != 0
+        row_positives[r] = count
+        n_positive += count
+        if count:
+            c = 0
+            while line[c] == 0:
+                c += 1
+            if c < first_col:
+                first_col = c
+            c = cols - 1
+            while line[c] == 0:
+                c -= 1
+            if c > last_col:
+                last_col = c
+
+    hd_arr = np.zeros((rows, cols), np.uint8)
+    regions_arr = np.zeros((rows, cols), np.int32)
+    clusters_arr = np.zeros((rows, cols), np.int32)
+    if n_positive == 0:
+        return hd_arr, regions_arr, clusters_arr, np.empty((0, 2)), np.empty(0)
+
+    counts_arr = np.zeros(cols, np.int32)
     strip_arr = np.empty(cols + 1, np.int32)
-    fill_arr = np.empty(cols + 1, np.int32)
-    cdef int[::1] strip = strip_arr, fill = fill_arr
-    cdef int* strip_row = &strip[0]
-    cdef int* fill_row = &fill[0]
+    fill_arr = np.empty(cols, np.int32)
+    cdef int[::1] counts = counts_arr, strip = strip_arr, fill = fill_arr
 
-    # 1. Cores: positive pixels whose clipped block holds more than min_fill positives.
-    cdef int[:, ::1] sat = cv2.integral(np.asarray(binary), sdepth=cv2.CV_32S)
-    core_arr = np.empty((rows, cols), np.uint8)
+    # 1. Cores. Only the positives' columns matter: nothing outside them adds to a fill.
+    cdef Py_ssize_t c0 = first_col, width = last_col - first_col + 1
+    core_arr = np.zeros((rows, cols), np.uint8)
     cdef unsigned char[:, ::1] core = core_arr
+    row_cores_arr = np.zeros(rows, np.int32)
+    cdef int[::1] row_cores = row_cores_arr
+    cdef Py_ssize_t first_core = cols, last_core = -1, n_core = 0
+    cdef unsigned char* core_line
+    for r in range(min(pad, rows)):
+        if row_positives[r]:
+            add_row(&counts[0], &image[r, c0], width)
     for r in range(rows):
-        lo = r - pad if r > pad else 0
-        hi = r + pad + 1 if r + pad + 1 < rows else rows
-        window_sums(&sat[hi, 0], &sat[lo, 0], strip_row, fill_row, cols, pad)
-        mark_cores(&binary[r, 0], fill_row, threshold, &core[r, 0], cols)
+        add = r + pad
+        drop = r - pad - 1
+        if add < rows and row_positives[add]:
+            add_row(&counts[0], &image[add, c0], width)
+        if drop >= 0 and row_positives[drop]:
+            subtract_row(&counts[0], &image[drop, c0], width)
+        if not row_positives[r]:
+            continue
+        window_sums(&counts[0], &strip[0], &fill[0], width, pad)
+        line = &image[r, c0]
+        core_line = &core[r, c0]
+        count = 0
+        for c in range(width):
+            v = (line[c] != 0) & (fill[c] > threshold)
+            core_line[c] = v
+            count += v
+        row_cores[r] = count
+        n_core += count
+        if count:
+            c = 0
+            while core_line[c] == 0:
+                c += 1
+            if c0 + c < first_core:
+                first_core = c0 + c
+            c = width - 1
+            while core_line[c] == 0:
+                c -= 1
+            if c0 + c > last_core:
+                last_core = c0 + c
+    if n_core == 0:
+        return hd_arr, regions_arr, clusters_arr, np.empty((0, 2)), np.empty(0)
 
-    # 2. High-density blocks: pixels whose clipped block holds a core.
-    cdef int[:, ::1] core_sat = cv2.integral(core_arr, sdepth=cv2.CV_32S)
-    hd_arr = core_arr  # each row of cores is read (through core_sat) before it is overwritten
+    # 2. High-density blocks, over the columns the cores' blocks reach.
+    c0 = first_core - pad if first_core > pad else 0
+    cdef Py_ssize_t c1 = last_core + pad + 1 if last_core + pad + 1 < cols else cols
+    width = c1 - c0
     cdef unsigned char[:, ::1] hd = hd_arr
+    cdef unsigned char* hd_line
+    cdef Py_ssize_t first_row = rows, last_row = -1, in_window = 0
+    counts_arr[:] = 0
+    for r in range(min(pad, rows)):
+        if row_cores[r]:
+            add_row(&counts[0], &core[r, c0], width)
+            in_window += 1
     for r in range(rows):
-        lo = r - pad if r > pad else 0
-        hi = r + pad + 1 if r + pad + 1 < rows else rows
-        window_sums(&core_sat[hi, 0], &core_sat[lo, 0], strip_row, fill_row, cols, pad)
-        mark_positive(fill_row, &hd[r, 0], cols)
+        add = r + pad
+        drop = r - pad - 1
+        if add < rows and row_cores[add]:
+            add_row(&counts[0], &core[add, c0], width)
+            in_window += 1
+        if drop >= 0 and row_cores[drop]:
+            subtract_row(&counts[0], &core[drop, c0], width)
+            in_window -= 1
+        if in_window == 0:
+            continue
+        if r < first_row:
+            first_row = r
+        last_row = r
+        window_sums(&counts[0], &strip[0], &fill[0], width, pad)
+        hd_line = &hd[r, c0]
+        for c in range(width):
+            hd_line[c] = fill[c] > 0
 
-    # 3. Cluster regions, 8-connected.
-    num_labels, labels_arr = cv2.connectedComponents(hd_arr, connectivity=8, ltype=cv2.CV_32S)
-    cdef int[:, ::1] regions = labels_arr
+    # 3. Cluster regions, 8-connected, within the rows and columns that hold blocks.
+    cdef Py_ssize_t r0 = first_row, height = last_row - first_row + 1
+    num_labels, labels_arr = cv2.connectedComponents(hd_arr[r0:r0 + height, c0:c1],
+                                                     connectivity=8, ltype=cv2.CV_32S)
+    cdef int[:, ::1] labels = labels_arr
 
-    # 4. Raster-order labels, cluster pixels and the list of them, in one branch-light pass.
+    # 4. One pass over the labelled box, a run of equal labels at a time: raster-order labels,
+    #    cluster pixels, and each cluster's pixel count and coordinate sums.
     remap_arr = np.zeros(num_labels, np.int32)
     cdef int[::1] remap = remap_arr
-    clusters_arr = np.empty((rows, cols), np.int32)
-    cdef int[:, ::1] clusters = clusters_arr
-    cdef Py_ssize_t n_pixels = sat[rows, cols]
-    pixel_r_arr = np.empty(n_pixels + 1, np.int32)
-    pixel_c_arr = np.empty(n_pixels + 1, np.int32)
-    cdef int[::1] pixel_r = pixel_r_arr, pixel_c = pixel_c_arr
-    k = 0
+    cdef int[:, ::1] regions = regions_arr, clusters = clusters_arr
+    sums_arr = np.zeros((num_labels, 3), np.int64)
+    cdef long long[:, ::1] sums = sums_arr
+    cdef int* label_line
+    cdef int* region_line
+    cdef int* cluster_line
+    cdef Py_ssize_t run_end, j
+    cdef long long run_count, run_cols
     next_label = 1
-    cdef int* region_row
-    cdef int* cluster_row
-    cdef const unsigned char* binary_row
-    cdef int* remap_p = &remap[0]
-    cdef int* pr = &pixel_r[0]
-    cdef int* pc = &pixel_c[0]
-    for r in range(rows):
-        region_row = &regions[r, 0]
-        cluster_row = &clusters[r, 0]
-        binary_row = &binary[r, 0]
-        for c in range(cols):
-            label = region_row[c]
-            mapped = remap_p[label]
-            if mapped == 0 and label != 0:
-                mapped = next_label
-                remap_p[label] = mapped
-                next_label += 1
-            region_row[c] = mapped
-            v = binary_row[c] & (mapped != 0)
-            cluster_row[c] = mapped * v
-            pr[k] = <int>r
-            pc[k] = <int>c
-            k += v
+    for i in range(height):
+        r = r0 + i
+        label_line = &labels[i, 0]
+        region_line = &regions[r, c0]
+        cluster_line = &clusters[r, c0]
+        line = &image[r, c0]
+        c = 0
+        while c < width:
+            label = label_line[c]
+            run_end = c + 1
+            while run_end < width and label_line[run_end] == label:
+                run_end += 1
+            if label != 0:
+                mapped = remap[label]
+                if mapped == 0:
+                    mapped = next_label
+                    remap[label] = mapped
+                    next_label += 1
+                run_count = 0
+                run_cols = 0
+                for j in range(c, run_end):
+                    region_line[j] = mapped
+                for j in range(c, run_end):
+                    v = line[j] != 0
+                    cluster_line[j] = mapped * v
+                    run_count += v
+                    run_cols += j * v
+                sums[mapped, 0] += run_count
+                sums[mapped, 1] += r * run_count
+                sums[mapped, 2] += run_cols + c0 * run_count
+            c = run_end
 
-    # 5. Centres (Eq. 3.3-3.4) and radii (Eq. 3.5) over the cluster pixels only.
+    # 5. Centres (Eq. 3.3-3.4), then radii (Eq. 3.5) from the rows that hold positives.
     cdef Py_ssize_t num_clusters = next_label - 1
-    counts_arr = np.zeros(num_clusters + 1, np.int64)
-    sum_r_arr = np.zeros(num_clusters + 1, np.int64)
-    sum_c_arr = np.zeros(num_clusters + 1, np.int64)
-    cdef long long[::1] counts = counts_arr, sum_r = sum_r_arr, sum_c = sum_c_arr
-    for i in range(k):
-        label = clusters[pixel_r[i], pixel_c[i]]
-        counts[label] += 1
-        sum_r[label] += pixel_r[i]
-        sum_c[label] += pixel_c[i]
     centers_arr = np.empty((num_clusters, 2), np.float64)
     cdef double[:, ::1] centers = centers_arr
     for i in range(num_clusters):
-        centers[i, 0] = <double>sum_r[i + 1] / <double>counts[i + 1]
-        centers[i, 1] = <double>sum_c[i + 1] / <double>counts[i + 1]
+        centers[i, 0] = <double>sums[i + 1, 1] / <double>sums[i + 1, 0]
+        centers[i, 1] = <double>sums[i + 1, 2] / <double>sums[i + 1, 0]
     radii_arr = np.zeros(num_clusters, np.float64)
     cdef double[::1] radii = radii_arr
     cdef double dr, dc, d2
-    for i in range(k):
-        label = clusters[pixel_r[i], pixel_c[i]] - 1
-        dr = pixel_r[i] - centers[label, 0]
-        dc = pixel_c[i] - centers[label, 1]
-        d2 = dr * dr + dc * dc
-        if d2 > radii[label]:
-            radii[label] = d2
+    for i in range(height):
+        r = r0 + i
+        if not row_positives[r]:
+            continue
+        cluster_line = &clusters[r, c0]
+        for c in range(width):
+            label = cluster_line[c] - 1
+            if label >= 0:
+                dr = r - centers[label, 0]
+                dc = (c0 + c) - centers[label, 1]
+                d2 = dr * dr + dc * dc
+                if d2 > radii[label]:
+                    radii[label] = d2
     for i in range(num_clusters):
         radii[i] = sqrt(radii[i])
-    return hd_arr, labels_arr, clusters_arr, centers_arr, radii_arr
+    return hd_arr, regions_arr, clusters_arr, centers_arr, radii_arr

@@ -81,12 +81,12 @@ def block_geometry(
 
 
 def _binary_image(input_img) -> np.ndarray:
-    """A C-contiguous uint8 copy with 1 for every non-zero pixel."""
+    """The image as C-contiguous uint8, non-zero where positive (no copy when it already is)."""
     img = np.asarray(input_img)
     if img.ndim != 2:
         raise ValueError(f"input_img must be a 2-D image, got shape {img.shape}")
-    if img.dtype == np.uint8 and img.size:
-        return cv2.threshold(img, 0, 1, cv2.THRESH_BINARY)[1]
+    if img.dtype == np.uint8 and img.flags.c_contiguous:
+        return img
     return np.ascontiguousarray(img != 0).view(np.uint8)
 
 

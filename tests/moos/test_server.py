@@ -402,7 +402,8 @@ def test_mission_file_supplies_port_and_community(tmp_path):
     port = free_port()
     mission = tmp_path / "db.moos"
     mission.write_text(f"// test mission\nServerPort = {port}\nCommunity = from_file\nMOOSTimeWarp = 1\n")
-    with run_process(auvplume_command("db", mission, "--lifetime", "60", "--exit-with-parent"),
+    # as a launcher runs it: mission file, then the MOOS name
+    with run_process(auvplume_command("db", mission, "MOOSDB", "--lifetime", "60", "--exit-with-parent"),
                      log_path=tmp_path / "db.log") as proc:
         wait_for_port(port, alive=proc.alive)
         with Watcher(port, name="mission_reader") as w:

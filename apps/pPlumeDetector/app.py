@@ -40,6 +40,7 @@ OTHER_INPUTS = ("NAV_X", "NAV_Y", "NAV_HEADING", "LAT_ORIGIN", "LONG_ORIGIN",
                 "PLUME_DETECTOR_CSV_WRITE_CMD")
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 TRACK_MAX_POINTS = 200_000
+FLAG_VALUES = {"true": 1.0, "false": 0.0}
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
 
 
@@ -291,10 +292,12 @@ class PlumeDetector(MOOSApp):
         self._update_state()
 
     def _number(self, msg) -> float | None:
+        """A double, or a string holding a number (or true/false, as MOOS flags often are)."""
         if msg.is_double():
             return msg.double()
         try:
-            return float(msg.string())
+            text = msg.string().strip().lower()
+            return FLAG_VALUES[text] if text in FLAG_VALUES else float(text)
         except (ValueError, UnicodeDecodeError):
             self.report_run_warning(f"{msg.key()}: expected a number, got {msg.binary_data()[:40]!r}")
             return None
@@ -354,7 +357,7 @@ class PlumeDetector(MOOSApp):
             traceback.print_exc(file=sys.stderr)
             self._processing_error(f"{name} at angle {ping.angle}: {type(exc).__name__}: {exc}")
             return
-        self.flags.set_status("GOOD")
+        self._set_good()
         if sweep is not None:
             self.num_scans += 1
             self.notify("PLUME_DETECTOR_NUM_SCANS", self.num_scans)
@@ -395,8 +398,9 @@ class PlumeDetector(MOOSApp):
             wanted = "ACTIVE" if self.transmit_enable else "STANDBY"
         if wanted == "ACTIVE" and self.flags.state != "ACTIVE":
             self.active_since = pymoos.time()
+            self.last_ping_time = None  # the timeout counts from now, not from an older ping
         if wanted != "ACTIVE" and self.flags.status == "TIMEOUT":
-            self.flags.set_status("GOOD")  # a quiet sonar is no timeout when it is meant to be
+            self._set_good()  # a quiet sonar is no timeout when it is meant to be
         self.flags.set_state(wanted)
 
     # -- results -------------------------------------------------------------------------------
@@ -409,8 +413,16 @@ class PlumeDetector(MOOSApp):
         if self.flags.state == "ACTIVE" and self.flags.status in ("GOOD", "PROCESSING_ERROR"):
             since = self.last_ping_time if self.last_ping_time is not None else self.active_since
             if since is not None and pymoos.time() - since > self.ping_timeout:
-                self.report_run_warning(f"no {self.sonar['PING_DATA']} for {self.ping_timeout:g} s")
+                self.report_run_warning(self._timeout_text())
                 self.flags.set_status("TIMEOUT")
+
+    def _timeout_text(self) -> str:
+        return f"no {self.sonar['PING_DATA']} for {self.ping_timeout:g} s while ACTIVE"
+
+    def _set_good(self) -> None:
+        if self.flags.status == "TIMEOUT":
+            self.retract_run_warning(self._timeout_text())
+        self.flags.set_status("GOOD")
 
     def _publish_finished(self) -> None:
         for outcome in self.worker.finished():

@@ -321,7 +321,8 @@ def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(t
                                    ping.data[:300], start_angle=150, stop_angle=250, num_steps=1, delay=0))
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db) as app:
         client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
-        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE, transmit=False)
+        client.notify("SONAR_TRANSMIT_ENABLE", "true")  # a string flag, as some missions post
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         # the next good ping: a normal one, then one with another sample count than
         # SONAR_NUMBER_OF_SAMPLES (a device may adjust it), which is used as it is
@@ -356,6 +357,11 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
         # transmit off: STANDBY, and no timeout while the sonar is meant to be quiet
         client.notify("SONAR_TRANSMIT_ENABLE", 0)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "STANDBY", since=mark, timeout=30)
+        # on again: ACTIVE, and silent again: TIMEOUT (counted from the new start)
+        mark = len(client.mail)
+        client.notify("SONAR_TRANSMIT_ENABLE", 1)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", since=mark, timeout=30)
+        client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "TIMEOUT", since=mark, timeout=30)
         assert app.alive()
 
 

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import cv2 as cv
+import numpy as np
 import pyproj
 import pytest
 
@@ -276,8 +278,19 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
 
     # products: both image sets and the text for each sweep, the CSV, and the track picture at exit
     for n in (1, 2):
-        assert (root / "orig_images" / f"Scan_{n}_Im2_Segmented_Warped.png").exists()
-        assert (root / "viewable_images" / f"Scan_{n}_Img5_Clustered.png").exists()
+        orig, view = root / "orig_images", root / "viewable_images"
+        polar = cv.imread(str(orig / f"Scan_{n}_Im1_Segmented_Unwarped.png"), cv.IMREAD_UNCHANGED)
+        assert polar.shape == (400, SIM_SAMPLES) and set(np.unique(polar)) <= {0, 1}
+        for original, viewable in [("Im2_Segmented_Warped", "Img2_Segmented"),
+                                   ("Img3_ClusteredCores", "Img3_ClusteredCores"),
+                                   ("Img5_Clustered", "Img5_Clustered")]:
+            labels = cv.imread(str(orig / f"Scan_{n}_{original}.png"), cv.IMREAD_UNCHANGED)
+            scaled = cv.imread(str(view / f"Scan_{n}_{viewable}.png"), cv.IMREAD_UNCHANGED)
+            assert labels.shape == scaled.shape == (400, 400)
+            assert np.array_equal((labels > 0) * 255, scaled) and labels.any()
+        regions = cv.imread(str(orig / f"Scan_{n}_Img4_LabelledRegions.png"), cv.IMREAD_UNCHANGED)
+        assert regions.max() == len(lists[n - 1].split(":"))
+        assert cv.imread(str(view / f"Scan_{n}_Img6_ClusterCircles.png")).shape == (400, 400, 3)
         data = (root / "viewable_images" / f"Scan_{n}_Data.txt").read_text()
         assert f"Num Clusters: {len(lists[n - 1].split(':'))}" in data
     rows = list(csv.DictReader(csv_path.open()))

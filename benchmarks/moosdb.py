@@ -199,6 +199,34 @@ def summarise(latencies, ids, expected, first_at, last_at) -> dict:
 
 # --- the driver ---------------------------------------------------------------------------------
 
+class _Collector:
+    """Stands in for a client connection: counts what the DB would write to it."""
+
+    def __init__(self, name: str):
+        self.name, self.synchronous, self.consolidation, self.bytes = name, False, 0.0, 0
+
+    def send(self, packet: bytes) -> None:
+        self.bytes += len(packet)
+
+
+def db_core_cost(size: int, packets: int = 400, per_packet: int = 64) -> float:
+    """Microseconds per relayed binary message in the DB itself: decode, route, encode, no I/O."""
+    from auvplume.moos import server
+
+    db = server.MOOSDB(quiet=True)
+    pub, sub = _Collector("pub"), _Collector("sub")
+    db.on_connect(pub)
+    db.on_connect(sub)
+    db.register("sub", KEY, 0.0)
+    packet = codec.encode_packet([make_message("binary", size, i, "pub") for i in range(per_packet)])
+    decoder = codec.PacketDecoder()
+    start = time.perf_counter()
+    for _ in range(packets):
+        for messages in decoder.feed(packet):
+            db.on_packet(pub, messages)
+    return (time.perf_counter() - start) / (packets * per_packet) * 1e6
+
+
 def child_command(args, role: str, port: int, client: str, kind: str, mode: str, direct: bool) -> list[str]:
     return [sys.executable, __file__, "--role", role, "--port", str(port), "--client", client,
             "--kind", kind, "--mode", mode, "--rate", str(args.rate), "--seconds", str(args.seconds),
@@ -263,6 +291,8 @@ def main(argv=None) -> int:
     modes = ["paced", "flood"] if args.mode == "all" else [args.mode]
     print(f"MOOSDB relay benchmark ({os.cpu_count()} CPUs); binary messages are {args.size} bytes; "
           f"paced = {args.rate:g} msg/s offered for {args.seconds:g} s, flood = {args.count} messages\n")
+    print(f"DB core alone (decode, route, encode; no sockets): {db_core_cost(args.size):.2f} µs per "
+          f"{args.size}-byte message\n")
     print(f"{'case':<40}{'msg/s':>10}{'x direct':>10}{'median ms':>11}{'p95 ms':>9}{'lost':>7}")
     failures = []
     for kind in kinds:

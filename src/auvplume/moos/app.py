@@ -155,13 +155,15 @@ class StateVars:
         self._publish_state()
         self._publish_status()
 
+    # the number goes first: whoever sees the new string (what people wait for) has the number
+
     def _publish_state(self) -> None:
-        self.app.notify(f"{self.prefix}_STATE_STRING", self.state)
         self.app.notify(f"{self.prefix}_STATE_NUM", float(self.states[self.state]))
+        self.app.notify(f"{self.prefix}_STATE_STRING", self.state)
 
     def _publish_status(self) -> None:
-        self.app.notify(f"{self.prefix}_STATUS_STRING", self.status)
         self.app.notify(f"{self.prefix}_STATUS_NUM", float(self.statuses[self.status]))
+        self.app.notify(f"{self.prefix}_STATUS_STRING", self.status)
 
 
 class MOOSApp:

@@ -382,3 +382,25 @@ def test_extensions_write_what_libmoos_writes(db, shared_file):
     theirs = [m for p in golden[1:] for m in p if m.msg_type != MsgType.TIMING]
     assert [without_times(m) for m in mine] == [without_times(m) for m in theirs]
     assert {"GOLDEN_D", "GOLDEN_W1"} <= {m.name() for m in replies}
+
+
+def test_db_requested_write_delay_batches_notifies(shared_file):
+    """As moos-golden/response_throttle: the DB's TIMING echo asks for 200 ms between writes
+    (double aux 0.2), and the client sleeps that long after each packet, so notifies bunch up."""
+    golden = PacketDecoder().feed(shared_file("moos-golden/response_throttle/a.s2c.bin").read_bytes())
+    assert {p[0].double_aux for p in golden if p[0].msg_type == MsgType.TIMING} == {0.2}
+
+    def body(c):
+        deadline = time.monotonic() + 5
+        while c._outgoing_delay != 0.2 and time.monotonic() < deadline:   # the first echo
+            time.sleep(0.02)
+        assert c._outgoing_delay == 0.2
+        for i in range(10):
+            assert c.notify("THROTTLED", float(i))
+            time.sleep(0.02)
+
+    with MoosDB(None, "--response", "golden_a:200") as throttled:
+        _, packets = split_stream(run_pymoos_scenario(throttled, "golden_a", body=body, seconds=0.5))
+    carrying = [p for p in packets[1:] if any(m.key == "THROTTLED" for m in p)]
+    assert [m.double for p in carrying for m in p if m.key == "THROTTLED"] == [float(i) for i in range(10)]
+    assert len(carrying) < 10

@@ -482,8 +482,9 @@ class MOOSApp:
             if name == "APPCAST_REQ":
                 self._requests.handle(msg.binary_data().decode("utf-8", "replace"), self.curr_time)
                 continue
-            if name == "TERM_REPORT_INTERVAL" and msg.is_double():
-                self._term_report_interval = max(MIN_TERM_REPORT_INTERVAL, msg.double())
+            if name == "TERM_REPORT_INTERVAL":
+                if msg.is_double():
+                    self._term_report_interval = max(MIN_TERM_REPORT_INTERVAL, msg.double())
                 continue
             try:
                 self.on_mail(msg)

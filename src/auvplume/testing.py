@@ -301,10 +301,12 @@ class Watcher:
             self._sock.sendall(codec.encode_packet(list(messages)))
 
     def _post(self, m: Message) -> None:
+        """Stamp source and the next id, as libMOOS' Post does, and send."""
         m.source = self.name
-        m.id = self._next_id
-        self._next_id += 1
-        self.send(m)
+        with self._send_lock:
+            m.id = self._next_id
+            self._next_id += 1
+            self._sock.sendall(codec.encode_packet([m]))
 
     def register(self, name: str, interval: float = 0.0) -> None:
         self._post(Message(MsgType.REGISTER, DataType.DOUBLE, name, double=interval, time=self.moos_time()))

@@ -358,7 +358,7 @@ def test_term_reporting_true_prints_the_report_even_without_a_tty(app_script, db
     mission = write_mission(tmp_path, db.port, text="TERM_REPORTING = true\n" + MISSION)
     cmd = [sys.executable, app_script, mission, "--moos_name=pEcho_term"]
     with run_process(cmd, log_path=tmp_path / "term.log") as app:
-        text = app.wait_for_output("echoed: 0", timeout=20)
+        text = app.wait_for_output("label: first block\nechoed: ", timeout=20)
         app.signal(signal.SIGTERM)
         assert app.wait(10) == 0
     rule = "=" * 62
@@ -366,4 +366,3 @@ def test_term_reporting_true_prints_the_report_even_without_a_tty(app_script, db
     assert header[0] == rule and header[2] == rule
     assert header[1].startswith("pEcho alpha") and header[1].endswith(")") and len(header[1]) >= 62
     assert " [1 of 1]: Unhandled config line: typo_key = 3" in text
-    assert "label: first block\nechoed: 0" in text

@@ -167,6 +167,7 @@ class RawClient:
 
     def __init__(self, port: int, name: str, asynchronous: bool = True):
         self.name = name
+        self._ready: list[list[Message]] = []
         self.sock = socket.create_connection(("127.0.0.1", port), timeout=5)
         self.decoder = codec.PacketDecoder()
         self.sock.sendall(codec.handshake_bytes(name, time.time(), asynchronous))
@@ -181,13 +182,6 @@ class RawClient:
             if not data:
                 raise ConnectionError("closed by the DB")
             self._ready.extend(self.decoder.feed(data))
-
-    _ready: list
-
-    def __new__(cls, *args, **kwargs):
-        obj = super().__new__(cls)
-        obj._ready = []
-        return obj
 
     def nothing_within(self, seconds: float) -> bool:
         try:

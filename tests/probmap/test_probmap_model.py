@@ -287,3 +287,15 @@ class TestQualityGate:
             gate.add_reading(float(i), 1.0, None)
             gate.release(now=float(i))
         assert len(gate._flags) < 5 and gate.pending == 1
+
+
+def test_background_ignores_a_plume_tail_in_the_search_readings():
+    """A third of the search along a plume's tail must not inflate the noise estimate."""
+    from auvplume.probmap.model import estimate_background
+
+    rng = np.random.default_rng(5)
+    background = rng.normal(1.0, 0.15, 600)
+    tail = 1.0 + rng.uniform(0.5, 4.0, 300) + rng.normal(0.0, 0.15, 300)
+    level, noise = estimate_background(np.concatenate([background, tail]), min_noise=0.01)
+    assert level == pytest.approx(1.0, abs=0.05)
+    assert noise == pytest.approx(0.15, rel=0.25)

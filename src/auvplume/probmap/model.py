@@ -3,8 +3,9 @@
 Model (documented for users in apps/pProbMapper/README.md):
 
 * Background: outside the plume a reading is ``N(mu, sigma)``. ``mu`` is the median and
-  ``sigma`` 1.4826 x the median absolute deviation of the readings, which stay right while less
-  than half of them are in the plume. The search phase is a wide pre-planned pattern, mostly
+  ``sigma`` 1.4826 x the median absolute deviation of the readings, after readings more than
+  3 sigma above the level are set aside, repeatedly (a plume only adds fluorescence, so its
+  readings are the high tail). The search phase is a wide pre-planned pattern, mostly
   over background, so its readings are used when there are enough of them; the surveys are
   centred on the plume and would bias the estimate.
 * Plume: inside the plume the reading is the background shifted up by ``k`` noise levels,
@@ -99,12 +100,25 @@ def logistic(log_odds: np.ndarray) -> np.ndarray:
     return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(log_odds, dtype=float)))
 
 
-def estimate_background(values: np.ndarray, min_noise: float) -> tuple[float, float]:
-    """Median and MAD-based standard deviation of readings (robust to a plume minority)."""
+def estimate_background(values: np.ndarray, min_noise: float, clip_sigmas: float = 3.0,
+                        max_rounds: int = 20) -> tuple[float, float]:
+    """Median and MAD-based standard deviation of the background readings.
+
+    Readings more than ``clip_sigmas`` above the current level are set aside and the estimate
+    repeated until nothing more is set aside: a plume only ever adds fluorescence, and a search
+    line that runs along a plume's downstream tail would otherwise inflate the noise estimate
+    and hide the plume's own peak.
+    """
     values = np.asarray(values, dtype=float)
-    level = float(np.median(values))
-    noise = MAD_TO_SIGMA * float(np.median(np.abs(values - level)))
-    return level, max(noise, min_noise)
+    kept = values
+    for _ in range(max_rounds):
+        level = float(np.median(kept))
+        noise = max(MAD_TO_SIGMA * float(np.median(np.abs(kept - level))), min_noise)
+        clipped = kept[kept <= level + clip_sigmas * noise]
+        if len(clipped) == len(kept) or len(clipped) < 2:
+            break
+        kept = clipped
+    return level, noise
 
 
 def reading_log_likelihood_ratio(z: np.ndarray, shift_sigmas: float) -> np.ndarray:

@@ -100,7 +100,7 @@ def block_cluster_kernel(const unsigned char[:, ::1] image, int pad, double min_
     Returns ``(high_density_blocks, cluster_regions, clusters, centers, radii)``.
     """
     cdef Py_ssize_t rows = image.shape[0], cols = image.shape[1]
-    cdef Py_ssize_t r, c, i, lo, hi, add, drop
+    cdef Py_ssize_t r, c, i, add, drop
     # Fills are integers: fill > min_fill exactly when fill > floor(min_fill).
     cdef int threshold = <int>floor(min_fill)
     cdef int label, next_label, v, count

@@ -38,44 +38,44 @@ def build_parser() -> argparse.ArgumentParser:
         prog="auvplume detect",
         description="Run the plume detector (thesis ch. 3) over a recorded Ping360 log and save "
                     "per-sweep pictures and a CSV of the clusters.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("log", type=Path, help="Ping Viewer .bin log, or a file of raw ping frames")
     p.add_argument("-o", "--out", type=Path, default=None,
-                   help="output directory (default: <log name>_detect beside the working dir)")
+                   help="output directory (default: ./<log name>_detect)")
     p.add_argument("--sector", nargs=2, type=int, metavar=("START", "STOP"), default=None,
                    help="sector limits, device gradians clockwise from START to STOP (default: "
                         "from 2301 pings, else sweeps end where the head turns)")
-    p.add_argument("--num-steps", type=int, default=1, help="gradians between pings")
+    p.add_argument("--num-steps", type=int, default=1, metavar="N",
+                   help="gradians between pings (default: %(default)s)")
     g = p.add_argument_group("detector parameters (thesis Table 3.1)")
-    g.add_argument("--threshold", dest="segmentation_threshold_percent", type=float,
+    g.add_argument("--threshold", dest="segmentation_threshold_percent", type=float, metavar="PCT",
                    default=defaults.segmentation_threshold_percent,
-                   help="segmentation threshold, %% of 255 (strictly greater is positive)")
-    g.add_argument("--block-width", dest="block_width_m", type=float,
-                   default=defaults.block_width_m, help="clustering block width, m")
-    g.add_argument("--min-fill", dest="min_fill_percent", type=float,
-                   default=defaults.min_fill_percent, help="minimum fill of a high-density block, %%")
-    g.add_argument("--noise-range", dest="noise_range_m", type=float,
-                   default=defaults.noise_range_m, help="range-gating distance, m")
-    g.add_argument("--image-width", dest="image_width_px", type=int,
-                   default=defaults.image_width_px, help="grid width, pixels")
-    g.add_argument("--offset-x", dest="instrument_offset_x_m", type=float,
-                   default=defaults.instrument_offset_x_m, help="sonar forward of the nav reference, m")
-    g.add_argument("--offset-y", dest="instrument_offset_y_m", type=float,
-                   default=defaults.instrument_offset_y_m, help="sonar to starboard of the nav reference, m")
-    g.add_argument("--range", dest="range_m", type=float, default=defaults.range_m,
-                   help="range, m, for pings without a sample period")
-    g.add_argument("--speed-of-sound", dest="speed_of_sound", type=float,
-                   default=defaults.speed_of_sound, help="m/s")
+                   help="segmentation threshold, %% of 255 (strictly greater is positive) (default: %(default)s)")
+    g.add_argument("--block-width", dest="block_width_m", type=float, metavar="M",
+                   default=defaults.block_width_m, help="clustering block width, m (default: %(default)s)")
+    g.add_argument("--min-fill", dest="min_fill_percent", type=float, metavar="PCT",
+                   default=defaults.min_fill_percent, help="minimum fill of a high-density block, %% (default: %(default)s)")
+    g.add_argument("--noise-range", dest="noise_range_m", type=float, metavar="M",
+                   default=defaults.noise_range_m, help="range-gating distance, m (default: %(default)s)")
+    g.add_argument("--image-width", dest="image_width_px", type=int, metavar="PX",
+                   default=defaults.image_width_px, help="grid width, pixels (default: %(default)s)")
+    g.add_argument("--offset-x", dest="instrument_offset_x_m", type=float, metavar="M",
+                   default=defaults.instrument_offset_x_m, help="sonar forward of the nav reference, m (default: %(default)s)")
+    g.add_argument("--offset-y", dest="instrument_offset_y_m", type=float, metavar="M",
+                   default=defaults.instrument_offset_y_m, help="sonar to starboard of the nav reference, m (default: %(default)s)")
+    g.add_argument("--range", dest="range_m", type=float, metavar="M", default=defaults.range_m,
+                   help="range, m, for pings without a sample period (default: %(default)s)")
+    g.add_argument("--speed-of-sound", dest="speed_of_sound", type=float, metavar="M_S",
+                   default=defaults.speed_of_sound, help="m/s (default: %(default)s)")
     g.add_argument("--method", dest="clustering_method", choices=METHODS,
-                   default=defaults.clustering_method, help="clustering method")
-    g.add_argument("--bow-angle", type=float, default=defaults.mount.bow_angle_grads,
-                   help="device angle pointing at the bow, gradians")
+                   default=defaults.clustering_method, help="clustering method (default: %(default)s)")
+    g.add_argument("--bow-angle", type=float, metavar="GRADS", default=defaults.mount.bow_angle_grads,
+                   help="device angle pointing at the bow, gradians (default: %(default)s)")
     g.add_argument("--counterclockwise", action="store_true",
                    help="device angles increase counter-clockwise seen from above")
     v = p.add_argument_group("vehicle")
     v.add_argument("--nav", nargs=3, type=float, metavar=("X", "Y", "HEADING"),
-                   default=(0.0, 0.0, 0.0), help="fixed vehicle position (local m) and heading (deg)")
+                   default=(0.0, 0.0, 0.0), help="fixed vehicle position (local m) and heading (deg) (default: %(default)s)")
     v.add_argument("--origin", nargs=2, type=float, metavar=("LAT", "LON"), default=None,
                    help="mission origin, for cluster latitudes and longitudes")
     o = p.add_argument_group("output")

@@ -174,7 +174,9 @@ def dbscan_cluster(input_img, range_m: float, block_width_m: float, min_fill_per
 
     ``cluster_regions`` labels each core point's block with the core's cluster; where blocks of
     different clusters overlap the lower label wins. Clusters are numbered in raster order of
-    their first core point.
+    their first core point. scikit-learn holds every point's neighbour list at once, so memory
+    (and time) grow with the number of positive pairs within a block: a degenerate image with
+    wide blocks can need gigabytes, which is the reason for the block method.
 
     Examples
     --------

@@ -85,9 +85,8 @@ class SonarMount:
         return 1 if self.clockwise else -1
 
     def bearing_grads(self, device_angle):
-        """Bearing clockwise from the bow, in gradians 0..399, of a device angle."""
-        return (self.sense * (np.asarray(device_angle) - self.bow)) % FULL_TURN if np.ndim(
-            device_angle) else (self.sense * (int(device_angle) - self.bow)) % FULL_TURN
+        """Bearing clockwise from the bow, in gradians 0..399, of a device angle (or array)."""
+        return (self.sense * (device_angle - self.bow)) % FULL_TURN
 
     def device_angle(self, bearing_grads):
         """Device angle (0..399) of a bearing clockwise from the bow, in gradians."""

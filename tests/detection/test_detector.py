@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from pyproj import Geod
 
 from auvplume.detection import (
     Cluster,
@@ -167,8 +168,12 @@ def test_georeferencing_at_the_four_headings_with_offsets(heading):
     expected = (100.0 + ahead * math.sin(h) + right * math.cos(h),
                 -40.0 + ahead * math.cos(h) - right * math.sin(h))
     assert (found.x_m, found.y_m) == pytest.approx(expected, abs=0.05)
-    # lat/lon through the mission's local grid, latitude first (pyproj wants lon, lat).
+    # lat/lon through the mission's local grid, latitude first (pyproj wants lon, lat); checked
+    # independently with a geodesic from the origin: its azimuth and length match x east, y north.
     assert (found.lat, found.lon) == pytest.approx(LocalGrid(*ORIGIN).to_latlon(found.x_m, found.y_m))
+    azimuth, _, distance = Geod(ellps="WGS84").inv(ORIGIN[1], ORIGIN[0], found.lon, found.lat)
+    assert distance == pytest.approx(math.hypot(found.x_m, found.y_m), rel=1e-3)
+    assert azimuth == pytest.approx(math.degrees(math.atan2(found.x_m, found.y_m)), abs=0.05)
     nav_lat, nav_lon = LocalGrid(*ORIGIN).to_latlon(nav.x, nav.y)
     direction = {0.0: (1, 0), 90.0: (0, 1), 180.0: (-1, 0), 270.0: (0, -1)}[heading]
     assert np.sign(round((found.lat - nav_lat) * 1e6)) == direction[0] or direction[0] == 0

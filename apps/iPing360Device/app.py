@@ -16,7 +16,6 @@ import ipaddress
 import math
 import sys
 import threading
-import time
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -324,13 +323,7 @@ class iPing360Device(MOOSApp):
     def on_quit(self) -> None:
         self._set_comms(0)
         self._set_logging(0)
-        self.notify(self.var("STATE"), DB_DISCONNECTED)
-        # the client sends nothing once closed: give the last posts a moment to leave
-        deadline = time.monotonic() + 1.0
-        while (self.comms.is_connected() and self.comms.get_number_of_unsent_messages()
-               and time.monotonic() < deadline):
-            time.sleep(0.01)
-        time.sleep(0.05)
+        self.notify(self.var("STATE"), DB_DISCONNECTED)  # close(True) after on_quit sends it
 
     def build_report(self) -> str:
         s = self.settings

@@ -247,6 +247,7 @@ class Watcher:
         self._send_lock = threading.Lock()
         self._next_id = 0
         self._closed = False
+        self._closing = False
         self._error: BaseException | None = None
         self._decoder = codec.PacketDecoder()
         self._sock = self._connect(host, port, timeout)
@@ -344,7 +345,7 @@ class Watcher:
         try:
             while not self._closed:
                 now = time.monotonic()
-                if now - self._last_beat >= HEARTBEAT_PERIOD:
+                if not self._closing and now - self._last_beat >= HEARTBEAT_PERIOD:
                     self._last_beat = now
                     self.send(codec.timing_message(self.moos_time()))
                 try:
@@ -410,6 +411,12 @@ class Watcher:
         return None
 
     def close(self) -> None:
+        """Half-close, wait for the DB's EOF, then close: a socket closed with unread mail
+        in it is reset by the kernel, and the DB would drop what we sent last."""
+        self._closing = True
+        with contextlib.suppress(OSError):
+            self._sock.shutdown(socket.SHUT_WR)
+        self._thread.join(2)
         self._closed = True
         with contextlib.suppress(OSError):
             self._sock.close()

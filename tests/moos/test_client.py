@@ -351,3 +351,22 @@ def test_exception_in_on_connect_is_printed_and_the_connection_stays(db, capfd):
         c.close(True)
     err = capfd.readouterr().err
     assert "exception in the on-connect callback" in err and "ValueError: on_connect blew up on purpose" in err
+
+
+def test_nice_close_delivers_everything_sent_just_before_it():
+    """close(True) right after a burst: the DB still gets all of it (no reset on close)."""
+    from auvplume import moos as pymoos
+    from auvplume.testing import MoosDB, Watcher
+
+    with MoosDB() as db, Watcher(db.port, subscribe=["BURST"]) as watcher:
+        for _round in range(5):
+            comms = pymoos.comms()
+            comms.set_quiet(True)
+            comms.run("127.0.0.1", db.port, "burster")
+            assert comms.wait_until_connected(5000)
+            comms.register("BURST", 0)  # mail for us arrives while we close
+            for i in range(200):
+                comms.notify("BURST", float(i))
+            comms.close(True)
+        watcher.wait_for("BURST", lambda m: len(watcher.messages("BURST")) >= 1000, timeout=10)
+        assert len(watcher.messages("BURST")) == 1000

@@ -34,6 +34,7 @@ Not provided: the comms-status monitoring calls (``enable_comms_status_monitorin
 from __future__ import annotations
 
 import collections
+import contextlib
 import itertools
 import queue
 import socket
@@ -63,6 +64,7 @@ TIMING_MESSAGE_PERIOD = 1.0         # s of real time between heartbeats
 IDLE_WAKE = 0.333                   # s: the writer's idle wake-up
 RECONNECT_PAUSE = 1.0               # s between connection attempts
 HANDSHAKE_TIMEOUT = 5.0             # s to connect and to get the WELCOME
+CLOSE_FLUSH_TIMEOUT = 1.0           # s close(nice=True) waits for the outbox and the DB's EOF
 OUTBOX_PENDING_LIMIT = 2048         # past this the oldest half of the outbox is dropped
 INBOX_PENDING_LIMIT = 2048          # past this the unread inbox is purged
 SOCKET_BUFFER_BYTES = 128 * 1024    # libMOOS asks for 128 KB each way
@@ -305,6 +307,7 @@ class comms(base_async_comms):
         self._state_lock = threading.RLock()     # connection state, callbacks, close
         self._out_lock = threading.Lock()        # outbox and message ids
         self._outbox: collections.deque[Message] = collections.deque()
+        self._writing = False
         self._wake = threading.Event()
         self._in_lock = threading.Lock()
         self._inbox: collections.deque[Message] = collections.deque()
@@ -356,15 +359,30 @@ class comms(base_async_comms):
         return True
 
     def close(self, nice: bool = True) -> bool:
-        """Stop the threads and close the socket. Nothing is sent: the DB just sees the FIN."""
-        self._quit.set()
-        self._wake.set()
+        """Stop the threads and close the socket. No goodbye message: the DB just sees the FIN.
+
+        ``nice``: first send what is queued (for up to CLOSE_FLUSH_TIMEOUT s), then half-close
+        and let the DB finish reading before the socket goes: closing a socket with unread
+        mail in it makes the kernel send a reset, and the DB would lose the last messages.
+        """
+        me = threading.current_thread()
         with self._state_lock:
             connection = self._connection
+        in_io_thread = connection is not None and me in (self._writer, connection.reader)
+        if nice and connection is not None and not in_io_thread:
+            deadline = _time.monotonic() + CLOSE_FLUSH_TIMEOUT
+            while (self._outbox or self._writing) and self._connected and _time.monotonic() < deadline:
+                self._wake.set()
+                _time.sleep(0.005)
+        self._quit.set()
+        self._wake.set()
         if connection is not None:
+            if nice and not in_io_thread and connection.reader is not None and connection.reader.is_alive():
+                with contextlib.suppress(OSError):
+                    connection.sock.shutdown(socket.SHUT_WR)
+                connection.reader.join(CLOSE_FLUSH_TIMEOUT)  # ends at the DB's EOF
             self._shutdown(connection.sock)
         # close() may be called from a callback, i.e. from the writer or the reader thread itself
-        me = threading.current_thread()
         reader = connection.reader if connection is not None else None
         if me is not self._writer and me is not reader:
             if self._writer is not None:
@@ -818,7 +836,11 @@ class comms(base_async_comms):
         if not batch:
             return
         data = pack_encoded([encode_message(m) for m in batch])
-        sock.sendall(data)
+        self._writing = True
+        try:
+            sock.sendall(data)
+        finally:
+            self._writing = False
         self._bytes_sent += len(data)
         self._msgs_sent += len(batch)
         if self._verbose:

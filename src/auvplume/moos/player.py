@@ -69,17 +69,6 @@ def select(entries: list[LogEntry], start: float | None, end: float | None,
     return chosen
 
 
-def publish(comms, msg) -> bool:
-    """Post a ready-made message, keeping its source (libMOOS ``Post`` with ``FakeSource``).
-
-    The embedded client exposes this as ``comms.post``; until it does, its ``_post`` is the
-    same operation (see the issue-3 report)."""
-    post = getattr(comms, "post", None)
-    if post is not None:
-        return post(msg)
-    return comms._post(msg.message)
-
-
 class Player:
     def __init__(self, entries: list[LogEntry], logstart: float, warp: float, host: str, port: int,
                  name: str, progress: bool | None):
@@ -106,12 +95,12 @@ class Player:
         msg = pymoos.make_message(entry.name, entry.value, source=src, source_aux=aux,
                                   community=community, time=stamp)
         self._wait_room()
-        if publish(self.comms, msg):
+        if self.comms.post(msg):
             self.published += 1
 
     def _post_playback_time(self, log_time: float, stamp: float) -> None:
         msg = pymoos.make_message("PLAYBACK_DB_TIME", self.logstart + log_time, source=self.name, time=stamp)
-        publish(self.comms, msg)
+        self.comms.post(msg)
 
     def run(self) -> int:
         from tqdm import tqdm

@@ -304,6 +304,9 @@ def test_bad_and_empty_pings_lose_nothing():
                 with pytest.raises(ValueError, match="angle"):
                     detector.add_ping(bad, NavState(0, 0, 0))
             assert detector.add_ping(FakePing(195, np.zeros(0, np.uint8)), NavState(0, 0, 0)) is None
+            for bad in (np.full((2, 600), 9, np.uint8), np.full(N, 300), np.full(N, 0.5)):
+                with pytest.raises(ValueError, match="ping data"):
+                    detector.add_ping(FakePing(195, bad), NavState(0, 0, 0))
         results += run(detector, [p])
     assert detector.ignored_pings == 1
     (result,) = results
@@ -311,10 +314,11 @@ def test_bad_and_empty_pings_lose_nothing():
     assert result.clusters == expected.clusters
 
 
-def test_bytes_data_and_unknown_sample_period_use_the_configured_range():
+def test_bytes_or_list_data_and_unknown_sample_period_use_the_configured_range():
     detector = Detector(config(range_m=10.0))
     detector.set_sector(150, 250)
-    pings = [FakePing(a, bytes(beam(a, [(190, 200, 560, 640)])), None) for a in range(150, 251)]
+    pings = [FakePing(a, bytes(beam(a, [(190, 200, 560, 640)])), None) for a in range(150, 200)]
+    pings += [FakePing(a, beam(a, [(190, 200, 560, 640)]).tolist(), 0) for a in range(200, 251)]
     (result,) = run(detector, pings)
     assert result.range_m == 10.0
     assert result.clusters[0].sonar_range_m == pytest.approx(5.0, abs=0.1)

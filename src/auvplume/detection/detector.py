@@ -333,9 +333,16 @@ class Detector:
         :class:`auvplume.ping360.messages.Ping` has. A ping without data is ignored; a bad one
         raises ValueError and leaves the detector as it was.
         """
-        data = np.asarray(ping.data)
-        if data.dtype != np.uint8 or data.ndim != 1:
-            data = np.frombuffer(bytes(ping.data), np.uint8)
+        data = ping.data
+        if isinstance(data, (bytes, bytearray, memoryview)):
+            data = np.frombuffer(data, np.uint8)
+        data = np.asarray(data)
+        if data.ndim != 1:
+            raise ValueError(f"ping data must be one beam of samples, got shape {data.shape}")
+        if data.dtype != np.uint8:
+            if data.size and (data.dtype.kind not in "iu" or data.min() < 0 or data.max() > 255):
+                raise ValueError("ping data must be 8-bit intensities 0..255")
+            data = data.astype(np.uint8)
         angle = ping.angle
         if isinstance(angle, bool) or not isinstance(angle, (int, np.integer)) or not 0 <= angle < FULL_TURN:
             raise ValueError(f"ping angle must be a whole number of gradians 0..399, got {angle!r}")

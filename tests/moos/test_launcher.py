@@ -262,3 +262,23 @@ ProcessConfig = pLogger
     assert not log.malformed
     events = {e.value for e in log.entries if e.name == "DB_EVENT"}
     assert "connected=pSurveyPlanner_1" in events and "connected=pLogger" in events
+
+
+def test_own_programs_run_from_this_python_when_not_on_path(tmp_path):
+    """pSurveyPlanner & co. launch even when the scripts directory is not on PATH."""
+    mission = tmp_path / "own.moos"
+    mission.write_text(f"""ServerPort = {free_port()}
+ProcessConfig = ANTLER
+{{
+  Run = MOOSDB @ NewConsole = false
+  Run = pSurveyPlanner @ NewConsole = false ~ planner_2
+}}
+""")
+    env = {**os.environ, "PATH": str(tmp_path)}  # neither MOOSDB nor pSurveyPlanner here
+    result = subprocess.run(auvplume_command("launch", mission, "--dry-run"), capture_output=True, text=True,
+                            env=env, timeout=30)
+    assert result.returncode == 0, result.stderr
+    db, planner = result.stdout.strip().splitlines()
+    assert db.startswith(sys.executable) and " -m auvplume db " in db
+    assert planner.startswith(sys.executable) and "auvplume.apps.pSurveyPlanner.app" in planner
+    assert planner.endswith(f"{mission} planner_2")

@@ -6,7 +6,9 @@ Reads ``ProcessConfig = ANTLER`` the way pAntler does (moos-ivp-formats.md §3.3
 ``MSBetweenLaunches`` (default 1000 ms), ``ExecutablePath`` (default ``SYSTEMPATH``). Each child
 gets ``PROGRAM mission ALIAS [extra...]`` in its own process group. ``Run = MOOSDB`` starts
 ``python -m auvplume db mission ALIAS`` unless a real ``MOOSDB`` is found where the program would
-be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``.
+be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``, and any of
+auvplume's own programs (iPing360Device, pPlumeDetector, ..., the uSim* simulators) that is not on
+PATH runs from this Python installation.
 ``NAME=value`` arguments make the mission an nsplug template expanded into ``./targ_<mission>``
 first (what moos-ivp launch scripts do with nsplug before pAntler). ``--NAME=value`` arguments overload mission lines as pAntler does (the children get
 ``mission.moos++``).
@@ -152,6 +154,8 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
             is_db = True
         elif spec.program == "pLogger" and found is None:
             argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]
+        elif found is None and spec.program in _own_programs():
+            argv = [sys.executable, "-c", _own_programs()[spec.program], *moos_params, *extra]
         elif found is None:
             raise ConfigError(f"program {spec.program!r} not found "
                               f"(Run line at {line.where()}; searched {_search_text(spec, block)})")
@@ -169,6 +173,20 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
                 warnings.append(f"{spec.alias}: NewConsole = true but no xterm/DISPLAY; running in this console")
         children.append(Child(spec, argv, is_db=is_db))
     return children, warnings
+
+
+def _own_programs() -> dict[str, str]:
+    """auvplume's console scripts -> Python code running each, for when PATH lacks them
+    (an install whose scripts directory is not on PATH, or a pyenv not yet rehashed)."""
+    from importlib.metadata import entry_points
+
+    programs = {}
+    for ep in entry_points(group="console_scripts"):
+        if ep.value.startswith("auvplume.") and ep.name != "auvplume":
+            module, _, function = ep.value.partition(":")
+            programs[ep.name] = (f"import sys; from {module} import {function}; "
+                                 f"sys.argv[0] = {ep.name!r}; sys.exit({function}())")
+    return programs
 
 
 def _search_text(spec: RunSpec, block: ProcessConfig) -> str:

@@ -21,14 +21,14 @@ import numpy as np
 
 from auvplume import moos as pymoos
 from auvplume.detection import Detector, DetectorConfig, NavState, SonarMount
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, run_app
 from auvplume.moos.mission import ConfigError
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
 
 try:  # installed as auvplume.apps.pPlumeDetector; also importable straight from apps/
-    from .products import Detection, ProductWriter, default_log_dir
+    from .products import Detection, ProductWriter
 except ImportError:  # pragma: no cover - run as a script
-    from products import Detection, ProductWriter, default_log_dir
+    from products import Detection, ProductWriter
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_ERROR": -3}

@@ -38,12 +38,6 @@ CSV_COLUMNS = ["scan", "moos_time", "x_m", "y_m", "radius_m", "lat", "lon",
                "auv_x_m", "auv_y_m", "auv_heading_deg"]
 
 
-def default_log_dir() -> Path:
-    """/log on the vehicle (as the thesis' app does), else the working directory."""
-    log = Path("/log")
-    return log if log.is_dir() else Path.cwd()
-
-
 def as_image(array: np.ndarray, scale: int = 1) -> np.ndarray:
     """An array PNG can hold: 0/1 masks times ``scale``, labels in 8 bits when they fit, else 16."""
     values = np.asarray(array)

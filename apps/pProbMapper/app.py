@@ -16,7 +16,7 @@ import traceback
 from pathlib import Path
 
 from auvplume import moos as pymoos
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, is_true, message_text, run_app
 from auvplume.moos.mission import ConfigError
 from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
 from auvplume.survey import format_polygon
@@ -26,22 +26,6 @@ CDOM = "UVILUX_CDOM_FLUORESCENCE"
 FLAG_SUFFIX = "_QUALITY_FLAG"
 PAH_FLAG = "UVILUX_PAH" + FLAG_SUFFIX
 CDOM_FLAG = "UVILUX_CDOM" + FLAG_SUFFIX
-
-
-def default_log_dir() -> str:
-    return "/log" if Path("/log").is_dir() else "."
-
-
-def text_of(msg) -> str:
-    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
-    return msg.binary_data().decode("utf-8", errors="replace")
-
-
-def is_true(msg) -> bool:
-    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
-    if msg.is_double():
-        return msg.double() == 1.0
-    return text_of(msg).strip().lower() == "true"
 
 
 class ProbMapper(MOOSApp):
@@ -171,9 +155,9 @@ class ProbMapper(MOOSApp):
             handler(msg)
 
     def _number(self, msg) -> float | None:
-        text = repr(msg.double()) if msg.is_double() else repr(text_of(msg)[:40])
+        text = repr(msg.double()) if msg.is_double() else repr(message_text(msg)[:40])
         try:
-            value = msg.double() if msg.is_double() else float(text_of(msg))
+            value = msg.double() if msg.is_double() else float(message_text(msg))
         except ValueError:
             value = math.nan
         if not math.isfinite(value):
@@ -188,7 +172,7 @@ class ProbMapper(MOOSApp):
 
     def _on_flag(self, msg) -> None:
         # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)
-        value = msg.double() if msg.is_double() else _float_or_nan(text_of(msg))
+        value = msg.double() if msg.is_double() else _float_or_nan(message_text(msg))
         self.gates[self.flag_of[msg.key()]].add_flag(msg.time(), value)
 
     def _on_reading(self, msg) -> None:

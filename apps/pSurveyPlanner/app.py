@@ -12,24 +12,12 @@ import math
 import sys
 import traceback
 
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, is_true, message_text, run_app
 from auvplume.survey import Detection, format_polygon, parse_cluster_list, plan_survey
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
 DEFAULT_SURVEY_AREA_WIDTH = 40.0
-
-
-def text_of(msg) -> str:
-    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
-    return msg.binary_data().decode("utf-8", errors="replace")
-
-
-def is_true(msg) -> bool:
-    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
-    if msg.is_double():
-        return msg.double() == 1.0
-    return text_of(msg).strip().lower() == "true"
 
 
 class SurveyPlanner(MOOSApp):
@@ -110,9 +98,9 @@ class SurveyPlanner(MOOSApp):
             self._update_state()
 
     def _number(self, msg) -> float | None:
-        text = repr(msg.double()) if msg.is_double() else repr(text_of(msg)[:40])
+        text = repr(msg.double()) if msg.is_double() else repr(message_text(msg)[:40])
         try:
-            value = msg.double() if msg.is_double() else float(text_of(msg))
+            value = msg.double() if msg.is_double() else float(message_text(msg))
         except ValueError:
             value = math.nan
         if not math.isfinite(value):
@@ -126,7 +114,7 @@ class SurveyPlanner(MOOSApp):
         if msg.is_double():
             self._processing_error(f"{msg.key()}: expected a string, got the number {msg.double()}")
             return
-        detections, errors = parse_cluster_list(text_of(msg))
+        detections, errors = parse_cluster_list(message_text(msg))
         self.list_messages += 1
         self.detections.extend(detections)
         for error in errors:

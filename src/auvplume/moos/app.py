@@ -86,6 +86,24 @@ class Param:
     description: str
 
 
+def message_text(msg) -> str:
+    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
+    return msg.binary_data().decode("utf-8", errors="replace")
+
+
+def is_true(msg) -> bool:
+    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
+    if msg.is_double():
+        return msg.double() == 1.0
+    return message_text(msg).strip().lower() == "true"
+
+
+def default_log_dir() -> Path:
+    """/log on a vehicle (where the thesis' apps write), else the working directory."""
+    log = Path("/log")
+    return log if log.is_dir() else Path.cwd()
+
+
 def _format_default(value) -> str:
     if value is REQUIRED:
         return ""

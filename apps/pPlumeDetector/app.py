@@ -8,6 +8,7 @@ Results are published from the app thread.
 """
 from __future__ import annotations
 
+import collections
 import dataclasses
 import queue
 import sys
@@ -21,6 +22,7 @@ import numpy as np
 
 from auvplume import moos as pymoos
 from auvplume.detection import Detector, DetectorConfig, NavState, SonarMount
+from auvplume.detection.navigation import NavHistory
 from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, run_app
 from auvplume.moos.mission import ConfigError
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
@@ -38,6 +40,8 @@ SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_A
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
 OTHER_INPUTS = ("NAV_X", "NAV_Y", "NAV_HEADING", "LAT_ORIGIN", "LONG_ORIGIN",
                 "PLUME_DETECTOR_CSV_WRITE_CMD")
+NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}
+NAV_WAIT_SECS = 1.0       # MOOS seconds a finished sweep waits for the nav after its last beam
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 TRACK_MAX_POINTS = 200_000
 FLAG_VALUES = {"true": 1.0, "false": 0.0}
@@ -230,6 +234,9 @@ class PlumeDetector(MOOSApp):
         self.lat_origin = mission.lat_origin if mission is not None else None
         self.long_origin = mission.long_origin if mission is not None else None
         self.nav = NavState(0.0, 0.0, 0.0)
+        self.nav_history = NavHistory()
+        self.beam_times: dict[int, float] = {}
+        self.pending_sweeps: collections.deque = collections.deque()
         self.nav_received = False
 
         self.detector: Detector | None = None
@@ -254,9 +261,7 @@ class PlumeDetector(MOOSApp):
             self.sonar["RANGE"]: lambda v: setattr(self, "range_m", float(v)),
             self.sonar["SPEED_OF_SOUND"]: lambda v: setattr(self, "speed_of_sound", float(v)),
             self.sonar["TRANSMIT_ENABLE"]: lambda v: setattr(self, "transmit_enable", v >= 0.5),
-            "NAV_X": lambda v: self._set_nav(x=v),
-            "NAV_Y": lambda v: self._set_nav(y=v),
-            "NAV_HEADING": lambda v: self._set_nav(heading=v),
+            **{name: self._set_nav for name in NAV_FIELDS},
             "LAT_ORIGIN": lambda v: setattr(self, "lat_origin", float(v)),
             "LONG_ORIGIN": lambda v: setattr(self, "long_origin", float(v)),
             "PLUME_DETECTOR_CSV_WRITE_CMD": self._on_csv_command,
@@ -285,6 +290,10 @@ class PlumeDetector(MOOSApp):
             return
         if name == self.sonar["PING_DATA"]:
             handler(msg)
+        elif name in NAV_FIELDS:
+            value = self._number(msg)
+            if value is not None:
+                handler(NAV_FIELDS[name], value, msg.time())
         else:
             value = self._number(msg)
             if value is not None:
@@ -312,11 +321,12 @@ class PlumeDetector(MOOSApp):
         if self.detector is not None and self.start_grads is not None and self.stop_grads is not None:
             self.detector.set_sector(self.start_grads, self.stop_grads, self.num_steps)
 
-    def _set_nav(self, x=None, y=None, heading=None) -> None:
-        self.nav = NavState(self.nav.x if x is None else float(x), self.nav.y if y is None else float(y),
-                            self.nav.heading if heading is None else float(heading))
+    def _set_nav(self, field: str, value: float, time: float) -> None:
+        self.nav_history.update(field, float(value), time)
+        self.nav = self.nav_history.latest()
+        self._release_sweeps()
         self.nav_received = True
-        if heading is None:
+        if field != "heading":
             last = self.track[-1] if self.track else None
             if last is None or np.hypot(self.nav.x - last[0], self.nav.y - last[1]) >= TRACK_SPACING_M:
                 if len(self.track) < TRACK_MAX_POINTS:
@@ -352,16 +362,37 @@ class PlumeDetector(MOOSApp):
             if sector != (self.start_grads, self.stop_grads, self.num_steps):
                 self._set_sector(*sector)
         try:
-            sweep = self._current_detector().add_ping(ping, self.nav)
+            beam_time = msg.time()
+            self.beam_times[ping.angle] = beam_time
+            sweep = self._current_detector().add_ping(ping, self.nav_history.at(beam_time))
         except Exception as exc:  # reported and skipped, the next ping is handled as usual
             traceback.print_exc(file=sys.stderr)
             self._processing_error(f"{name} at angle {ping.angle}: {type(exc).__name__}: {exc}")
             return
         self._set_good()
         if sweep is not None:
+            last_beam = max(self.beam_times[angle] for angle in sweep.angles)
+            self.pending_sweeps.append((sweep, self.detector, last_beam, pymoos.time()))
+            self._release_sweeps()
+
+    def _release_sweeps(self) -> None:
+        """Hand finished sweeps to the worker once the nav after their last beam is in.
+
+        Each beam then gets the pose interpolated at its own ping time, whatever order the
+        mail came in, so a replay gives exactly the live run's detections. A sweep waits at most
+        NAV_WAIT_SECS (MOOS time) for the nav, then uses the latest there is.
+        """
+        while self.pending_sweeps:
+            sweep, detector, last_beam, finished_at = self.pending_sweeps[0]
+            if self.nav_history.newest_time() < last_beam and pymoos.time() - finished_at < NAV_WAIT_SECS:
+                return
+            self.pending_sweeps.popleft()
+            for angle in sweep.angles:
+                pose = self.nav_history.at(self.beam_times[angle])
+                sweep.nav[angle] = (pose.x, pose.y, pose.heading)
             self.num_scans += 1
             self.notify("PLUME_DETECTOR_NUM_SCANS", self.num_scans)
-            self.worker.submit(_Job(self.num_scans, self.detector, sweep))
+            self.worker.submit(_Job(self.num_scans, detector, sweep))
 
     def _processing_error(self, text: str) -> None:
         self.last_error = text
@@ -406,6 +437,7 @@ class PlumeDetector(MOOSApp):
     # -- results -------------------------------------------------------------------------------
 
     def iterate(self) -> None:
+        self._release_sweeps()
         self._publish_finished()
         if self.worker.backlog > MAX_BACKLOG:
             self.report_run_warning("sweeps arrive faster than they are processed (queued: "

@@ -128,11 +128,5 @@ def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(f
             time.sleep(3.0)
     replayed = [m.payload.decode() for m in watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST") if m.payload]
     expected = [e.value for e in logged if e.time <= end]
-    assert len(replayed) == len(expected), (replayed, expected)
-    for got, want in zip(replayed, expected):
-        got_clusters = [tuple(map(float, c.split(","))) for c in got.split(":")]
-        want_clusters = [tuple(map(float, c.split(","))) for c in want.split(":")]
-        assert len(got_clusters) == len(want_clusters)
-        for g, w in zip(got_clusters, want_clusters):
-            # nav interleaving may differ by a message between live and replay: centimetres
-            assert g == pytest.approx(w, abs=0.3)
+    # each beam is georeferenced with the nav at its own ping time, so mail order does not matter
+    assert replayed == expected

@@ -213,6 +213,13 @@ def draw(summary: Summary, path: Path, survey_width: float, survey_height: float
     if summary.sample_error_m is not None:
         cv2.putText(image, f"sample waypoint error: {summary.sample_error_m:.2f} m", (width // 2, top),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(image, "simulated Scott Inlet mission, local frame (north up)", (12, 22),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    bar_m = 20.0
+    x_end, y_bar = width - 20, top + 40
+    cv2.line(image, (x_end - int(bar_m * scale), y_bar), (x_end, y_bar), (0, 0, 0), 2)
+    cv2.putText(image, f"{bar_m:g} m", (x_end - int(bar_m * scale), y_bar - 8), cv2.FONT_HERSHEY_SIMPLEX,
+                0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.imwrite(str(path), image)
 
 

@@ -16,7 +16,7 @@ import traceback
 from pathlib import Path
 
 from auvplume import moos as pymoos
-from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, is_true, message_text, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, is_true, message_number, message_text, run_app
 from auvplume.moos.mission import ConfigError
 from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
 from auvplume.survey import format_polygon
@@ -155,15 +155,12 @@ class ProbMapper(MOOSApp):
             handler(msg)
 
     def _number(self, msg) -> float | None:
-        text = repr(msg.double()) if msg.is_double() else repr(message_text(msg)[:40])
-        try:
-            value = msg.double() if msg.is_double() else float(message_text(msg))
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            self._error(f"{msg.key()}: expected a finite number, got {text} (skipped)")
-            return None
-        return value
+        value = message_number(msg)
+        if math.isfinite(value):
+            return value
+        text = repr(value) if msg.is_double() else repr(message_text(msg)[:40])
+        self._error(f"{msg.key()}: expected a finite number, got {text} (skipped)")
+        return None
 
     def _on_nav(self, msg, attribute: str) -> None:
         value = self._number(msg)
@@ -172,7 +169,7 @@ class ProbMapper(MOOSApp):
 
     def _on_flag(self, msg) -> None:
         # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)
-        value = msg.double() if msg.is_double() else _float_or_nan(message_text(msg))
+        value = message_number(msg)
         self.gates[self.flag_of[msg.key()]].add_flag(msg.time(), value)
 
     def _on_reading(self, msg) -> None:
@@ -295,13 +292,6 @@ class ProbMapper(MOOSApp):
         if self.last_error:
             lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
-
-
-def _float_or_nan(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        return math.nan
 
 
 def main(argv: list[str] | None = None) -> int:

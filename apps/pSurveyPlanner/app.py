@@ -12,7 +12,7 @@ import math
 import sys
 import traceback
 
-from auvplume.moos.app import MOOSApp, Param, Var, is_true, message_text, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, is_true, message_number, message_text, run_app
 from auvplume.survey import Detection, format_polygon, parse_cluster_list, plan_survey
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
@@ -98,15 +98,12 @@ class SurveyPlanner(MOOSApp):
             self._update_state()
 
     def _number(self, msg) -> float | None:
-        text = repr(msg.double()) if msg.is_double() else repr(message_text(msg)[:40])
-        try:
-            value = msg.double() if msg.is_double() else float(message_text(msg))
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            self._processing_error(f"{msg.key()}: expected a finite number, got {text}")
-            return None
-        return value
+        value = message_number(msg)
+        if math.isfinite(value):
+            return value
+        text = repr(value) if msg.is_double() else repr(message_text(msg)[:40])
+        self._processing_error(f"{msg.key()}: expected a finite number, got {text}")
+        return None
 
     def _on_cluster_list(self, msg) -> None:
         if not self.search_active:

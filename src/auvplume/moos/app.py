@@ -91,6 +91,16 @@ def message_text(msg) -> str:
     return msg.binary_data().decode("utf-8", errors="replace")
 
 
+def message_number(msg) -> float:
+    """A double, or a string holding a number; NaN when the string holds none."""
+    if msg.is_double():
+        return msg.double()
+    try:
+        return float(message_text(msg))
+    except ValueError:
+        return math.nan
+
+
 def is_true(msg) -> bool:
     """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
     if msg.is_double():

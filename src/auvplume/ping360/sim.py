@@ -391,19 +391,37 @@ class _PtyLink:
 # Pose from a MOOSDB
 
 
-class MoosPose:
-    """Latest NAV_X, NAV_Y, NAV_HEADING, NAV_DEPTH from a MOOSDB (``auvplume.moos``, imported here
-    so the rest of the simulator needs no MOOS). Until mail arrives, ``initial`` is used."""
+class LivePose:
+    """The latest NAV_X, NAV_Y, NAV_HEADING, NAV_DEPTH, updated from one thread and read from the
+    simulator's. Until a value arrives, ``initial`` stands for it."""
 
     VARIABLES = ("NAV_X", "NAV_Y", "NAV_HEADING", "NAV_DEPTH")
+
+    def __init__(self, initial: Pose = Pose()):
+        self._values = dict(zip(self.VARIABLES, (initial.x, initial.y, initial.heading,
+                                                 initial.depth)))
+        self._lock = threading.Lock()
+
+    def update(self, name: str, value: float) -> None:
+        if name in self._values:
+            with self._lock:
+                self._values[name] = value
+
+    def pose_at(self, t: float) -> Pose:
+        with self._lock:
+            v = self._values
+            return Pose(v["NAV_X"], v["NAV_Y"], v["NAV_HEADING"], v["NAV_DEPTH"])
+
+
+class MoosPose(LivePose):
+    """A LivePose fed from a MOOSDB (``auvplume.moos``, imported here so the rest of the
+    simulator needs no MOOS)."""
 
     def __init__(self, host: str = "localhost", port: int = 9000, name: str = "uPing360Sim",
                  initial: Pose = Pose()):
         from auvplume import moos as pymoos
 
-        self._values = dict(zip(self.VARIABLES, (initial.x, initial.y, initial.heading,
-                                                 initial.depth)))
-        self._lock = threading.Lock()
+        super().__init__(initial)
         self.comms = pymoos.comms()
         self.comms.set_on_connect_callback(self._on_connect)
         self.comms.set_on_mail_callback(self._on_mail)
@@ -416,15 +434,9 @@ class MoosPose:
 
     def _on_mail(self) -> bool:
         for msg in self.comms.fetch():
-            if msg.key() in self._values and msg.is_double():
-                with self._lock:
-                    self._values[msg.key()] = msg.double()
+            if msg.is_double():
+                self.update(msg.key(), msg.double())
         return True
-
-    def pose_at(self, t: float) -> Pose:
-        with self._lock:
-            v = self._values
-            return Pose(v["NAV_X"], v["NAV_Y"], v["NAV_HEADING"], v["NAV_DEPTH"])
 
     def close(self) -> None:
         self.comms.close(True)

@@ -6,30 +6,11 @@ the mission's time warp so that pings arrive as fast as a real sonar's would in 
 """
 from __future__ import annotations
 
-import threading
-
 from auvplume.moos.app import MOOSApp, Param, Var, run_app
-from auvplume.ping360.scene import Plume, Pose, Scene
-from auvplume.ping360.sim import Ping360Simulator
+from auvplume.ping360.scene import Plume, Scene
+from auvplume.ping360.sim import LivePose, Ping360Simulator
 
-NAV = ("NAV_X", "NAV_Y", "NAV_HEADING", "NAV_DEPTH")
-
-
-class LivePose:
-    """The latest vehicle pose from MOOS mail, readable from the simulator's threads."""
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._values = dict.fromkeys(NAV, 0.0)
-
-    def update(self, name: str, value: float) -> None:
-        with self._lock:
-            self._values[name] = value
-
-    def pose_at(self, t: float) -> Pose:
-        with self._lock:
-            v = self._values
-            return Pose(v["NAV_X"], v["NAV_Y"], v["NAV_HEADING"], v["NAV_DEPTH"])
+NAV = LivePose.VARIABLES
 
 
 class USimPing360(MOOSApp):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 import queue
 import sys
 import threading
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from auvplume import moos as pymoos
-from auvplume.detection import Detector, DetectorConfig, NavState, SonarMount
+from auvplume.detection import Detector, DetectorConfig, SonarMount
 from auvplume.detection.navigation import NavHistory
 from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, run_app
 from auvplume.moos.mission import ConfigError
@@ -233,11 +234,9 @@ class PlumeDetector(MOOSApp):
         self.transmit_enable = False
         self.lat_origin = mission.lat_origin if mission is not None else None
         self.long_origin = mission.long_origin if mission is not None else None
-        self.nav = NavState(0.0, 0.0, 0.0)
         self.nav_history = NavHistory()
         self.beam_times: dict[int, float] = {}
         self.pending_sweeps: collections.deque = collections.deque()
-        self.nav_received = False
 
         self.detector: Detector | None = None
         self._detector_key: tuple | None = None
@@ -323,14 +322,13 @@ class PlumeDetector(MOOSApp):
 
     def _set_nav(self, field: str, value: float, time: float) -> None:
         self.nav_history.update(field, float(value), time)
-        self.nav = self.nav_history.latest()
         self._release_sweeps()
-        self.nav_received = True
         if field != "heading":
+            nav = self.nav_history.latest()
             last = self.track[-1] if self.track else None
-            if last is None or np.hypot(self.nav.x - last[0], self.nav.y - last[1]) >= TRACK_SPACING_M:
+            if last is None or np.hypot(nav.x - last[0], nav.y - last[1]) >= TRACK_SPACING_M:
                 if len(self.track) < TRACK_MAX_POINTS:
-                    self.track.append((self.nav.x, self.nav.y))
+                    self.track.append((nav.x, nav.y))
 
     def _on_csv_command(self, value: float) -> None:
         if value != 1:
@@ -517,14 +515,15 @@ class PlumeDetector(MOOSApp):
     def build_report(self) -> str:
         sector = ("unknown" if not self._configured()
                   else f"{self.start_grads}-{self.stop_grads} grads, step {self.num_steps}")
+        nav = self.nav_history.latest()
         lines = [
             f"State: {self.flags.state}   Status: {self.flags.status}",
             f"Sector: {sector}   Range: {self.range_m if self.range_m is not None else 'from pings'} m"
             f"   Transmit: {'on' if self.transmit_enable else 'off'}",
             f"Scans: {self.num_scans}   Queued sweeps: {self.worker.backlog}"
             f"   Detections so far: {len(self.detections)}",
-            f"Nav: x={self.nav.x:.1f} y={self.nav.y:.1f} hdg={self.nav.heading:.1f}"
-            + ("" if self.nav_received else " (no nav received yet)"),
+            f"Nav: x={nav.x:.1f} y={nav.y:.1f} hdg={nav.heading:.1f}"
+            + ("" if self.nav_history.newest_time() > -math.inf else " (no nav received yet)"),
             f"Products: {self.products.root}",
             "",
             "Clusters of the last scan (largest first):",

@@ -12,6 +12,7 @@ import sys
 SUBCOMMANDS = {
     "db": ("auvplume.moos.server", "run the MOOSDB (embedded, wire-compatible with MOOS V10)"),
     "launch": ("auvplume.moos.launcher", "launch a mission's Antler block (pAntler)"),
+    "nsplug": ("auvplume.moos.nsplug", "expand a mission template: nsplug in.moos out.moos -f KEY=VAL ..."),
     "log": ("auvplume.moos.logger", "log a community to .alog/.blog (pLogger)"),
     "replay": ("auvplume.moos.player", "publish an .alog back into a MOOSDB (uPlayback, headless)"),
     "detect": ("auvplume.detection.offline", "run the plume detector over a recorded Ping360 log"),

@@ -6,7 +6,11 @@ Two layers, as on a real vehicle:
   (``#include`` with the ``<tag>`` form, ``#define``, ``#ifdef``/``#ifndef``/``#elseifdef``/
   ``#else``/``#endif`` with ``||`` and ``&&``, ``$(VAR)``, ``%(VAR)`` upper-cased, ``$(VAR=dflt)``
   and ``$(VAR:=dflt)``), including nsplug's quirks so that the MOOS-IvP conformance cases give
-  their targets (moos-ivp-formats.md §3.4).
+  their targets (moos-ivp-formats.md §3.4) and the output is byte for byte nsplug's:
+  ``#include`` is looked up on nsplug's search path (the current directory, then ``--path``;
+  for :func:`preprocess` the template's own folder), never next to the including file, and
+  each file is its text split at newlines. A macro that refers to itself is an error (nsplug
+  runs out of memory). ``auvplume nsplug`` (moos/nsplug.py) is nsplug's command line.
 * :class:`MissionFile` reads the result with core MOOS' rules (moos-protocol.md §13): ``//``
   comments with the first-quoted-section exception, ``define:`` / ``${NAME}`` expansion,
   case-insensitive names, globals found by scanning the whole file with blanks removed,
@@ -26,12 +30,15 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["ConfigError", "MissionFile", "ProcessConfig", "preprocess", "SourceLine"]
+__all__ = ["ConfigError", "DEFINED", "MissionFile", "ProcessConfig", "expand_lines", "preprocess", "SourceLine"]
 
 _REQUIRED = ...
 
-# nsplug marks "#define NAME" (no value) with this literal; it expands to "".
-_DEFINED = "<defined>"
+# nsplug marks "#define NAME" and a bare NAME argument (no value) with this literal; it expands to "".
+DEFINED = "<defined>"
+
+# The longest line macro expansion may make (nsplug has no bound and runs out of memory).
+_MAX_LINE = 1_000_000
 
 # Keys every MOOS app accepts in its block; never reported as unused.
 _STANDARD_KEYS = {
@@ -62,16 +69,23 @@ class SourceLine:
 
 
 class _Expander:
-    """nsplug's expansion state: the macro table and the #ifdef mode stack (shared by includes)."""
+    """nsplug's expansion state: the macro table and the #ifdef mode stack (shared by includes).
+
+    ``search_path`` is nsplug's include path: ``#include NAME`` opens the first ``DIR/NAME``
+    that exists, for DIR in order, whichever file the line is in (nsplug's ``m_path``, "."
+    first, then every ``--path``)."""
 
     _MACRO = re.compile(r"([$%])\(([^()=:]*?)(?:(:?=)([^()]*))?\)")
+    _REFERENCE = re.compile(r"[$%]\(([^()=:]*?)(?::?=[^()]*)?\)")
 
-    def __init__(self, defines: dict[str, str], include_path, lenient: bool):
+    def __init__(self, defines: dict[str, str], search_path, lenient: bool, strict: bool = False):
         self.macros: dict[str, str] = {str(k): str(v) for k, v in defines.items()}
-        self.include_path = [Path(p) for p in include_path]
+        self.search_path = [str(p) for p in search_path]
         self.lenient = lenient
+        self.strict = strict
         self.modes: list[str] = ["top"]
         self.warnings: list[str] = []
+        self._cyclic: set[str] | None = None
 
     # -- conditions ------------------------------------------------------------------------
     def _value(self, name: str) -> str:
@@ -120,17 +134,48 @@ class _Expander:
             self.modes[-1] = mode
 
     # -- macros ----------------------------------------------------------------------------
+    def _cycle_through(self, name: str) -> list[str] | None:
+        """The chain of macro references from ``name`` back to itself, if there is one."""
+        if self._cyclic is None:
+            self._cyclic = set()
+            graph = {k: set(self._REFERENCE.findall(v)) & self.macros.keys() for k, v in self.macros.items()}
+            for start in graph:
+                seen, frontier = set(), list(graph[start])
+                while frontier:
+                    node = frontier.pop()
+                    if node == start:
+                        self._cyclic.add(start)
+                        break
+                    if node not in seen:
+                        seen.add(node)
+                        frontier.extend(graph[node])
+            self._graph = graph
+        if name not in self._cyclic:
+            return None
+        chain, node = [name], name
+        while True:  # walk to the first macro already on the chain (a cycle exists)
+            node = next(n for n in sorted(self._graph[node]) if n in self._cyclic)
+            chain.append(node)
+            if node == name or chain.count(node) > 1:
+                return chain
+
     def expand_line(self, line: str, where: str) -> str:
         """Expand $(X), %(X) and their default forms; nsplug leaves a line with an undefined
-        macro untouched unless lenient."""
+        macro untouched unless lenient. A macro that refers to itself, or a line that grows
+        past _MAX_LINE characters, is a ConfigError naming the macro and the line (nsplug
+        itself doubles such a line on each of its 100 passes until memory runs out)."""
         subs = 0
 
         def repl(m: re.Match) -> str:
             nonlocal subs
             sigil, name, op, default = m.group(1), m.group(2), m.group(3), m.group(4)
             if name in self.macros:
+                cycle = self._cycle_through(name)
+                if cycle:
+                    raise ConfigError(f"{where}: macro {name} refers to itself "
+                                      f"({' -> '.join(cycle)}); expanding it never ends")
                 value = self.macros[name]
-                if value == _DEFINED:
+                if value == DEFINED:
                     value = ""
                 if op == ":=" and value == "":
                     value = default
@@ -139,43 +184,56 @@ class _Expander:
             else:
                 return m.group(0)
             subs += 1
+            if len(value) > _MAX_LINE:
+                raise ConfigError(f"{where}: expanding macro {name} makes the line longer than {_MAX_LINE} characters")
             return value.upper() if sigil == "%" else value
 
         new = line
         for _ in range(100):  # nsplug's cap on substitutions per line
             before = subs
             new = self._MACRO.sub(repl, new)
+            if len(new) > _MAX_LINE:
+                raise ConfigError(f"{where}: expanding the macros of this line makes it longer than "
+                                  f"{_MAX_LINE} characters")
             if subs == before:
                 break
         if "$(" in new or "%(" in new:
-            if not line.lstrip().startswith("//"):
+            commented = line.lstrip().startswith("//")
+            if not commented:
                 self.warnings.append(f"{where}: undefined macro in: {line.strip()}")
+                if self.strict:
+                    raise ConfigError(f"{where}: undefined macro (strict): {line.strip()}")
             if not self.lenient:
                 return line
         return new
 
     # -- files -----------------------------------------------------------------------------
-    def _find_include(self, name: str, including: Path) -> Path | None:
-        candidate = Path(name).expanduser()
-        if candidate.is_absolute():
-            return candidate if candidate.is_file() else None
-        for base in [including.parent, Path.cwd(), *self.include_path]:
-            if (base / candidate).is_file():
-                return base / candidate
+    def _find_include(self, name: str) -> Path | None:
+        for base in self.search_path:
+            candidate = Path(f"{base}/{name}")  # nsplug joins with "/": an absolute NAME is inside DIR too
+            if candidate.is_file():
+                return candidate
         return None
 
     def expand_file(self, path: Path, stack: tuple[Path, ...], tag: str | None = None) -> list[SourceLine]:
+        """The lines of ``path`` as nsplug reads them: split at each newline, so a file that ends
+        with one gives a last, empty line (nsplug's fileBuffer)."""
         try:
-            raw = path.read_text(encoding="utf-8", errors="surrogateescape").splitlines()
+            raw = path.read_text(encoding="utf-8", errors="surrogateescape").split("\n")
         except OSError as exc:
             raise ConfigError(f"cannot read mission file {path}: {exc.strerror}") from exc
-        lines = list(enumerate(raw, start=1))
-        if tag is not None:
-            lines = _tagged_section(lines, tag, path)
+        tag = _strip_chevrons(tag) if tag else None
+        current_tag, tag_found = "", False
         out: list[SourceLine] = []
-        for lineno, text in lines:
+        for lineno, text in enumerate(raw, start=1):
             where = f"{path}:{lineno}"
             stripped = text.replace("\t", " ").strip()
+            if stripped.startswith("<tag>"):  # nsplug drops tag lines, tagged include or not
+                current_tag = _strip_chevrons(stripped[len("<tag>"):].strip())
+                tag_found = tag_found or current_tag == tag
+                continue
+            if tag and (current_tag != tag or stripped.startswith("#")):
+                continue  # a tagged include takes its section's plain lines only
             word, _, rest = stripped.partition(" ")
             rest = rest.strip()
             if word == "#ifdef":
@@ -205,24 +263,27 @@ class _Expander:
             elif self._skipping():
                 continue
             elif word == "#include":
-                out.extend(self._include(rest, path, stack, where))
+                out.extend(self._include(rest, stack, where))
             elif word == "#define":
                 self._define(rest, where)
             else:
                 out.append(SourceLine(self.expand_line(text, where), path, lineno))
+        if tag and not tag_found:
+            raise ConfigError(f"{path}: no <tag><{tag}> section")
         return out
 
-    def _include(self, rest: str, path: Path, stack: tuple[Path, ...], where: str) -> list[SourceLine]:
+    def _include(self, rest: str, stack: tuple[Path, ...], where: str) -> list[SourceLine]:
         spec = self.expand_line(rest, where).strip()
         tag = None
-        m = re.match(r"^(.*?)\s*<([^<>]+)>$", spec)
-        if m and m.group(1):
-            spec, tag = m.group(1).strip(), m.group(2).strip()
+        head, _, last = spec.rpartition(" ")
+        if head and len(last) > 2 and last[0] == "<" and last[-1] == ">":
+            spec, tag = head.strip(), last
         if len(spec) >= 2 and spec[0] == spec[-1] == '"':
             spec = spec[1:-1]
-        target = self._find_include(spec, path)
+        target = self._find_include(spec)
         if target is None:
-            raise ConfigError(f"{where}: #include file {spec!r} not found")
+            looked = ", ".join(self.search_path)
+            raise ConfigError(f"{where}: #include file {spec!r} not found (looked in {looked})")
         key = target.resolve()
         if key in stack:
             raise ConfigError(f"{where}: #include loop: {spec!r} includes itself")
@@ -234,40 +295,36 @@ class _Expander:
             name = name[2:-1]
         if not name:
             raise ConfigError(f"{where}: #define needs a macro name")
-        self.macros[name] = value if value else _DEFINED
+        self.macros[name] = value if value else DEFINED
+        self._cyclic = None
 
 
-def _tagged_section(lines, tag: str, path: Path):
-    """The lines after ``<tag><NAME>`` up to the next ``<tag>`` line (nsplug's tagged include)."""
-    out, inside, found = [], False, False
-    for lineno, text in lines:
-        stripped = text.strip()
-        if stripped.startswith("<tag>"):
-            inside = stripped[len("<tag>"):].strip() == f"<{tag}>"
-            found = found or inside
-            continue
-        if inside:
-            out.append((lineno, text))
-    if not found:
-        raise ConfigError(f"{path}: no <tag><{tag}> section")
-    return out
+def _strip_chevrons(text: str) -> str:
+    return text[1:-1] if len(text) >= 2 and text[0] == "<" and text[-1] == ">" else text
 
 
-def _expand(path, defines=None, include_path=(), lenient=False) -> tuple[list[SourceLine], list[str]]:
+def expand_lines(path, defines=None, include_path=(), lenient=False, *, search_path=None, strict=False,
+                 tag=None) -> tuple[list[SourceLine], list[str]]:
+    """The expanded lines of ``path`` and the warnings; ``search_path`` (default: the folder of
+    ``path``, then ``include_path``) is where ``#include`` looks, ``tag`` picks one section."""
     path = Path(path)
-    expander = _Expander(defines or {}, include_path, lenient)
-    lines = expander.expand_file(path, (path.resolve(),))
+    if search_path is None:
+        search_path = [path.parent, *include_path]
+    expander = _Expander(defines or {}, search_path, lenient, strict)
+    lines = expander.expand_file(path, (path.resolve(),), tag)
     return lines, expander.warnings
 
 
 def preprocess(path, defines: dict[str, str] | None = None, *, include_path=(), lenient: bool = False) -> str:
-    """The nsplug expansion of ``path`` with ``defines`` (``NAME=value``; ``""`` = defined empty).
+    """The nsplug expansion of ``path`` with ``defines`` (``NAME=value``; ``""`` = defined empty),
+    as ``nsplug`` run in the folder of ``path`` with ``--path`` for each of ``include_path``.
 
-    ``#include`` looks next to the including file, then in the current directory, then in
-    ``include_path``. Raises ConfigError for missing includes, include loops and dangling
-    ``#else``/``#endif``.
+    Like nsplug, every ``#include`` (in any file) is looked up in that folder, then in
+    ``include_path``, not next to the including file; each file's lines are its text split at
+    newlines, so a file ending with a newline leaves an empty line. Raises ConfigError for
+    missing includes, include loops, self-referring macros and dangling ``#else``/``#endif``.
     """
-    lines, _ = _expand(path, defines, include_path, lenient)
+    lines, _ = expand_lines(path, defines, include_path, lenient)
     return "".join(line.text + "\n" for line in lines)
 
 
@@ -445,7 +502,7 @@ class MissionFile:
 
     @classmethod
     def load(cls, path, defines: dict[str, str] | None = None, *, include_path=()) -> "MissionFile":
-        lines, warnings = _expand(path, defines, include_path)
+        lines, warnings = expand_lines(path, defines, include_path)
         return cls(Path(path), lines, warnings)
 
     @classmethod

@@ -204,6 +204,7 @@ class _Collector:
 
     def __init__(self, name: str):
         self.name, self.synchronous, self.consolidation, self.bytes = name, False, 0.0, 0
+        self.write_paused = False
 
     def send(self, packet: bytes) -> None:
         self.bytes += len(packet)

@@ -71,8 +71,31 @@ def test_inconsistent_lengths_raise():
 
 def test_max_packet_size_guards_the_buffer():
     packet = codec.encode_packet([sample_messages()[2]])
-    with pytest.raises(ProtocolError):
+    with pytest.raises(codec.PacketTooLarge):
         codec.PacketDecoder(max_packet_size=1000).feed(packet[:8])
+
+
+def test_feed_can_stop_after_one_packet_so_the_limit_can_change():
+    small, big = codec.encode_packet(sample_messages()[:1]), codec.encode_packet(sample_messages()[2:3])
+    decoder = codec.PacketDecoder(max_packet_size=len(small))
+    assert decoder.feed(small + big, max_packets=1) == [sample_messages()[:1]]
+    decoder.max_packet_size = len(big)
+    assert decoder.feed(b"") == [sample_messages()[2:3]] and decoder.buffered == 0
+
+
+def test_wildcard_match_does_not_backtrack():
+    # a .* regex takes about 24 s on this; the glob match is one scan per piece
+    assert not codec.wildcard_match("*a" * 8 + "b", "a" * 60)
+    assert codec.wildcard_match("*a" * 8 + "b", "a" * 60 + "b")
+    assert not codec.wildcard_match("*a*" * 128, "b" * 100_000)
+
+
+def test_overlong_wildcard_patterns_are_refused():
+    assert codec.parse_wildcard(codec.format_wildcard("x" * 256))[1] == "x" * 256
+    with pytest.raises(ProtocolError, match="longer than 256"):
+        codec.parse_wildcard(codec.format_wildcard("*a" * 129))
+    with pytest.raises(ProtocolError):
+        codec.parse_wildcard(codec.format_wildcard("*", "?" * 257))
 
 
 def test_protocol_check_is_case_insensitive_and_nul_terminated():

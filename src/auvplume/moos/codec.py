@@ -27,6 +27,7 @@ SERVER_REQUEST_ID = -2
 PACKET_HEADER_SIZE = 9
 MESSAGE_FIXED_SIZE = 54
 DEFAULT_MAX_PACKET_SIZE = 256 * 1024 * 1024  # larger is treated as garbage, not buffered
+MAX_PATTERN_LENGTH = 256     # characters in a wildcard registration's VarPattern or AppPattern
 
 
 class MsgType:
@@ -53,6 +54,10 @@ class DataType:
 
 class ProtocolError(ValueError):
     """The byte stream is not valid MOOS: the connection it came from cannot be trusted."""
+
+
+class PacketTooLarge(ProtocolError):
+    """A packet header claims more bytes than the reader accepts."""
 
 
 @dataclass
@@ -202,8 +207,9 @@ def decode_packet(packet) -> list[Message]:
 class PacketDecoder:
     """Incremental packet reader: feed it whatever TCP delivered, get back whole packets.
 
-    A malformed packet raises ``ProtocolError``; after that the stream is out of step and the
-    connection should be dropped.
+    A malformed packet raises ``ProtocolError`` (``PacketTooLarge`` when its header claims more
+    than ``max_packet_size``, before any of it is buffered); after that the stream is out of step
+    and the connection should be dropped. Only ``ProtocolError`` is raised, for any input.
     """
 
     def __init__(self, max_packet_size: int = DEFAULT_MAX_PACKET_SIZE):
@@ -215,7 +221,8 @@ class PacketDecoder:
         """Bytes received that do not yet make a whole packet."""
         return len(self._buf)
 
-    def feed(self, data: bytes) -> list[list[Message]]:
+    def feed(self, data: bytes, max_packets: int | None = None) -> list[list[Message]]:
+        """The packets completed by ``data`` (at most ``max_packets``; the rest stay buffered)."""
         buf = self._buf
         buf += data
         packets = []
@@ -223,10 +230,12 @@ class PacketDecoder:
         size = len(buf)
         view = memoryview(buf)
         try:
-            while size - pos >= 4:
+            while size - pos >= 4 and (max_packets is None or len(packets) < max_packets):
                 (length,) = _INT.unpack_from(buf, pos)
-                if length < PACKET_HEADER_SIZE or length > self.max_packet_size:
+                if length < PACKET_HEADER_SIZE:
                     raise ProtocolError(f"impossible packet length {length}")
+                if length > self.max_packet_size:
+                    raise PacketTooLarge(f"packet of {length} bytes is over the limit")
                 if size - pos < length:
                     break
                 packets.append(decode_packet(view[pos:pos + length]))
@@ -300,7 +309,8 @@ def parse_wildcard(spec: str) -> tuple[str, str, float]:
     """``AppPattern=...,VarPattern=...,Interval=...`` -> (app_pattern, var_pattern, interval).
 
     Names are matched ignoring case, like MOOSValFromString. A missing pattern means ``*``;
-    a missing or unreadable interval means 0.
+    a missing or unreadable interval means 0. A pattern over ``MAX_PATTERN_LENGTH`` characters
+    is refused (``ProtocolError``): every new variable is matched against every pattern.
     """
     values = {}
     for part in spec.split(","):
@@ -311,19 +321,39 @@ def parse_wildcard(spec: str) -> tuple[str, str, float]:
         interval = float(values.get("interval", "0") or 0)
     except ValueError:
         raise ProtocolError(f"bad Interval in wildcard registration {spec!r}") from None
-    return values.get("apppattern", "*") or "*", values.get("varpattern", "*") or "*", interval
+    app, var = values.get("apppattern", "*") or "*", values.get("varpattern", "*") or "*"
+    if max(len(app), len(var)) > MAX_PATTERN_LENGTH:
+        raise ProtocolError(f"wildcard pattern longer than {MAX_PATTERN_LENGTH} characters")
+    return app, var, interval
 
 
 @lru_cache(maxsize=1024)
-def _glob_regex(pattern: str) -> re.Pattern:
-    parts = []
-    for char in pattern:
-        parts.append(".*" if char == "*" else "." if char == "?" else re.escape(char))
-    return re.compile("".join(parts), re.DOTALL)
+def _glob_segments(pattern: str) -> tuple[re.Pattern, ...]:
+    """The pattern cut at each ``*``: fixed-length pieces where ``?`` is any one character."""
+    return tuple(re.compile("".join("." if c == "?" else re.escape(c) for c in piece), re.DOTALL)
+                 for piece in pattern.split("*"))
 
 
 def wildcard_match(pattern: str, text: str) -> bool:
-    """MOOS glob (``MOOSWildCmp``): case-sensitive, ``*`` any run, ``?`` one character."""
-    if "*" not in pattern and "?" not in pattern:
-        return pattern == text
-    return _glob_regex(pattern).fullmatch(text) is not None
+    """MOOS glob (``MOOSWildCmp``): case-sensitive, ``*`` any run, ``?`` one character.
+
+    No backtracking: the pieces between stars have fixed lengths, so taking each one at its
+    leftmost place after the previous one is always right; the cost is one regex scan per piece
+    (a ``.*``-regex is exponential on ``*a*a*a*a*b``).
+    """
+    if "*" not in pattern:
+        if "?" not in pattern:
+            return pattern == text
+        return _glob_segments(pattern)[0].fullmatch(text) is not None
+    first, *middle, last = _glob_segments(pattern)
+    head, tail = pattern.index("*"), len(pattern) - 1 - pattern.rindex("*")
+    end = len(text) - tail
+    if end < head or first.match(text, 0, head) is None or last.fullmatch(text, end) is None:
+        return False
+    pos = head
+    for piece in middle:
+        found = piece.search(text, pos, end)
+        if found is None:
+            return False
+        pos = found.end()
+    return True

@@ -9,10 +9,23 @@ after any NOTIFY, the DB_* variables, server requests and time warp.
 As in the real DB, every packet that holds a NOTIFY is followed by one push packet to each
 asynchronous client with mail waiting. Differences, on purpose: it binds 127.0.0.1 unless
 ``--host`` says otherwise (the real DB listens on every interface); there is no 100 ms pause
-after ``accept``; malformed bytes, an empty client name, a client that reads nothing for 6 s or
-lets 256 MB pile up cost that one connection (with a message on stderr) and never the DB;
+after ``accept``; malformed bytes, an empty client name, a client that reads nothing for 6 s,
+a packet over the size limit or one that does not arrive whole within the client timeout cost
+that one connection (with a message on stderr) and never the DB;
 ``--response`` puts exact client names before globs, as core-moos' comments intend; mail is not
 held for names that are not connected (source faking).
+
+Limits, so that no client can stall or exhaust the DB (the real MOOSDB has none of them):
+
+* before its handshake a connection may send only a name-sized packet (``HANDSHAKE_MAX_PACKET``);
+  after it a packet may be at most ``--max-packet`` bytes (mission global ``MaxPacketSize``,
+  default ``DEFAULT_MAX_PACKET`` = 16 MB; a 1200-sample ping is 1.3 kB);
+* a packet must arrive whole within the client timeout of its first byte (dribbling is not talking);
+* mail waiting for a client that does not read is bounded (``MAX_QUEUE_BYTES``,
+  ``MAX_QUEUE_MESSAGES``): the oldest is dropped and counted; the DB warns on stderr and
+  publishes ``DB_MAIL_DROPPED = name=count,...`` (cumulative, while anything was dropped); a
+  client that has read nothing for ``SEND_STALL_TIMEOUT`` is disconnected;
+* wildcard patterns are matched in linear time and are at most 256 characters.
 """
 from __future__ import annotations
 
@@ -35,7 +48,11 @@ DEFAULT_PORT = 9000
 SUMMARY_PERIOD = 2.0             # DB_* refresh period, DB MOOS seconds
 HANDSHAKE_TIMEOUT = 5.0          # seconds for the protocol string and the name packet
 SEND_STALL_TIMEOUT = 6.0         # a client that reads nothing for this long is dropped
-MAX_WRITE_BUFFER = 256 * 1024 * 1024
+HANDSHAKE_MAX_PACKET = 64 * 1024  # the name packet: a few hundred bytes in practice
+DEFAULT_MAX_PACKET = 16 * 1024 * 1024
+MAX_QUEUE_BYTES = 8 * 1024 * 1024   # mail waiting for one client, beyond what its socket holds
+MAX_QUEUE_MESSAGES = 50_000
+WRITE_HIGH_WATER = 256 * 1024    # unread bytes in a socket's buffer before mail waits in the queue
 MAX_TIME_WARP = 400.0
 
 
@@ -95,6 +112,47 @@ class Variable:
                        self.payload if self.data_type in (DataType.STRING, DataType.BINARY) else b"")
 
 
+class MailBox:
+    """Encoded mail waiting for one client, bounded: past the limits the oldest is dropped."""
+
+    __slots__ = ("owner", "items", "size", "dropped", "dropping")
+
+    def __init__(self, owner: str):
+        self.owner = owner
+        self.items: deque[bytes] = deque()
+        self.size = 0
+        self.dropped = 0          # since the client connected
+        self.dropping = False     # dropped since the last time the box was emptied
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def append(self, wire: bytes) -> None:
+        self.items.append(wire)
+        self.size += len(wire)
+        if self.size > MAX_QUEUE_BYTES or len(self.items) > MAX_QUEUE_MESSAGES:
+            items = self.items
+            while len(items) > 1 and (self.size > MAX_QUEUE_BYTES or len(items) > MAX_QUEUE_MESSAGES):
+                self.size -= len(items.popleft())
+                self.dropped += 1
+            if not self.dropping:
+                self.dropping = True
+                warn(f'mail for "{self.owner}" is piling up past {MAX_QUEUE_BYTES} bytes or '
+                     f"{MAX_QUEUE_MESSAGES} messages: dropping the oldest")
+
+    def take(self) -> list[bytes]:
+        if self.dropping:
+            self.dropping = False
+            warn(f'"{self.owner}" is reading again; {self.dropped} messages dropped for it so far')
+        out = list(self.items)
+        self.clear()
+        return out
+
+    def clear(self) -> None:
+        self.items.clear()
+        self.size = 0
+
+
 class Latency:
     """Per-client TIMING latency statistics behind DB_QOS (``ServerAudit``)."""
 
@@ -141,11 +199,14 @@ class MOOSDB:
     """The database proper: variables, subscriptions, held mail, connected clients."""
 
     def __init__(self, community: str = "#1", warp: float = 1.0, client_timeout: float = 5.0,
-                 response: str = "", quiet: bool = False):
+                 response: str = "", quiet: bool = False, max_packet: int = DEFAULT_MAX_PACKET):
         if not 0 < warp <= MAX_TIME_WARP:
             raise ValueError(f"time warp {warp} outside 0 < warp <= {MAX_TIME_WARP}")
+        if max_packet < HANDSHAKE_MAX_PACKET:
+            raise ValueError(f"maximum packet size {max_packet} is below {HANDSHAKE_MAX_PACKET} bytes")
         self.warp = warp
         self.client_timeout = client_timeout
+        self.max_packet = max_packet
         self.consolidation = parse_response(response)
         self.quiet = quiet
         self.hostname = socket.gethostname()
@@ -158,7 +219,7 @@ class MOOSDB:
         self.start_time = self.time()
         self.summary_time = self.start_time
         self.clients: dict[str, Connection] = {}        # connection order
-        self.held: dict[str, list[bytes]] = {}          # encoded mail per client name
+        self.held: dict[str, MailBox] = {}              # encoded mail per client name
         self.filters: dict[str, set[tuple[str, str, float]]] = {}
         self.latency: dict[str, Latency] = {}
         self.pending: set[Connection] = set()           # sockets not yet through the handshake
@@ -187,7 +248,7 @@ class MOOSDB:
 
     def on_connect(self, client: "Connection") -> None:
         self.clients[client.name] = client
-        self.held[client.name] = []
+        self.held[client.name] = MailBox(client.name)
         self.notify_internal("DB_EVENT", f"connected={client.name}")
 
     def on_disconnect(self, client: "Connection") -> None:
@@ -236,9 +297,8 @@ class MOOSDB:
             out.append(codec.encode_message(echo))
         if messages:
             held = self.held.get(client.name)
-            if held:
-                out += held
-                held.clear()
+            if held and (client.synchronous or not client.write_paused):
+                out += held.take()
             out += [codec.encode_message(r) for r in replies]
         if out:
             client.send(codec.pack_encoded(out))
@@ -246,12 +306,14 @@ class MOOSDB:
             self.push_all()
 
     def push_all(self) -> None:
-        """Send every asynchronous client its held mail, unprompted."""
+        """Send every asynchronous client its held mail, unprompted (unless it is not reading)."""
         for name, client in list(self.clients.items()):     # a send may drop a client
             held = self.held.get(name)
-            if held and not client.synchronous:
-                client.send(codec.pack_encoded(held))
-                held.clear()
+            if held and not client.synchronous and not client.write_paused:
+                client.send(codec.pack_encoded(held.take()))
+
+    def mail_dropped(self) -> str:
+        return "".join(f"{name}={box.dropped}," for name, box in self.held.items() if box.dropped)
 
     def process(self, m: Message, replies: deque) -> None:
         kind = m.msg_type
@@ -410,6 +472,9 @@ class MOOSDB:
         self.notify_internal("DB_QOS", "".join(f"{name}={self.latency[name].summary()},"
                                                for name in sorted(self.latency)))
         self.notify_internal("DB_RWSUMMARY", self.rw_summary())
+        dropped = self.mail_dropped()
+        if dropped or "DB_MAIL_DROPPED" in self.vars:
+            self.notify_internal("DB_MAIL_DROPPED", dropped)
 
     def rw_summary(self) -> str:
         names = sorted(self.vars)
@@ -466,10 +531,11 @@ class Connection(asyncio.Protocol):
         self.peer = "?"
         self._prefix = b""
         self._stage = "protocol"
-        self.decoder = codec.PacketDecoder()
+        self.decoder = codec.PacketDecoder(HANDSHAKE_MAX_PACKET)
         now = _time.monotonic()
         self.last_rx = now
         self.opened = now
+        self.partial_since: float | None = None    # when the packet being received began
         self.write_paused_since: float | None = None
 
     def connection_made(self, transport) -> None:
@@ -479,30 +545,48 @@ class Connection(asyncio.Protocol):
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         peer = transport.get_extra_info("peername")
         self.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
+        transport.set_write_buffer_limits(high=WRITE_HIGH_WATER)
         self.db.pending.add(self)
 
     def data_received(self, data: bytes) -> None:
         if self.closed:
             return
-        self.last_rx = _time.monotonic()
+        now = self.last_rx = _time.monotonic()
         try:
             if self._stage == "protocol":
                 data = self._read_protocol(data)
                 if not data:
                     return
-            for messages in self.decoder.feed(data):
-                if self._stage == "name":
-                    self._handshake(messages)
-                    if self.closed:
-                        return
-                else:
-                    self.db.on_packet(self, messages)
+            if self._stage == "name":
+                packets = self.decoder.feed(data, max_packets=1)   # the limit changes after it
+                if not packets:
+                    self._note_partial(now, False)
+                    return
+                self._handshake(packets[0])
                 if self.closed:
                     return
+                self.decoder.max_packet_size = self.db.max_packet
+                data = b""
+            packets = self.decoder.feed(data)
+            self._note_partial(now, bool(packets))
+            for messages in packets:
+                self.db.on_packet(self, messages)
+                if self.closed:
+                    return
+        except codec.PacketTooLarge as err:
+            self.drop(f"dropping {self.describe()}: {err} (limit {self.decoder.max_packet_size} bytes"
+                      f"{'' if self.live else ' before the handshake'})", abort=True)
         except codec.ProtocolError as err:
             self.drop(f"malformed data from {self.describe()}: {err}")
         except Exception:  # a bug must cost one connection, not the DB
             self.drop(f"error handling data from {self.describe()}:\n{traceback.format_exc()}")
+
+    def _note_partial(self, now: float, completed: bool) -> None:
+        """Start the clock of a packet that has begun but not ended."""
+        if not self.decoder.buffered:
+            self.partial_since = None
+        elif completed or self.partial_since is None:
+            self.partial_since = now
 
     def _read_protocol(self, data: bytes) -> bytes:
         self._prefix += data
@@ -557,8 +641,10 @@ class Connection(asyncio.Protocol):
         if self.closed:
             return
         self.transport.write(packet)
-        if self.transport.get_write_buffer_size() > MAX_WRITE_BUFFER:
-            self.drop(f"dropping {self.describe()}: over {MAX_WRITE_BUFFER} bytes waiting to be read", abort=True)
+        # mail waits in the bounded MailBox while the socket is full; only replies can get here
+        limit = MAX_QUEUE_BYTES + self.db.max_packet
+        if self.transport.get_write_buffer_size() > limit:
+            self.drop(f"dropping {self.describe()}: over {limit} bytes waiting to be read", abort=True)
 
     def drop(self, reason: str | None, abort: bool = False) -> None:
         """Hang up (``abort``: without flushing what the client has not read)."""
@@ -578,11 +664,19 @@ class Connection(asyncio.Protocol):
             self.live = False
             self.db.on_disconnect(self)
 
+    @property
+    def write_paused(self) -> bool:
+        return self.write_paused_since is not None
+
     def pause_writing(self) -> None:
         self.write_paused_since = _time.monotonic()
 
     def resume_writing(self) -> None:
         self.write_paused_since = None
+        if self.live and not self.synchronous:
+            held = self.db.held.get(self.name)
+            if held:
+                self.send(codec.pack_encoded(held.take()))
 
     def connection_lost(self, exc) -> None:
         self.closed = True
@@ -590,7 +684,10 @@ class Connection(asyncio.Protocol):
 
     def check_timeouts(self, now: float) -> None:
         if self.live:
-            if now - self.last_rx > self.db.client_timeout:
+            if self.partial_since is not None and now - self.partial_since > self.db.client_timeout:
+                self.drop(f'Disconnecting "{self.name}": a packet begun {now - self.partial_since:.1f} s '
+                          f"ago has not arrived whole ({self.decoder.buffered} bytes so far)", abort=True)
+            elif now - self.last_rx > self.db.client_timeout:
                 self.drop(f'Disconnecting "{self.name}" after {self.db.client_timeout:g} seconds of silence')
             elif self.write_paused_since is not None and now - self.write_paused_since > SEND_STALL_TIMEOUT:
                 self.drop(f'Disconnecting "{self.name}": it has read nothing for {SEND_STALL_TIMEOUT:g} s',
@@ -671,7 +768,7 @@ class Server:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="auvplume db", description=(
         "Run a MOOSDB that speaks MOOS V10 on the wire. Options given on the command line beat "
-        "the mission file's ServerPort, Community, MOOSTimeWarp and ClientTimeout."))
+        "the mission file's ServerPort, Community, MOOSTimeWarp, ClientTimeout and MaxPacketSize."))
     p.add_argument("mission", nargs="?", help="mission file (.moos) to read the globals from")
     p.add_argument("alias", nargs="?", help="MOOS name passed by a launcher (ignored)")
     p.add_argument("--port", "--moos_port", type=int, help=f"TCP port (default {DEFAULT_PORT}; 0 = any free port)")
@@ -681,6 +778,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--warp", "--moos_time_warp", type=float, help="MOOS time warp, 0 < W <= 400")
     p.add_argument("--timeout", "--moos_timeout", type=float,
                    help="drop a client after this many seconds of silence (default 5)")
+    p.add_argument("--max-packet", type=int,
+                   help=f"largest packet a client may send, bytes (default {DEFAULT_MAX_PACKET}, "
+                        f"mission global MaxPacketSize); a client over it is dropped")
     p.add_argument("--response", default="",
                    help="consolidation periods, [client_glob:]milliseconds,... as for MOOSDB")
     p.add_argument("--lifetime", type=float, help="stop by itself after this many seconds")
@@ -692,23 +792,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 def settings_from(args) -> dict:
     """Command line over mission file over defaults."""
-    port, community, warp, timeout = DEFAULT_PORT, "#1", 1.0, 5.0
+    port, community, warp, timeout, max_packet = DEFAULT_PORT, "#1", 1.0, 5.0, DEFAULT_MAX_PACKET
     if args.mission:
         from auvplume.moos.mission import MissionFile
 
         mission = MissionFile.load(args.mission)
         port, community, warp = mission.server_port, mission.community, mission.time_warp
-        text = mission.global_value("ClientTimeout")
-        if text is not None:
+
+        def number(key, kind, default):
+            text = mission.global_value(key)
+            if text is None:
+                return default
             try:
-                timeout = float(text)
+                return kind(text)
             except ValueError:
-                raise ValueError(f"ClientTimeout = {text!r} is not a number ({args.mission})") from None
+                raise ValueError(f"{key} = {text!r} is not a number ({args.mission})") from None
+
+        timeout = number("ClientTimeout", float, timeout)
+        max_packet = number("MaxPacketSize", int, max_packet)
     return {
         "port": port if args.port is None else args.port,
         "community": community if args.community is None else args.community,
         "warp": warp if args.warp is None else args.warp,
         "timeout": timeout if args.timeout is None else args.timeout,
+        "max_packet": max_packet if args.max_packet is None else args.max_packet,
     }
 
 
@@ -718,7 +825,8 @@ def main(argv: list[str] | None = None) -> int:
         settings = settings_from(args)
         if settings["timeout"] <= 0:
             raise ValueError(f"client timeout {settings['timeout']} must be > 0")
-        db = MOOSDB(settings["community"], settings["warp"], settings["timeout"], args.response, args.quiet)
+        db = MOOSDB(settings["community"], settings["warp"], settings["timeout"], args.response, args.quiet,
+                    settings["max_packet"])
     except (ValueError, OSError) as err:
         print(f"auvplume db: {err}", file=sys.stderr)
         return 2

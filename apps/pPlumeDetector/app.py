@@ -24,7 +24,9 @@ import numpy as np
 from auvplume import moos as pymoos
 from auvplume.detection import Detector, DetectorConfig, SonarMount
 from auvplume.detection.navigation import NavHistory
-from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, run_app
+from auvplume.apps.conventions import StateVars, default_log_dir
+from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.mail import sonar_prefix
 from auvplume.moos.mission import ConfigError
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
 
@@ -47,12 +49,6 @@ TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metr
 TRACK_MAX_POINTS = 200_000
 FLAG_VALUES = {"true": 1.0, "false": 0.0}
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
-
-
-def sonar_prefix(value: str) -> str:
-    """iPing360Device's rule: a non-empty prefix gets a trailing underscore, empty means none."""
-    value = value.strip()
-    return value if not value or value.endswith("_") else value + "_"
 
 
 @dataclass
@@ -241,7 +237,7 @@ class PlumeDetector(MOOSApp):
         self.detector: Detector | None = None
         self._detector_key: tuple | None = None
         # published on every change and again after every (re)connect
-        self.flags = self.state_vars("PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
+        self.flags = StateVars(self, "PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
         self.num_scans = 0
         self.last_ping_time: float | None = None
         self.active_since: float | None = None

@@ -11,7 +11,9 @@ import pytest
 
 from auvplume import moos as _moos
 from auvplume.moos.alog import read_alog
-from auvplume.moos.app import REQUIRED, MOOSApp, Param, StateVars, Var, _parse
+from auvplume.apps.conventions import StateVars
+from auvplume.moos.app import REQUIRED, MOOSApp, Param, Var
+from auvplume.moos.command_line import parse_command_line as _parse
 from auvplume.moos.appcast import AppCast, AppCastRequests
 from auvplume.moos.mission import ConfigError, MissionFile
 from auvplume.testing import MoosDB, Watcher, run_process
@@ -19,7 +21,8 @@ from auvplume.testing import MoosDB, Watcher, run_process
 ECHO_APP = textwrap.dedent('''
     """pEcho: the example app of the app-base tests."""
     import sys
-    from auvplume.moos.app import MOOSApp, Param, REQUIRED, StateVars, Var, run_app
+    from auvplume.apps.conventions import StateVars
+    from auvplume.moos.app import MOOSApp, Param, REQUIRED, Var, run_app
 
     class pEcho(MOOSApp):
         NAME = "pEcho"
@@ -39,8 +42,8 @@ ECHO_APP = textwrap.dedent('''
             self.label = self.param("label")
             self.loud = self.param("loud")
             self.echoed = 0
-            self.states = self.state_vars("ECHO", {"DB_CONNECTED": 1, "ACTIVE": 2},
-                                          {"GOOD": 1, "FAILED": -1}, "DB_CONNECTED")
+            self.states = StateVars(self, "ECHO", {"DB_CONNECTED": 1, "ACTIVE": 2},
+                                    {"GOOD": 1, "FAILED": -1}, "DB_CONNECTED")
 
         def on_mail(self, msg):
             if msg.name() == "ECHO_FAIL":
@@ -203,8 +206,7 @@ def test_setup_reads_ticks_and_reports_unused_keys(tmp_path):
 
 
 def test_state_vars_refuse_unknown_names():
-    app = MOOSApp()
-    states = app.state_vars("X", {"IDLE": 1, "BUSY": 2}, {"GOOD": 1}, "IDLE")
+    states = StateVars(MOOSApp(), "X", {"IDLE": 1, "BUSY": 2}, {"GOOD": 1}, "IDLE")
     with pytest.raises(ValueError, match="unknown state 'LOST'"):
         states.set_state("LOST")
     assert states.set_state("BUSY") is True and states.set_state("BUSY") is False

@@ -17,6 +17,7 @@ if pymoos.backend != "embedded":
 
 RELAY_APP = textwrap.dedent('''
     import sys
+    from auvplume.apps.conventions import StateVars
     from auvplume.moos.app import MOOSApp, Var, run_app
 
     class pRelay(MOOSApp):
@@ -26,7 +27,7 @@ RELAY_APP = textwrap.dedent('''
         PUBLISHES = [Var("RELAY_OUT", "string", "copy of RELAY_IN")]
 
         def on_startup(self, config, mission):
-            self.states = self.state_vars("RELAY", {"DB_CONNECTED": 1}, {"GOOD": 1}, "DB_CONNECTED")
+            self.states = StateVars(self, "RELAY", {"DB_CONNECTED": 1}, {"GOOD": 1}, "DB_CONNECTED")
             self.connects = 0
 
         def on_connect(self):

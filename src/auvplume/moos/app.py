@@ -1,29 +1,44 @@
-"""The MOOSApp base class and ``run_app()``: what every auvplume MOOS app is built on.
+"""The MOOSApp base class: the app loop, the mail table and appcasting of every auvplume app.
 
-An app subclasses ``MOOSApp``, describes itself in the ``PARAMETERS``/``SUBSCRIBES``/``PUBLISHES``
-tables (which drive ``--help``, ``--example``, ``--interface`` and the README tables), and
-overrides the hooks::
+Every app reads the same way ("learn one app, know them all")::
 
     class pEcho(MOOSApp):
         NAME = "pEcho"
         SUMMARY = "echo a variable"
-        PARAMETERS = [Param("gain", "double", 1.0, "factor applied to the input")]
-        SUBSCRIBES = [Var("ECHO_IN", "double", "value to echo")]
-        PUBLISHES = [Var("ECHO_OUT", "double", "gain x ECHO_IN")]
+        PARAMETERS = [Param("gain", "double", 1.0, "factor applied to the input", lo=0)]   # what it reads
+        SUBSCRIBES = [Var("ECHO_IN", "double", "value to echo")]                      # its mail
+        PUBLISHES = [Var("ECHO_OUT", "double", "gain x ECHO_IN")]                     # what it posts
 
-        def on_startup(self, config, mission):
+        def on_startup(self, config, mission):          # parameters are already read and checked
             self.gain = self.param("gain")
 
-        def on_mail(self, msg):
-            if msg.name() == "ECHO_IN":
-                self.notify("ECHO_OUT", self.gain * msg.double())
+        def mail_table(self):                           # {variable: handler}, typed by moos.mail
+            return {"ECHO_IN": on_number(self._echo)}
+
+        def _echo(self, value):
+            self.notify("ECHO_OUT", self.gain * value)
 
     def main(argv=None) -> int:
         return run_app(pEcho, argv)
 
-``pEcho mission.moos [alias]`` then reads ``ProcessConfig = <alias>`` (default ``NAME``), connects
-to the MOOSDB named by the mission (``ServerHost``/``ServerPort``, ``--moos_host=``/``--moos_port=``)
-and runs until SIGINT/SIGTERM.
+The three jobs live in three modules: this one (the loop, mail, appcast, status), ``interface``
+(the tables, their checking and the text generated from them: ``--help``, ``--example``,
+``--interface``, the README tables) and ``command_line`` (``run_app``, options, signals). This
+module re-exports what an app needs (``MOOSApp``, ``Param``, ``Var``, ``REQUIRED``, ``run_app``
+and the mail entries), so an app has one import line.
+
+``pEcho mission.moos [alias]`` then reads ``ProcessConfig = <alias>`` (default ``NAME``): every
+``Param`` is read and checked before ``on_startup`` (a bad value stops the app with exit status
+1, naming the key, the value and the file); a key of the block that no parameter names is a
+config warning (appcast and stderr, as MOOS-IvP's ``reportUnhandledConfigWarning``), never an
+error. Then it connects to the MOOSDB named by the mission (``ServerHost``/``ServerPort``,
+``--moos_host=``/``--moos_port=``), registers for ``subscriptions()`` (the mail table's
+variables) and runs until SIGINT/SIGTERM.
+
+Mail: each message goes to its entry of ``mail_table()``; a value that does not fit the entry's
+type (see ``auvplume.moos.mail``) goes to ``on_bad_mail(name, text)`` instead (default: a run
+warning), so the handler only ever sees good values and the last good one stays in force. An app
+that must see every message overrides ``on_mail``.
 
 Threads: the MOOS client's thread only queues mail; ``on_connect``, ``on_mail`` and ``iterate``
 all run on the app's own (main) thread, so app state needs no locks. An exception in a hook is
@@ -37,30 +52,31 @@ Periods are MOOS seconds, so a time warp W runs the loop W times faster in real 
 MOOS, ``iterate`` is skipped while the DB is unreachable unless ``ITERATE_WITHOUT_COMMS``.
 
 Conventions kept from MOOS/MOOS-IvP: ``<ALIAS>_STATUS`` every 2 MOOS seconds (uProcessWatch
-reads it), appcasting (APPCAST_REQ -> APPCAST, moos-ivp-formats.md §5.1), config warnings for
-block keys the app never read, a terminal report when stdout is a tty.
+reads it), appcasting (APPCAST_REQ -> APPCAST, moos-ivp-formats.md §5.1), a terminal report
+when stdout is a tty.
 """
 from __future__ import annotations
 
 import collections
 import math
-import signal
 import sys
 import threading
 import time as _time
 import traceback
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
+from typing import Callable, Mapping
 
-from auvplume import __version__
 from auvplume import moos as _moos
 
 from .appcast import AppCast, AppCastRequests
+from .command_line import run_app
+from .interface import REQUIRED, InterfaceText, Param, Var, read_params
+from .mail import MailError, as_mail, on_flag, on_message, on_nav, on_number, on_text
 from .mission import ConfigError, MissionFile, ProcessConfig
 
-REQUIRED = ...           # Param default of a parameter that must be in the block
-VAR_TYPES = ("double", "string", "binary")
+__all__ = ["MOOSApp", "Param", "Var", "REQUIRED", "run_app", "ConfigError", "MailError",
+           "on_flag", "on_message", "on_nav", "on_number", "on_text"]
+
 STATUS_PERIOD = 2.0      # MOOS seconds between <ALIAS>_STATUS posts (CMOOSApp STATUS_PERIOD)
 DEFAULT_TERM_REPORT_INTERVAL = 0.5
 MIN_TERM_REPORT_INTERVAL = 0.4
@@ -68,151 +84,18 @@ MAX_TRACEBACKS_PER_ERROR = 3
 _WAIT_SLICE = 0.1        # s: longest sleep, so a signal is acted on promptly
 
 
-@dataclass(frozen=True)
-class Var:
-    """A MOOS variable an app subscribes to or publishes: type is double, string or binary."""
-    name: str
-    type: str
-    description: str
+class MOOSApp(InterfaceText):
+    """Base class of auvplume's MOOS apps (see the module docstring). The class tables
+    (NAME, SUMMARY, PARAMETERS, SUBSCRIBES, PUBLISHES, DEFAULT_APP_TICK...) are InterfaceText's."""
 
-
-@dataclass(frozen=True)
-class Param:
-    """A ProcessConfig parameter. ``type``: double, int, bool or string; ``default`` REQUIRED
-    (``...``) when the block must give it."""
-    name: str
-    type: str
-    default: object
-    description: str
-
-
-def message_text(msg) -> str:
-    """A string message's text; bytes that are not UTF-8 are replaced, not fatal."""
-    return msg.binary_data().decode("utf-8", errors="replace")
-
-
-def message_number(msg) -> float:
-    """A double, or a string holding a number; NaN when the string holds none."""
-    if msg.is_double():
-        return msg.double()
-    try:
-        return float(message_text(msg))
-    except ValueError:
-        return math.nan
-
-
-def is_true(msg) -> bool:
-    """MOOS flags are the strings 'true'/'false' (any case); a double flag is true when 1."""
-    if msg.is_double():
-        return msg.double() == 1.0
-    return message_text(msg).strip().lower() == "true"
-
-
-def default_log_dir() -> Path:
-    """/log on a vehicle (where the thesis' apps write), else the working directory."""
-    log = Path("/log")
-    return log if log.is_dir() else Path.cwd()
-
-
-def _format_default(value) -> str:
-    if value is REQUIRED:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if value is None:
-        return ""
-    if isinstance(value, float) and math.isfinite(value) and value == int(value) and abs(value) < 1e15:
-        return str(int(value))
-    return str(value)
-
-
-class StateVars:
-    """The STATE/STATUS variables the thesis' apps publish, as a pair of pairs:
-
-    ``<PREFIX>_STATE_STRING`` / ``<PREFIX>_STATE_NUM`` (what the app is doing) and
-    ``<PREFIX>_STATUS_STRING`` / ``<PREFIX>_STATUS_NUM`` (GOOD or the last error). ``states``
-    and ``statuses`` map each name to its number. A change is published at once; after every
-    (re)connect the current values are published again. Build it with ``MOOSApp.state_vars``.
-    """
-
-    def __init__(self, app: "MOOSApp", prefix: str, states: Mapping[str, int], statuses: Mapping[str, int],
-                 state: str, status: str):
-        self.app = app
-        self.prefix = prefix
-        self.states = dict(states)
-        self.statuses = dict(statuses)
-        self._check(state, self.states, "state")
-        self._check(status, self.statuses, "status")
-        self.state = state
-        self.status = status
-
-    @staticmethod
-    def variables(prefix: str) -> list[Var]:
-        """The four entries for an app's PUBLISHES table."""
-        return [
-            Var(f"{prefix}_STATE_STRING", "string", "what the app is doing"),
-            Var(f"{prefix}_STATE_NUM", "double", "the state as a number"),
-            Var(f"{prefix}_STATUS_STRING", "string", "GOOD, or the last error"),
-            Var(f"{prefix}_STATUS_NUM", "double", "the status as a number"),
-        ]
-
-    @staticmethod
-    def _check(name: str, table: Mapping[str, int], what: str) -> None:
-        if name not in table:
-            raise ValueError(f"unknown {what} {name!r}; known: {', '.join(table)}")
-
-    def set_state(self, state: str) -> bool:
-        """Change the state (published when it changes); True if it changed."""
-        self._check(state, self.states, "state")
-        if state == self.state:
-            return False
-        self.state = state
-        self._publish_state()
-        return True
-
-    def set_status(self, status: str) -> bool:
-        """Change the status (published when it changes); True if it changed."""
-        self._check(status, self.statuses, "status")
-        if status == self.status:
-            return False
-        self.status = status
-        self._publish_status()
-        return True
-
-    def publish(self) -> None:
-        self._publish_state()
-        self._publish_status()
-
-    # the number goes first: whoever sees the new string (what people wait for) has the number
-
-    def _publish_state(self) -> None:
-        self.app.notify(f"{self.prefix}_STATE_NUM", float(self.states[self.state]))
-        self.app.notify(f"{self.prefix}_STATE_STRING", self.state)
-
-    def _publish_status(self) -> None:
-        self.app.notify(f"{self.prefix}_STATUS_NUM", float(self.statuses[self.status]))
-        self.app.notify(f"{self.prefix}_STATUS_STRING", self.status)
-
-
-class MOOSApp:
-    """Base class of auvplume's MOOS apps (see the module docstring)."""
-
-    NAME: str = "pApp"
-    SUMMARY: str = "a MOOS app"
-    DESCRIPTION: str = ""                 # optional longer text for --help
-    VERSION: str = __version__
-    PARAMETERS: list[Param] = []
-    SUBSCRIBES: list[Var] = []
-    PUBLISHES: list[Var] = []
     ITERATE_WITHOUT_COMMS: bool = False
-    DEFAULT_APP_TICK: float = 4.0
-    DEFAULT_COMMS_TICK: int = 4
 
     def __init__(self):
         self.alias: str = self.NAME
         self.moos_name: str = self.NAME
         self.mission: MissionFile | None = None
         self.config: ProcessConfig = ProcessConfig(self.NAME, Path("<none>"))
+        self.params: dict[str, object] = {}
         self.community = ""
         self.app_tick = float(self.DEFAULT_APP_TICK)
         self.comms_tick = int(self.DEFAULT_COMMS_TICK)
@@ -222,6 +105,7 @@ class MOOSApp:
         self.iteration = 0
         self.start_time = _moos.time()
         self.curr_time = self.start_time
+        self.registered = True
         self.appcast = AppCast(self.NAME)
         self._requests = AppCastRequests(self.NAME, "")
         self._term_report_interval = DEFAULT_TERM_REPORT_INTERVAL
@@ -232,37 +116,55 @@ class MOOSApp:
         self._last_appcast = 0.0
         self._last_status = 0.0
         self._mail: collections.deque = collections.deque()
+        self._mail_table: dict = {}
         self._wake = threading.Event()
         self._wake_on_mail = False
         self._connect_pending = False
         self._stopping = False
         self._wanted: dict[str, float] = {}
         self._sent_registrations: dict[str, float] = {}
-        self._state_vars: list[StateVars] = []
+        self._on_connect_posts: list[Callable[[], None]] = []
         self._error_counts: collections.Counter = collections.Counter()
         self._printed_warnings: set[str] = set()
 
     # -- hooks for subclasses --------------------------------------------------------------
 
     def on_startup(self, config: ProcessConfig, mission: MissionFile) -> None:
-        """Read the app's parameters (``self.param(name)`` or the typed getters of ``config``).
+        """Set the app up from its parameters (``self.param(name)``, already read and checked).
         A ConfigError stops the app with its message (it names the key and the file)."""
 
+    def mail_table(self) -> Mapping[str, object]:
+        """``{variable: entry}`` (entries from ``auvplume.moos.mail``; a plain callable gets the
+        message). Asked once, after ``on_startup``."""
+        return {}
+
+    def subscriptions(self) -> list[str]:
+        """Variables registered for on every connect: the mail table's, else SUBSCRIBES' names."""
+        return list(self._mail_table) or [var.name for var in self.SUBSCRIBES]
+
     def on_connect(self) -> None:
-        """After every (re)connect, on the app thread. The base registers ``subscriptions()``."""
-        for name in self.subscriptions():
-            self.register(name)
+        """After every (re)connect, on the app thread, once ``subscriptions()`` are registered
+        (``self.registered`` says whether the DB took every registration)."""
 
     def on_disconnect(self) -> None:
         """After the connection to the DB is lost (noticed within ~0.1 s), on the app thread.
         Nothing can be published until the next ``on_connect``."""
 
-    def subscriptions(self) -> list[str]:
-        """Variables to register for on connect: by default the names in SUBSCRIBES."""
-        return [var.name for var in self.SUBSCRIBES]
-
     def on_mail(self, msg) -> None:
-        """One message (a pymoos ``moos_msg``) at a time, on the app thread."""
+        """One message (a pymoos ``moos_msg``) at a time, on the app thread: by default handed
+        to its mail-table entry."""
+        entry = self._mail_table.get(msg.key())
+        if entry is None:
+            return
+        try:
+            entry.deliver(msg)
+        except MailError as error:
+            self.on_bad_mail(msg.key(), str(error))
+
+    def on_bad_mail(self, name: str, text: str) -> None:
+        """A message whose value its entry refused (``text`` names the variable); the handler
+        was not called. By default a run warning."""
+        self.report_run_warning(f"{text} (skipped)")
 
     def iterate(self) -> None:
         """Every 1/app_tick MOOS seconds (see the iterate modes)."""
@@ -297,35 +199,16 @@ class MOOSApp:
         return ok
 
     def param(self, name: str):
-        """The value of a PARAMETERS entry from the block, typed and defaulted by the table.
+        """The value of a PARAMETERS entry, as read and checked from the block by ``setup``."""
+        try:
+            return self.params[name.lower()]
+        except KeyError:
+            raise KeyError(f"{name!r} is not in {type(self).__name__}.PARAMETERS") from None
 
-        Raises ConfigError (naming key and file) for a bad or missing required value."""
-        for p in self.PARAMETERS:
-            if p.name.lower() == name.lower():
-                break
-        else:
-            raise KeyError(f"{name!r} is not in {type(self).__name__}.PARAMETERS")
-        kind = p.type.lower()
-        if kind in ("double", "float", "number"):
-            return self.config.get_float(p.name, p.default)
-        if kind in ("int", "integer"):
-            return self.config.get_int(p.name, p.default)
-        if kind in ("bool", "boolean"):
-            return self.config.get_bool(p.name, p.default)
-        value = self.config.get(p.name)
-        if value is None:
-            if p.default is REQUIRED:
-                raise ConfigError(f"missing parameter {p.name!r} in ProcessConfig = {self.config.name} "
-                                  f"of {self.config.source}")
-            return p.default
-        return value
-
-    def state_vars(self, prefix: str, states: Mapping[str, int], statuses: Mapping[str, int],
-                   state: str, status: str = "GOOD") -> StateVars:
-        """A StateVars for ``prefix``, published again after every reconnect."""
-        state_vars = StateVars(self, prefix, states, statuses, state, status)
-        self._state_vars.append(state_vars)
-        return state_vars
+    def post_on_connect(self, publish: Callable[[], None]) -> None:
+        """Call ``publish`` after every (re)connect, before ``on_connect`` (state variables that
+        a late subscriber must see)."""
+        self._on_connect_posts.append(publish)
 
     def report_run_warning(self, text: str) -> None:
         if not text:
@@ -341,12 +224,13 @@ class MOOSApp:
     def report_event(self, text: str) -> None:
         self.appcast.event(text, self.curr_time - self.start_time)
 
-    def report_config_warning(self, text: str) -> None:
+    def report_config_warning(self, text: str, where: str = "") -> None:
+        """A config warning in the appcast; on stderr too, with ``where`` (file:line) if given."""
         if not text:
             return
         self._new_config_warning = True
         self.appcast.config_warning(text)
-        self._print_once(f"{self.alias}: config warning: {text}")
+        self._print_once(f"{self.alias}: config warning: {text}" + (f" ({where})" if where else ""))
 
     def stop(self) -> None:
         """Ask the loop to finish (thread- and signal-safe)."""
@@ -402,10 +286,12 @@ class MOOSApp:
         if not self.community:
             self.report_config_warning("Community/Vehicle name not found in mission file")
         self.start_time = self.curr_time = _moos.time()
+        self.params = read_params(config, self.PARAMETERS)
         self.on_startup(config, mission)
+        self._mail_table = {name: as_mail(entry) for name, entry in self.mail_table().items()}
         for key in config.unused_keys():
-            value = config.get(key)
-            self.report_config_warning(f"Unhandled config line: {key} = {value}")
+            value, line = config.entries(key)[0]
+            self.report_config_warning(f"Unhandled config line: {key} = {value}", where=line.where())
 
     # -- the loop ---------------------------------------------------------------------------
 
@@ -494,8 +380,9 @@ class MOOSApp:
             self.register(name)
         for name, interval in list(self._wanted.items()):
             self.register(name, interval)
-        for state_vars in self._state_vars:
-            state_vars.publish()
+        self.registered = all([self.register(name) for name in self.subscriptions()])
+        for publish in self._on_connect_posts:
+            publish()
         try:
             self.on_connect()
         except Exception:
@@ -587,91 +474,6 @@ class MOOSApp:
             self._last_appcast = now
             self.comms.notify("APPCAST", self.appcast.to_string(), -1.0)
 
-    # -- documentation from the tables ------------------------------------------------------
-
-    @classmethod
-    def help_text(cls) -> str:
-        name = cls.NAME
-        lines = [
-            f"Usage: {name} file.moos [alias] [OPTIONS]",
-            "",
-            f"{name}: {cls.SUMMARY}",
-        ]
-        if cls.DESCRIPTION:
-            lines += ["", cls.DESCRIPTION.strip()]
-        options = [
-            ("--alias=<name>", f"run as <name> (reads ProcessConfig = <name>) instead of {name}"),
-            ("-e, --example", "print an example ProcessConfig block and exit"),
-            ("-h, --help", "print this help and exit"),
-            ("-i, --interface", "print the MOOS subscriptions and publications and exit"),
-            ("-v, --version", "print the version and exit"),
-            ("--moos_host=<host>", "MOOSDB host (overrides ServerHost)"),
-            ("--moos_port=<port>", "MOOSDB port (overrides ServerPort)"),
-            ("--moos_name=<name>", "name to register with the MOOSDB (default: the alias)"),
-            ("--moos_app_tick=<hz>", "iterate rate (overrides AppTick)"),
-            ("--moos_comms_tick=<hz>", "overrides CommsTick (unused by the asynchronous client)"),
-            ("--moos_time_warp=<w>", "time warp (overrides MOOSTimeWarp)"),
-            ("--moos_iterate_mode=<m>", "0 regular, 1 comms-driven, 2 regular + comms-driven mail"),
-            ("--moos_quiet", "less chatter from the MOOS client"),
-        ]
-        width = max(len(flag) for flag, _ in options)
-        lines += ["", "Options:"] + [f"  {flag:<{width}}  {text}" for flag, text in options]
-        lines += ["  Other --moos_* options of MOOS apps are accepted and ignored.", ""]
-        return "\n".join(lines)
-
-    @classmethod
-    def example_text(cls) -> str:
-        rule = "=" * 63
-        lines = [rule, f"{cls.NAME} Example MOOS Configuration", rule, "",
-                 f"ProcessConfig = {cls.NAME}", "{",
-                 f"  AppTick   = {_format_default(float(cls.DEFAULT_APP_TICK))}",
-                 f"  CommsTick = {cls.DEFAULT_COMMS_TICK}"]
-        for p in cls.PARAMETERS:
-            lines.append("")
-            note = " (required)" if p.default is REQUIRED else ""
-            lines.append(f"  // {p.description}{note} [{p.type}]")
-            lines.append(f"  {p.name} = {_format_default(p.default)}".rstrip())
-        lines += ["}", ""]
-        return "\n".join(lines)
-
-    @classmethod
-    def interface_text(cls) -> str:
-        rule = "=" * 63
-        lines = [rule, f"{cls.NAME} INTERFACE", rule, ""]
-        for title, table in (("SUBSCRIPTIONS", cls.SUBSCRIBES), ("PUBLICATIONS", cls.PUBLISHES)):
-            lines += [f"{title}:", "-" * 36]
-            if table:
-                width = max(len(v.name) for v in table)
-                lines += [f"  {v.name:<{width}}  ({v.type})  {v.description}" for v in table]
-            else:
-                lines.append("  (none)")
-            lines.append("")
-        lines += ["Also, as every appcasting MOOS app: subscribes to APPCAST_REQ and TERM_REPORT_INTERVAL;",
-                  f"publishes APPCAST and {cls.NAME.upper()}_STATUS (<ALIAS>_STATUS when run under an alias).", ""]
-        return "\n".join(lines)
-
-    @classmethod
-    def version_text(cls) -> str:
-        rule = "*" * 68
-        return "\n".join([rule, f"* {cls.NAME} {cls.VERSION} - part of auvplume {__version__}",
-                          f"* MOOS client: {_moos.backend}", rule, ""])
-
-    @classmethod
-    def markdown_tables(cls) -> str:
-        """The interface as Markdown tables, for the app's README (kept equal to the code)."""
-        def cell(text) -> str:
-            return str(text).replace("|", "\\|").replace("\n", " ")
-
-        out = [f"### Parameters (`ProcessConfig = {cls.NAME}`)", "",
-               "| Parameter | Type | Default | Description |", "| --- | --- | --- | --- |"]
-        for p in cls.PARAMETERS:
-            default = "(required)" if p.default is REQUIRED else f"`{_format_default(p.default)}`"
-            out.append(f"| `{cell(p.name)}` | {cell(p.type)} | {cell(default)} | {cell(p.description)} |")
-        for title, table in (("Subscriptions", cls.SUBSCRIBES), ("Publications", cls.PUBLISHES)):
-            out += ["", f"### {title}", "", "| Variable | Type | Description |", "| --- | --- | --- |"]
-            out += [f"| `{cell(v.name)}` | {cell(v.type)} | {cell(v.description)} |" for v in table]
-        return "\n".join(out) + "\n"
-
 
 def _positive(value, flag: str) -> float:
     try:
@@ -683,136 +485,3 @@ def _positive(value, flag: str) -> float:
     return number
 
 
-# --- the command line ---------------------------------------------------------------------
-
-class _Options:
-    def __init__(self):
-        self.mission: str | None = None
-        self.alias: str | None = None
-        self.action: str | None = None
-        self.host: str | None = None
-        self.port: str | None = None
-        self.moos_name: str | None = None
-        self.warp: str | None = None
-        self.quiet = False
-        self.overrides: dict[str, str] = {}
-
-
-_ACTIONS = {
-    "-h": "help", "--help": "help", "--moos_help": "help",
-    "-e": "example", "--example": "example", "--moos_print_example": "example",
-    "-i": "interface", "--interface": "interface", "--moos_print_interface": "interface",
-    "-v": "version", "--version": "version", "--moos_print_version": "version",
-}
-
-
-def _parse(argv: list[str]) -> _Options:
-    """MOOS-IvP command-line conventions (moos-ivp-formats.md §5.2); raises ValueError."""
-    opts = _Options()
-    positional = []
-    for arg in argv:
-        if arg in _ACTIONS:
-            opts.action = opts.action or _ACTIONS[arg]
-            continue
-        name, sep, value = arg.partition("=")
-        if arg.startswith("--") and sep:
-            if name == "--alias":
-                opts.alias = value
-            elif name in ("--moos_file", "--file"):
-                opts.mission = value
-            elif name == "--moos_host":
-                opts.host = value
-            elif name == "--moos_port":
-                opts.port = value
-            elif name == "--moos_name":
-                opts.moos_name = value
-            elif name == "--moos_app_name":
-                opts.alias = value
-            elif name == "--moos_time_warp":
-                opts.warp = value
-            elif name == "--moos_app_tick":
-                opts.overrides["app_tick"] = value
-            elif name == "--moos_comms_tick":
-                opts.overrides["comms_tick"] = value
-            elif name == "--moos_iterate_mode":
-                opts.overrides["iterate_mode"] = value
-            elif not name.startswith("--moos_"):
-                raise ValueError(f"unknown option {arg}")
-        elif arg == "--moos_quiet":
-            opts.quiet = True
-        elif arg.startswith("--moos_"):
-            continue                      # --moos_no_colour, --moos_suicide_disable, ...
-        elif arg.startswith("-") and arg != "-":
-            raise ValueError(f"unknown option {arg}")
-        elif arg.endswith((".moos", ".moos++")) and opts.mission is None:
-            opts.mission = arg
-        else:
-            positional.append(arg)
-    if positional:
-        if opts.mission is None:
-            opts.mission = positional.pop(0)
-        if positional and opts.alias is None:
-            opts.alias = positional.pop(0)
-        if positional:
-            raise ValueError(f"unexpected argument {positional[0]}")
-    return opts
-
-
-def run_app(app_cls: type[MOOSApp], argv: list[str] | None = None) -> int:
-    """``App file.moos [alias] [options]``: print a table, or configure, connect and run.
-
-    Exit status: 0 after a signal or a printed table, 1 for a configuration error (its message
-    names the key and the file) or when the MOOSDB refused the app's name, 2 for a bad command line.
-    """
-    argv = sys.argv[1:] if argv is None else list(argv)
-    name = app_cls.NAME
-    try:
-        opts = _parse(argv)
-    except ValueError as e:
-        print(f"{name}: {e}\n\n{app_cls.help_text()}", file=sys.stderr)
-        return 2
-    if opts.action:
-        text = {"help": app_cls.help_text, "example": app_cls.example_text,
-                "interface": app_cls.interface_text, "version": app_cls.version_text}[opts.action]()
-        print(text, end="")
-        return 0
-    if opts.mission is None:
-        print(f"{name}: no mission file given\n\n{app_cls.help_text()}", file=sys.stderr)
-        return 2
-    try:
-        mission = MissionFile.load(opts.mission)
-        mission.report_warnings()
-        warp = float(opts.warp) if opts.warp is not None else mission.time_warp
-        if not _moos.set_moos_timewarp(warp):
-            raise ConfigError(f"time warp {warp:g} must be in (0, 400] ({opts.mission})")
-        host = opts.host or mission.server_host
-        port = int(opts.port) if opts.port is not None else mission.server_port
-        app = app_cls()
-        if opts.quiet:
-            app.comms.set_quiet(True)
-        app.setup(mission, opts.alias, opts.moos_name, opts.overrides)
-    except ConfigError as e:
-        print(f"{name}: configuration error: {e}", file=sys.stderr)
-        return 1
-    except (OSError, ValueError) as e:
-        print(f"{name}: {e}", file=sys.stderr)
-        return 1
-    previous = _install_signal_handlers(app)
-    try:
-        return app.run(host, port)
-    finally:
-        _restore_signal_handlers(previous)
-
-
-def _install_signal_handlers(app: MOOSApp) -> dict:
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    previous = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        previous[sig] = signal.signal(sig, lambda signum, frame: app.stop())
-    return previous
-
-
-def _restore_signal_handlers(previous: dict) -> None:
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)

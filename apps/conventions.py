@@ -1,0 +1,105 @@
+"""What the thesis' apps share beyond the MOOS app base: their STATE/STATUS variables and /log.
+
+The base (``auvplume.moos.app``) knows MOOS and MOOS-IvP; this module knows the thesis
+(Appendix C): each app publishes ``<PREFIX>_STATE_STRING``/``_NUM`` (what it is doing) and
+``<PREFIX>_STATUS_STRING``/``_NUM`` (GOOD or the last error), DB_REGISTRATION_ERROR when the DB
+refused a subscription, and writes its products under /log on the vehicle.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+from auvplume.moos.app import MOOSApp, Var
+
+REGISTRATION_ERROR = "DB_REGISTRATION_ERROR"
+
+
+def default_log_dir() -> Path:
+    """/log on a vehicle (where the thesis' apps write), else the working directory."""
+    log = Path("/log")
+    return log if log.is_dir() else Path.cwd()
+
+
+class StateVars:
+    """The STATE/STATUS variables of a thesis app, as a pair of pairs.
+
+    ``states`` and ``statuses`` map each name to its number. A change is published at once;
+    after every (re)connect the current values are published again.
+    """
+
+    def __init__(self, app: MOOSApp, prefix: str, states: Mapping[str, int], statuses: Mapping[str, int],
+                 state: str, status: str = "GOOD"):
+        self.app = app
+        self.prefix = prefix
+        self.states = dict(states)
+        self.statuses = dict(statuses)
+        self._check(state, self.states, "state")
+        self._check(status, self.statuses, "status")
+        self.state = state
+        self.status = status
+        self.last_error = ""
+        app.post_on_connect(self.publish)
+
+    @staticmethod
+    def variables(prefix: str) -> list[Var]:
+        """The four entries for an app's PUBLISHES table."""
+        return [
+            Var(f"{prefix}_STATE_STRING", "string", "what the app is doing"),
+            Var(f"{prefix}_STATE_NUM", "double", "the state as a number"),
+            Var(f"{prefix}_STATUS_STRING", "string", "GOOD, or the last error"),
+            Var(f"{prefix}_STATUS_NUM", "double", "the status as a number"),
+        ]
+
+    @staticmethod
+    def _check(name: str, table: Mapping[str, int], what: str) -> None:
+        if name not in table:
+            raise ValueError(f"unknown {what} {name!r}; known: {', '.join(table)}")
+
+    def set_state(self, state: str) -> bool:
+        """Change the state (published when it changes); True if it changed."""
+        self._check(state, self.states, "state")
+        if state == self.state:
+            return False
+        self.state = state
+        self._publish_state()
+        return True
+
+    def set_status(self, status: str) -> bool:
+        """Change the status (published when it changes); True if it changed."""
+        self._check(status, self.statuses, "status")
+        if status == self.status:
+            return False
+        self.status = status
+        self._publish_status()
+        return True
+
+    def error(self, text: str, status: str = "PROCESSING_ERROR") -> None:
+        """An error: remembered as ``last_error``, a run warning, and the status (a registration
+        error stands until the next successful connect)."""
+        self.last_error = text
+        self.app.report_run_warning(text)
+        if self.status != REGISTRATION_ERROR:
+            self.set_status(status)
+
+    def connected(self) -> None:
+        """After a (re)connect: DB_REGISTRATION_ERROR if the DB refused a subscription, else
+        that error is cleared."""
+        if not self.app.registered:
+            self.error("could not register for every input variable", REGISTRATION_ERROR)
+        elif self.status == REGISTRATION_ERROR:
+            self.set_status("GOOD")
+
+    def publish(self) -> None:
+        self._publish_state()
+        self._publish_status()
+
+    # the number goes first: whoever sees the new string (what people wait for) has the number
+
+    def _publish_state(self) -> None:
+        self.app.notify(f"{self.prefix}_STATE_NUM", float(self.states[self.state]))
+        self.app.notify(f"{self.prefix}_STATE_STRING", self.state)
+
+    def _publish_status(self) -> None:
+        self.app.notify(f"{self.prefix}_STATUS_NUM", float(self.statuses[self.status]))
+        self.app.notify(f"{self.prefix}_STATUS_STRING", self.status)

@@ -1,0 +1,234 @@
+"""An app's interface tables (parameters, subscriptions, publications) and the text made from them.
+
+The tables are the single source of truth: ``MOOSApp.setup`` reads and checks every ``Param``
+of the block with :func:`read_params` before ``on_startup``; ``--help``, ``--example``,
+``--interface`` and the Markdown tables of each app's README are generated from them by
+:class:`InterfaceText`, so documentation and code cannot drift apart.
+
+>>> p = Param("min_fill", "double", 30.0, "fill threshold, percent", lo=0, hi=100)
+>>> bounds_text(p), format_value(p.default)
+('0..100', '30')
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from auvplume import __version__
+
+from .mission import ConfigError, ProcessConfig
+
+REQUIRED = ...           # Param default of a parameter that must be in the block
+VAR_TYPES = ("double", "string", "binary")
+PARAM_TYPES = ("double", "int", "bool", "string")
+EXAMPLE_APP_TICK = 4.0
+RULE = "=" * 63
+
+
+@dataclass(frozen=True)
+class Var:
+    """A MOOS variable an app subscribes to or publishes: type is double, string or binary."""
+    name: str
+    type: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Param:
+    """A ProcessConfig parameter: ``type`` double, int, bool or string; ``default`` REQUIRED when
+    the block must give it, None when "not given" has a meaning the description explains.
+    ``lo``/``hi`` (inclusive) bound numbers; ``choices`` lists the values a string may take
+    (matched case-insensitively, returned as spelled here). An int may be written in 0x hex."""
+    name: str
+    type: str
+    default: object
+    description: str
+    lo: float | None = field(default=None, kw_only=True)
+    hi: float | None = field(default=None, kw_only=True)
+    choices: tuple[str, ...] = field(default=(), kw_only=True)
+
+    def __post_init__(self):
+        if self.type not in PARAM_TYPES:
+            raise ValueError(f"Param {self.name!r}: type {self.type!r} is not one of {', '.join(PARAM_TYPES)}")
+
+
+def format_value(value) -> str:
+    """A value as it is written in a .moos file (``1`` for 1.0, ``true`` for True)."""
+    if value is REQUIRED or value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float) and math.isfinite(value) and value == int(value) and abs(value) < 1e15:
+        return str(int(value))
+    return str(value)
+
+
+def bounds_text(p: Param) -> str:
+    """The allowed values of a parameter in words ('' when any value of its type goes)."""
+    if p.choices:
+        return "one of " + ", ".join(p.choices)
+    if p.lo is not None and p.hi is not None:
+        return f"{p.lo:g}..{p.hi:g}"
+    if p.lo is not None:
+        return f">= {p.lo:g}"
+    if p.hi is not None:
+        return f"<= {p.hi:g}"
+    return ""
+
+
+def _parse(p: Param, text: str):
+    """The typed value of ``text``, or None when it is not of the parameter's type."""
+    if p.type == "string":
+        return text
+    if p.type == "bool":
+        lowered = text.lower()
+        return {"true": True, "false": False, "yes": True, "no": False, "on": True, "off": False,
+                "1": True, "0": False}.get(lowered)
+    try:
+        number = int(text, 16) if text.lower().startswith("0x") else float(text)
+    except ValueError:
+        return None
+    if not math.isfinite(number):
+        return None
+    if p.type == "int":
+        return int(number) if number == int(number) else None
+    return number
+
+
+def read_param(config: ProcessConfig, p: Param):
+    """The value of ``p`` in the block, typed, checked and defaulted (an empty value is "not
+    given"). A ConfigError names the key, the value and the file and line."""
+    found = config.entries(p.name)
+    if not found:
+        if p.default is REQUIRED:
+            raise ConfigError(f"missing parameter {p.name!r} in ProcessConfig = {config.name} of {config.source}")
+        return p.default
+    text, line = found[0]
+    where = line.where()
+    if p.choices:
+        for choice in p.choices:
+            if text.lower() == choice.lower():
+                return choice
+        raise ConfigError(f"parameter {p.name!r} = {text!r} is not one of {', '.join(p.choices)} ({where})")
+    value = _parse(p, text)
+    if value is None:
+        kind = {"double": "a number", "int": "an integer", "bool": "a boolean (true/false)"}[p.type]
+        raise ConfigError(f"parameter {p.name!r} = {text!r} is not {kind} ({where})")
+    if p.lo is not None and value < p.lo or p.hi is not None and value > p.hi:
+        bounds = f"[{'-inf' if p.lo is None else f'{p.lo:g}'}, {'inf' if p.hi is None else f'{p.hi:g}'}]"
+        raise ConfigError(f"parameter {p.name!r} = {text!r} is outside {bounds} ({where})")
+    return value
+
+
+def read_params(config: ProcessConfig, params: list[Param]) -> dict[str, object]:
+    """Every parameter of the table, keyed by its lower-case name."""
+    return {p.name.lower(): read_param(config, p) for p in params}
+
+
+class InterfaceText:
+    """The tables of an app class, and ``--help``/``--example``/``--interface``/``--version``
+    and the README tables generated from them (MOOSApp inherits this)."""
+
+    NAME: str = "pApp"
+    SUMMARY: str = "a MOOS app"
+    DESCRIPTION: str = ""                 # optional longer text for --help
+    VERSION: str = __version__
+    PARAMETERS: list[Param] = []
+    SUBSCRIBES: list[Var] = []
+    PUBLISHES: list[Var] = []
+    DEFAULT_APP_TICK: float = EXAMPLE_APP_TICK
+    DEFAULT_COMMS_TICK: int = 4
+
+    @classmethod
+    def help_text(cls) -> str:
+        name = cls.NAME
+        lines = [f"Usage: {name} file.moos [alias] [OPTIONS]", "", f"{name}: {cls.SUMMARY}"]
+        if cls.DESCRIPTION:
+            lines += ["", cls.DESCRIPTION.strip()]
+        options = [
+            ("--alias=<name>", f"run as <name> (reads ProcessConfig = <name>) instead of {name}"),
+            ("-e, --example", "print an example ProcessConfig block and exit"),
+            ("-h, --help", "print this help and exit"),
+            ("-i, --interface", "print the MOOS subscriptions and publications and exit"),
+            ("-v, --version", "print the version and exit"),
+            ("--moos_host=<host>", "MOOSDB host (overrides ServerHost)"),
+            ("--moos_port=<port>", "MOOSDB port (overrides ServerPort)"),
+            ("--moos_name=<name>", "name to register with the MOOSDB (default: the alias)"),
+            ("--moos_app_tick=<hz>", "iterate rate (overrides AppTick)"),
+            ("--moos_comms_tick=<hz>", "overrides CommsTick (unused by the asynchronous client)"),
+            ("--moos_time_warp=<w>", "time warp (overrides MOOSTimeWarp)"),
+            ("--moos_iterate_mode=<m>", "0 regular, 1 comms-driven, 2 regular + comms-driven mail"),
+            ("--moos_quiet", "less chatter from the MOOS client"),
+        ]
+        width = max(len(flag) for flag, _ in options)
+        lines += ["", "Options:"] + [f"  {flag:<{width}}  {text}" for flag, text in options]
+        lines += ["  Other --moos_* options of MOOS apps are accepted and ignored.", ""]
+        if cls.PARAMETERS:
+            lines += ["Parameters (ProcessConfig block; --example shows one):"]
+            width = max(len(p.name) for p in cls.PARAMETERS)
+            for p in cls.PARAMETERS:
+                lines.append(f"  {p.name:<{width}}  {_type_note(p)}  {p.description}")
+            lines.append("")
+        return "\n".join(lines)
+
+    @classmethod
+    def example_text(cls) -> str:
+        """A block that runs as it is: every value printed is valid (empty means the default)."""
+        lines = [RULE, f"{cls.NAME} Example MOOS Configuration", RULE, "",
+                 f"ProcessConfig = {cls.NAME}", "{",
+                 f"  AppTick   = {format_value(float(cls.DEFAULT_APP_TICK))}",
+                 f"  CommsTick = {cls.DEFAULT_COMMS_TICK}"]
+        for p in cls.PARAMETERS:
+            note = " (required)" if p.default is REQUIRED else ""
+            lines += ["", f"  // {p.description}{note} [{_type_note(p)}]",
+                      f"  {p.name} = {format_value(p.default)}".rstrip()]
+        lines += ["}", ""]
+        return "\n".join(lines)
+
+    @classmethod
+    def interface_text(cls) -> str:
+        lines = [RULE, f"{cls.NAME} INTERFACE", RULE, ""]
+        for title, table in (("SUBSCRIPTIONS", cls.SUBSCRIBES), ("PUBLICATIONS", cls.PUBLISHES)):
+            lines += [f"{title}:", "-" * 36]
+            if table:
+                width = max(len(v.name) for v in table)
+                lines += [f"  {v.name:<{width}}  ({v.type})  {v.description}" for v in table]
+            else:
+                lines.append("  (none)")
+            lines.append("")
+        lines += ["Also, as every appcasting MOOS app: subscribes to APPCAST_REQ and TERM_REPORT_INTERVAL;",
+                  f"publishes APPCAST and {cls.NAME.upper()}_STATUS (<ALIAS>_STATUS when run under an alias).", ""]
+        return "\n".join(lines)
+
+    @classmethod
+    def version_text(cls) -> str:
+        from auvplume import moos
+        rule = "*" * 68
+        return "\n".join([rule, f"* {cls.NAME} {cls.VERSION} - part of auvplume {__version__}",
+                          f"* MOOS client: {moos.backend}", rule, ""])
+
+    @classmethod
+    def markdown_tables(cls) -> str:
+        """The interface as Markdown tables, for the app's README (kept equal to the code)."""
+        def cell(text) -> str:
+            return str(text).replace("|", "\\|").replace("\n", " ")
+
+        out = [f"### Parameters (`ProcessConfig = {cls.NAME}`)", "",
+               "| Parameter | Type | Default | Description |", "| --- | --- | --- | --- |"]
+        for p in cls.PARAMETERS:
+            if p.default is REQUIRED:
+                default = "(required)"
+            elif p.default is None:
+                default = ""
+            else:
+                default = f"`{format_value(p.default)}`"
+            out.append(f"| `{cell(p.name)}` | {cell(_type_note(p))} | {cell(default)} | {cell(p.description)} |")
+        for title, table in (("Subscriptions", cls.SUBSCRIBES), ("Publications", cls.PUBLISHES)):
+            out += ["", f"### {title}", "", "| Variable | Type | Description |", "| --- | --- | --- |"]
+            out += [f"| `{cell(v.name)}` | {cell(v.type)} | {cell(v.description)} |" for v in table]
+        return "\n".join(out) + "\n"
+
+
+def _type_note(p: Param) -> str:
+    bounds = bounds_text(p)
+    return f"{p.type}, {bounds}" if bounds else p.type

@@ -8,16 +8,15 @@ With nothing recorded, pProbMapper is asked for a fluorescence-based survey wayp
 """
 from __future__ import annotations
 
-import math
 import sys
 import traceback
 
-from auvplume.moos.app import MOOSApp, Param, Var, is_true, message_number, message_text, run_app
+from auvplume.apps.conventions import StateVars
+from auvplume.moos.app import MOOSApp, Param, Var, on_flag, on_nav, on_number, on_text, run_app
 from auvplume.survey import Detection, format_polygon, parse_cluster_list, plan_survey
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
-DEFAULT_SURVEY_AREA_WIDTH = 40.0
 
 
 class SurveyPlanner(MOOSApp):
@@ -25,9 +24,9 @@ class SurveyPlanner(MOOSApp):
     SUMMARY = "Groups the search phase's plume detections into survey areas and publishes their waypoints"
 
     PARAMETERS = [
-        Param("survey_area_width", "double", DEFAULT_SURVEY_AREA_WIDTH,
-              "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives"),
-        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in SURVEY_UPDATES"),
+        Param("survey_area_width", "double", 40.0,
+              "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives", lo=1e-3),
+        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in SURVEY_UPDATES", lo=0, hi=6),
     ]
 
     SUBSCRIBES = [
@@ -58,87 +57,62 @@ class SurveyPlanner(MOOSApp):
     # -- start-up ------------------------------------------------------------------------------
 
     def on_startup(self, config, mission) -> None:
-        self.survey_area_width = config.get_float("survey_area_width", DEFAULT_SURVEY_AREA_WIDTH, lo=1e-3)
-        self.decimals = config.get_int("waypoint_decimals", 2, lo=0, hi=6)
-        self.states = self.state_vars("SURVEY_PLANNER", STATES, STATUSES, "DB_CONNECTED")
+        self.survey_area_width = self.param("survey_area_width")
+        self.decimals = self.param("waypoint_decimals")
+        self.states = StateVars(self, "SURVEY_PLANNER", STATES, STATUSES, "DB_CONNECTED")
         self.detections: list[Detection] = []
         self.list_messages = 0
         self.search_active = False
         self.completed = False
-        self.nav_x: float | None = None
-        self.nav_y: float | None = None
+        self.nav: dict[str, float] = {}
         self.waypoints: list[tuple[float, float]] = []
         self.result = "waiting for SEARCH_COMPLETE"
-        self.last_error = ""
-        self._handlers = {
-            "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": self._on_cluster_list,
-            "SEARCH_ACTIVE": self._on_search_active,
-            "SEARCH_COMPLETE": self._on_search_complete,
-            "SURVEY_AREA_WIDTH": self._on_survey_area_width,
-            "NAV_X": lambda msg: self._on_nav(msg, "nav_x"),
-            "NAV_Y": lambda msg: self._on_nav(msg, "nav_y"),
-        }
 
     def on_connect(self) -> None:
         self.states.set_state("DB_CONNECTED")
-        registered = [self.register(name) for name in self.subscriptions()]
-        if not all(registered):
-            self._processing_error("could not register for the subscriptions", "DB_REGISTRATION_ERROR")
-            return
-        if self.states.status == "DB_REGISTRATION_ERROR":
-            self.states.set_status("GOOD")
+        self.states.connected()
         self._update_state()
 
     # -- mail ----------------------------------------------------------------------------------
 
+    def mail_table(self):
+        return {
+            "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": on_text(self._on_cluster_list),
+            "SEARCH_ACTIVE": on_flag(self._on_search_active),
+            "SEARCH_COMPLETE": on_flag(self._on_search_complete),
+            "SURVEY_AREA_WIDTH": on_number(self._on_survey_area_width, lo=1e-3),
+            **on_nav(self._on_nav, ("x", "y")),
+        }
+
     def on_mail(self, msg) -> None:
-        handler = self._handlers.get(msg.key())
-        if handler is not None:
-            handler(msg)
-            self._update_state()
+        super().on_mail(msg)
+        self._update_state()
 
-    def _number(self, msg) -> float | None:
-        value = message_number(msg)
-        if math.isfinite(value):
-            return value
-        text = repr(value) if msg.is_double() else repr(message_text(msg)[:40])
-        self._processing_error(f"{msg.key()}: expected a finite number, got {text}")
-        return None
+    def on_bad_mail(self, name: str, text: str) -> None:
+        self.states.error(f"{text}; keeping the last good value")
 
-    def _on_cluster_list(self, msg) -> None:
+    def _on_cluster_list(self, text: str) -> None:
         if not self.search_active:
             return
-        if msg.is_double():
-            self._processing_error(f"{msg.key()}: expected a string, got the number {msg.double()}")
-            return
-        detections, errors = parse_cluster_list(message_text(msg))
+        detections, errors = parse_cluster_list(text)
         self.list_messages += 1
         self.detections.extend(detections)
         for error in errors:
-            self._processing_error(f"{msg.key()}: {error} (skipped)")
+            self.states.error(f"PLUME_DETECTOR_CLUSTER_CENTERS_LIST: {error} (skipped)")
         if not errors and self.states.status == "PROCESSING_ERROR":
             self.states.set_status("GOOD")
 
-    def _on_search_active(self, msg) -> None:
-        self.search_active = is_true(msg)
+    def _on_search_active(self, active: bool) -> None:
+        self.search_active = active
 
-    def _on_survey_area_width(self, msg) -> None:
-        value = self._number(msg)
-        if value is None:
-            return
-        if value <= 0:
-            self._processing_error(f"SURVEY_AREA_WIDTH must be > 0, got {value:g}; "
-                                   f"keeping {self.survey_area_width:g} m")
-            return
-        self.survey_area_width = value
+    def _on_survey_area_width(self, width: float) -> None:
+        self.survey_area_width = width
 
-    def _on_nav(self, msg, attribute: str) -> None:
-        value = self._number(msg)
-        if value is not None:
-            setattr(self, attribute, value)
+    def _on_nav(self, field: str, value: float, time: float) -> None:
+        self.nav[field] = value
 
-    def _on_search_complete(self, msg) -> None:
-        if self.completed or not is_true(msg):
+    def _on_search_complete(self, complete: bool) -> None:
+        if self.completed or not complete:
             return
         self.completed = True
         if not self.detections:
@@ -146,15 +120,15 @@ class SurveyPlanner(MOOSApp):
             self.result = "no cluster recorded: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"
             self.report_event(self.result)
             return
-        if self.nav_x is None or self.nav_y is None:
+        if len(self.nav) < 2:
             self.report_run_warning("no NAV_X/NAV_Y received: ordering the waypoints from the origin")
-        start = (self.nav_x or 0.0, self.nav_y or 0.0)
+        start = (self.nav.get("x", 0.0), self.nav.get("y", 0.0))
         try:
             waypoints = plan_survey(self.detections, self.survey_area_width, start)
             update = format_polygon(waypoints, self.decimals)
         except Exception as exc:  # reported, and the vehicle still gets a fallback request
             traceback.print_exc(file=sys.stderr)
-            self._processing_error(f"survey planning failed: {type(exc).__name__}: {exc}")
+            self.states.error(f"survey planning failed: {type(exc).__name__}: {exc}")
             self.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
             self.result = "planning failed: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"
             return
@@ -173,15 +147,9 @@ class SurveyPlanner(MOOSApp):
             return
         self.states.set_state("ACTIVE" if self.search_active else "STANDBY")
 
-    def _processing_error(self, text: str, status: str = "PROCESSING_ERROR") -> None:
-        self.last_error = text
-        self.report_run_warning(text)
-        if self.states.status != "DB_REGISTRATION_ERROR":
-            self.states.set_status(status)
-
     def build_report(self) -> str:
-        nav = ("not received" if self.nav_x is None or self.nav_y is None
-               else f"x={self.nav_x:.1f} y={self.nav_y:.1f}")
+        nav = ("not received" if len(self.nav) < 2
+               else f"x={self.nav['x']:.1f} y={self.nav['y']:.1f}")
         lines = [
             f"State: {self.states.state}   Status: {self.states.status}",
             f"Search active: {str(self.search_active).lower()}   Survey area width: {self.survey_area_width:g} m",
@@ -190,8 +158,8 @@ class SurveyPlanner(MOOSApp):
             f"Result: {self.result}",
         ]
         lines += [f"  {i}: x={x:.2f} y={y:.2f}" for i, (x, y) in enumerate(self.waypoints, 1)]
-        if self.last_error:
-            lines += ["", f"Last error: {self.last_error}"]
+        if self.states.last_error:
+            lines += ["", f"Last error: {self.states.last_error}"]
         return "\n".join(lines)
 
 

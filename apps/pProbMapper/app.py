@@ -9,15 +9,15 @@ the sample waypoint at the most probable cell, and saves the map (PNG and CSV).
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 import traceback
 from pathlib import Path
 
 from auvplume import moos as pymoos
-from auvplume.moos.app import MOOSApp, Param, Var, default_log_dir, is_true, message_number, message_text, run_app
-from auvplume.moos.mission import ConfigError
+from auvplume.apps.conventions import default_log_dir
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_message, on_nav, on_number, run_app
+from auvplume.moos.mail import message_number
 from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
 from auvplume.survey import format_polygon
 
@@ -33,25 +33,26 @@ class ProbMapper(MOOSApp):
     SUMMARY = "Maps the probability of oil from PAH fluorescence and publishes the sample waypoint"
 
     PARAMETERS = [
-        Param("cell_size", "double", 5.0, "Grid cell size, m (cells aligned to the local origin)"),
+        Param("cell_size", "double", 5.0, "Grid cell size, m (cells aligned to the local origin)", lo=1e-3),
         Param("plume_shift", "double", 3.0, "Plume model: a plume reading is the background raised "
-              "by this many noise standard deviations"),
-        Param("prior_probability", "double", 0.01, "Prior probability of oil in a cell"),
-        Param("min_probability", "double", 0.9, "A sample waypoint needs a cell at least this probable"),
+              "by this many noise standard deviations", lo=1e-3),
+        Param("prior_probability", "double", 0.01, "Prior probability of oil in a cell", lo=1e-9, hi=1 - 1e-9),
+        Param("min_probability", "double", 0.9, "A sample waypoint needs a cell at least this probable",
+              lo=1e-9, hi=1 - 1e-9),
         Param("smoothing", "double", 5.0, "Standard deviation (m) of the Gaussian that shares a "
-              "reading's evidence with nearby cells; 0 = off"),
+              "reading's evidence with nearby cells; 0 = off", lo=0.0),
         Param("max_effective_readings", "double", 10.0, "Evidence per cell is capped at this many "
-              "readings (successive readings are correlated)"),
-        Param("min_noise", "double", 0.01, "Lower bound of the background noise estimate, QSU"),
+              "readings (successive readings are correlated)", lo=1e-3),
+        Param("min_noise", "double", 0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12),
         Param("min_background_readings", "int", 20, "Search readings needed to estimate the "
-              "background from the search alone (else all readings are used)"),
+              "background from the search alone (else all readings are used)", lo=1),
         Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
-              "nearest to it within this many seconds (else the last one before it)"),
-        Param("quality_flag_mask", "int", f"0x{ALL_BITS:X}", "Quality flag bits that reject a reading "
-              "(decimal or 0x hex; default all bits)"),
-        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in the waypoint strings"),
-        Param("log_dir", "string", "/log if it exists, else the working directory",
-              "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and .csv)"),
+              "nearest to it within this many seconds (else the last one before it)", lo=0.0, hi=60.0),
+        Param("quality_flag_mask", "int", ALL_BITS, "Quality flag bits that reject a reading "
+              "(decimal or 0x hex; default all bits)", lo=0),
+        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in the waypoint strings", lo=0, hi=6),
+        Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
+              ".csv); default: /log if it exists, else the working directory"),
     ]
 
     SUBSCRIBES = [
@@ -86,19 +87,18 @@ class ProbMapper(MOOSApp):
 
     def on_startup(self, config, mission) -> None:
         self.map_config = MapConfig(
-            cell_size_m=config.get_float("cell_size", 5.0, lo=1e-3),
-            plume_shift_sigmas=config.get_float("plume_shift", 3.0, lo=1e-3),
-            prior_probability=config.get_float("prior_probability", 0.01, lo=1e-9, hi=1 - 1e-9),
-            min_probability=config.get_float("min_probability", 0.9, lo=1e-9, hi=1 - 1e-9),
-            smoothing_m=config.get_float("smoothing", 5.0, lo=0.0),
-            max_effective_readings=config.get_float("max_effective_readings", 10.0, lo=1e-3),
-            min_noise=config.get_float("min_noise", 0.01, lo=1e-12),
-            min_background_readings=config.get_int("min_background_readings", 20, lo=1),
+            cell_size_m=self.param("cell_size"),
+            plume_shift_sigmas=self.param("plume_shift"),
+            prior_probability=self.param("prior_probability"),
+            min_probability=self.param("min_probability"),
+            smoothing_m=self.param("smoothing"),
+            max_effective_readings=self.param("max_effective_readings"),
+            min_noise=self.param("min_noise"),
+            min_background_readings=self.param("min_background_readings"),
         )
-        tolerance = config.get_float("quality_flag_tolerance", 0.5, lo=0.0, hi=60.0)
-        mask = self._mask(config)
-        self.decimals = config.get_int("waypoint_decimals", 2, lo=0, hi=6)
-        log_dir = Path(config.get("log_dir") or default_log_dir()).expanduser()
+        tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")
+        self.decimals = self.param("waypoint_decimals")
+        log_dir = Path(self.param("log_dir") or default_log_dir()).expanduser()
         try:
             log_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -112,82 +112,53 @@ class ProbMapper(MOOSApp):
         self.invalid = {PAH: 0, CDOM: 0}
         self.search_active = False
         self.survey_active = False
-        self.nav_x: float | None = None
-        self.nav_y: float | None = None
+        self.nav: dict[str, float] = {}
         self.survey_done = False
         self.sample_done = False
         self.saved: list[Path] = []
         self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
         self.sample_result = "waiting for SURVEY_COMPLETE"
         self.last_error = ""
-        self._handlers = {
-            PAH: self._on_reading,
-            CDOM: self._on_reading,
-            PAH_FLAG: self._on_flag,
-            CDOM_FLAG: self._on_flag,
-            "SEARCH_ACTIVE": lambda msg: setattr(self, "search_active", is_true(msg)),
-            "SURVEY_ACTIVE": lambda msg: setattr(self, "survey_active", is_true(msg)),
-            "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": self._on_survey_command,
-            "SURVEY_COMPLETE": self._on_survey_complete,
-            "NAV_X": lambda msg: self._on_nav(msg, "nav_x"),
-            "NAV_Y": lambda msg: self._on_nav(msg, "nav_y"),
-        }
-
-    @staticmethod
-    def _mask(config) -> int:
-        text = config.get("quality_flag_mask")
-        if text is None:
-            return ALL_BITS
-        try:
-            mask = int(text.strip(), 0)
-        except ValueError:
-            mask = -1
-        if mask < 0:
-            raise ConfigError(f"parameter 'quality_flag_mask' = {text!r} is not a non-negative integer "
-                              f"({config.source})")
-        return mask
 
     # -- mail ----------------------------------------------------------------------------------
 
-    def on_mail(self, msg) -> None:
-        handler = self._handlers.get(msg.key())
-        if handler is not None:
-            handler(msg)
+    def mail_table(self):
+        return {
+            PAH: on_number(lambda value, time: self._on_reading(PAH, value, time), stamped=True),
+            CDOM: on_number(lambda value, time: self._on_reading(CDOM, value, time), stamped=True),
+            PAH_FLAG: on_message(self._on_flag),
+            CDOM_FLAG: on_message(self._on_flag),
+            "SEARCH_ACTIVE": on_flag(lambda active: setattr(self, "search_active", active)),
+            "SURVEY_ACTIVE": on_flag(lambda active: setattr(self, "survey_active", active)),
+            "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": on_flag(self._on_survey_command),
+            "SURVEY_COMPLETE": on_flag(self._on_survey_complete),
+            **on_nav(self._on_nav, ("x", "y")),
+        }
 
-    def _number(self, msg) -> float | None:
-        value = message_number(msg)
-        if math.isfinite(value):
-            return value
-        text = repr(value) if msg.is_double() else repr(message_text(msg)[:40])
-        self._error(f"{msg.key()}: expected a finite number, got {text} (skipped)")
-        return None
+    def on_bad_mail(self, name: str, text: str) -> None:
+        if name in self.invalid:
+            self.invalid[name] += 1
+        self._error(f"{text} (skipped)")
 
-    def _on_nav(self, msg, attribute: str) -> None:
-        value = self._number(msg)
-        if value is not None:
-            setattr(self, attribute, value)
+    def _on_nav(self, field: str, value: float, time: float) -> None:
+        self.nav[field] = value
 
     def _on_flag(self, msg) -> None:
         # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)
         value = message_number(msg)
         self.gates[self.flag_of[msg.key()]].add_flag(msg.time(), value)
 
-    def _on_reading(self, msg) -> None:
-        sensor = msg.key()
+    def _on_reading(self, sensor: str, value: float, time: float) -> None:
         if not (self.search_active or self.survey_active):
             self.ignored_inactive[sensor] += 1
             return
-        value = self._number(msg)
-        if value is None:
-            self.invalid[sensor] += 1
-            return
-        if self.nav_x is None or self.nav_y is None:
+        if len(self.nav) < 2:
             if not self.ignored_no_position[sensor]:
                 self.report_run_warning(f"{sensor} before NAV_X/NAV_Y: readings ignored until a position arrives")
             self.ignored_no_position[sensor] += 1
             return
         phase = SEARCH if self.search_active else SURVEY
-        self.gates[sensor].add_reading(msg.time(), value, (self.nav_x, self.nav_y, phase))
+        self.gates[sensor].add_reading(time, value, (self.nav["x"], self.nav["y"], phase))
 
     def _release(self, now: float | None) -> None:
         """Move readings whose quality flag is settled into the map (all of them when now is None)."""
@@ -198,8 +169,8 @@ class ProbMapper(MOOSApp):
 
     # -- the two commands ----------------------------------------------------------------------
 
-    def _on_survey_command(self, msg) -> None:
-        if self.survey_done or not is_true(msg):
+    def _on_survey_command(self, requested: bool) -> None:
+        if self.survey_done or not requested:
             return
         self.survey_done = True
         self._release(None)
@@ -216,8 +187,8 @@ class ProbMapper(MOOSApp):
         self.survey_result = f"survey at the search's highest PAH {peak.value:.3g} QSU: {update}"
         self.report_event(self.survey_result)
 
-    def _on_survey_complete(self, msg) -> None:
-        if self.sample_done or not is_true(msg):
+    def _on_survey_complete(self, complete: bool) -> None:
+        if self.sample_done or not complete:
             return
         self.sample_done = True
         self._release(None)
@@ -271,8 +242,8 @@ class ProbMapper(MOOSApp):
 
     def build_report(self) -> str:
         background = self.map.background()
-        nav = ("not received" if self.nav_x is None or self.nav_y is None
-               else f"x={self.nav_x:.1f} y={self.nav_y:.1f}")
+        nav = ("not received" if len(self.nav) < 2
+               else f"x={self.nav['x']:.1f} y={self.nav['y']:.1f}")
         phase = "search" if self.search_active else "survey" if self.survey_active else "not recording"
         lines = [
             f"Phase: {phase}   Nav: {nav}",

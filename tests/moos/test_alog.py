@@ -203,3 +203,65 @@ def test_gzipped_logs_read_too(shared_file, tmp_path):
     packed.write_bytes(gzip.compress(source.read_bytes()))
     assert [(e.time, e.name, e.value) for e in read_alog(packed).entries] == \
         [(e.time, e.name, e.value) for e in read_alog(source).entries]
+
+
+def write_pinged_log(directory: Path, count: int = 200) -> Path:
+    path = directory / "LOG.alog"
+    with ALogWriter(path, 1000.0) as writer:
+        for i in range(count):
+            writer.write(1000.0 + i, "NAV_X", "uSim", float(i))
+            writer.write(1000.0 + i, "PING", "iPing", bytes([i % 256]) * 100)
+    return path
+
+
+@pytest.mark.parametrize("damage", ["truncated", "corrupt", "not gzip"])
+def test_a_damaged_gzipped_log_gives_its_good_prefix_and_a_report(tmp_path, capsys, damage):
+    import gzip
+
+    plain = write_pinged_log(tmp_path, 3000)
+    packed = bytearray(gzip.compress(plain.read_bytes()))
+    if damage == "truncated":                     # a logger killed while compressing
+        packed = packed[:len(packed) // 2]
+    elif damage == "corrupt":
+        packed[len(packed) // 2:len(packed) // 2 + 64] = bytes(64)
+    else:
+        packed = bytearray(b"this was never gzip\n")
+    path = tmp_path / "LOG.alog.gz"
+    path.write_bytes(bytes(packed))
+    log = read_alog(path)
+    assert log.damage is not None
+    good = read_alog(plain, report=False).entries
+    if damage == "not gzip":
+        assert log.entries == []
+    else:
+        assert 100 < len(log.entries) < len(good)
+        # (a CRC error is found only at the end of the stream: the damage can retype a variable)
+        assert [(e.time, e.name) for e in log.entries[:50]] == [(e.time, e.name) for e in good[:50]]
+    assert "compressed data" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("placeholder, reason", [
+    ("File=../outside.blog,Offset=0,Bytes=6", "not a file in the log's directory"),
+    ("File={outside},Offset=0,Bytes=6", "not a file in the log's directory"),
+    ("File=sub/LOG.blog,Offset=0,Bytes=6", "not a file in the log's directory"),
+    ("File=LOG.blog,Offset=-12,Bytes=6", "has no 6 bytes at offset -12"),
+    ("File=LOG.blog,Offset=0,Bytes=99999999999999999999999", "has no 99999999999999999999999 bytes"),
+    ("File=LOG.blog,Offset=999999,Bytes=1", "has no 1 bytes at offset 999999"),
+    ("File=LOG.blog,Offset=0,Bytes=" + "9" * 5000, "bad <MOOS_BINARY> placeholder"),
+])
+def test_binary_placeholders_are_not_trusted(tmp_path, capsys, placeholder, reason):
+    outside = tmp_path / "outside.blog"
+    outside.write_bytes(b"secret")
+    logdir = tmp_path / "logs"
+    logdir.mkdir()
+    (logdir / "sub").mkdir()
+    path = write_pinged_log(logdir, 2)
+    (logdir / "sub" / "LOG.blog").write_bytes(b"secret")
+    with open(path, "a") as f:
+        f.write(format_entry(5.0, "EVIL", "x", "<MOOS_BINARY>" + placeholder.format(outside=outside)
+                             + "</MOOS_BINARY>") + "\n")
+        f.write(format_entry(6.0, "AFTER", "x", "fine") + "\n")
+    log = read_alog(path)
+    assert [e.name for e in log.entries] == ["NAV_X", "PING", "NAV_X", "PING", "AFTER"]
+    assert len(log.malformed) == 1 and reason in log.malformed[0].reason
+    assert "1 malformed line(s) skipped" in capsys.readouterr().err

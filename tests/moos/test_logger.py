@@ -221,3 +221,25 @@ def test_sync_log_table(tmp_path):
     assert len(with_x) == 1 and with_x[0][1] == "1.25"           # printed once: only when fresh
     assert all(row[2] == "NaN" and row[3] == "NaN" for row in data)
     assert float(data[-1][0]) > float(data[0][0])
+
+
+def test_copy_file_requests_are_limited_to_the_mission_directory(tmp_path):
+    (tmp_path / "secret.txt").write_text("root:x:0:0\n")
+    home = tmp_path / "mission"
+    home.mkdir()
+    (home / "alpha.bhv").write_text("Behavior = BHV_Waypoint\n{\n}\n")
+    mission = home / "copy.moos"
+    mission.write_text(f"ProcessConfig = pLogger\n{{\n  File = C\n  FileTimeStamp = false\n  PATH = {home}\n}}\n")
+    root = home / "C"
+    with MoosDB() as db:
+        with run_process(auvplume_command("log", mission, "--port", db.port), cwd=home) as logger:
+            with Watcher(db.port, subscribe=["LOGGER_DIRECTORY"], name="pAnyone") as w:
+                w.wait_for("LOGGER_DIRECTORY", timeout=20)
+                for path in ("../secret.txt", tmp_path / "secret.txt", "/etc/passwd", "alpha.bhv"):
+                    w.notify("PLOGGER_CMD", f"COPY_FILE_REQUEST = {path}")
+                wait_until(lambda: (root / "alpha._bhv").exists(), what="alpha._bhv copied", proc=logger)
+            logger.signal(signal.SIGTERM)
+            assert logger.wait(10) == 0
+            out = logger.output()
+    assert sorted(p.name for p in root.iterdir() if p.name.startswith(("secret", "passwd"))) == []
+    assert out.count("refused, only files under") == 3

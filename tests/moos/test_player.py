@@ -190,3 +190,31 @@ def test_bad_arguments(tmp_path):
     result = subprocess.run(auvplume_command("replay", tmp_path / "none.alog", "--warp", "-1"),
                             capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and "--warp" in result.stderr
+
+
+def test_replay_publishes_nothing_from_outside_the_logs_directory(tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_bytes(b"root:x:0:0")
+    logdir = tmp_path / "log"
+    logdir.mkdir()
+    alog = logdir / "evil.alog"
+    with ALogWriter(alog, 1000.0) as w:
+        w.write(1000.0, "BEFORE", "pA", 1.0)
+        w.write(1000.2, "PING", "pA", b"inside")
+    with open(alog, "a") as f:
+        for placeholder in ("File=../secret.txt,Offset=0,Bytes=10", f"File={secret},Offset=0,Bytes=10",
+                            "File=evil.blog,Offset=-12,Bytes=1", "File=evil.blog,Offset=0,Bytes=" + "9" * 23):
+            f.write(f"0.50000         EVIL                 pA              <MOOS_BINARY>{placeholder}</MOOS_BINARY>\n")
+        f.write("0.60000         AFTER                pA              2.00000     \n")
+    with MoosDB() as db:
+        with Watcher(db.port, subscribe=["BEFORE", "PING", "EVIL", "AFTER"]) as w:
+            result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "0",
+                                                     "--no-progress"), capture_output=True, text=True, timeout=60)
+            assert result.returncode == 0, result.stderr
+            w.wait_for("AFTER", timeout=10)
+            w.poke()
+            time.sleep(0.3)
+            assert [m.key for m in w.mail] == ["BEFORE", "PING", "AFTER"]
+            assert w.messages("PING")[0].payload == b"inside"
+    assert "4 malformed line(s) skipped" in result.stderr
+    assert "not a file in the log's directory" in result.stderr and "Traceback" not in result.stderr

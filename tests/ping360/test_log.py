@@ -176,6 +176,33 @@ def test_truncated_file_keeps_every_complete_frame(shared_file, tmp_path):
     assert reader.bad_frames == 4
 
 
+@pytest.mark.parametrize("field", ["record", "timestamp"])
+def test_a_record_length_is_bounded_by_the_file_size(tmp_path, field):
+    import tracemalloc
+
+    good = make_pings(2)
+    path = tmp_path / "claims.bin"
+    with LogWriter(path) as writer:
+        writer.write(encode_ping(good[0]), format_timestamp(0))
+    stamp = format_timestamp(1).encode("utf-16-be")
+    with open(path, "ab") as f:                     # a record claiming 0xFFFFFFFE bytes
+        if field == "record":
+            f.write(struct.pack(">I", len(stamp)) + stamp + struct.pack(">I", 0xFFFFFFFE))
+        else:
+            f.write(struct.pack(">I", 0xFFFFFFFE) + stamp)
+        f.write(encode_ping(good[1]))
+    reader = read_log(path)
+    tracemalloc.start()
+    try:
+        got = list(reader.pings())
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    # what follows a lying length is read as the truncated last record, frames and all
+    assert got == (good if field == "record" else good[:1]) and reader.truncated_record
+    assert peak < 16 * 2**20, f"reading asked for {peak / 2**20:.0f} MB"
+
+
 def test_empty_and_malformed_pings_are_skipped_and_counted(tmp_path):
     from auvplume.ping360.messages import encode_message
 

@@ -9,7 +9,11 @@ binary payloads go to the ``.blog`` (entry prefix, raw bytes, newline) and the a
 Reading tolerates everything real logs contain: 3 or 5 decimals and other column widths (fields
 are split on whitespace, never by column), negative times, duplicate and out-of-order lines,
 multi-line strings (continuation lines without a timestamp), ``src:aux`` sources, a missing or
-empty ``.blog``. Malformed lines are counted, reported on stderr and skipped.
+empty ``.blog``. Malformed lines are counted, reported on stderr and skipped. A damaged or
+truncated ``.alog.gz`` (a logger killed while compressing) gives its good prefix and a report.
+Nothing in a log is trusted for paths or sizes: a binary placeholder names a file in the log's
+own directory, and its offset and size must lie inside that file. ``read_alog`` raises only
+``OSError`` (the file cannot be read at all).
 
 Types. pLogger records a value's type only with ``MarkDataType = true`` (``D:``/``S:``); then the
 reader honours it exactly. Without marks a value that looks like a number is a double, *except*
@@ -22,11 +26,11 @@ is all strings. The one trailing space pLogger appends to strings is removed (uP
 
 from __future__ import annotations
 
-import gzip
 import os
 import re
 import sys
 import time as _time
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Union
@@ -104,6 +108,7 @@ class ALog:
     header: ALogHeader
     entries: list[LogEntry]
     malformed: list[MalformedLine] = field(default_factory=list)
+    damage: str | None = None        # why the file ends early (a damaged or truncated .gz)
 
     @property
     def logstart(self) -> float | None:
@@ -131,22 +136,35 @@ class _BlogReader:
         try:
             name, offset, size = fields["File"], int(fields["Offset"]), int(fields["Bytes"])
         except (KeyError, ValueError) as exc:
-            raise ValueError(f"bad <MOOS_BINARY> placeholder {spec!r}") from exc
+            raise ValueError(f"bad <MOOS_BINARY> placeholder {spec[:200]!r}") from exc
         if name not in self.files:
-            path = self.override if self.override is not None else self.directory / name
-            try:
-                self.files[name] = open(path, "rb")
-            except OSError as exc:
-                raise ValueError(f"binary log {path} cannot be opened: {exc.strerror}") from exc
-        handle = self.files[name]
+            self.files[name] = self._open(name)
+        handle, length = self.files[name]
+        if offset < 0 or size < 0 or offset + size > length:
+            raise ValueError(f"binary log {name} ({length} bytes) has no {size} bytes at offset {offset}")
         handle.seek(offset)
         data = handle.read(size)
         if len(data) != size:
             raise ValueError(f"binary log {name} holds {len(data)} of {size} bytes at offset {offset}")
         return data
 
+    def _open(self, name: str):
+        """The .blog a placeholder names: a file of the log's own directory, never a path."""
+        if self.override is not None:
+            path = self.override
+        else:
+            base = self.directory.resolve()
+            path = (base / name).resolve()
+            if not name or os.path.isabs(name) or path.parent != base:
+                raise ValueError(f"binary log {name[:200]!r} is not a file in the log's directory {base}")
+        try:
+            handle = open(path, "rb")
+        except OSError as exc:
+            raise ValueError(f"binary log {path} cannot be opened: {exc.strerror}") from exc
+        return handle, os.fstat(handle.fileno()).st_size
+
     def close(self) -> None:
-        for handle in self.files.values():
+        for handle, _ in self.files.values():
             handle.close()
 
 
@@ -172,13 +190,41 @@ def _parse_value(raw: str, marked: bool) -> tuple[Value, str | None]:
     return (raw[:-1] if raw.endswith(" ") else raw), None
 
 
+def _gunzip(data: bytes) -> tuple[bytes, str | None]:
+    """(what decompresses, why it stopped early or None): a damaged .gz gives its good prefix."""
+    out = []
+    inflater = zlib.decompressobj(wbits=31)
+    open_member = False
+    pos = 0
+    while pos < len(data):
+        chunk = data[pos:pos + 4096]          # small: a failing call loses its output
+        pos += len(chunk)
+        try:
+            out.append(inflater.decompress(chunk))
+        except zlib.error as err:
+            return b"".join(out), f"compressed data damaged ({err})"
+        open_member = True
+        if inflater.eof:                    # gzip allows several members one after the other
+            pos -= len(inflater.unused_data)
+            open_member = False
+            inflater = zlib.decompressobj(wbits=31)
+            if not data[pos:].strip(b"\0"):
+                break                       # trailing zero padding, as gzip tolerates
+    return b"".join(out), ("compressed data truncated" if open_member else None)
+
+
 def read_alog(path, *, blog=None, report=True) -> ALog:
     """Read an .alog (or .xlog, or a gzipped .alog.gz). Binary placeholders are resolved against the .blog named in
-    them, next to the log (or ``blog`` if given)."""
+    them, in the log's directory (or ``blog`` if given)."""
     path = Path(path)
     data = path.read_bytes()
+    damage = None
     if path.suffix == ".gz":  # CompressAlogs = true writes <root>.alog.gz (the .blog stays plain)
-        data = gzip.decompress(data)
+        data, damage = _gunzip(data)
+        if damage is not None and not data.endswith(b"\n"):
+            data = data[:data.rfind(b"\n") + 1]          # the cut line is not a value
+        if damage is not None:
+            damage += f"; read the first {len(data)} bytes"
     text = data.decode("utf-8", errors="surrogateescape")
     header = ALogHeader()
     entries: list[LogEntry] = []
@@ -231,11 +277,13 @@ def read_alog(path, *, blog=None, report=True) -> ALog:
     finally:
         blogs.close()
     _make_types_consistent(entries, guessed)
+    if report and damage:
+        print(f"{path}: {damage}", file=sys.stderr)
     if report and malformed:
         print(f"{path}: {len(malformed)} malformed line(s) skipped", file=sys.stderr)
         for bad in malformed[:10]:
             print(f"  line {bad.lineno}: {bad.reason}: {bad.text[:120]!r}", file=sys.stderr)
-    return ALog(path, header, entries, malformed)
+    return ALog(path, header, entries, malformed, damage)
 
 
 def _make_types_consistent(entries: list[LogEntry], guessed: list[tuple[LogEntry, str]]) -> None:

@@ -22,7 +22,10 @@ Differences from pLogger, on purpose:
   every second, so the first value of a new variable is not missed; the explicit ``Log =``
   periods are then applied here (a variable is logged at most once per PERIOD of message time);
 * ``NOSYNC``/``MONITOR`` are matched case-insensitively;
-* ``CompressAlogs`` and the slog's ``DynamicSyncLogColumns`` are not implemented: a warning says so.
+* ``CompressAlogs`` and the slog's ``DynamicSyncLogColumns`` are not implemented: a warning says so;
+* ``PLOGGER_CMD = COPY_FILE_REQUEST = path`` copies only files under the mission file's directory
+  (the working directory without a mission): any client may post it, and pLogger would copy
+  ``/etc/passwd`` into the log. Other paths are refused with a message on stderr.
 """
 
 from __future__ import annotations
@@ -284,9 +287,13 @@ class Session:
         text = f"{value:.7g}" if isinstance(value, float) else str(value).replace("\n", "")
         self.ylog.write(f"{rel_time:<10.7g} {name:<20} {source:<20} {text:<20} \n")
 
-    def copy_file(self, path: str) -> str | None:
-        """PLOGGER_CMD = COPY_FILE_REQUEST: ``dir/alpha.bhv`` -> ``<logdir>/alpha._bhv``."""
+    def copy_file(self, path: str, allowed: Path) -> str | None:
+        """PLOGGER_CMD = COPY_FILE_REQUEST: ``dir/alpha.bhv`` -> ``<logdir>/alpha._bhv``, for a
+        file under ``allowed`` only."""
         source = Path(path).expanduser()
+        if not source.resolve().is_relative_to(allowed.resolve()):
+            say(f"COPY_FILE_REQUEST {path}: refused, only files under {allowed} are copied")
+            return None
         stem, dot, ext = source.name.rpartition(".")
         target_name = f"{stem}._{ext}" if dot and stem else f"{source.name}._bak"
         target = Path(self.directory).expanduser() / target_name
@@ -407,7 +414,8 @@ class Logger:
                 self.settings.requests[request.name] = request
                 self.comms.register(request.name, request.period)
         elif task == "COPY_FILE_REQUEST":
-            copied = self.session.copy_file(param)
+            allowed = self.mission_path.parent if self.mission_path is not None else Path.cwd()
+            copied = self.session.copy_file(param, allowed)
             if copied:
                 say(f"copied {param} to {copied}")
         else:

@@ -102,7 +102,10 @@ class _Truncated(Exception):
 
 
 def _read_exact(f: BinaryIO, n: int) -> bytes:
-    data = f.read(n)
+    """``n`` bytes, or _Truncated with what is left: a length field is never trusted past the
+    end of the file (a record claiming 0xFFFFFFFE bytes must not ask for 4 GB)."""
+    left = os.fstat(f.fileno()).st_size - f.tell()
+    data = f.read(min(n, max(left, 0)))
     if len(data) != n:
         raise _Truncated(data)
     return data

@@ -337,3 +337,70 @@ def test_the_detector_finds_the_plume_where_the_scene_put_it(heading, plume_xy, 
     assert (found.x_m, found.y_m) == pytest.approx(plume_xy, abs=0.3)
     assert abs(found.device_angle - angle) <= 1
     assert 1.5 < found.radius_m < 4.0
+
+
+def r_peak(level):
+    return ranges()[np.argmax(level)]
+
+
+def test_a_fish_school_is_point_echoes_at_its_depth_and_swims():
+    from auvplume.ping360.scene import FishSchool
+
+    school = FishSchool(0.0, 20.0, depth=20.0, radius=1.0, thickness=0.5, count=10,
+                        strength=0.7, vx=1.0, seed=3)
+    scene = quiet(schools=[school])
+    pose = Pose(0.0, 0.0, 0.0, 20.0)
+    profile = np.max([scene.echo_level(pose, a, N, SP30) for a in range(190, 211)], axis=0)
+    bright = ranges()[profile > 0.3]
+    assert bright.min() > 16.0 - 0.3 and bright.max() < 18.0 + 0.3
+    one = quiet(schools=[FishSchool(0.0, 20.0, radius=0.01, thickness=0.0, count=1, strength=0.7)])
+    on_axis = one.echo_level(pose, 200, N, SP30)
+    assert on_axis.max() == pytest.approx(0.7, abs=0.01)
+    assert r_peak(on_axis) == pytest.approx(17.0, abs=0.03)
+    assert one.echo_level(pose, 202, N, SP30).max() < 0.35  # 1.8 deg off: past the -3 dB edge
+    # the fish are the same whatever the scene's seed, and 10 s later 10 m to the east
+    assert np.array_equal(school.fish(0.0), FishSchool(**{**school.__dict__}).fish(0.0))
+    moved = school.fish(10.0) - school.fish(0.0)
+    assert np.allclose(moved, [10.0, 0.0, 0.0])
+    later = scene.echo_level(pose, 200, N, SP30, time=10.0)
+    assert later.max() < 0.05  # it swam out of the beam
+    # well above the vehicle the vertical beam hardly sees it
+    high = quiet(schools=[FishSchool(0.0, 20.0, depth=5.0, radius=1.0, count=10, seed=3)])
+    assert high.echo_level(pose, 200, N, SP30).max() < 0.05
+
+
+def test_a_wall_echoes_where_the_beam_meets_it_strongest_head_on():
+    from auvplume.ping360.scene import Wall
+
+    scene = quiet(walls=[Wall(-50.0, 20.0, 50.0, 20.0, strength=0.6)])  # east-west, 17 m ahead
+    pose = Pose(0.0, 0.0, 0.0, 20.0)
+    ahead = scene.echo_level(pose, 200, N, SP30)
+    r = ranges()
+    assert ahead.max() == pytest.approx(0.6, abs=0.01)
+    assert r[np.argmax(ahead)] == pytest.approx(17.0, abs=0.05)
+    assert ahead[r < 16.5].max() < 0.01      # nothing before it ...
+    assert 0.1 < ahead[(r > 17.3) & (r < 17.5)].min() < 0.5   # ... the vertical beam's spread
+    assert ahead[r > 19.5].max() < 0.05      # out to 17 / cos(12.5 deg) and a little beyond
+    oblique = scene.echo_level(pose, 250, N, SP30)   # 45 deg to starboard: cos 45 weaker, farther
+    assert oblique.max() == pytest.approx(0.6 * math.cos(math.radians(45)), abs=0.02)
+    assert r[np.argmax(oblique)] == pytest.approx(17.0 * math.sqrt(2), abs=0.1)
+    assert scene.echo_level(pose, 0, N, SP30).max() < 1e-6   # astern: no wall
+
+
+def test_schools_and_walls_in_scene_files(tmp_path):
+    from auvplume.ping360.scene import FishSchool, Wall
+
+    scene = Scene(schools=[FishSchool(1.0, 2.0, vx=0.5, seed=4)], walls=[Wall(0, 30, 10, 30)], seed=1)
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(scene.to_dict()))
+    loaded = load_scene(path)
+    assert loaded.schools == scene.schools and loaded.walls == scene.walls
+    ini = tmp_path / "s.ini"
+    ini.write_text("[school a]\nx = 1\ny = 2\nvx = 0.5\nseed = 4\n[wall quay]\nx0 = 0\ny0 = 30\n"
+                   "x1 = 10\ny1 = 30\n")
+    loaded = load_scene(ini)
+    assert loaded.schools == scene.schools and loaded.walls == scene.walls
+    with pytest.raises(SceneError, match=r"walls\[0\].*'y1'"):
+        scene_from_dict({"walls": [{"x0": 0, "y0": 0, "x1": 1}]})
+    with pytest.raises(SceneError, match=r"schools\[0\].*count"):
+        scene_from_dict({"schools": [{"x": 0, "y": 0, "count": 0.5}]})

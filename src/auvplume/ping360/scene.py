@@ -10,7 +10,12 @@ angle and the ping's sampling settings) into the 8-bit intensities a Ping360 wou
   where the lower/upper beam edge meets them, weighted by the vertical beam pattern;
 - the near-field ring-down: the first few percent of the samples are saturated;
 - multiplicative Rayleigh speckle, and the radial lines of electrical noise of thesis Fig. 4.14
-  (a whole beam raised to a low level, visible at a 10 % threshold but not at 30 %).
+  (a whole beam raised to a low level, visible at a 10 % threshold but not at 30 %);
+- clutter that is not a plume: fish schools (point scatterers at one depth that swim, so they
+  move between sweeps) and walls (vertical planes from the surface to the seabed, such as a quay
+  or a cliff).
+
+Moving things are placed at the ping's ``time`` (simulated seconds), which the simulator passes.
 
 Geometry: local frame x east, y north (metres); compass heading in degrees; depth positive down.
 Sample i of N lies at slant range i·R/N with R = c·sample_period·25 ns·N/2 (Ping Viewer's
@@ -104,6 +109,64 @@ class Plume:
 
 
 @dataclass(frozen=True)
+class FishSchool:
+    """A school of ``count`` fish spread over a disc of ``radius`` around (``x``, ``y``) at
+    ``time`` 0, ``thickness`` metres thick about ``depth``, swimming at (``vx``, ``vy``) m/s.
+
+    Each fish is a point scatterer whose echo is ``strength`` on the beam axis, weighted by the
+    horizontal and vertical beam patterns; where the fish sit inside the school is drawn from
+    ``seed``, so a school is the same whatever the scene's seed.
+    """
+    x: float
+    y: float
+    depth: float = 20.0
+    radius: float = 2.0
+    thickness: float = 2.0
+    count: int = 60
+    strength: float = 0.7
+    vx: float = 0.0
+    vy: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check(self.radius > 0, "radius", self.radius, "must be > 0")
+        _check(self.thickness >= 0, "thickness", self.thickness, "must be >= 0")
+        _check(self.depth >= 0, "depth", self.depth, "must be >= 0")
+        _check(int(self.count) == self.count and self.count >= 1, "count", self.count,
+               "must be a whole number >= 1")
+        _check(0 <= self.strength <= 1, "strength", self.strength, "must be within 0..1")
+
+    def fish(self, time: float = 0.0) -> np.ndarray:
+        """(count, 3) east, north, depth of every fish at ``time``."""
+        rng = np.random.default_rng(int(self.seed))
+        n = int(self.count)
+        r = self.radius * np.sqrt(rng.random(n))
+        a = rng.random(n) * 2 * math.pi
+        return np.column_stack([self.x + self.vx * time + r * np.sin(a),
+                                self.y + self.vy * time + r * np.cos(a),
+                                self.depth + (rng.random(n) - 0.5) * self.thickness])
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A vertical wall from the surface to the seabed along the segment (x0, y0)-(x1, y1).
+
+    A beam that hits it echoes ``strength`` times the cosine of the incidence angle (a rough,
+    Lambert-like face), spread in range over the footprint of the beam on the wall.
+    """
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    strength: float = 0.6
+
+    def __post_init__(self) -> None:
+        _check(math.hypot(self.x1 - self.x0, self.y1 - self.y0) > 0, "x1", self.x1,
+               "must make a segment of non-zero length")
+        _check(0 <= self.strength <= 1, "strength", self.strength, "must be within 0..1")
+
+
+@dataclass(frozen=True)
 class Track:
     """A scripted vehicle track: a constant pose, or waypoints followed at a constant speed.
 
@@ -157,6 +220,8 @@ def _check(ok: bool, name: str, value: Any, rule: str) -> None:
 class Scene:
     """The water column around the vehicle, seen through a Ping360. Seedable (``seed``)."""
     plumes: Sequence[Plume] = ()
+    schools: Sequence[FishSchool] = ()
+    walls: Sequence[Wall] = ()
     water_depth: float = 25.0           # flat seabed, metres below the surface
     speed_of_sound: float = 1500.0      # true sound speed in the water (m/s)
     background: float = 0.03            # volume reverberation floor (fraction of full scale)
@@ -175,6 +240,8 @@ class Scene:
 
     def __post_init__(self) -> None:
         self.plumes = tuple(self.plumes)
+        self.schools = tuple(self.schools)
+        self.walls = tuple(self.walls)
         _check(self.water_depth > 0, "water_depth", self.water_depth, "must be > 0")
         _check(1000 <= self.speed_of_sound <= 2000, "speed_of_sound", self.speed_of_sound,
                "must be within 1000..2000 m/s")
@@ -211,10 +278,62 @@ class Scene:
         shape[seen] = self._boundary_shape(np.arcsin(sin_grazing[seen]))
         return strength * shape / self._boundary_peak
 
+    def _fish(self, level: np.ndarray, ranges: np.ndarray, pose: Pose, sonar, beam_dir,
+              time: float) -> None:
+        """Add every fish's echo: a point target through the beam patterns, ~0.1 m long in range."""
+        fish = np.concatenate([school.fish(time) for school in self.schools])
+        strength = np.concatenate([np.full(int(s.count), s.strength) for s in self.schools])
+        dx, dy, dz = fish[:, 0] - sonar[0], fish[:, 1] - sonar[1], fish[:, 2] - pose.depth
+        along = dx * beam_dir[0] + dy * beam_dir[1]
+        lateral = dx * beam_dir[1] - dy * beam_dir[0]
+        horizontal = np.hypot(along, lateral)
+        off_axis = np.arctan2(np.abs(lateral), along)
+        elevation = np.arctan2(dz, horizontal)
+        weight = strength * np.exp(-math.log(2) * ((off_axis / math.radians(
+            self.horizontal_beam_deg / 2)) ** 2 + (elevation / self._half_vertical) ** 2))
+        slant = np.hypot(horizontal, dz)
+        dr = ranges[1] - ranges[0] if len(ranges) > 1 else 1.0
+        seen = (along > 0) & (weight > 1e-3) & (slant < ranges[-1] + dr)
+        sigma = 0.1  # m: a fish's length and the pulse, in range
+        half = int(math.ceil(3 * sigma / dr))
+        offsets = np.arange(-half, half + 1)
+        for r, w in zip(slant[seen], weight[seen]):
+            index = int(round(r / dr)) + offsets
+            keep = (index >= 0) & (index < len(level))
+            level[index[keep]] += w * np.exp(-0.5 * ((ranges[index[keep]] - r) / sigma) ** 2)
+
+    def _walls(self, level: np.ndarray, ranges: np.ndarray, sonar, beam_dir) -> None:
+        """Add the echo of each wall the beam hits: from the axis' hit at slant range rho out to
+        where the vertical beam edge meets it (rho / cos 12.5 deg), fading nearer than rho over the
+        horizontal footprint."""
+        ux, uy = beam_dir
+        half_h = math.radians(self.horizontal_beam_deg / 2)
+        for wall in self.walls:
+            wx, wy = wall.x1 - wall.x0, wall.y1 - wall.y0
+            length = math.hypot(wx, wy)
+            denom = ux * wy - uy * wx
+            if abs(denom) < 1e-9 * length:
+                continue  # the beam runs along the wall
+            px, py = wall.x0 - sonar[0], wall.y0 - sonar[1]
+            rho = (px * wy - py * wx) / denom
+            t = (px * uy - py * ux) / denom
+            if rho <= 0 or not 0 <= t <= 1:
+                continue
+            cos_incidence = abs(denom) / length
+            incidence = math.acos(min(1.0, cos_incidence))
+            footprint = max(rho * math.tan(half_h) * math.tan(incidence), 0.05)
+            beyond = ranges >= rho
+            elevation = np.arccos(np.minimum(1.0, rho / np.maximum(ranges, 1e-9)))
+            pattern = np.where(beyond, np.exp(-math.log(2) * (elevation / self._half_vertical) ** 2),
+                               np.exp(-((rho - ranges) / footprint) ** 2))
+            level += wall.strength * cos_incidence * pattern
+
     def echo_level(self, pose: Pose, device_angle: float, number_of_samples: int,
-                   sample_period: int, speed_of_sound: float | None = None) -> np.ndarray:
+                   sample_period: int, speed_of_sound: float | None = None,
+                   time: float = 0.0) -> np.ndarray:
         """Mean echo per sample (fraction of full scale at normal gain), before speckle, gain,
-        noise lines and ring-down: the deterministic part of :meth:`beam`."""
+        noise lines and ring-down: the deterministic part of :meth:`beam`. ``time`` (simulated
+        seconds) places whatever moves: the fish schools."""
         c = self.speed_of_sound if speed_of_sound is None else speed_of_sound
         n = int(number_of_samples)
         range_m = c * sample_period * TICK_S * n / 2.0
@@ -222,11 +341,15 @@ class Scene:
         level = np.full(n, self.background)
         level += self._boundary(ranges, self.water_depth - pose.depth, self.seabed_strength)
         level += self._boundary(ranges, pose.depth, self.surface_strength)
-        if not self.plumes:
+        if not (self.plumes or self.schools or self.walls):
             return level
         sx, sy = self.mount.sonar_position(pose)
         beta = math.radians(self.mount.bearing_deg(pose.heading, device_angle))
         ux, uy = math.sin(beta), math.cos(beta)          # along the beam
+        if self.schools:
+            self._fish(level, ranges, pose, (sx, sy), (ux, uy), time)
+        if self.walls:
+            self._walls(level, ranges, (sx, sy), (ux, uy))
         half_width = ranges * self._tan_horizontal       # horizontal beam half-width
         beam_half_height = ranges * self._tan_vertical   # vertical beam half-height
         for plume in self.plumes:
@@ -255,16 +378,17 @@ class Scene:
         return max(self.ringdown_min_m, self.ringdown_fraction * range_m)
 
     def beam(self, pose: Pose, device_angle: float, number_of_samples: int, sample_period: int,
-             speed_of_sound: float | None = None, gain: int = 1) -> np.ndarray:
+             speed_of_sound: float | None = None, gain: int = 1, time: float = 0.0) -> np.ndarray:
         """One ping's intensities (uint8, ``number_of_samples`` long), with speckle and artefacts.
 
-        ``speed_of_sound`` is the water's (defaults to the scene's); ``gain`` the gain_setting.
+        ``speed_of_sound`` is the water's (defaults to the scene's); ``gain`` the gain_setting;
+        ``time`` the ping's simulated time in seconds.
         """
         c = self.speed_of_sound if speed_of_sound is None else speed_of_sound
         n = int(number_of_samples)
         if n <= 0:
             return np.zeros(0, dtype=np.uint8)
-        level = self.echo_level(pose, device_angle, n, sample_period, c)
+        level = self.echo_level(pose, device_angle, n, sample_period, c, time)
         rng = self.rng
         if self.speckle > 0:
             fading = rng.rayleigh(_RAYLEIGH_UNIT_MEAN, n)
@@ -288,9 +412,10 @@ class Scene:
     def to_dict(self) -> dict[str, Any]:
         """The scene as a JSON-able dict in the file format :func:`load_scene` reads."""
         out = {f.name: getattr(self, f.name) for f in fields(self)
-               if f.name not in ("plumes", "mount", "track", "seed")}
+               if f.name not in _LISTS + ("mount", "track", "seed")}
         out["mount"] = asdict(self.mount)
-        out["plumes"] = [asdict(p) for p in self.plumes]
+        for key in _LISTS:
+            out[key] = [asdict(item) for item in getattr(self, key)]
         track = {"pose": [self.track.pose.x, self.track.pose.y, self.track.pose.heading,
                           self.track.pose.depth]}
         if self.track.waypoints:
@@ -311,9 +436,13 @@ def default_scene(seed: int | None = None) -> Scene:
     )
 
 
-_SCENE_KEYS = {f.name for f in fields(Scene)} - {"plumes", "mount", "track", "seed"}
 _MOUNT_KEYS = {f.name for f in fields(Mount)}
-_PLUME_KEYS = {f.name for f in fields(Plume)}
+# the lists of things in the water: scene key -> (class, INI section name, required keys)
+_THINGS = {"plumes": (Plume, "plume", ("x", "y")),
+           "schools": (FishSchool, "school", ("x", "y")),
+           "walls": (Wall, "wall", ("x0", "y0", "x1", "y1"))}
+_LISTS = tuple(_THINGS)
+_SCENE_KEYS = {f.name for f in fields(Scene)} - set(_LISTS) - {"mount", "track", "seed"}
 _TRACK_KEYS = {"pose", "waypoints", "speed", "loop", "depth", "heading"}
 
 
@@ -322,7 +451,7 @@ def scene_from_dict(data: dict[str, Any], seed: int | None = None, source: str =
     try:
         if not isinstance(data, dict):
             raise SceneError("the top level must be an object/table")
-        unknown = set(data) - _SCENE_KEYS - {"plumes", "mount", "track", "seed"}
+        unknown = set(data) - _SCENE_KEYS - set(_LISTS) - {"mount", "track", "seed"}
         if unknown:
             raise SceneError(f"unknown key(s) {sorted(unknown)}")
         values = {k: _number(k, v) for k, v in data.items() if k in _SCENE_KEYS}
@@ -330,18 +459,9 @@ def scene_from_dict(data: dict[str, Any], seed: int | None = None, source: str =
         _known(mount, _MOUNT_KEYS, "mount")
         values["mount"] = Mount(**{k: (_bool(k, v) if k == "clockwise" else _number(k, v))
                                    for k, v in mount.items()})
-        plumes = []
-        for i, plume in enumerate(data.get("plumes", [])):
-            _known(plume, _PLUME_KEYS, f"plumes[{i}]")
-            for key in ("x", "y"):
-                if key not in plume:
-                    raise SceneError(f"plumes[{i}] needs '{key}'")
-            try:
-                plumes.append(Plume(**{k: (None if v is None else _number(k, v))
-                                       for k, v in plume.items()}))
-            except SceneError as exc:
-                raise SceneError(f"plumes[{i}].{exc}") from None
-        values["plumes"] = plumes
+        for name, (cls, _, required) in _THINGS.items():
+            values[name] = [_thing(cls, item, required, f"{name}[{i}]")
+                            for i, item in enumerate(data.get(name, []))]
         values["track"] = _track(data.get("track", {}))
         file_seed = data.get("seed")
         values["seed"] = seed if seed is not None else (
@@ -349,6 +469,18 @@ def scene_from_dict(data: dict[str, Any], seed: int | None = None, source: str =
         return Scene(**values)
     except SceneError as exc:
         raise SceneError(f"{source}: {exc}") from None
+
+
+def _thing(cls, table: Any, required: Sequence[str], where: str):
+    """One plume, school or wall from its table of numbers (None kept: a plume's seabed)."""
+    _known(table, {f.name for f in fields(cls)}, where)
+    for key in required:
+        if key not in table:
+            raise SceneError(f"{where} needs '{key}'")
+    try:
+        return cls(**{k: (None if v is None else _number(k, v)) for k, v in table.items()})
+    except SceneError as exc:
+        raise SceneError(f"{where}.{exc}") from None
 
 
 def _known(table: Any, keys: set[str], where: str) -> None:
@@ -421,21 +553,20 @@ def _ini_to_dict(text: str, source: str) -> dict[str, Any]:
     except configparser.Error as exc:
         raise SceneError(f"{source}: {exc}") from None
     data: dict[str, Any] = {}
-    plumes = []
+    sections = {section: key for key, (_, section, _) in _THINGS.items()}
     for section in parser.sections():
         values = dict(parser[section])
         name = section.strip().lower()
+        kind = name.split()[0] if name else ""
         if name == "scene":
             data.update(values)
         elif name in ("mount", "track"):
             data[name] = values
-        elif name == "plume" or name.startswith("plume "):
-            plumes.append({k: (None if v.strip().lower() == "seabed" else v)
-                           for k, v in values.items()})
+        elif kind in sections:
+            data.setdefault(sections[kind], []).append(
+                {k: (None if v.strip().lower() == "seabed" else v) for k, v in values.items()})
         else:
             raise SceneError(f"{source}: unknown section [{section}]")
-    if plumes:
-        data["plumes"] = plumes
     return data
 
 

@@ -115,9 +115,10 @@ class _Device:
 
     def __init__(self, name: str, scene: Scene, scene_lock: threading.Lock,
                  pose: Callable[[], Pose], send: Callable[[bytes], None], firmware: Firmware,
-                 timing: Timing, speedup: float, log: Callable[[str], None]):
+                 timing: Timing, speedup: float, log: Callable[[str], None],
+                 clock: Callable[[], float] = lambda: 0.0):
         self.name, self.scene, self._scene_lock = name, scene, scene_lock
-        self._pose, self._send, self._log = pose, send, log
+        self._pose, self._send, self._log, self._clock = pose, send, log, clock
         self.firmware, self.timing, self.speedup = firmware, timing, speedup
         self.settings = dict(DEFAULT_SETTINGS)
         self.head_angle = 0
@@ -246,7 +247,7 @@ class _Device:
         s = self.settings
         with self._scene_lock:
             data = self.scene.beam(self._pose(), angle, s["number_of_samples"], s["sample_period"],
-                                   gain=s["gain_setting"])
+                                   gain=s["gain_setting"], time=self._clock())
         self.counts["pings"] += 1
         extra = {}
         if message_id == m.AUTO_DEVICE_DATA:
@@ -511,7 +512,7 @@ class Ping360Simulator:
         for link in self._links:
             kind = "udp" if isinstance(link, _UdpLink) else "pty"
             device = _Device(kind, self.scene, lock, self.pose, link.send, self.firmware,
-                             self.timing, self.speedup, self._log)
+                             self.timing, self.speedup, self._log, clock=self.sim_time)
             self._devices.append(device)
             reader = threading.Thread(target=self._read, args=(link, device),
                                       name=f"ping360-sim-{kind}-reader", daemon=True)

@@ -1,0 +1,91 @@
+"""Cross-sweep confirmation: N of M sweeps, association gates, refined centres, dropping."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from auvplume.detection import Cluster
+from auvplume.detection.tracking import (ConfirmedPlume, PlumeTracker, TrackerConfig,
+                                         confirmed_list)
+
+
+def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
+    rng = np.random.default_rng(1)
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, min_sigma_m=0.01))
+    truth = np.array([12.0, -30.0])
+    sightings = truth + rng.normal(0, 0.4, (40, 2))
+    assert tracker.update([(*sightings[0], 1.0)]) == []
+    (plume,) = tracker.update([(*sightings[1], 1.2)])
+    assert plume.sightings == 2 and plume.confirmed_scan == 2 and plume.first_scan == 1
+    for point in sightings[2:]:
+        (plume,) = tracker.update([(*point, 1.1)])
+    assert plume.sightings == 40
+    assert (plume.x, plume.y) == pytest.approx(sightings.mean(axis=0))
+    error = math.dist((plume.x, plume.y), truth)
+    assert error < 3 * plume.uncertainty_m
+    # the standard error of the mean of 40 sightings scattered 0.4 m per axis
+    assert plume.uncertainty_m == pytest.approx(0.4 * math.sqrt(2 / 40), rel=0.3)
+
+
+def test_things_that_move_more_than_the_gate_between_sweeps_are_never_confirmed():
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.5))
+    for scan in range(20):   # a fish school swimming 2 m per sweep
+        assert tracker.update([(2.0 * scan, 5.0, 1.0)]) == []
+    assert len(tracker.tracks) <= 2  # old tracks that can no longer be confirmed are dropped
+
+
+def test_n_of_m_counts_only_the_last_m_sweeps():
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=3, window=4))
+    here = [(0.0, 0.0, 1.0)]
+    for clusters in (here, [], [], [], here, [], here):
+        assert tracker.update(clusters) == []   # never 3 in any 4
+    assert tracker.update(here)                 # sweeps 5, 7 and 8: 3 of the last 4
+
+
+def test_speckle_that_comes_back_too_late_starts_afresh():
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=2))
+    tracker.update([(0.0, 0.0, 1.0)])
+    tracker.update([])
+    assert tracker.tracks == []
+    assert tracker.update([(0.0, 0.0, 1.0)]) == []
+
+
+def test_a_split_plume_is_one_sighting_and_the_gate_grows_with_the_radius():
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.0))
+    tracker.update([(0.0, 0.0, 4.0), (0.8, 0.0, 1.0)])          # one plume in two clusters
+    assert len(tracker.tracks) == 1 and tracker.tracks[0].sightings == 1
+    (plume,) = tracker.update([(3.0, 0.0, 4.0)])                 # 2.6 m off, within its 4 m radius
+    assert plume.sightings == 2
+    assert tracker.update([(30.0, 0.0, 1.0)]) == [plume]         # another thing, far away
+    assert len(tracker.tracks) == 2
+
+
+def test_two_plumes_keep_their_own_tracks_and_clusters_work_as_input():
+    tracker = PlumeTracker()
+    def cluster(x, y, r):
+        return Cluster(x_m=x, y_m=y, radius_m=r, lat=None, lon=None, row=0.0, col=0.0, radius_px=1.0)
+    for _ in range(3):
+        confirmed = tracker.update([cluster(0.0, 0.0, 1.0), cluster(5.0, 0.0, 1.0)])
+    assert [(p.x, p.y, p.sightings) for p in confirmed] == [(0.0, 0.0, 3), (5.0, 0.0, 3)]
+    assert confirmed_list(confirmed) == "0.00,0.00,1.00,3,0.24:5.00,0.00,1.00,3,0.24"  # 0.3*sqrt(2/3)
+    assert confirmed_list([]) == ""
+
+
+def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=1, window=1, max_tracks=3))
+    for i in range(5):
+        tracker.update([(10.0 * i, 0.0, 1.0)])
+    assert [p.x for p in tracker.confirmed] == [20.0, 30.0, 40.0]
+    assert all(isinstance(p, ConfirmedPlume) for p in tracker.confirmed)
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    ({"confirm_hits": 0}, "confirm_hits"), ({"window": 2, "confirm_hits": 3}, "exceed"),
+    ({"gate_m": -1.0}, "gate_m"), ({"min_sigma_m": float("nan")}, "min_sigma_m"),
+    ({"window": 2.5}, "window"),
+])
+def test_bad_configuration_names_the_field(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        TrackerConfig(**kwargs)

@@ -1,5 +1,7 @@
 """Grouping and ordering of plume detections into survey waypoints (pSurveyPlanner's core)."""
 from auvplume.survey.planner import (
+    CLUSTER_FIELDS,
+    CONFIRMED_FIELDS,
     Detection,
     format_coordinate,
     format_polygon,
@@ -11,6 +13,8 @@ from auvplume.survey.planner import (
 )
 
 __all__ = [
+    "CLUSTER_FIELDS",
+    "CONFIRMED_FIELDS",
     "Detection",
     "format_coordinate",
     "format_polygon",

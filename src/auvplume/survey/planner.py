@@ -24,8 +24,15 @@ class Detection:
     radius: float
 
 
-def parse_cluster_list(text: str) -> tuple[list[Detection], list[str]]:
-    """Parse a PLUME_DETECTOR_CLUSTER_CENTERS_LIST value ``"x,y,r:x,y,r"``.
+CLUSTER_FIELDS = ("x", "y", "radius")
+CONFIRMED_FIELDS = ("x", "y", "radius", "sightings", "uncertainty")  # PLUME_DETECTOR_CONFIRMED_LIST
+
+
+def parse_cluster_list(text: str, fields: tuple[str, ...] = CLUSTER_FIELDS
+                       ) -> tuple[list[Detection], list[str]]:
+    """Parse a PLUME_DETECTOR_CLUSTER_CENTERS_LIST value ``"x,y,r:x,y,r"`` (or, with
+    ``fields=CONFIRMED_FIELDS``, a PLUME_DETECTOR_CONFIRMED_LIST ``"x,y,r,sightings,sigma:..."``,
+    whose first three fields are the same).
 
     Returns the detections and one message per malformed entry (which is skipped, so one bad
     entry does not lose the others). An empty string means no cluster; empty pieces between
@@ -35,6 +42,8 @@ def parse_cluster_list(text: str) -> tuple[list[Detection], list[str]]:
     ([Detection(x=10.0, y=20.0, radius=1.5), Detection(x=-3.0, y=4.0, radius=0.5)], [])
     >>> parse_cluster_list("1,2")[1]
     ["entry 1 '1,2': expected x,y,radius"]
+    >>> parse_cluster_list("10,20,1.5,3,0.25", CONFIRMED_FIELDS)[0]
+    [Detection(x=10.0, y=20.0, radius=1.5)]
     """
     detections: list[Detection] = []
     errors: list[str] = []
@@ -42,16 +51,17 @@ def parse_cluster_list(text: str) -> tuple[list[Detection], list[str]]:
         entry = entry.strip()
         if not entry:
             continue
-        fields = [field.strip() for field in entry.split(",")]
-        if len(fields) != 3:
-            errors.append(f"entry {number} '{entry}': expected x,y,radius")
+        values = [value.strip() for value in entry.split(",")]
+        if len(values) != len(fields):
+            errors.append(f"entry {number} '{entry}': expected {','.join(fields)}")
             continue
         try:
-            x, y, radius = (float(field) for field in fields)
+            numbers = [float(value) for value in values]
         except ValueError:
             errors.append(f"entry {number} '{entry}': not a number")
             continue
-        if not all(math.isfinite(v) for v in (x, y, radius)) or radius < 0:
+        x, y, radius = numbers[:3]
+        if not all(math.isfinite(v) for v in numbers) or radius < 0:
             errors.append(f"entry {number} '{entry}': values must be finite, radius >= 0")
             continue
         detections.append(Detection(x, y, radius))

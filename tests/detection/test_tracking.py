@@ -52,13 +52,14 @@ def test_speckle_that_comes_back_too_late_starts_afresh():
     assert tracker.update([(0.0, 0.0, 1.0)]) == []
 
 
-def test_a_split_plume_is_one_sighting_and_the_gate_grows_with_the_radius():
+def test_a_split_plume_is_one_sighting_and_clusters_beyond_the_gate_are_another_track():
     tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.0))
     tracker.update([(0.0, 0.0, 4.0), (0.8, 0.0, 1.0)])          # one plume in two clusters
     assert len(tracker.tracks) == 1 and tracker.tracks[0].sightings == 1
-    (plume,) = tracker.update([(3.0, 0.0, 4.0)])                 # 2.6 m off, within its 4 m radius
+    assert tracker.tracks[0].points == [(0.4, 0.0, 4.0)]         # their mean, the larger radius
+    (plume,) = tracker.update([(1.2, 0.0, 4.0)])                 # 0.8 m from the track's centre
     assert plume.sightings == 2
-    assert tracker.update([(30.0, 0.0, 1.0)]) == [plume]         # another thing, far away
+    assert tracker.update([(3.0, 0.0, 4.0)]) == [plume]          # 2.2 m off: something else
     assert len(tracker.tracks) == 2
 
 

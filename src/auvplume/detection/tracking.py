@@ -8,9 +8,10 @@ seen in ``confirm_hits`` (N) of the last ``window`` (M) sweeps. A confirmed trac
 the mean of all its sightings, with the standard error of that mean as its uncertainty, so it
 sharpens as the vehicle keeps looking.
 
-Association: each cluster joins the nearest track whose refined centre is within the gate,
-``max(gate_m, track radius)`` (a large plume's cluster centres wander more); several clusters of
-one sweep that join the same track (a plume split in two) make one sighting, at their mean (with
+Association: each cluster joins the nearest track whose refined centre is within ``gate_m``
+(the benchmark finds cluster centres of a static plume within 0.4 m of the truth in 90 % of
+sweeps, plumes of 5 m radius included, while a fish school swims metres between sweeps); several
+clusters of one sweep that join the same track (a plume split in two) make one sighting, at their mean (with
 the largest radius). The
 clusters left over start new tracks, merging with each other the same way. A track that has not
 been confirmed is dropped once it can no longer reach N sightings within the window; a confirmed
@@ -40,7 +41,7 @@ class TrackerConfig:
     confirm_hits, window : int
         Confirmed once seen in ``confirm_hits`` of the last ``window`` sweeps (N of M).
     gate_m : float
-        A cluster joins a track whose centre is within ``max(gate_m, track radius)`` metres.
+        A cluster joins the nearest track whose centre is within this many metres.
     min_sigma_m : float
         Floor of the scatter of one sighting, for the uncertainty of tracks seen a few times.
     max_tracks : int
@@ -148,7 +149,7 @@ class PlumeTracker:
         config = self.config
         self.scan += 1
         points = [_point(c) for c in clusters]
-        centres = [(t.x, t.y, t.radius) for t in self.tracks]
+        centres = [(t.x, t.y) for t in self.tracks]
         members: dict[int, list] = {}
         fresh: list[list] = []  # clusters starting new tracks, grouped
         for point in points:
@@ -156,7 +157,7 @@ class PlumeTracker:
             if index is not None:
                 members.setdefault(index, []).append(point)
                 continue
-            group = _nearest([_mean(g) for g in fresh], point, config.gate_m)
+            group = _nearest([_mean(g)[:2] for g in fresh], point, config.gate_m)
             if group is None:
                 fresh.append([point])
             else:
@@ -221,10 +222,10 @@ def _mean(points) -> tuple[float, float, float]:
 
 
 def _nearest(centres, point, gate_m: float) -> int | None:
-    """Index of the centre nearest ``point`` within max(gate_m, that centre's radius), or None."""
+    """Index of the centre nearest ``point`` within ``gate_m``, or None."""
     best, best_distance = None, math.inf
-    for index, (x, y, radius) in enumerate(centres):
+    for index, (x, y) in enumerate(centres):
         distance = math.hypot(point[0] - x, point[1] - y)
-        if distance <= max(gate_m, radius) and distance < best_distance:
+        if distance <= gate_m and distance < best_distance:
             best, best_distance = index, distance
     return best

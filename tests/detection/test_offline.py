@@ -1,4 +1,5 @@
-"""`auvplume detect LOG` as a user runs it: a subprocess over the real Duke pool log."""
+"""`auvplume detect` as a user runs it: a subprocess over the real Duke pool log, and over a mission
+log written by the project's pLogger writer (pings in the .blog, nav and settings in the .alog)."""
 from __future__ import annotations
 
 import csv
@@ -8,8 +9,14 @@ import sys
 import cv2
 import pytest
 
-from auvplume.detection.offline import CSV_FIELDS, PICTURES
+from auvplume.detection.products import CSV_COLUMNS
 
+PICTURES = [f"orig_images/Scan_N_{name}" for name in
+            ("Im1_Segmented_Unwarped", "Im2_Segmented_Warped", "Img3_ClusteredCores", "Img4_LabelledRegions",
+             "Img5_Clustered")] + \
+           [f"viewable_images/Scan_N_{name}" for name in
+            ("Img1_Input", "Img2_Segmented", "Img3_ClusteredCores", "Img4_ClusterRegions", "Img5_Clustered",
+             "Img6_ClusterCircles")]
 DUKE_LOG = "data/ping360/duke_robosub/SampleTylerData.bin"
 POOL = ["--sector", "150", "250", "--block-width", "0.25", "--noise-range", "0.5", "--offset-x", "0"]
 
@@ -22,7 +29,7 @@ def detect(*args, timeout=120):
 def read_csv(path):
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        assert reader.fieldnames == CSV_FIELDS
+        assert reader.fieldnames == CSV_COLUMNS
         return list(reader)
 
 
@@ -30,25 +37,26 @@ def test_detect_writes_pictures_and_csv(shared_file, tmp_path):
     out = tmp_path / "tyler"
     run = detect(shared_file(DUKE_LOG), *POOL, "--out", out)
     assert run.returncode == 0, run.stderr
-    assert "sweeps" in run.stdout and "clusters.csv" in run.stdout
+    assert "sweeps" in run.stdout and "cluster_centers.csv" in run.stdout
     assert "%" in run.stderr  # the progress bar
-    rows = read_csv(out / "clusters.csv")
+    rows = read_csv(out / "cluster_centers.csv")
     complete = [r for r in rows if r["complete"] == "1"]
-    assert len({r["scan_index"] for r in complete}) >= 4
+    assert len({r["scan"] for r in complete}) >= 4
     for row in complete:
         assert row["rank"] == "1"
         assert 2.4 <= float(row["sonar_range_m"]) <= 2.75
         assert 192 <= int(row["device_angle"]) <= 199
-        assert row["lat"] == "" and row["log_time"].count(":") == 2
-    scans = sorted({int(p.name.split("_")[1]) for p in out.glob("sweep_*.png")})
+        assert row["lat"] == "" and float(row["time"]) > 0  # seconds of the log's clock
+    scans = sorted({int(p.name.split("_")[1]) for p in (out / "viewable_images").glob("Scan_*_Data.txt")})
     assert scans == list(range(1, len(scans) + 1)) and len(scans) >= 5
     for scan in scans:
         for name in PICTURES:
-            image = cv2.imread(str(out / f"sweep_{scan:04d}_{name}.png"))
-            assert image is not None and image.shape == (400, 400, 3)
+            image = cv2.imread(str(out / f"{name.replace('N', str(scan), 1)}.png"), cv2.IMREAD_UNCHANGED)
+            assert image is not None and image.shape[:2] == ((400, 1200) if "Unwarped" in name else (400, 400))
+    assert (out / "track_detections.png").exists()
     # The clusters picture marks the target: its circle's pixels are white.
     target = complete[0]
-    image = cv2.imread(str(out / f"sweep_{int(target['scan_index']):04d}_clusters.png"))
+    image = cv2.imread(str(out / "viewable_images" / f"Scan_{target['scan']}_Img6_ClusterCircles.png"))
     row, col = round(float(target["row"])), round(float(target["col"]))
     radius = round(float(target["radius_px"]))
     assert (image[row, col - radius - 1: col - radius + 2] == 255).all(axis=1).any()
@@ -61,8 +69,8 @@ def test_detect_options(shared_file, tmp_path):
                  "--image-width", "300", "-q")
     assert run.returncode == 0, run.stderr
     assert run.stdout == "" and "%" not in run.stderr
-    assert not list(out.glob("*.png"))
-    rows = read_csv(out / "clusters.csv")
+    assert not (out / "viewable_images").exists() and not (out / "orig_images").exists()
+    rows = read_csv(out / "cluster_centers.csv")
     assert rows and all(r["complete"] == "1" for r in rows)
     for row in rows:
         # Heading east: the target, ~2.6 m ahead, is east of the vehicle.
@@ -80,8 +88,8 @@ def test_detect_reads_a_plain_stream_of_frames(shared_file, tmp_path):
     assert detect(shared_file(DUKE_LOG), *POOL, "--out", a, "--no-images").returncode == 0
     run = detect(raw, *POOL, "--out", b, "--no-images")
     assert run.returncode == 0, run.stderr
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "log_time"} for r in rows]
-    assert strip(read_csv(b / "clusters.csv")) == strip(read_csv(a / "clusters.csv"))
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "time"} for r in rows]
+    assert strip(read_csv(b / "cluster_centers.csv")) == strip(read_csv(a / "cluster_centers.csv"))
 
 
 def test_detect_errors_are_clear(tmp_path):

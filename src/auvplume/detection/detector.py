@@ -134,6 +134,9 @@ class Sweep:
         Device angles received in this sweep.
     nav : ndarray of float64, shape (400, 3)
         x, y, heading recorded with each beam (NaN where absent); see :meth:`nav_at`.
+    times : ndarray of float64, shape (400,)
+        The time given with each beam (NaN where absent or not given), so the nav can be
+        filled in later at each beam's own time.
     angles : tuple of int
         Device angles in the order received.
     range_m : float
@@ -152,6 +155,7 @@ class Sweep:
     intensities: np.ndarray
     present: np.ndarray
     nav: np.ndarray
+    times: np.ndarray
     angles: tuple
     range_m: float
     scan_index: int
@@ -215,6 +219,28 @@ def ping_range_m(sample_period: int, num_samples: int, speed_of_sound: float) ->
     return SAMPLE_TICK_S * sample_period * speed_of_sound * num_samples / 2.0
 
 
+def beam_of(ping) -> tuple[int, np.ndarray]:
+    """A ping's device angle and its samples as uint8; ValueError says what is wrong with it.
+
+    ``ping`` needs ``angle`` (device gradians 0..399) and ``data`` (samples 0..255), as
+    :class:`auvplume.ping360.messages.Ping` has.
+    """
+    data = ping.data
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        data = np.frombuffer(data, np.uint8)
+    data = np.asarray(data)
+    if data.ndim != 1:
+        raise ValueError(f"ping data must be one beam of samples, got shape {data.shape}")
+    if data.dtype != np.uint8:
+        if data.size and (data.dtype.kind not in "iu" or data.min() < 0 or data.max() > 255):
+            raise ValueError("ping data must be 8-bit intensities 0..255")
+        data = data.astype(np.uint8)
+    angle = ping.angle
+    if isinstance(angle, bool) or not isinstance(angle, (int, np.integer)) or not 0 <= angle < FULL_TURN:
+        raise ValueError(f"ping angle must be a whole number of gradians 0..399, got {angle!r}")
+    return int(angle), data
+
+
 def range_gate(intensities: np.ndarray, noise_range_m: float, range_m: float) -> np.ndarray:
     """A copy with the samples within ``noise_range_m`` of the sonar zeroed (Eq. 3.1).
 
@@ -250,19 +276,21 @@ class _Buffer:
         self.intensities = np.zeros((FULL_TURN, num_samples), np.uint8)
         self.present = np.zeros(FULL_TURN, bool)
         self.nav = np.full((FULL_TURN, 3), np.nan)
+        self.times = np.full(FULL_TURN, np.nan)
         self.angles: list[int] = []
         self.whole = True  # no settings change or jump cut it short
 
-    def store(self, angle, gated, segmented, nav: NavState):
+    def store(self, angle, gated, segmented, nav: NavState, time: float):
         self.intensities[angle] = gated
         self.segmented[angle] = segmented
         self.present[angle] = True
         self.nav[angle] = (nav.x, nav.y, nav.heading)
+        self.times[angle] = time
         self.angles.append(angle)
 
     def to_sweep(self, scan_index: int, complete: bool, num_steps: int) -> Sweep:
-        return Sweep(self.segmented, self.intensities, self.present, self.nav, tuple(self.angles),
-                     self.range_m, scan_index, complete, num_steps)
+        return Sweep(self.segmented, self.intensities, self.present, self.nav, self.times,
+                     tuple(self.angles), self.range_m, scan_index, complete, num_steps)
 
 
 class Detector:
@@ -325,28 +353,16 @@ class Detector:
         self.num_steps = self.tracker.num_steps
         self._buffer = None
 
-    def add_ping(self, ping, nav: NavState) -> Sweep | None:
+    def add_ping(self, ping, nav: NavState, time: float = math.nan) -> Sweep | None:
         """Gate, segment and store one ping; the finished :class:`Sweep` when it ends one.
 
         ``ping`` needs ``angle`` (device gradians), ``data`` (uint8 samples) and
         ``sample_period`` (25 ns ticks; 0 or None: use ``config.range_m``), as
-        :class:`auvplume.ping360.messages.Ping` has. A ping without data is ignored; a bad one
-        raises ValueError and leaves the detector as it was.
+        :class:`auvplume.ping360.messages.Ping` has; ``time`` is kept with the beam
+        (:attr:`Sweep.times`). A ping without data is ignored; a bad one raises ValueError and
+        leaves the detector as it was.
         """
-        data = ping.data
-        if isinstance(data, (bytes, bytearray, memoryview)):
-            data = np.frombuffer(data, np.uint8)
-        data = np.asarray(data)
-        if data.ndim != 1:
-            raise ValueError(f"ping data must be one beam of samples, got shape {data.shape}")
-        if data.dtype != np.uint8:
-            if data.size and (data.dtype.kind not in "iu" or data.min() < 0 or data.max() > 255):
-                raise ValueError("ping data must be 8-bit intensities 0..255")
-            data = data.astype(np.uint8)
-        angle = ping.angle
-        if isinstance(angle, bool) or not isinstance(angle, (int, np.integer)) or not 0 <= angle < FULL_TURN:
-            raise ValueError(f"ping angle must be a whole number of gradians 0..399, got {angle!r}")
-        angle = int(angle)
+        angle, data = beam_of(ping)
         if len(data) == 0:
             self.ignored_pings += 1
             return None
@@ -369,7 +385,7 @@ class Detector:
             # Settings changed: the beams so far cannot share a grid with this one.
             buffer = self._buffer = _Buffer(len(data), range_m)
             buffer.whole = False
-        buffer.store(angle, gated, segmented, nav)
+        buffer.store(angle, gated, segmented, nav, time)
         if not done:
             return None
         self.scan_count += 1
@@ -377,7 +393,7 @@ class Detector:
                                 self.num_steps)
         self._buffer = _Buffer(len(data), range_m)
         if self.tracker.turned:  # the turning beam also begins the next sweep
-            self._buffer.store(angle, gated, segmented, nav)
+            self._buffer.store(angle, gated, segmented, nav, time)
         return sweep
 
     def flush(self) -> Sweep | None:

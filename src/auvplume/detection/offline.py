@@ -1,35 +1,36 @@
-"""``auvplume detect LOG``: run the plume detector over a recorded Ping360 log.
+"""``auvplume detect``: run the plume detector over a recorded Ping360 log or a mission log.
 
-Reads a Ping Viewer ``.bin`` log or a plain stream of ping frames, feeds every ping to a
-:class:`~auvplume.detection.Detector` with the parameters given as flags, and writes, per sweep,
-the pictures of each step (input, segmented, high-density blocks, cluster regions, clusters with
-their circles) and one CSV of all clusters. The vehicle is taken as still (``--nav``), as on a
-bench or in a pool; the picture is drawn from above with the bow up and starboard right.
+``auvplume detect LOG.bin`` reads a Ping Viewer ``.bin`` log or a plain stream of ping frames;
+the vehicle is taken as still (``--nav``), as on a bench or in a pool. ``auvplume detect --alog
+mission.alog`` takes the pings (``SONAR_PING_DATA``, binaries from the ``.blog``), the sonar
+settings and the vehicle's ``NAV_X``/``NAV_Y``/``NAV_HEADING`` from a pLogger log, exactly as
+pPlumeDetector takes them from its mail. Both run :class:`~auvplume.detection.pipeline.SweepPipeline`
+(pPlumeDetector's own) and write pPlumeDetector's products (:mod:`auvplume.detection.products`):
+per-sweep pictures, ``cluster_centers.csv`` and the track picture.
 
 Example::
 
     auvplume detect SampleTylerData.bin --sector 150 250 --block-width 0.25 --noise-range 0.5 \\
         --offset-x 0 --out tyler
+    auvplume detect --alog plume_sim.alog --origin 71.37635 -70.07686 --out mission
 """
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
 from auvplume.detection.clustering import METHODS
-from auvplume.detection.detector import Detector, DetectorConfig, SweepResult
-from auvplume.detection.geometry import NavState, SonarMount
+from auvplume.detection.detector import DetectorConfig
+from auvplume.detection.geometry import SonarMount
+from auvplume.detection.pipeline import SweepPipeline, run_log
+from auvplume.detection.products import ProductWriter, cluster_records
+from auvplume.detection.sweep import SweepTracker
 
-CSV_FIELDS = ["scan_index", "complete", "log_time", "rank", "x_m", "y_m", "lat", "lon", "radius_m",
-              "sonar_range_m", "device_angle", "row", "col", "radius_px", "range_m",
-              "block_width_px"]
-PICTURES = ("input", "segmented", "blocks", "regions", "clusters")
+TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,12 +40,19 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the plume detector (thesis ch. 3) over a recorded Ping360 log and save "
                     "per-sweep pictures and a CSV of the clusters.",
     )
-    p.add_argument("log", type=Path, help="Ping Viewer .bin log, or a file of raw ping frames")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("log", type=Path, nargs="?", help="Ping Viewer .bin log, or a file of raw ping frames")
+    source.add_argument("--alog", type=Path, metavar="LOG.alog",
+                        help="a pLogger mission log: pings, sonar settings and nav as pPlumeDetector gets them")
     p.add_argument("-o", "--out", type=Path, default=None,
                    help="output directory (default: ./<log name>_detect)")
+    p.add_argument("--sonar-prefix", default="SONAR", metavar="PREFIX",
+                   help="with --alog: prefix of the sonar variables, as pPlumeDetector's sonar_prefix "
+                        "(default: %(default)s; '' for none)")
     p.add_argument("--sector", nargs=2, type=int, metavar=("START", "STOP"), default=None,
                    help="sector limits, device gradians clockwise from START to STOP (default: "
-                        "from 2301 pings, else sweeps end where the head turns)")
+                        "from 2301 pings, else sweeps end where the head turns; with --alog: the "
+                        "log's [PREFIX_]START/STOP_ANGLE_GRADS)")
     p.add_argument("--num-steps", type=int, default=1, metavar="N",
                    help="gradians between pings (default: %(default)s)")
     g = p.add_argument_group("detector parameters (thesis Table 3.1)")
@@ -75,65 +83,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="device angles increase counter-clockwise seen from above")
     v = p.add_argument_group("vehicle")
     v.add_argument("--nav", nargs=3, type=float, metavar=("X", "Y", "HEADING"),
-                   default=(0.0, 0.0, 0.0), help="fixed vehicle position (local m) and heading (deg) (default: %(default)s)")
+                   default=(0.0, 0.0, 0.0), help="for a .bin log: fixed vehicle position (local m) and "
+                                                 "heading (deg) (default: %(default)s)")
     v.add_argument("--origin", nargs=2, type=float, metavar=("LAT", "LON"), default=None,
                    help="mission origin, for cluster latitudes and longitudes")
     o = p.add_argument_group("output")
-    o.add_argument("--no-images", action="store_true", help="write the CSV only")
+    o.add_argument("--no-images", action="store_true",
+                   help="no per-sweep pictures: the CSV and the track picture only")
     o.add_argument("--complete-only", action="store_true",
                    help="skip partial sweeps (the first, if it began mid-sector, and the last)")
     o.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
     return p
-
-
-def label_colours(count: int) -> np.ndarray:
-    """A distinct bright BGR colour per label 1..count (row 0, background, is black)."""
-    hues = (np.arange(count + 1) * 0.618034 % 1.0 * 180).astype(np.uint8)
-    hsv = np.stack([hues, np.full(count + 1, 220, np.uint8), np.full(count + 1, 255, np.uint8)],
-                   axis=1)
-    colours = cv2.cvtColor(hsv[None], cv2.COLOR_HSV2BGR)[0]
-    colours[0] = 0
-    return colours
-
-
-def pictures(result: SweepResult) -> dict[str, np.ndarray]:
-    """The step-by-step pictures of one sweep, BGR uint8, as written to PNG."""
-    clustering = result.cluster_result
-    palette = label_colours(clustering.num_clusters)
-    intensity = cv2.applyColorMap(result.intensity_grid, cv2.COLORMAP_INFERNO)
-    clusters = (intensity * 0.5).astype(np.uint8)
-    mask = clustering.clusters > 0
-    clusters[mask] = palette[clustering.clusters[mask]]
-    for rank, found in enumerate(result.clusters, start=1):
-        centre = (int(round(found.col)), int(round(found.row)))
-        radius = max(2, int(round(found.radius_px)))
-        cv2.circle(clusters, centre, radius, (255, 255, 255), 1, cv2.LINE_8)
-        cv2.drawMarker(clusters, centre, (255, 255, 255), cv2.MARKER_CROSS, 6, 1)
-        cv2.putText(clusters, str(rank), (centre[0] + radius + 2, centre[1] + 4),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
-    return {
-        "input": intensity,
-        "segmented": cv2.cvtColor(result.grid * np.uint8(255), cv2.COLOR_GRAY2BGR),
-        "blocks": cv2.cvtColor(clustering.high_density_blocks * np.uint8(255), cv2.COLOR_GRAY2BGR),
-        "regions": palette[clustering.cluster_regions],
-        "clusters": clusters,
-    }
-
-
-def csv_rows(result: SweepResult, log_time: str) -> list[dict]:
-    rows = []
-    for rank, c in enumerate(result.clusters, start=1):
-        rows.append({
-            "scan_index": result.scan_index, "complete": int(result.complete), "log_time": log_time,
-            "rank": rank, "x_m": f"{c.x_m:.3f}", "y_m": f"{c.y_m:.3f}",
-            "lat": "" if c.lat is None else f"{c.lat:.8f}",
-            "lon": "" if c.lon is None else f"{c.lon:.8f}",
-            "radius_m": f"{c.radius_m:.3f}", "sonar_range_m": f"{c.sonar_range_m:.3f}",
-            "device_angle": c.device_angle, "row": f"{c.row:.2f}", "col": f"{c.col:.2f}",
-            "radius_px": f"{c.radius_px:.2f}", "range_m": f"{result.range_m:.3f}",
-            "block_width_px": result.block_width_px,
-        })
-    return rows
 
 
 def _config_from(args) -> DetectorConfig:
@@ -152,87 +112,123 @@ def _config_from(args) -> DetectorConfig:
     )
 
 
+def sonar_prefix(value: str) -> str:
+    """iPing360Device's rule: a non-empty prefix gets a trailing underscore, empty means none."""
+    value = value.strip()
+    return value if not value or value.endswith("_") else value + "_"
+
+
+def _bin_sweeps(args, pipeline: SweepPipeline, progress_write):
+    """A Ping Viewer log through the pipeline: (finished sweep, its time in log seconds) pairs."""
+    from auvplume.ping360.log import LogFormatError, read_log
+    from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, EmptyPing, MalformedPing, decode_ping
+
+    try:
+        reader = read_log(args.log)
+        records = list(reader)
+    except (OSError, LogFormatError) as exc:
+        raise SystemExit(f"cannot read {args.log}: {exc}") from None
+    pipeline.hold_still(*args.nav)
+    pipeline.set_sonar("TRANSMIT_ENABLE", 1)
+    seconds = []  # a ping's log time, by its stamp: pings are stamped 0, 1, 2... in log order
+    counts = {"bad": 0}
+
+    def with_time(finished):
+        return [(f, seconds[int(f.time)]) for f in finished]
+
+    for record in tqdm(records, unit="frame", desc=args.log.name, disable=args.quiet, file=sys.stderr):
+        if record.message_id not in (DEVICE_DATA, AUTO_DEVICE_DATA):
+            continue
+        try:
+            ping = decode_ping(record.frame)
+            pipeline.add_ping(ping, len(seconds))
+        except EmptyPing:
+            continue
+        except (MalformedPing, ValueError) as exc:
+            counts["bad"] += 1
+            progress_write(f"skipped a ping at {record.timestamp}: {exc}")
+            continue
+        seconds.append(record.seconds)
+        yield from with_time(pipeline.poll())
+    yield from with_time(pipeline.flush(partial=True))
+    if counts["bad"] or reader.bad_frames:
+        progress_write(f"skipped {counts['bad']} bad pings and {reader.bad_frames} bad frames")
+
+
+def _alog_sweeps(args, pipeline: SweepPipeline, progress_write, track: list):
+    """A mission log through the pipeline, as pPlumeDetector's mail: (finished sweep, time) pairs."""
+    from auvplume.moos.alog import read_alog
+
+    try:
+        log = read_alog(args.alog)
+    except OSError as exc:
+        raise SystemExit(f"cannot read {args.alog}: {exc.strerror or exc}") from None
+    entries = log.sorted_entries()
+    prefix = sonar_prefix(args.sonar_prefix)
+    if not any(e.name == prefix + "PING_DATA" for e in entries):
+        progress_write(f"{args.alog} holds no {prefix}PING_DATA")
+    nav = {}
+    for entry in entries:  # the track, as pPlumeDetector draws it
+        if entry.name in ("NAV_X", "NAV_Y") and isinstance(entry.value, float):
+            nav[entry.name] = entry.value
+            if len(nav) == 2 and (not track or np.hypot(nav["NAV_X"] - track[-1][0], nav["NAV_Y"] - track[-1][1])
+                                  >= TRACK_SPACING_M):
+                track.append((nav["NAV_X"], nav["NAV_Y"]))
+
+    def bad(entry, exc):
+        progress_write(f"skipped {entry.name} at {entry.time:.3f}: {exc}")
+
+    progress = tqdm(entries, unit="entry", desc=args.alog.name, disable=args.quiet, file=sys.stderr)
+    for finished in run_log(pipeline, progress, prefix, on_bad_entry=bad):
+        yield finished, finished.time
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from auvplume.ping360.log import LogFormatError, read_log
-    from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, MalformedPing, decode_ping
 
     def fail(text: str) -> int:
         print(f"auvplume detect: {text}", file=sys.stderr)
         return 2
 
     try:
-        config = _config_from(args)
-        detector = Detector(config, origin=tuple(args.origin) if args.origin else None)
+        pipeline = SweepPipeline(_config_from(args), origin=tuple(args.origin) if args.origin else None)
+        SweepTracker(*(args.sector or (None, None)), num_steps=args.num_steps)  # says what is wrong
         if args.sector:
-            detector.set_sector(args.sector[0], args.sector[1], args.num_steps)
+            pipeline.set_sector(*args.sector, steps=args.num_steps)
         else:
-            detector.set_sector(None, None, args.num_steps)
+            pipeline.set_sector(steps=args.num_steps)
     except ValueError as exc:
         return fail(str(exc))
-    try:
-        reader = read_log(args.log)
-        records = list(reader)
-    except (OSError, LogFormatError) as exc:
-        return fail(f"cannot read {args.log}: {exc}")
-
-    out = args.out if args.out is not None else Path(f"{args.log.stem}_detect")
+    source = args.log if args.log is not None else args.alog
+    out = args.out if args.out is not None else Path(f"{source.stem}_detect")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return fail(f"cannot create {out}: {exc}")
-    nav = NavState(*args.nav)
-    sector = tuple(args.sector) + (args.num_steps,) if args.sector else None
-    sweeps = clusters = bad_pings = 0
-    csv_path = out / "clusters.csv"
-    with open(csv_path, "w", newline="") as f:
-        writer = csv.DictWriter(f, CSV_FIELDS)
-        writer.writeheader()
-
-        def emit(sweep, log_time):
-            nonlocal sweeps, clusters
-            if sweep is None or (args.complete_only and not sweep.complete):
-                return
-            result = detector.process(sweep)
+    writer = ProductWriter(out, save_images=not args.no_images)
+    records, track, sweeps = [], [], 0
+    write = lambda text: tqdm.write(text, file=sys.stderr)
+    sweeps_of = (_bin_sweeps(args, pipeline, write) if args.log is not None
+                 else _alog_sweeps(args, pipeline, write, track))
+    try:
+        for finished, log_time in sweeps_of:
+            if args.complete_only and not finished.sweep.complete:
+                continue
+            result = finished.process()
             sweeps += 1
-            clusters += len(result.clusters)
-            writer.writerows(csv_rows(result, log_time))
-            if not args.no_images:
-                for name, image in pictures(result).items():
-                    cv2.imwrite(str(out / f"sweep_{result.scan_index:04d}_{name}.png"), image)
-
-        log_time = ""
-        progress = tqdm(records, unit="frame", desc=args.log.name, disable=args.quiet,
-                        file=sys.stderr)
-        for record in progress:
-            if record.message_id not in (DEVICE_DATA, AUTO_DEVICE_DATA):
-                continue
-            log_time = record.timestamp
-            try:
-                ping = decode_ping(record.frame)
-            except MalformedPing as exc:
-                if "no echo data" not in str(exc):
-                    bad_pings += 1
-                    progress.write(f"skipped a ping at {log_time}: {exc}", file=sys.stderr)
-                continue
-            if not args.sector and ping.message_id == AUTO_DEVICE_DATA and ping.num_steps:
-                wanted = (ping.start_angle % 400, ping.stop_angle % 400, ping.num_steps)
-                if wanted != sector:
-                    sector = wanted
-                    detector.set_sector(*wanted)
-            try:
-                sweep = detector.add_ping(ping, nav)
-            except ValueError as exc:
-                bad_pings += 1
-                progress.write(f"skipped a ping at {log_time}: {exc}", file=sys.stderr)
-                continue
-            emit(sweep, log_time)
-        emit(detector.flush(), log_time)
+            records += cluster_records(finished, result, time=log_time)
+            writer.save_sweep(finished, result)
+    except SystemExit as exc:
+        return fail(str(exc))
+    except ValueError as exc:
+        return fail(str(exc))
+    csv_path = writer.write_csv(records)
+    if args.log is not None:
+        track = [tuple(args.nav[:2])]
+    writer.write_track_picture(np.array(track, float), records)
     if not args.quiet:
-        print(f"{sweeps} sweeps, {clusters} clusters -> {csv_path}"
-              + ("" if args.no_images else f" and {sweeps * len(PICTURES)} PNGs in {out}"))
-        if bad_pings or reader.bad_frames:
-            print(f"skipped {bad_pings} bad pings and {reader.bad_frames} bad frames")
+        print(f"{sweeps} sweeps, {len(records)} clusters -> {csv_path}"
+              + ("" if args.no_images else f" and per-sweep pictures in {out}"))
     return 0
 
 

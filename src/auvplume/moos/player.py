@@ -22,7 +22,11 @@ uPlayback's lossy behaviours (moos-ivp-formats.md §2.1) and what this player do
   in MOOS seconds (warp 0: the log's own spacing), not with the moment its line was parsed, so
   time differences between replayed messages are exactly the logged ones.
 
-``--exclude-source`` does what unticking a source in uPlayback does.
+``--exclude-source`` does what unticking a source in uPlayback does. ``--order uplayback``
+reproduces what the stock uPlayback does to order and stamps instead (:func:`uplayback_order`),
+so its effect on an app can be tried without the GUI; binaries are still replayed (the stock
+uPlayback drops them all: it looks for ``File=`` only at the start of the value or after a
+comma, and pLogger writes ``<MOOS_BINARY>File=...``).
 """
 
 from __future__ import annotations
@@ -55,6 +59,33 @@ def split_source(logged: str) -> tuple[str, str, str]:
     return src, aux, community
 
 
+def uplayback_order(entries: list[LogEntry], warp: float, tick: float = PLAYBACK_TIME_PERIOD):
+    """(delay, entry) in the order and with the stamps the stock uPlayback gives ``entries``.
+
+    uPlayback posts one batch per ``tick`` of wall time: the entries logged in that tick's
+    ``warp * tick`` seconds of log time, newest first, every one stamped with the moment of
+    posting (``delay``: wall seconds from the start), not with its logged time.
+
+    >>> log = [LogEntry(t, "X", "src", t) for t in (0.0, 0.004, 0.012)]
+    >>> [(round(delay, 3), e.time) for delay, e in uplayback_order(log, warp=1.0)]
+    [(0.01, 0.004), (0.01, 0.0), (0.02, 0.012)]
+    """
+    if not entries:
+        return
+    if warp <= 0:
+        raise ValueError(f"warp must be positive, got {warp!r}")
+    t_start = entries[0].time
+    batch, batch_tick = [], 0
+    for entry in entries:
+        index = int((entry.time - t_start) // (warp * tick))
+        if index != batch_tick and batch:
+            yield from (((batch_tick + 1) * tick, e) for e in reversed(batch))
+            batch = []
+        batch_tick = index
+        batch.append(entry)
+    yield from (((batch_tick + 1) * tick, e) for e in reversed(batch))
+
+
 def select(entries: list[LogEntry], start: float | None, end: float | None,
            exclude_sources: set[str], only_vars: set[str] | None) -> list[LogEntry]:
     chosen = []
@@ -71,8 +102,9 @@ def select(entries: list[LogEntry], start: float | None, end: float | None,
 
 class Player:
     def __init__(self, entries: list[LogEntry], logstart: float, warp: float, host: str, port: int,
-                 name: str, progress: bool | None):
+                 name: str, progress: bool | None, order: str = "logged"):
         self.entries = entries
+        self.order = order
         self.logstart = logstart
         self.warp = warp
         self.host, self.port, self.name = host, port, name
@@ -115,16 +147,19 @@ class Player:
                    else not self.progress, file=sys.stderr)
         t_start = self.entries[0].time if self.entries else 0.0
         scale = 1.0 / self.warp if self.warp > 0 else 1.0
+        if self.order == "uplayback":
+            schedule = uplayback_order(self.entries, self.warp)
+        else:
+            schedule = (((entry.time - t_start) * scale, entry) for entry in self.entries)
         moos_start = pymoos.time()
         wall_start = _time.monotonic()
         moos_warp = pymoos.get_moos_timewarp()
         last_clock_post = -1.0
         playback_posts = 0
         try:
-            for entry in self.entries:
+            for offset, entry in schedule:
                 if self.stop.is_set():
                     break
-                offset = (entry.time - t_start) * scale
                 if self.warp > 0:
                     delay = offset - (_time.monotonic() - wall_start)
                     if delay > 0 and self.stop.wait(delay):
@@ -181,6 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exclude-source", nargs="+", default=[], metavar="SRC",
                    help="do not replay entries from these sources (apps you run live)")
     p.add_argument("--vars", nargs="+", metavar="VAR", help="replay only these variables")
+    p.add_argument("--order", choices=("logged", "uplayback"), default="logged",
+                   help="logged (default): in time order, each stamped with its logged time; "
+                        "uplayback: as the stock uPlayback, one batch per 10 ms tick, newest first, "
+                        "stamped when posted")
     p.add_argument("--blog", help="the .blog to read binary entries from (default: the one the log names)")
     progress = p.add_mutually_exclusive_group()
     progress.add_argument("--progress", dest="progress", action="store_true", default=None,
@@ -194,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.warp < 0:
         print(f"{PROG}: --warp must be >= 0", file=sys.stderr)
+        return 2
+    if args.order == "uplayback" and args.warp == 0:
+        print(f"{PROG}: --order uplayback needs a --warp above 0", file=sys.stderr)
         return 2
     if args.start is not None and args.end is not None and args.end < args.start:
         print(f"{PROG}: --end is before --start", file=sys.stderr)
@@ -210,7 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     if not entries:
         say("nothing to replay")
         return 0
-    player = Player(entries, log.logstart or 0.0, args.warp, args.host, args.port, args.name, args.progress)
+    player = Player(entries, log.logstart or 0.0, args.warp, args.host, args.port, args.name, args.progress,
+                    args.order)
 
     def on_signal(signum, _frame):
         player.stop.set()

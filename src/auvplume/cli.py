@@ -15,7 +15,7 @@ SUBCOMMANDS = {
     "nsplug": ("auvplume.moos.nsplug", "expand a mission template: nsplug in.moos out.moos -f KEY=VAL ..."),
     "log": ("auvplume.moos.logger", "log a community to .alog/.blog (pLogger)"),
     "replay": ("auvplume.moos.player", "publish an .alog back into a MOOSDB (uPlayback, headless)"),
-    "detect": ("auvplume.detection.offline", "run the plume detector over a recorded Ping360 log"),
+    "detect": ("auvplume.detection.offline", "run the plume detector over a Ping360 log or a mission .alog"),
     "ping360": ("auvplume.ping360.cli", "Ping360 tools: read a log, simulate a device"),
     "demo": ("auvplume.demo", "run the simulated plume mission end to end and summarise it"),
 }

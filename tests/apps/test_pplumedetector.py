@@ -544,9 +544,9 @@ def test_live_sonar_run_logged_and_replayed(tmp_path):
                                       "--no-images", "-q", "-o", out),
                      log_path=tmp_path / "detect.log") as detect:
         assert detect.wait(120) == 0, detect.output()
-    rows = list(csv.DictReader((out / "clusters.csv").open()))
+    rows = list(csv.DictReader((out / "cluster_centers.csv").open()))
     for scan, listed in enumerate(replayed, start=1):
-        offline = sorted((r for r in rows if int(r["scan_index"]) == scan), key=lambda r: int(r["rank"]))
+        offline = sorted((r for r in rows if int(r["scan"]) == scan), key=lambda r: int(r["rank"]))
         ours = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
         assert len(offline) == len(ours), (scan, listed, offline)
         for (x, y, r), row in zip(ours, offline):

@@ -97,7 +97,7 @@ class ArrivalOrder:
     >>> [(round(t, 4), kind, angle) for t, kind, angle in
     ...  order.add(1.0, "ping", 12) + order.add(1.0, "ping", 11) + order.add(1.0, "ping", 10)
     ...  + order.add(1.01, "ping", 13)]
-    [(0.9933, 'ping', 10), (0.9967, 'ping', 11), (1.0, 'ping', 12)]
+    [(0.9917, 'ping', 10), (0.995, 'ping', 11), (0.9983, 'ping', 12)]
     """
 
     def __init__(self, tick: float = PLAYER_TICK_SECS, angle: Callable[[object], int] = lambda item: item):

@@ -28,6 +28,7 @@ setup(
     + [f"auvplume.apps.{name}" for name in APPS],
     package_data={
         "auvplume.apps.iPing360Device": ["Ping360.ini"],
+        "auvplume.view": ["static/*.html", "static/*.js", "static/*.css"],
         "auvplume.apps": ["*/README.md", "*/*.moos"],
         "auvplume.missions": ["*/*.moos", "*/*.bhv", "*/*.ini", "*/*.json", "*/README.md", "README.md"],
     },

@@ -81,6 +81,8 @@ class ProbMapper(MOOSApp):
         Var("SAMPLE_REQ", "string", "'true' with a sample waypoint, 'false' when no cell reaches "
             "min_probability"),
         Var("RETURN_REQ", "string", "'true' when there is no survey or sample waypoint"),
+        Var("PROB_MAP_FILE", "string", "Path of the saved map's CSV (prob_map_<time>.csv, the PNG "
+            "beside it), posted when it is saved: auvplume view draws it"),
     ]
 
     # -- start-up ------------------------------------------------------------------------------
@@ -222,6 +224,7 @@ class ProbMapper(MOOSApp):
         except OSError as exc:
             self._error(f"could not save the map: {exc}")
             return
+        self.notify("PROB_MAP_FILE", str(self.saved[1].resolve()))
         self.report_event(f"map saved: {self.saved[0]} and {self.saved[1].name}")
 
     # -- loop, shutdown, appcast ---------------------------------------------------------------

@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "replay": ("auvplume.moos.player", "publish an .alog back into a MOOSDB (uPlayback, headless)"),
     "detect": ("auvplume.detection.offline", "run the plume detector over a Ping360 log or a mission .alog"),
     "ping360": ("auvplume.ping360.cli", "Ping360 tools: read a log, simulate a device"),
+    "view": ("auvplume.view.cli", "serve the operator's web page: sonar, map, modes, apps (live or --alog)"),
     "demo": ("auvplume.demo", "run the simulated plume mission end to end and summarise it"),
 }
 

@@ -81,11 +81,10 @@ class Summary:
 
 
 def _points(polygon: str) -> list[tuple[float, float]]:
-    from auvplume.sim.geometry import PointSpecError, parse_points
+    from auvplume.sim.geometry import PointSpecError, parse_update_points
 
-    text = polygon.split("=", 1)[1] if polygon.strip().lower().startswith(("polygon", "points")) else polygon
     try:
-        return parse_points(text)
+        return parse_update_points(polygon)
     except PointSpecError:
         return []
 

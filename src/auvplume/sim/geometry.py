@@ -67,6 +67,18 @@ def parse_points(spec: str) -> list[Point]:
     return points
 
 
+def parse_update_points(update: str) -> list[Point]:
+    """Points of a behaviour update such as ``SURVEY_UPDATES = "polygon = 50,150 : 60,160"``.
+
+    >>> parse_update_points("points = 1,2 : 3,4")
+    [(1.0, 2.0), (3.0, 4.0)]
+    """
+    key, eq, rest = update.partition("=")
+    if eq and key.strip().lower() in ("polygon", "points", "point"):
+        return parse_points(rest)
+    return parse_points(update)
+
+
 def lawnmower(fields: dict[str, str]) -> list[Point]:
     """Lanes across a width x height box centred on x, y; rows=north-south runs lanes N-S."""
     x, y = _number(fields, "x"), _number(fields, "y")

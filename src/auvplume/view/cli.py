@@ -1,0 +1,158 @@
+"""``auvplume view``: the operator's page, live from a MOOSDB or over a finished ``.alog``.
+
+Live, it is an ordinary MOOS client (pymoos' API, ``uAuvplumeView``): it registers for every
+variable, asks every app for its appcast (``APPCAST_REQ``) and hands the mail to the web server.
+"""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+import threading
+import webbrowser
+from pathlib import Path
+
+from auvplume.moos.mission import ConfigError, MissionFile
+from auvplume.view.server import ViewServer, bind, serve
+from auvplume.view.state import MissionState, SonarMount, Timeline, mount_from_mission
+
+PROG = "auvplume view"
+CLIENT_NAME = "uAuvplumeView"
+DEFAULT_HTTP_PORT = 8360
+APPCAST_PERIOD = 2.0      # MOOS seconds between APPCAST_REQ posts (uMAC's cadence)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description=(
+        "Serve a web page showing the mission live: the sonar fan, the map (track, detections, "
+        "survey and sample waypoints, PAH, pProbMapper's map), MODE and the mission flags, the "
+        "apps' states and appcasts. With --alog, the same page over a finished log."))
+    p.add_argument("mission", nargs="?", help="mission file (.moos): ServerHost/ServerPort, MOOSTimeWarp and "
+                                              "pPlumeDetector's sonar mount")
+    p.add_argument("--port", "--moos_port", type=int, help="MOOSDB port (default: ServerPort, else 9000)")
+    p.add_argument("--moos-host", "--moos_host", help="MOOSDB host (default: ServerHost, else localhost)")
+    p.add_argument("--http-port", type=int, default=DEFAULT_HTTP_PORT,
+                   help="port of the page (default: %(default)s; 0 for any free port)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address the page is served on (default: %(default)s, this machine only; "
+                        "0.0.0.0 shares it with the network)")
+    p.add_argument("--alog", type=Path, help="show this finished log (with a time slider) instead of a MOOSDB")
+    p.add_argument("--open", action="store_true", help="open the page in the default web browser")
+    p.add_argument("--lifetime", type=float, help="stop after this many seconds")
+    return p
+
+
+def run_moos_client(server: ViewServer, host: str, port: int):
+    """Connect as ``uAuvplumeView``; mail and connection changes go to ``server``."""
+    from auvplume import moos as pymoos
+
+    comms = pymoos.comms()
+    comms.set_quiet(True)
+    stop = threading.Event()
+    request = f"node=all,app=all,duration={2 * APPCAST_PERIOD:g},key={CLIENT_NAME},thresh=any"
+
+    def on_connect():
+        comms.register("*", "*", 0.0)
+        comms.notify("APPCAST_REQ", request)
+        server.post_connected(True)
+        return True
+
+    def on_disconnect():
+        server.post_connected(False)
+        return True
+
+    def on_mail():
+        mail = []
+        for msg in comms.fetch():
+            if msg.is_binary():
+                value = msg.binary_data()
+            elif msg.is_double():
+                value = msg.double()
+            else:
+                value = msg.string()
+            mail.append((msg.key(), value, msg.time(), msg.source()))
+        server.post_mail(mail)
+        return True
+
+    def ask_for_appcasts():
+        while not stop.wait(APPCAST_PERIOD / pymoos.get_moos_timewarp()):
+            if comms.is_connected():
+                comms.notify("APPCAST_REQ", request)
+
+    comms.set_on_connect_callback(on_connect)
+    comms.set_on_disconnect_callback(on_disconnect)
+    comms.set_on_mail_callback(on_mail)
+    comms.run(host, port, CLIENT_NAME)
+    threading.Thread(target=ask_for_appcasts, name="appcast requests", daemon=True).start()
+
+    def close():
+        stop.set()
+        comms.close(True)
+    return close
+
+
+def survey_width(mission) -> float:
+    """pSurveyPlanner's survey area width: the side of the survey squares drawn on the map."""
+    from auvplume.apps.pSurveyPlanner.app import DEFAULT_SURVEY_AREA_WIDTH
+
+    block = mission.process_config("pSurveyPlanner") if mission else None
+    return block.get_float("survey_area_width", DEFAULT_SURVEY_AREA_WIDTH) if block else DEFAULT_SURVEY_AREA_WIDTH
+
+
+def load_timeline(alog: Path, mount: SonarMount) -> Timeline:
+    from auvplume.moos.alog import read_alog
+
+    log = read_alog(alog)
+    state = MissionState(mount, map_dirs=(alog.parent, alog.parent.parent))
+    return Timeline.from_entries(log.sorted_entries(), state)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    mission = None
+    try:
+        if args.mission:
+            mission = MissionFile.load(args.mission)
+        mount = mount_from_mission(mission) if mission else SonarMount()
+        if args.alog:
+            timeline = load_timeline(args.alog, mount)
+            server = ViewServer(timeline.state, f"log {args.alog}", timeline, survey_width(mission))
+            moos_host = moos_port = None
+        else:
+            from auvplume import moos as pymoos
+
+            if mission:
+                pymoos.set_moos_timewarp(mission.time_warp)
+            moos_host = args.moos_host or (mission.server_host if mission else "localhost")
+            moos_port = args.port or (mission.server_port if mission else 9000)
+            server = ViewServer(MissionState(mount), f"MOOSDB {moos_host}:{moos_port}",
+                                survey_width=survey_width(mission))
+        sock = bind(args.host, args.http_port)
+    except (ConfigError, OSError) as err:
+        print(f"{PROG}: {err}", file=sys.stderr)
+        return 2
+    host, port = sock.getsockname()[:2]
+    url = f"http://{'[' + host + ']' if ':' in host else host}:{port}/"
+    close_client = None
+
+    def started():
+        nonlocal close_client
+        where = "this machine only" if host in ("127.0.0.1", "::1") else f"every interface of {host}"
+        print(f"{PROG}: serving {url} (bound to {host}: {where}); showing {server.source}", flush=True)
+        if moos_port is not None:
+            close_client = run_moos_client(server, moos_host, moos_port)
+        if args.open:
+            webbrowser.open(url)
+
+    try:
+        asyncio.run(serve(server, sock, args.lifetime, started))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if close_client is not None:
+            close_client()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -7,10 +7,12 @@ import urllib.request
 import numpy as np
 import pytest
 
-from auvplume.view.state import BEAM_BINS, FLAGS, MissionState, SonarMount
+from auvplume.detection.geometry import SonarMount
+from auvplume.view.state import BEAM_BINS, FLAGS, MissionState, SonarSetup
 from auvplume.view.scripted import DETECTION, SAMPLE, SONAR_PREFIX, SURVEY, ping_frame
 
 pytestmark = pytest.mark.timeout(120)
+MOUNT = SonarSetup(SonarMount(200, True), 3.0, 0.0)   # pPlumeDetector's defaults
 
 
 def test_the_page_and_its_script_are_served_from_the_package(view):
@@ -138,20 +140,20 @@ def test_malformed_values_are_shown_as_such_and_the_stream_goes_on(view, scripte
 ])
 def test_a_value_of_the_wrong_type_is_reported_not_raised(name, value):
     """The MOOSDB keeps a variable's type, but nothing says the first value had the right one."""
-    state = MissionState()
+    state = MissionState(MOUNT)
     (event,) = state.feed(name, value, 3.0, "uOdd")
     assert event["k"] == "bad" and event["name"] == name and event["src"] == "uOdd" and event["error"]
     assert state.history == [event]
 
 
 def test_a_bad_time_stamp_is_reported_not_raised():
-    (event,) = MissionState().feed("MODE", "ACTIVE", float("nan"))
+    (event,) = MissionState(MOUNT).feed("MODE", "ACTIVE", float("nan"))
     assert event["k"] == "bad" and event["t"] == 0.0 and "time" in event["error"]
 
 
 def test_sonar_mount_maps_device_angles_to_bearings_from_the_bow():
-    assert SonarMount().bearing(200) == 0 and SonarMount().bearing(100) == 300
-    assert SonarMount(bow_angle=0, clockwise=False).bearing(100) == 300
-    state = MissionState(SonarMount(bow_angle=0))
+    assert MOUNT.bearing(200) == 0 and MOUNT.bearing(100) == 300
+    assert SonarSetup(SonarMount(0, False), 3, 0).bearing(100) == 300
+    state = MissionState(SonarSetup(SonarMount(0, True), 3, 0))
     (ping,) = state.feed("PING_DATA", ping_frame(100), 1.0)
     assert ping["prefix"] == "(none)" and ping["bearing"] == 100

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from auvplume.moos.mission import ConfigError, MissionFile
 from auvplume.view.server import ViewServer, bind, serve
-from auvplume.view.state import MissionState, SonarMount, Timeline, mount_from_mission
+from auvplume.detection.geometry import SonarMount
+from auvplume.view.state import MissionState, SonarSetup, Timeline
 
 PROG = "auvplume view"
 CLIENT_NAME = "uAuvplumeView"
@@ -91,19 +92,36 @@ def run_moos_client(server: ViewServer, host: str, port: int):
     return close
 
 
+def app_parameter(mission, app, name: str):
+    """An app's parameter as the mission's ProcessConfig block sets it, else the app's default."""
+    param = next(p for p in app.PARAMETERS if p.name == name)
+    block = mission.process_config(app.NAME) if mission else None
+    if not block:
+        return param.default
+    read = {"double": block.get_float, "int": block.get_int, "bool": block.get_bool}.get(param.type, block.get)
+    return read(name, param.default)
+
+
+def sonar_setup(mission) -> SonarSetup:
+    from auvplume.apps.pPlumeDetector.app import PlumeDetector
+
+    bow, clockwise, x, y = (app_parameter(mission, PlumeDetector, name) for name in (
+        "sonar_bow_angle", "sonar_clockwise", "instrument_offset_x", "instrument_offset_y"))
+    return SonarSetup(SonarMount(bow, clockwise), x, y)
+
+
 def survey_width(mission) -> float:
-    """pSurveyPlanner's survey area width: the side of the survey squares drawn on the map."""
-    from auvplume.apps.pSurveyPlanner.app import DEFAULT_SURVEY_AREA_WIDTH
+    """The side of the survey squares drawn on the map: pSurveyPlanner's survey_area_width."""
+    from auvplume.apps.pSurveyPlanner.app import SurveyPlanner
 
-    block = mission.process_config("pSurveyPlanner") if mission else None
-    return block.get_float("survey_area_width", DEFAULT_SURVEY_AREA_WIDTH) if block else DEFAULT_SURVEY_AREA_WIDTH
+    return app_parameter(mission, SurveyPlanner, "survey_area_width")
 
 
-def load_timeline(alog: Path, mount: SonarMount) -> Timeline:
+def load_timeline(alog: Path, sonar: SonarSetup) -> Timeline:
     from auvplume.moos.alog import read_alog
 
     log = read_alog(alog)
-    state = MissionState(mount, map_dirs=(alog.parent, alog.parent.parent))
+    state = MissionState(sonar, map_dirs=(alog.parent, alog.parent.parent))
     return Timeline.from_entries(log.sorted_entries(), state)
 
 
@@ -113,9 +131,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.mission:
             mission = MissionFile.load(args.mission)
-        mount = mount_from_mission(mission) if mission else SonarMount()
+        sonar = sonar_setup(mission)
         if args.alog:
-            timeline = load_timeline(args.alog, mount)
+            timeline = load_timeline(args.alog, sonar)
             server = ViewServer(timeline.state, f"log {args.alog}", timeline, survey_width(mission))
             moos_host = moos_port = None
         else:
@@ -125,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
                 pymoos.set_moos_timewarp(mission.time_warp)
             moos_host = args.moos_host or (mission.server_host if mission else "localhost")
             moos_port = args.port or (mission.server_port if mission else 9000)
-            server = ViewServer(MissionState(mount), f"MOOSDB {moos_host}:{moos_port}",
+            server = ViewServer(MissionState(sonar), f"MOOSDB {moos_host}:{moos_port}",
                                 survey_width=survey_width(mission))
         sock = bind(args.host, args.http_port)
     except (ConfigError, OSError) as err:

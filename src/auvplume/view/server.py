@@ -15,7 +15,6 @@ import asyncio
 import json
 import math
 import socket
-from dataclasses import asdict
 from importlib import resources
 
 from aiohttp import WSMsgType, web
@@ -89,7 +88,7 @@ class ViewServer:
     def hello(self) -> dict:
         mode = "live" if self.timeline is None else "log"
         span = list(self.timeline.span) if self.timeline is not None else None
-        return {"k": "hello", "mode": mode, "source": self.source, "mount": asdict(self.state.mount),
+        return {"k": "hello", "mode": mode, "source": self.source, "mount": self.state.sonar.to_json(),
                 "span": span, "connected": self.connected, "flags": FLAGS, "app_suffixes": APP_SUFFIXES,
                 "survey_width": self.survey_width}
 

@@ -13,11 +13,12 @@ import bisect
 import csv
 import math
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
 from auvplume.sim.geometry import PointSpecError, parse_update_points
@@ -46,19 +47,23 @@ TRACK_STEP_M = 0.5       # a nav fix joins the track after this much movement...
 TRACK_PERIOD_S = 0.5     # ...or this much MOOS time
 
 
-@dataclass
-class SonarMount:
-    """How the head sits on the vehicle (pPlumeDetector's parameters of the same names)."""
+@dataclass(frozen=True)
+class SonarSetup:
+    """Where the head sits on the vehicle: pPlumeDetector's sonar_bow_angle and sonar_clockwise
+    (the detector's own ``SonarMount``) and instrument_offset_x/_y (m forward / starboard of the
+    nav reference)."""
 
-    bow_angle: float = 200.0       # device gradians pointing at the bow
-    clockwise: bool = True         # device angles increase clockwise seen from above
-    offset_x: float = 3.0          # sonar forward of the nav reference, m
-    offset_y: float = 0.0          # sonar starboard of the nav reference, m
+    mount: SonarMount
+    offset_x: float
+    offset_y: float
 
-    def bearing(self, device_angle: float) -> float:
-        """Gradians clockwise from the bow (0..400) of a device angle."""
-        sense = 1.0 if self.clockwise else -1.0
-        return ((device_angle - self.bow_angle) * sense) % GRADIANS
+    def bearing(self, device_angle: int) -> int:
+        """Gradians clockwise from the bow (0..399) of a device angle."""
+        return int(self.mount.bearing_grads(device_angle))
+
+    def to_json(self) -> dict:
+        return {"bow_angle": self.mount.bow, "clockwise": self.mount.clockwise,
+                "offset_x": self.offset_x, "offset_y": self.offset_y}
 
 
 def shown(value) -> str:
@@ -121,8 +126,8 @@ class MissionState:
     its file name (the folder of an ``.alog``), since its path was written on another machine.
     """
 
-    def __init__(self, mount: SonarMount | None = None, map_dirs: tuple[Path, ...] = ()):
-        self.mount = mount or SonarMount()
+    def __init__(self, sonar: SonarSetup, map_dirs: tuple[Path, ...] = ()):
+        self.sonar = sonar
         self.map_dirs = tuple(Path(d) for d in map_dirs)
         self.history: list[dict] = []
         self.beams: dict[tuple[str, int], dict] = {}
@@ -273,7 +278,7 @@ class MissionState:
             raise ValueError(f"ping at angle {ping.angle} has no range (sample period {ping.sample_period})")
         bins = beam_bins(ping.data)
         return [{"k": "ping", "t": time, "prefix": prefix.rstrip("_") or "(none)",
-                 "angle": ping.angle, "bearing": int(round(self.mount.bearing(ping.angle))) % GRADIANS,
+                 "angle": ping.angle, "bearing": self.sonar.bearing(ping.angle),
                  "step": int(min(max(steps, 1), 50)), "range": _round(range_m, 2),
                  "bins": base64.b64encode(bins.tobytes()).decode("ascii")}]
 
@@ -309,18 +314,3 @@ class Timeline:
         for ping in reversed(self.pings[max(0, end - max_pings):end]):
             latest.setdefault((ping["prefix"], ping["bearing"]), ping)
         return sorted(latest.values(), key=lambda e: e["t"])
-
-
-def mount_from_mission(mission) -> SonarMount:
-    """The sonar mount of the mission's pPlumeDetector block (defaults where it says nothing)."""
-    block = mission.process_config("pPlumeDetector")
-    defaults = asdict(SonarMount())
-    keys = {"bow_angle": "sonar_bow_angle", "clockwise": "sonar_clockwise",
-            "offset_x": "instrument_offset_x", "offset_y": "instrument_offset_y"}
-    values = {}
-    for field, key in keys.items():
-        if field == "clockwise":
-            values[field] = block.get_bool(key, defaults[field]) if block else defaults[field]
-        else:
-            values[field] = block.get_float(key, defaults[field]) if block else defaults[field]
-    return SonarMount(**values)

@@ -130,3 +130,89 @@ def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(f
     expected = [e.value for e in logged if e.time <= end]
     # each beam is georeferenced with the nav at its own ping time, so mail order does not matter
     assert replayed == expected
+
+
+# --------------------------------------------------------------------------------------------
+# offline == replay == live, and the stock uPlayback's order (issues 10 and 16)
+
+
+def centre_lists(log) -> list[str]:
+    """The live run's PLUME_DETECTOR_CLUSTER_CENTERS_LIST, one per sweep (empty when none)."""
+    return [e.value for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"]
+
+
+def pipeline_sweeps(entries):
+    """pPlumeDetector's pipeline over the entries as delivered: (finished sweep, result) pairs."""
+    from auvplume.detection.pipeline import SweepPipeline, run_log
+
+    pipeline = SweepPipeline()
+    return [(finished, finished.process()) for finished in run_log(pipeline, entries)], pipeline
+
+
+def test_detect_over_the_mission_log_gives_the_live_detections(full_run, tmp_path):
+    from auvplume.apps.pPlumeDetector.app import centers_list
+
+    _, alog = full_run
+    log = entries(alog)
+    live = centre_lists(log)
+    assert any(live)
+    offline = [centers_list(result.clusters) for _, result in pipeline_sweeps(log)[0]]
+    assert offline[:len(live)] == live and len(offline) - len(live) <= 1
+    # and the command line, with its CSV
+    out = tmp_path / "detect"
+    run = subprocess.run([sys.executable, "-m", "auvplume", "detect", "--alog", str(alog), "-o", str(out),
+                          "--no-images", "-q"], capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stderr
+    import csv
+
+    rows = list(csv.DictReader((out / "cluster_centers.csv").open()))
+    for scan, listed in enumerate(live, start=1):
+        ours = [r for r in rows if int(r["scan"]) == scan]
+        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        assert len(ours) == len(theirs), (scan, listed)
+        for row, (x, y, r) in zip(ours, theirs):
+            assert (float(row["x_m"]), float(row["y_m"]), float(row["radius_m"])) == pytest.approx((x, y, r), abs=0.006)
+
+
+@pytest.mark.parametrize("warp", [1, 10, 50])
+def test_the_mission_in_uplaybacks_order_gives_the_live_detections(full_run, warp):
+    """Per 10 ms at warp W the tick's entries newest first, restamped on delivery (issue 16)."""
+    from auvplume.moos.alog import LogEntry
+    from auvplume.moos.player import uplayback_order
+
+    _, alog = full_run
+    log = entries(alog)
+    live = centre_lists(log)
+    inputs = [e for e in log if e.name.startswith(("NAV_", "SONAR_"))]
+    delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
+    sweeps, pipeline = pipeline_sweeps(delivered)
+    assert len(sweeps) - len(live) in (0, 1)  # same scans (the last may not have been published live)
+    nav = {name: [(e.time, e.value) for e in log if e.name == name] for name in ("NAV_X", "NAV_Y", "NAV_HEADING")}
+    errors = []
+    for (finished, result), listed in zip(sweeps, live):
+        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        assert len(result.clusters) == len(theirs), (finished.scan, listed)
+        for cluster, (x, y, _) in zip(result.clusters, theirs):
+            errors.append(math.hypot(cluster.x_m - x, cluster.y_m - y))
+            # Within a tick only the order survives, so the error is at most what the vehicle
+            # moved in one tick of log time (at warp 1, 10 ms: nothing at 2 decimals).
+            t = finished.sweep.times[cluster.device_angle] * warp + inputs[0].time
+            tick = 0.01 * warp
+            moved = max(abs(_at(nav["NAV_HEADING"], t + tick) - _at(nav["NAV_HEADING"], t - tick)) % 360, 0.0)
+            moved = min(moved, 360 - moved)
+            shift = math.hypot(_at(nav["NAV_X"], t + tick) - _at(nav["NAV_X"], t - tick),
+                               _at(nav["NAV_Y"], t + tick) - _at(nav["NAV_Y"], t - tick))
+            bound = 0.05 + shift + math.radians(moved) * cluster.sonar_range_m
+            assert errors[-1] <= bound, (finished.scan, errors[-1], bound)
+    assert errors and sorted(errors)[len(errors) // 2] <= 0.05, errors
+    if warp > 1:
+        assert pipeline.order.reordered_batches
+
+
+def _at(series, t):
+    times = [s[0] for s in series]
+    import bisect
+
+    i = min(max(bisect.bisect_left(times, t), 1), len(series) - 1)
+    (t0, v0), (t1, v1) = series[i - 1], series[i]
+    return v0 if t1 == t0 else v0 + (v1 - v0) * (t - t0) / (t1 - t0)

@@ -25,9 +25,8 @@ from auvplume import moos as pymoos
 from auvplume.detection import Detector, DetectorConfig, SonarMount
 from auvplume.detection.navigation import NavHistory
 from auvplume.apps.conventions import StateVars, default_log_dir
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.mail import sonar_prefix
-from auvplume.moos.mission import ConfigError
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
 
 try:  # installed as auvplume.apps.pPlumeDetector; also importable straight from apps/
@@ -41,14 +40,12 @@ STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_E
 # Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
 SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
-OTHER_INPUTS = ("NAV_X", "NAV_Y", "NAV_HEADING", "LAT_ORIGIN", "LONG_ORIGIN",
-                "PLUME_DETECTOR_CSV_WRITE_CMD")
-NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}
 NAV_WAIT_SECS = 1.0       # MOOS seconds a finished sweep waits for the nav after its last beam
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 TRACK_MAX_POINTS = 200_000
-FLAG_VALUES = {"true": 1.0, "false": 0.0}
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
+MIN_RANGE_M = 0.1         # a [PREFIX_]RANGE below this (or NaN/inf) is refused
+SPEED_OF_SOUND_LIMITS = (1300.0, 1800.0)  # m/s accepted in [PREFIX_]SPEED_OF_SOUND (sea water ~1450-1550)
 
 
 @dataclass
@@ -125,19 +122,22 @@ class PlumeDetector(MOOSApp):
         Param("sonar_prefix", "string", "SONAR", "Prefix of the sonar variables ('' for none); "
               "an underscore is appended as iPing360Device does"),
         Param("segmentation_threshold", "double", 30.0, "Segmentation threshold, percent of full "
-              "scale (0-255); samples above it are positive detections"),
-        Param("block_width", "double", 1.0, "Clustering block width, metres"),
-        Param("min_fill", "double", 30.0, "Minimum fill threshold of a high-density block, percent"),
-        Param("noise_range", "double", 2.0, "Range-gate: samples nearer than this (m) are zeroed"),
-        Param("image_width", "int", 400, "Width (= height) of the Cartesian grid, pixels"),
+              "scale (0-255); samples above it are positive detections", lo=0, hi=100),
+        Param("block_width", "double", 1.0, "Clustering block width, metres", lo=0.01),
+        Param("min_fill", "double", 30.0, "Minimum fill threshold of a high-density block, percent",
+              lo=0, hi=100),
+        Param("noise_range", "double", 2.0, "Range-gate: samples nearer than this (m) are zeroed", lo=0),
+        Param("image_width", "int", 400, "Width (= height) of the Cartesian grid, pixels", lo=16, hi=4096),
         Param("instrument_offset_x", "double", 3.0, "Sonar position forward of the nav reference, m"),
         Param("instrument_offset_y", "double", 0.0, "Sonar position starboard of the nav reference, m"),
-        Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post"),
-        Param("clustering_method", "string", "block", "block (the thesis' block clustering) or dbscan"),
+        Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post",
+              lo=0, hi=100),
+        Param("clustering_method", "string", "block", "block (the thesis' block clustering) or dbscan",
+              choices=("block", "dbscan")),
         Param("sonar_bow_angle", "double", 200.0, "Device angle (gradians) that points at the bow; "
-              "200 when the head is mounted with 0 aft"),
+              "200 when the head is mounted with 0 aft", lo=0, hi=399.999),
         Param("sonar_clockwise", "bool", True, "Device angles increase clockwise seen from above"),
-        Param("ping_timeout", "double", 5.0, "Seconds without pings while ACTIVE before TIMEOUT"),
+        Param("ping_timeout", "double", 5.0, "Seconds without pings while ACTIVE before TIMEOUT", lo=0.01),
         Param("save_images", "bool", True, "Save the per-sweep images and Scan_N_Data.txt"),
         Param("log_dir", "string", None, "Where the plume_detector_data_<time> directory is "
               "created (default: /log if it exists, else the working directory)"),
@@ -188,28 +188,23 @@ class PlumeDetector(MOOSApp):
     # -- start-up ------------------------------------------------------------------------------
 
     def on_startup(self, config, mission) -> None:
-        prefix = sonar_prefix(config.get("sonar_prefix", "SONAR"))
+        prefix = sonar_prefix(self.param("sonar_prefix"))
         self.detector_config = DetectorConfig(
-            segmentation_threshold_percent=config.get_float("segmentation_threshold", 30.0, lo=0.0, hi=100.0),
-            block_width_m=config.get_float("block_width", 1.0, lo=0.01),
-            min_fill_percent=config.get_float("min_fill", 30.0, lo=0.0, hi=100.0),
-            noise_range_m=config.get_float("noise_range", 2.0, lo=0.0),
-            image_width_px=config.get_int("image_width", 400, lo=16, hi=4096),
-            instrument_offset_x_m=config.get_float("instrument_offset_x", 3.0),
-            instrument_offset_y_m=config.get_float("instrument_offset_y", 0.0),
-            clustering_method=config.get_choice("clustering_method", ["block", "dbscan"], "block"),
-            mount=SonarMount(bow_angle_grads=config.get_float("sonar_bow_angle", 200.0, lo=0.0, hi=399.999),
-                             clockwise=config.get_bool("sonar_clockwise", True)),
+            segmentation_threshold_percent=self.param("segmentation_threshold"),
+            block_width_m=self.param("block_width"),
+            min_fill_percent=self.param("min_fill"),
+            noise_range_m=self.param("noise_range"),
+            image_width_px=self.param("image_width"),
+            instrument_offset_x_m=self.param("instrument_offset_x"),
+            instrument_offset_y_m=self.param("instrument_offset_y"),
+            clustering_method=self.param("clustering_method"),
+            mount=SonarMount(bow_angle_grads=self.param("sonar_bow_angle"),
+                             clockwise=self.param("sonar_clockwise")),
         )
-        self.num_outputs = config.get_int("num_cluster_outputs", 5, lo=0, hi=100)
-        self.ping_timeout = config.get_float("ping_timeout", 5.0, lo=0.01)
-        self.view_circles = config.get_bool("view_circles", True)
-        log_dir = Path(config.get("log_dir") or default_log_dir()).expanduser()
-        save_images = config.get_bool("save_images", True)
-        unknown = config.unused_keys()
-        if unknown:
-            raise ConfigError(f"unknown parameter {unknown[0]!r} in ProcessConfig = {config.name} "
-                              f"of {config.source}" + (f" (also: {', '.join(unknown[1:])})" if unknown[1:] else ""))
+        self.num_outputs = self.param("num_cluster_outputs")
+        self.ping_timeout = self.param("ping_timeout")
+        self.view_circles = self.param("view_circles")
+        log_dir = Path(self.param("log_dir") or default_log_dir()).expanduser()
         try:  # as pLogger does with its Path: made when missing
             log_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -217,7 +212,7 @@ class PlumeDetector(MOOSApp):
                               f"{exc.strerror} ({config.source})") from None
 
         self.sonar = {suffix: prefix + suffix for suffix in SONAR_SUFFIXES}
-        self.products = ProductWriter(log_dir, save_images=save_images)
+        self.products = ProductWriter(log_dir, save_images=self.param("save_images"))
         self.worker = SweepWorker(self.products)
 
         # Sonar settings as last received (None: not yet).
@@ -242,69 +237,58 @@ class PlumeDetector(MOOSApp):
         self.last_ping_time: float | None = None
         self.active_since: float | None = None
         self.last_clusters: list = []
-        self.last_error = ""
         self.detections: list[Detection] = []
         self.track: list[tuple[float, float]] = []
         self._circles_posted = 0
 
-        self._handlers = {
-            self.sonar["PING_DATA"]: self._on_ping_data,
-            self.sonar["START_ANGLE_GRADS"]: lambda v: self._set_sector(start=int(round(v))),
-            self.sonar["STOP_ANGLE_GRADS"]: lambda v: self._set_sector(stop=int(round(v))),
-            self.sonar["NUM_STEPS"]: lambda v: self._set_sector(steps=max(1, int(round(v)))),
-            self.sonar["NUMBER_OF_SAMPLES"]: lambda v: setattr(self, "num_samples", int(round(v))),
-            self.sonar["RANGE"]: lambda v: setattr(self, "range_m", float(v)),
-            self.sonar["SPEED_OF_SOUND"]: lambda v: setattr(self, "speed_of_sound", float(v)),
-            self.sonar["TRANSMIT_ENABLE"]: lambda v: setattr(self, "transmit_enable", v >= 0.5),
-            **{name: self._set_nav for name in NAV_FIELDS},
-            "LAT_ORIGIN": lambda v: setattr(self, "lat_origin", float(v)),
-            "LONG_ORIGIN": lambda v: setattr(self, "long_origin", float(v)),
-            "PLUME_DETECTOR_CSV_WRITE_CMD": self._on_csv_command,
-        }
-
-    def subscriptions(self) -> list[str]:
-        return list(self.sonar.values()) + list(OTHER_INPUTS)
-
     def on_connect(self) -> None:
-        registered = [self.register(name) for name in self.subscriptions()]
-        if not all(registered):
-            self.report_run_warning("could not register for every input variable")
-            self.flags.set_status("DB_REGISTRATION_ERROR")
-            return
-        if self.flags.status == "DB_REGISTRATION_ERROR":
-            self.flags.set_status("GOOD")
+        self.flags.connected()
         self._update_state()
 
     # -- mail ----------------------------------------------------------------------------------
 
+    def mail_table(self):
+        sonar = self.sonar
+        return {
+            sonar["NUMBER_OF_SAMPLES"]: on_number(self._set_num_samples, lo=1),
+            sonar["NUM_STEPS"]: on_number(lambda steps: self._set_sector(steps=max(1, int(round(steps))))),
+            sonar["START_ANGLE_GRADS"]: on_number(lambda start: self._set_sector(start=int(round(start)))),
+            sonar["STOP_ANGLE_GRADS"]: on_number(lambda stop: self._set_sector(stop=int(round(stop)))),
+            sonar["RANGE"]: on_number(self._set_range, lo=MIN_RANGE_M),
+            sonar["PING_DATA"]: self._on_ping_data,
+            sonar["TRANSMIT_ENABLE"]: on_flag(self._set_transmit),
+            sonar["SPEED_OF_SOUND"]: on_number(self._set_speed_of_sound, *SPEED_OF_SOUND_LIMITS),
+            **on_nav(self._set_nav),
+            "LAT_ORIGIN": on_number(self._set_lat_origin, -90, 90),
+            "LONG_ORIGIN": on_number(self._set_long_origin, -180, 180),
+            "PLUME_DETECTOR_CSV_WRITE_CMD": on_flag(self._on_csv_command),
+        }
+
     def on_mail(self, msg) -> None:
         self._publish_finished()
-        name = msg.key()
-        handler = self._handlers.get(name)
-        if handler is None:
-            return
-        if name == self.sonar["PING_DATA"]:
-            handler(msg)
-        elif name in NAV_FIELDS:
-            value = self._number(msg)
-            if value is not None:
-                handler(NAV_FIELDS[name], value, msg.time())
-        else:
-            value = self._number(msg)
-            if value is not None:
-                handler(value)
+        super().on_mail(msg)
         self._update_state()
 
-    def _number(self, msg) -> float | None:
-        """A double, or a string holding a number (or true/false, as MOOS flags often are)."""
-        if msg.is_double():
-            return msg.double()
-        try:
-            text = msg.string().strip().lower()
-            return FLAG_VALUES[text] if text in FLAG_VALUES else float(text)
-        except (ValueError, UnicodeDecodeError):
-            self.report_run_warning(f"{msg.key()}: expected a number, got {msg.binary_data()[:40]!r}")
-            return None
+    def on_bad_mail(self, name: str, text: str) -> None:
+        self._processing_error(f"{text}; keeping the last good value")
+
+    def _set_num_samples(self, samples: float) -> None:
+        self.num_samples = int(round(samples))
+
+    def _set_range(self, range_m: float) -> None:
+        self.range_m = range_m
+
+    def _set_speed_of_sound(self, speed: float) -> None:
+        self.speed_of_sound = speed
+
+    def _set_transmit(self, enabled: bool) -> None:
+        self.transmit_enable = enabled
+
+    def _set_lat_origin(self, lat: float) -> None:
+        self.lat_origin = lat
+
+    def _set_long_origin(self, lon: float) -> None:
+        self.long_origin = lon
 
     def _set_sector(self, start=None, stop=None, steps=None) -> None:
         if start is not None:
@@ -326,8 +310,8 @@ class PlumeDetector(MOOSApp):
                 if len(self.track) < TRACK_MAX_POINTS:
                     self.track.append((nav.x, nav.y))
 
-    def _on_csv_command(self, value: float) -> None:
-        if value != 1:
+    def _on_csv_command(self, write: bool) -> None:
+        if not write:
             return
         try:
             path = self.products.write_csv(self.detections)
@@ -389,9 +373,7 @@ class PlumeDetector(MOOSApp):
             self.worker.submit(_Job(self.num_scans, detector, sweep))
 
     def _processing_error(self, text: str) -> None:
-        self.last_error = text
-        self.report_run_warning(text)
-        self.flags.set_status("PROCESSING_ERROR")
+        self.flags.error(text)
 
     def _current_detector(self) -> Detector:
         """The detector for the current settings; rebuilt (dropping a partial sweep) when they change."""
@@ -526,8 +508,8 @@ class PlumeDetector(MOOSApp):
         ]
         lines += [f"  {i}: x={c.x_m:.2f} y={c.y_m:.2f} r={c.radius_m:.2f}"
                   for i, c in enumerate(self.last_clusters, 1)] or ["  none"]
-        if self.last_error:
-            lines += ["", f"Last error: {self.last_error}"]
+        if self.flags.last_error:
+            lines += ["", f"Last error: {self.flags.last_error}"]
         return "\n".join(lines)
 
 

@@ -120,13 +120,19 @@ def test_every_c54_publication_is_declared():
     assert c54 <= declared
 
 
-def test_unknown_parameter_stops_the_app_naming_the_key(tmp_path):
-    path = mission(tmp_path, 1, segmentation_treshold=30)
-    with run_process(APP + [path], log_path=tmp_path / "app.log") as app:
-        code = app.wait(60)
-        out = app.output()
-    assert code == 1
-    assert "unknown parameter 'segmentation_treshold'" in out and str(path) in out, out
+def test_unknown_parameter_is_a_config_warning_naming_the_key_and_the_file(tmp_path):
+    """One policy for every app (MOOS-IvP's reportUnhandledConfigWarning): a key no parameter
+    names is reported in the appcast and on stderr with its file and line; the app runs."""
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS + ["APPCAST"]) as client:
+        path = mission(tmp_path, db.port, segmentation_treshold=30)
+        with run_process(APP + [path], log_path=tmp_path / "app.log") as app:
+            client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
+            client.notify("APPCAST_REQ", "node=all,app=all,duration=3.0,key=test,thresh=any")
+            cast = text(client.wait_for("APPCAST", lambda m: "segmentation_treshold" in text(m), timeout=30))
+            assert "Unhandled config line: segmentation_treshold = 30" in cast
+            out = app.wait_for_output("segmentation_treshold", timeout=30)
+            assert app.alive()
+    assert f"config warning: Unhandled config line: segmentation_treshold = 30 ({path}:" in out, out
     assert "Traceback" not in out
 
 
@@ -608,3 +614,51 @@ def test_the_example_mission_runs(tmp_path, repo_dir):
         assert client.wait_for("PLUME_DETECTOR_STATUS_STRING", timeout=30).payload == b"GOOD"
         assert app.alive()
     assert "config warning" not in (tmp_path / "app.log").read_text()
+
+
+# --------------------------------------------------------------------------------------------
+# numeric mail that cannot be used: refused, named, and the last good value kept (issue 14)
+
+BAD_MAIL = [("SONAR_START_ANGLE_GRADS", math.nan), ("LONG_ORIGIN", "inf"),  # (the DB keeps a variable's first type)
+            ("SONAR_STOP_ANGLE_GRADS", math.inf), ("SONAR_NUM_STEPS", math.nan),
+            ("SONAR_NUMBER_OF_SAMPLES", -math.inf), ("NAV_X", math.nan), ("NAV_Y", math.inf),
+            ("NAV_HEADING", math.nan), ("SONAR_RANGE", math.inf), ("SONAR_SPEED_OF_SOUND", 0.0),
+            ("LAT_ORIGIN", math.nan), ("PLUME_DETECTOR_CSV_WRITE_CMD", "maybe")]
+
+
+@pytest.fixture(scope="module")
+def active_detector(tmp_path_factory):
+    """One pPlumeDetector, ACTIVE on the simulated plume; the pings of two sweeps to feed it."""
+    tmp = tmp_path_factory.mktemp("bad_mail")
+    scan = SectorScan(150, 250, 1)
+    angles = [next(scan) for _ in range(201)]
+    pings = list(sim_pings(Scene(plumes=[PLUME], seed=7), vehicle_poses(len(angles)), angles))
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
+            start(tmp, db, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
+        yield client, app, iter(pings)
+
+
+@pytest.mark.parametrize("name,value", BAD_MAIL, ids=[f"{n}={v}" for n, v in BAD_MAIL])
+def test_unusable_mail_is_a_processing_error_naming_the_variable(active_detector, name, value):
+    client, app, pings = active_detector
+    mark = len(client.mail)
+    client.notify(name, value)
+    client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "PROCESSING_ERROR", since=mark, timeout=30)
+    app.wait_for_output(f"run warning: {name} = ", timeout=10)
+    mark = len(client.mail)
+    publish_ping(client, *next(pings))  # the next good ping is processed as before: GOOD again
+    client.wait_for("PLUME_DETECTOR_STATUS_STRING", lambda m: text(m) == "GOOD", since=mark, timeout=30)
+    assert client.latest("PLUME_DETECTOR_STATE_STRING").payload == b"ACTIVE"
+
+
+def test_after_unusable_mail_the_last_good_values_still_find_the_plume(active_detector):
+    client, app, pings = active_detector
+    for pose, frame in pings:
+        publish_ping(client, pose, frame)
+    lists = wait_for_scans(client, 1)
+    x, y, _ = (float(v) for v in lists[-1].split(":")[0].split(","))
+    assert math.hypot(x - PLUME.x, y - PLUME.y) < 0.5, lists
+    assert "Traceback" not in app.output()

@@ -168,6 +168,21 @@ def test_an_overlong_wildcard_pattern_is_refused_with_a_warning(db):
     assert "ignored wildcard request from long_globber: wildcard pattern longer than 256" in db.output()
 
 
+def test_wildcard_registrations_per_client_are_bounded(db):
+    with under_attack(db, "many_globs", 1.0):
+        attacker = raw_client(db.port, "glob_hoarder")
+        for chunk in range(10):                    # 2,000 patterns, 200 per packet
+            post(attacker, *[Message(MsgType.WILDCARD_REGISTER, DataType.STRING, "glob_hoarder", 0,
+                                     "glob_hoarder", time=time.time(),
+                                     payload=codec.format_wildcard(f"*a*{chunk}_{i}*b").encode())
+                             for i in range(200)])
+        for i in range(20):                        # each new variable meets every pattern
+            post(attacker, Message(MsgType.NOTIFY, DataType.DOUBLE, f"HOARD_{i}", i, "glob_hoarder",
+                                   time=time.time(), double=1.0))
+        attacker.close()
+    assert "it has 256 wildcard registrations already (at most 256)" in db.output()
+
+
 def test_huge_packets_before_the_handshake_are_refused_at_once(db):
     claim = struct.pack("<iiB", 256 * 1024 * 1024, 1, 0)
     with under_attack(db, "prehandshake", 3.0):

@@ -25,7 +25,8 @@ Limits, so that no client can stall or exhaust the DB (the real MOOSDB has none 
   ``MAX_QUEUE_MESSAGES``): the oldest is dropped and counted; the DB warns on stderr and
   publishes ``DB_MAIL_DROPPED = name=count,...`` (cumulative, while anything was dropped); a
   client that has read nothing for ``SEND_STALL_TIMEOUT`` is disconnected;
-* wildcard patterns are matched in linear time and are at most 256 characters.
+* wildcard patterns are matched in linear time, are at most 256 characters, and a client may
+  hold at most ``MAX_FILTERS_PER_CLIENT`` of them.
 """
 from __future__ import annotations
 
@@ -52,6 +53,7 @@ HANDSHAKE_MAX_PACKET = 64 * 1024  # the name packet: a few hundred bytes in prac
 DEFAULT_MAX_PACKET = 16 * 1024 * 1024
 MAX_QUEUE_BYTES = 8 * 1024 * 1024   # mail waiting for one client, beyond what its socket holds
 MAX_QUEUE_MESSAGES = 50_000
+MAX_FILTERS_PER_CLIENT = 256     # wildcard registrations: every new variable is matched to each
 WRITE_HIGH_WATER = 256 * 1024    # unread bytes in a socket's buffer before mail waits in the queue
 MAX_TIME_WARP = 400.0
 
@@ -418,7 +420,12 @@ class MOOSDB:
             sub.last_sent = self.time()
 
     def wildcard_register(self, source: str, app: str, pattern: str, period: float) -> None:
-        self.filters.setdefault(source, set()).add((app, pattern, period))
+        filters = self.filters.setdefault(source, set())
+        if len(filters) >= MAX_FILTERS_PER_CLIENT:
+            warn(f"ignored wildcard request from {source}: it has {len(filters)} wildcard "
+                 f"registrations already (at most {MAX_FILTERS_PER_CLIENT})")
+            return
+        filters.add((app, pattern, period))
         for name in list(self.vars):
             var = self.vars[name]
             if codec.wildcard_match(app, var.writer) and codec.wildcard_match(pattern, name):

@@ -13,15 +13,15 @@ from __future__ import annotations
 
 import configparser
 import ipaddress
-import math
 import sys
 import threading
 import traceback
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
-from auvplume.moos.mission import ConfigError
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, run_app
+from auvplume.moos.mail import Mail, MailError, message_text, number_value, sonar_prefix
 from auvplume.ping360 import device as dev
 from auvplume.ping360.log import LogWriter, log_file_name
 from auvplume.ping360.messages import MalformedPing, decode_ping
@@ -63,12 +63,6 @@ INPUTS = {
 }
 
 APP_DIR = Path(__file__).resolve().parent
-
-
-def sonar_prefix(value: str) -> str:
-    """The thesis' rule: a non-empty prefix gets a trailing underscore; empty means no prefix."""
-    value = value.strip()
-    return value if not value or value.endswith("_") else value + "_"
 
 
 @dataclass(frozen=True)
@@ -148,25 +142,24 @@ def link_config(values: dict[str, str], source: str) -> LinkConfig:
 
 
 def parse_input(name: str, suffix: str, value) -> float | int:
-    """A run-time input as a number within its range; ValueError names the variable."""
+    """A run-time input (a number, or a string holding one) within its range; MailError (a
+    ValueError) names the variable. Angles come back modulo 400."""
     kind, lo, hi, _, _ = INPUTS[suffix]
-    if isinstance(value, str):
-        try:
-            value = float(value.strip())
-        except ValueError:
-            raise ValueError(f"{name} = {value!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value} is not a finite number")
-    if kind == "int":
-        if value != round(value):
-            raise ValueError(f"{name} = {value:g} must be a whole number")
-        value = int(round(value))
     if suffix == "RANGE":
+        value = number_value(name, value)
         if not lo < value <= hi:
-            raise ValueError(f"{name} = {value:g} is out of range: more than {lo} up to {hi} m")
-    elif not lo <= value <= hi:
-        raise ValueError(f"{name} = {value:g} is out of range {lo}..{hi}")
-    return value
+            raise MailError(f"{name} = {value:g} is out of range: more than {lo} up to {hi} m")
+        return value
+    value = number_value(name, value, lo, hi, integer=kind == "int")
+    return value % 400 if suffix in ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS") else value
+
+
+def read_input(suffix: str, msg) -> float | int:
+    """The value of an input message; MOOS carries them as doubles (a string holding a number
+    is accepted too)."""
+    if msg.is_binary():
+        raise MailError(f"{msg.key()} must be a number, not binary data")
+    return parse_input(msg.key(), suffix, msg.double() if msg.is_double() else message_text(msg))
 
 
 class iPing360Device(MOOSApp):
@@ -179,7 +172,8 @@ class iPing360Device(MOOSApp):
     PARAMETERS = [
         Param("config_file", "string", None, "the Ping360.ini to read (relative to the mission"
               " file); default: the one beside the app"),
-        Param("port_type", "string", None, "udp or serial (required, here or in Ping360.ini)"),
+        Param("port_type", "string", None, "udp or serial (required, here or in Ping360.ini)",
+              choices=("udp", "serial")),
         Param("serial_port", "string", None, "serial port (Ping360.ini default /dev/ttyS0)"),
         Param("baudrate", "int", None, "one of 2400, 4800, 9600, 19200, 38400, 57600, 115200"
               " (default 115200)"),
@@ -189,11 +183,12 @@ class iPing360Device(MOOSApp):
               " empty (default empty: no prefix; an empty value here keeps Ping360.ini's)"),
         Param("log_file_dir", "string", None, "where LOG_ENABLE writes logs (default ./)"),
         Param("auto_transmit", "string", "auto", "auto: firmware auto-transmit (2301) when the"
-              " firmware is newer than 3.3.0; true/false to force it on/off"),
+              " firmware is newer than 3.3.0; true/false to force it on/off",
+              choices=("auto", "true", "false")),
         Param("reply_timeout", "double", 0.5, "seconds allowed beyond the expected time for a"
-              " sonar reply before it counts as missed"),
+              " sonar reply before it counts as missed", lo=1e-3),
         Param("retry_backoff_max", "double", 8.0, "longest wait, in seconds, between attempts to"
-              " reach a sonar that stopped answering"),
+              " reach a sonar that stopped answering", lo=1e-3),
     ]
     SUBSCRIBES = [Var(f"[PREFIX_]{suffix}", "double",
                       f"{desc} ({lo}..{hi}, default {default})")
@@ -247,66 +242,36 @@ class iPing360Device(MOOSApp):
             for key in unknown:
                 self.report_config_warning(f"{ini}: unknown parameter {key}")
         # block values override the ini; an empty one means "not given" (as in --example)
-        overrides = {}
-        for key in LINK_KEYS:
-            value = self.config.get(key)
-            if value:
-                overrides[key] = value
+        overrides = {key: str(self.param(key)) for key in LINK_KEYS if self.param(key) not in (None, "")}
         source = str(ini) + (f" and ProcessConfig = {self.alias} of {mission.path}" if overrides else "")
         self.link = link_config({**values, **overrides}, source)
         self.prefix = self.link.prefix
-        mode = (self.param("auto_transmit") or "auto").strip().lower()
-        choices = {"auto": None, "true": True, "on": True, "1": True, "false": False, "off": False,
-                   "0": False}
-        if mode not in choices:
-            raise ConfigError(f"auto_transmit = {mode!r} in ProcessConfig = {self.alias} of"
-                              f" {mission.path}: must be auto, true or false")
-        self.auto_transmit = choices[mode]
+        self.auto_transmit = {"auto": None, "true": True, "false": False}[self.param("auto_transmit")]
         reply = self.param("reply_timeout")
         backoff = self.param("retry_backoff_max")
-        if not reply > 0 or not backoff > 0:
-            raise ConfigError(f"reply_timeout and retry_backoff_max in ProcessConfig = {self.alias}"
-                              f" of {mission.path} must be > 0")
         self.timeouts = dev.Timeouts(reply=reply, backoff_initial=min(0.5, backoff),
                                      backoff_max=backoff)
 
     def var(self, suffix: str) -> str:
         return f"{self.prefix}{suffix}"
 
-    def subscriptions(self) -> list[str]:
-        return [self.var(suffix) for suffix in INPUTS]
+    # -- mail -------------------------------------------------------------------------------
+
+    def mail_table(self):
+        switches = {"DEVICE_COMMS_ENABLE": self._set_comms, "TRANSMIT_ENABLE": self._set_transmit,
+                    "LOG_ENABLE": self._set_logging, "DEBUG_ENABLE": self._set_debug}
+        return {self.var(suffix): Mail(partial(read_input, suffix),
+                                       switches.get(suffix, partial(self._set_setting, suffix)))
+                for suffix in INPUTS}
+
+    def on_bad_mail(self, name: str, text: str) -> None:
+        self._error(f"{text}; keeping {self.values[name[len(self.prefix):]]}")
 
     # -- MOOS hooks -------------------------------------------------------------------------
 
     def on_connect(self) -> None:
-        super().on_connect()
         self._published.clear()        # publish STATE, LOG_STATUS, LAST_ERROR again
         self._publish_status()
-
-    def on_mail(self, msg) -> None:
-        name = msg.name()
-        if not name.startswith(self.prefix):
-            return
-        suffix = name[len(self.prefix):]
-        if suffix not in INPUTS:
-            return
-        if msg.is_binary():
-            self._error(f"{name} must be a number, not binary data")
-            return
-        try:
-            value = parse_input(name, suffix, msg.double() if msg.is_double() else msg.string())
-        except ValueError as exc:
-            self._error(f"{exc}; keeping {self.values[suffix]}")
-            return
-        if suffix in ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS"):
-            value %= 400
-        handler = {
-            "DEVICE_COMMS_ENABLE": self._set_comms,
-            "TRANSMIT_ENABLE": self._set_transmit,
-            "LOG_ENABLE": self._set_logging,
-            "DEBUG_ENABLE": self._set_debug,
-        }.get(suffix, lambda v, n=name, s=suffix: self._set_setting(s, n, v))
-        handler(value)
 
     def iterate(self) -> None:
         while self._worker_errors:
@@ -374,7 +339,7 @@ class iPing360Device(MOOSApp):
 
     # -- inputs -----------------------------------------------------------------------------
 
-    def _set_setting(self, suffix: str, name: str, value) -> None:
+    def _set_setting(self, suffix: str, value) -> None:
         values = {**self.values, suffix: value}
         try:
             settings = SonarSettings(
@@ -385,7 +350,7 @@ class iPing360Device(MOOSApp):
                 start_angle=values["START_ANGLE_GRADS"], stop_angle=values["STOP_ANGLE_GRADS"],
                 num_steps=values["NUM_STEPS"])
         except SettingsError as exc:
-            self._error(f"{name} = {value:g} refused: {exc}; keeping {self.values[suffix]}")
+            self._error(f"{self.var(suffix)} = {value:g} refused: {exc}; keeping {self.values[suffix]}")
             return
         self.values[suffix] = value
         self.settings = settings

@@ -62,6 +62,23 @@ def test_detect_writes_pictures_and_csv(shared_file, tmp_path):
     assert (image[row, col - radius - 1: col - radius + 2] == 255).all(axis=1).any()
 
 
+def test_detect_confirms_the_pool_target_across_sweeps(shared_file, tmp_path):
+    out = tmp_path / "confirm"
+    run = detect(shared_file(DUKE_LOG), *POOL, "--out", out, "--no-images", "--confirm", "3", "4",
+                 "--gate", "0.5")
+    assert run.returncode == 0, run.stderr
+    assert "1 plumes confirmed in 3 of 4 sweeps" in run.stdout
+    with open(out / "confirmed_plumes.csv", newline="") as f:
+        (plume,) = csv.DictReader(f)
+    # ~2.6 m ahead, a little to port; the first sweep (201 -> 250) does not reach it, the next
+    # three see it: confirmed on the fourth
+    assert 2.4 < float(plume["y_m"]) < 2.75 and -0.5 < float(plume["x_m"]) < 0.0
+    assert int(plume["sightings"]) >= 4 and plume["first_scan"] == "2" and plume["confirmed_scan"] == "4"
+    assert 0.0 < float(plume["uncertainty_m"]) < 0.3
+    bad = detect(shared_file(DUKE_LOG), "--confirm", "3", "2", "--out", tmp_path / "bad")
+    assert bad.returncode == 2 and "confirm_hits (3) cannot exceed window (2)" in bad.stderr
+
+
 def test_detect_options(shared_file, tmp_path):
     out = tmp_path / "opts"
     run = detect(shared_file(DUKE_LOG), *POOL, "--out", out, "--no-images", "--complete-only",

@@ -15,7 +15,7 @@ def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
     rng = np.random.default_rng(1)
     tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, min_sigma_m=0.01))
     truth = np.array([12.0, -30.0])
-    sightings = truth + rng.normal(0, 0.4, (40, 2))
+    sightings = truth + rng.normal(0, 0.25, (40, 2))
     assert tracker.update([(*sightings[0], 1.0)]) == []
     (plume,) = tracker.update([(*sightings[1], 1.2)])
     assert plume.sightings == 2 and plume.confirmed_scan == 2 and plume.first_scan == 1
@@ -25,8 +25,8 @@ def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
     assert (plume.x, plume.y) == pytest.approx(sightings.mean(axis=0))
     error = math.dist((plume.x, plume.y), truth)
     assert error < 3 * plume.uncertainty_m
-    # the standard error of the mean of 40 sightings scattered 0.4 m per axis
-    assert plume.uncertainty_m == pytest.approx(0.4 * math.sqrt(2 / 40), rel=0.3)
+    # the standard error of the mean of 40 sightings scattered 0.25 m per axis
+    assert plume.uncertainty_m == pytest.approx(0.25 * math.sqrt(2 / 40), rel=0.3)
 
 
 def test_things_that_move_more_than_the_gate_between_sweeps_are_never_confirmed():

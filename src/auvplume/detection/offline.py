@@ -6,7 +6,8 @@ mission.alog`` takes the pings (``SONAR_PING_DATA``, binaries from the ``.blog``
 settings and the vehicle's ``NAV_X``/``NAV_Y``/``NAV_HEADING`` from a pLogger log, exactly as
 pPlumeDetector takes them from its mail. Both run :class:`~auvplume.detection.pipeline.SweepPipeline`
 (pPlumeDetector's own) and write pPlumeDetector's products (:mod:`auvplume.detection.products`):
-per-sweep pictures, ``cluster_centers.csv`` and the track picture.
+per-sweep pictures, ``cluster_centers.csv``, the track picture and ``confirmed_plumes.csv``
+(the plumes seen in N of the last M sweeps, :mod:`auvplume.detection.tracking`).
 
 Example::
 
@@ -29,6 +30,7 @@ from auvplume.detection.geometry import SonarMount
 from auvplume.detection.pipeline import SweepPipeline, run_log
 from auvplume.detection.products import ProductWriter, cluster_records
 from auvplume.detection.sweep import SweepTracker
+from auvplume.detection.tracking import TrackerConfig
 
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 
@@ -81,6 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="device angle pointing at the bow, gradians (default: %(default)s)")
     g.add_argument("--counterclockwise", action="store_true",
                    help="device angles increase counter-clockwise seen from above")
+    tracking = TrackerConfig()
+    c = p.add_argument_group("cross-sweep confirmation")
+    c.add_argument("--confirm", nargs=2, type=int, metavar=("N", "M"),
+                   default=(tracking.confirm_hits, tracking.window),
+                   help="a plume is confirmed once seen in N of the last M sweeps (default: %(default)s)")
+    c.add_argument("--gate", type=float, metavar="M", default=tracking.gate_m,
+                   help="a cluster joins a plume seen before within this distance, m (default: %(default)s)")
     v = p.add_argument_group("vehicle")
     v.add_argument("--nav", nargs=3, type=float, metavar=("X", "Y", "HEADING"),
                    default=(0.0, 0.0, 0.0), help="for a .bin log: fixed vehicle position (local m) and "
@@ -191,7 +200,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        pipeline = SweepPipeline(_config_from(args), origin=tuple(args.origin) if args.origin else None)
+        confirmation = TrackerConfig(confirm_hits=args.confirm[0], window=args.confirm[1], gate_m=args.gate)
+        pipeline = SweepPipeline(_config_from(args), origin=tuple(args.origin) if args.origin else None,
+                                 confirmation=confirmation)
         SweepTracker(*(args.sector or (None, None)), num_steps=args.num_steps)  # says what is wrong
         if args.sector:
             pipeline.set_sector(*args.sector, steps=args.num_steps)
@@ -215,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.complete_only and not finished.sweep.complete:
                 continue
             result = finished.process()
+            pipeline.confirm(result)
             sweeps += 1
             records += cluster_records(finished, result, time=log_time)
             writer.save_sweep(finished, result)
@@ -223,12 +235,19 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         return fail(str(exc))
     csv_path = writer.write_csv(records)
+    confirmed = pipeline.tracker.confirmed
+    writer.write_confirmed_csv(confirmed)
     if args.log is not None:
         track = [tuple(args.nav[:2])]
     writer.write_track_picture(np.array(track, float), records)
     if not args.quiet:
         print(f"{sweeps} sweeps, {len(records)} clusters -> {csv_path}"
               + ("" if args.no_images else f" and per-sweep pictures in {out}"))
+        print(f"{len(confirmed)} plumes confirmed in {args.confirm[0]} of {args.confirm[1]} sweeps -> "
+              f"{writer.confirmed_path}")
+        for plume in confirmed:
+            print(f"  ({plume.x:.2f}, {plume.y:.2f}) radius {plume.radius:.2f} m, {plume.sightings} "
+                  f"sightings, ± {plume.uncertainty_m:.2f} m")
     return 0
 
 

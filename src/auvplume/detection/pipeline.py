@@ -7,7 +7,9 @@ give the same sweeps and the same clusters. It
   (:class:`ArrivalOrder`),
 * places each beam with the nav interpolated at its own ping time (:class:`NavHistory`),
 * holds a finished sweep until the nav after its last beam is in (at most ``nav_wait``),
-* rebuilds the detector when the range, the speed of sound or the origin change.
+* rebuilds the detector when the range, the speed of sound or the origin change,
+* and confirms plumes across sweeps (:meth:`SweepPipeline.confirm`, a
+  :class:`~auvplume.detection.tracking.PlumeTracker`), once each sweep is processed.
 
 Example: a vehicle heading north at 1 m/s over a 100-gradian sector, pinged every 0.1 s.
 
@@ -38,6 +40,7 @@ from auvplume.detection.detector import Detector, DetectorConfig, Sweep, SweepRe
 from auvplume.detection.navigation import FIELDS as NAV_HISTORY_FIELDS
 from auvplume.detection.navigation import NavHistory
 from auvplume.detection.sweep import FULL_TURN
+from auvplume.detection.tracking import ConfirmedPlume, PlumeTracker, TrackerConfig
 
 NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS name -> NavHistory field
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
@@ -189,6 +192,8 @@ class SweepPipeline:
         Longest a finished sweep waits for the nav after its last beam, clock seconds.
     player_tick : float
         See :class:`ArrivalOrder`.
+    confirmation : TrackerConfig, optional
+        How :meth:`confirm` associates and confirms plumes across sweeps.
 
     Feed it with :meth:`add_ping`, :meth:`add_nav`, :meth:`set_sonar` and :meth:`set_origin`;
     take finished sweeps from :meth:`poll` (call it after feeding and from time to time) and, at
@@ -198,7 +203,7 @@ class SweepPipeline:
 
     def __init__(self, config: DetectorConfig | None = None, origin: tuple[float, float] | None = None, *,
                  clock: Callable[[], float] | None = None, nav_wait: float = NAV_WAIT_SECS,
-                 player_tick: float = PLAYER_TICK_SECS):
+                 player_tick: float = PLAYER_TICK_SECS, confirmation: TrackerConfig | None = None):
         self.config = config if config is not None else DetectorConfig()
         self.origin = origin
         self._lat, self._lon = origin if origin is not None else (None, None)
@@ -219,6 +224,7 @@ class SweepPipeline:
         self._detector_key: tuple | None = None
         self._waiting: deque[tuple[Sweep, Detector, float]] = deque()  # (sweep, its detector, finished at)
         self.num_scans = 0
+        self.tracker = PlumeTracker(confirmation)
 
     # -- settings (applied at once) ------------------------------------------------------------
 
@@ -348,6 +354,11 @@ class SweepPipeline:
                 self._waiting.append((sweep, self.detector, self._now()))
                 finished += self._release(self._now(), force=True)
         return finished
+
+    def confirm(self, result: SweepResult) -> list[ConfirmedPlume]:
+        """Cross-sweep confirmation: give it every processed sweep's result in scan order (empty
+        ones too, they count as sweeps that did not see a plume); every plume confirmed so far."""
+        return self.tracker.update(result.clusters)
 
     def _release(self, now: float, force: bool) -> list[FinishedSweep]:
         out = []

@@ -8,6 +8,7 @@ find things, under one directory (pPlumeDetector: ``<log_dir>/plume_detector_dat
 * ``viewable_images/Scan_N_*.png``: the same scaled to 0-255, the input and a picture of the
   clusters, plus ``Scan_N_Data.txt``;
 * ``cluster_centers.csv``: every cluster, one row each (:data:`CSV_COLUMNS`);
+* ``confirmed_plumes.csv``: the plumes confirmed across sweeps (:data:`CONFIRMED_COLUMNS`);
 * ``track_detections.png``: the vehicle's track and the clusters (Fig. 4.7).
 
 The directory is created on the first write, so a run that never detects or saves anything
@@ -56,6 +57,8 @@ class ClusterRecord:
 
 
 CSV_COLUMNS = [f.name for f in fields(ClusterRecord)]
+CONFIRMED_COLUMNS = ["track_id", "x_m", "y_m", "radius_m", "sightings", "uncertainty_m", "first_scan",
+                     "last_scan", "confirmed_scan"]
 _DECIMALS = {"time": 3, "x_m": 3, "y_m": 3, "radius_m": 3, "lat": 8, "lon": 8, "auv_x_m": 3, "auv_y_m": 3,
              "auv_heading_deg": 2, "sonar_range_m": 3, "row": 2, "col": 2, "radius_px": 2, "range_m": 3}
 
@@ -153,6 +156,7 @@ class ProductWriter:
         self.save_images = save_images
         self.root = Path(root)
         self.csv_path = self.root / "cluster_centers.csv"
+        self.confirmed_path = self.root / "confirmed_plumes.csv"
         self.track_path = self.root / "track_detections.png"
 
     @classmethod
@@ -202,6 +206,19 @@ class ProductWriter:
             writer.writerows(_csv_row(r) for r in records)
         temporary.replace(self.csv_path)
         return self.csv_path
+
+    def write_confirmed_csv(self, plumes) -> Path:
+        """The confirmed plumes (:class:`~auvplume.detection.tracking.ConfirmedPlume`), rewritten whole."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        temporary = self.confirmed_path.with_suffix(".csv.tmp")
+        with temporary.open("w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(CONFIRMED_COLUMNS)
+            writer.writerows([p.track_id, f"{p.x:.3f}", f"{p.y:.3f}", f"{p.radius:.3f}", p.sightings,
+                              f"{p.uncertainty_m:.3f}", p.first_scan, p.last_scan, p.confirmed_scan]
+                             for p in plumes)
+        temporary.replace(self.confirmed_path)
+        return self.confirmed_path
 
     def write_track_picture(self, track_xy: np.ndarray, records: list[ClusterRecord]) -> Path | None:
         """The Fig. 4.7-style picture; None when there is neither a track nor a cluster."""

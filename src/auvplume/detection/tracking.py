@@ -50,7 +50,7 @@ class TrackerConfig:
 
     confirm_hits: int = 2
     window: int = 3
-    gate_m: float = 1.5
+    gate_m: float = 1.0
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 

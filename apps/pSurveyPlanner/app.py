@@ -2,8 +2,10 @@
 
 A thin MOOS shell over ``auvplume.survey`` with the interface of the thesis' app (Appendix
 C.5.6). While SEARCH_ACTIVE is 'true' every cluster in PLUME_DETECTOR_CLUSTER_CENTERS_LIST is
-recorded; when SEARCH_COMPLETE becomes 'true' the clusters are grouped into survey areas no
-wider than SURVEY_AREA_WIDTH and the area centres are published, nearest to the vehicle first.
+recorded (or, with ``plan_from = confirmed``, the latest PLUME_DETECTOR_CONFIRMED_LIST: only the
+plumes pPlumeDetector saw in N of M sweeps); when SEARCH_COMPLETE becomes 'true' they are grouped
+into survey areas no wider than SURVEY_AREA_WIDTH and the area centres are published, nearest to
+the vehicle first.
 With nothing recorded, pProbMapper is asked for a fluorescence-based survey waypoint instead.
 """
 from __future__ import annotations
@@ -13,7 +15,7 @@ import traceback
 
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, on_flag, on_nav, on_number, on_text, run_app
-from auvplume.survey import Detection, format_polygon, parse_cluster_list, plan_survey
+from auvplume.survey import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
@@ -27,11 +29,17 @@ class SurveyPlanner(MOOSApp):
         Param("survey_area_width", "double", 40.0,
               "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives", lo=1e-3),
         Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in SURVEY_UPDATES", lo=0, hi=6),
+        Param("plan_from", "string", "all", "all: every cluster of the search's "
+              "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis); confirmed: the plumes of the last "
+              "PLUME_DETECTOR_CONFIRMED_LIST received during the search", choices=("all", "confirmed")),
     ]
 
     SUBSCRIBES = [
         Var("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "string", "Clusters of the last sector scan, "
             "x1,y1,r1:x2,y2,r2 (local frame, m); recorded while SEARCH_ACTIVE is 'true'"),
+        Var("PLUME_DETECTOR_CONFIRMED_LIST", "string", "Plumes confirmed across sweeps, "
+            "x,y,radius,sightings,uncertainty:... (plan_from = confirmed: the last one received "
+            "while SEARCH_ACTIVE is 'true' is planned from)"),
         Var("SEARCH_ACTIVE", "string", "'true' while the search phase runs: clusters are recorded"),
         Var("SEARCH_COMPLETE", "string", "'true' once the search is over: the waypoints are "
             "computed and published (once)"),
@@ -59,6 +67,7 @@ class SurveyPlanner(MOOSApp):
     def on_startup(self, config, mission) -> None:
         self.survey_area_width = self.param("survey_area_width")
         self.decimals = self.param("waypoint_decimals")
+        self.plan_from = self.param("plan_from")
         self.states = StateVars(self, "SURVEY_PLANNER", STATES, STATUSES, "DB_CONNECTED")
         self.detections: list[Detection] = []
         self.list_messages = 0
@@ -78,6 +87,7 @@ class SurveyPlanner(MOOSApp):
     def mail_table(self):
         return {
             "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": on_text(self._on_cluster_list),
+            "PLUME_DETECTOR_CONFIRMED_LIST": on_text(self._on_confirmed_list),
             "SEARCH_ACTIVE": on_flag(self._on_search_active),
             "SEARCH_COMPLETE": on_flag(self._on_search_complete),
             "SURVEY_AREA_WIDTH": on_number(self._on_survey_area_width, lo=1e-3),
@@ -92,13 +102,23 @@ class SurveyPlanner(MOOSApp):
         self.states.error(f"{text}; keeping the last good value")
 
     def _on_cluster_list(self, text: str) -> None:
-        if not self.search_active:
-            return
-        detections, errors = parse_cluster_list(text)
+        if self.search_active and self.plan_from == "all":
+            self._record("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", *parse_cluster_list(text))
+
+    def _on_confirmed_list(self, text: str) -> None:
+        """Each list holds every plume confirmed so far, refined: the latest replaces the record
+        (a list with a malformed entry only adds its good ones, so nothing is lost)."""
+        if self.search_active and self.plan_from == "confirmed":
+            detections, errors = parse_cluster_list(text, CONFIRMED_FIELDS)
+            if not errors:
+                self.detections = []
+            self._record("PLUME_DETECTOR_CONFIRMED_LIST", detections, errors)
+
+    def _record(self, name: str, detections: list[Detection], errors: list[str]) -> None:
         self.list_messages += 1
         self.detections.extend(detections)
         for error in errors:
-            self.states.error(f"PLUME_DETECTOR_CLUSTER_CENTERS_LIST: {error} (skipped)")
+            self.states.error(f"{name}: {error} (skipped)")
         if not errors and self.states.status == "PROCESSING_ERROR":
             self.states.set_status("GOOD")
 
@@ -136,7 +156,8 @@ class SurveyPlanner(MOOSApp):
         self.notify("SURVEY_UPDATES", update)
         self.notify("NUM_SURVEY_WAYPOINTS", len(self.waypoints))
         self.notify("SURVEY_REQ", "true")
-        self.result = (f"{len(self.detections)} clusters -> {len(self.waypoints)} survey waypoints "
+        what = "clusters" if self.plan_from == "all" else "confirmed plumes"
+        self.result = (f"{len(self.detections)} {what} -> {len(self.waypoints)} survey waypoints "
                        f"(width {self.survey_area_width:g} m)")
         self.report_event(f"{self.result}: {update}")
 

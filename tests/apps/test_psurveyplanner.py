@@ -15,8 +15,9 @@ OUTPUTS = [
 TIMEOUT = 20.0
 
 
-def write_mission(path, port, width=None):
+def write_mission(path, port, width=None, plan_from=None):
     block = "" if width is None else f"  survey_area_width = {width}\n"
+    block += "" if plan_from is None else f"  plan_from = {plan_from}\n"
     path.write_text(
         f"ServerHost = 127.0.0.1\nServerPort = {port}\nCommunity = test\n\n"
         f"ProcessConfig = pSurveyPlanner\n{{\n  AppTick = 10\n  CommsTick = 10\n{block}}}\n"
@@ -40,7 +41,7 @@ class Planner:
         seen = [i for i, m in enumerate(list(mail)) if m.key == name]
         return seen[-1] if seen else 0
 
-    def search(self, lists, nav=(0.0, 0.0)):
+    def search(self, lists, nav=(0.0, 0.0), confirmed=()):
         w = self.watcher
         w.notify("NAV_X", nav[0])
         w.notify("NAV_Y", nav[1])
@@ -48,6 +49,8 @@ class Planner:
         self.state("ACTIVE")
         for text in lists:
             w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", text)
+        for text in confirmed:
+            w.notify("PLUME_DETECTOR_CONFIRMED_LIST", text)
         w.notify("SEARCH_ACTIVE", "false")
         self.state("STANDBY")
 
@@ -57,9 +60,10 @@ class Planner:
 
 @pytest.fixture
 def planner(tmp_path, request):
-    width = getattr(request, "param", None)
+    param = getattr(request, "param", None)
+    width, plan_from = param if isinstance(param, tuple) else (param, None)
     with MoosDB() as db:
-        mission = write_mission(tmp_path / "planner.moos", db.port, width)
+        mission = write_mission(tmp_path / "planner.moos", db.port, width, plan_from)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
             with run_app(cmd, log_path=tmp_path / "pSurveyPlanner.log") as app:
@@ -151,6 +155,20 @@ def test_malformed_entries_are_reported_and_the_rest_kept(planner):
     w.wait_for("SURVEY_REQ", timeout=TIMEOUT)
     assert w.latest("SURVEY_UPDATES").text == "polygon = 5,5 : 5,5"
     assert planner.app.alive()
+
+
+@pytest.mark.parametrize("planner", [(30, "confirmed")], indirect=True)
+def test_plan_from_confirmed_plumes_only(planner):
+    # the single-sweep clusters (a fish school at 100,0) are ignored; each confirmed list holds
+    # every plume so far, refined, so the last one is planned from; a malformed one only adds
+    planner.search(["0,0,2:100,0,1", "1,1,2"],
+                   confirmed=["0.4,0.2,2.0,2,0.35", "0.5,0.5,2.0,3,0.25:60,5,1,2,0.3", "oops:61,5,1"],
+                   nav=(70.0, 0.0))
+    planner.complete()
+    w = planner.watcher
+    assert w.wait_for("SURVEY_REQ", timeout=TIMEOUT).text == "true"
+    assert w.latest("SURVEY_UPDATES").text == "polygon = 60,5 : 0.5,0.5"
+    assert w.messages("SURVEY_PLANNER_STATUS_STRING")[-1].text == "PROCESSING_ERROR"
 
 
 def test_search_complete_is_handled_once(planner):

@@ -47,6 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--define", action="append", default=[], metavar="MACRO=VALUE",
                         help="extra nsplug macro for the mission files (repeatable)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
+    parser.add_argument("--helm", choices=("auto", "standin", "real"), default="auto",
+                        help="who flies the .bhv: 'real' runs MOOS-IvP's pHelmIvP + uSimMarine + pMarinePID "
+                             "in place of uSimAUV (and the demo deploys it, as pBSDOverride would); "
+                             "'auto' (default) does so when all three are on PATH")
     return parser
 
 
@@ -56,7 +60,7 @@ def expand_mission(out: Path, defines: dict[str, str]) -> Path:
     (out / "logs").mkdir(exist_ok=True)
     moos = out / "targ_plume_sim.moos"
     moos.write_text(preprocess(SIM_DIR / "plume_sim.moos", defines))
-    (out / "plume_sim.bhv").write_text(preprocess(SIM_DIR / "plume_sim.bhv", defines))
+    (out / "targ_plume_sim.bhv").write_text(preprocess(SIM_DIR / "plume_sim.bhv", defines))
     return moos
 
 
@@ -222,8 +226,16 @@ def draw(summary: Summary, path: Path, survey_width: float, survey_height: float
     cv2.imwrite(str(path), image)
 
 
-def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool) -> bool:
-    """Follow MODE and the planners' outputs until MISSION = complete; True if it completed."""
+REAL_HELM = ("pHelmIvP", "uSimMarine", "pMarinePID")
+
+
+def real_helm_available() -> bool:
+    return all(shutil.which(program) for program in REAL_HELM)
+
+
+def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, deploy: bool = False) -> bool:
+    """Follow MODE and the planners' outputs until MISSION = complete; True if it completed.
+    With ``deploy``, post DEPLOY = true and MOOS_MANUAL_OVERRIDE = false once the helm is up."""
     from auvplume import moos as pymoos
 
     seen: dict[str, str] = {}
@@ -232,12 +244,12 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool) -> 
     comms.set_quiet(quiet)
 
     def on_connect():
-        for name in PHASE_VARIABLES:
+        for name in PHASE_VARIABLES + (("IVPHELM_STATE",) if deploy else ()):
             comms.register(name, 0)
         return True
 
     def on_mail():
-        nonlocal done
+        nonlocal done, deploy
         for msg in comms.fetch():
             value = f"{msg.double():g}" if msg.is_double() else msg.string()
             if seen.get(msg.key()) == value:
@@ -247,6 +259,10 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool) -> 
                 print(f"  [{time.strftime('%H:%M:%S')}] {msg.key()} = {value}", flush=True)
             if msg.key() == "MISSION" and value == "complete":
                 done = True
+            if deploy and msg.key() == "IVPHELM_STATE":  # the helm has posted its initialize values
+                comms.notify("MOOS_MANUAL_OVERRIDE", "false")
+                comms.notify("DEPLOY", "true")
+                deploy = False
         return True
 
     comms.set_on_connect_callback(on_connect)
@@ -288,6 +304,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"auvplume demo: --define needs MACRO=VALUE, got {item!r}", file=sys.stderr)
             return 2
         defines[name] = value
+    real_helm = args.helm == "real" or (args.helm == "auto" and real_helm_available())
+    if real_helm:
+        missing = [program for program in REAL_HELM if not shutil.which(program)]
+        if missing:
+            print(f"auvplume demo: --helm real needs {', '.join(missing)} on PATH", file=sys.stderr)
+            return 2
+        defines["HELM"] = "real"
     mission = expand_mission(out, defines)
     if not args.quiet:
         print(f"auvplume demo: mission in {out}, MOOSDB on 127.0.0.1:{moos_port}, warp {args.warp:g}")
@@ -297,7 +320,7 @@ def main(argv: list[str] | None = None) -> int:
                               stdout=launch_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                               start_new_session=True)
     try:
-        completed = _watch(moos_port, launch, args.timeout, args.quiet)
+        completed = _watch(moos_port, launch, args.timeout, args.quiet, deploy=real_helm)
     finally:
         if launch.poll() is None:
             launch.send_signal(signal.SIGINT)
@@ -314,7 +337,9 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(alogs[-1], seep)
     survey_width = float(defines.get("SURVEY_WIDTH", 40))
     draw(summary, out / "mission.png", survey_width, survey_width)
-    print(report(summary, [f"wall time:           {wall:.0f} s at warp {args.warp:g}",
+    helm = "pHelmIvP + uSimMarine + pMarinePID (MOOS-IvP)" if real_helm else "uSimAUV (the pHelmIvP stand-in)"
+    print(report(summary, [f"helm:                {helm}",
+                           f"wall time:           {wall:.0f} s at warp {args.warp:g}",
                            f"log:                 {alogs[-1]}",
                            f"picture:             {out / 'mission.png'}"]))
     if not completed:

@@ -1,22 +1,26 @@
-"""The helm stand-in flies the Scott Inlet .bhv: C.4's flags in C.4's order, to MISSION=complete."""
+"""The helm stand-in flies the Scott Inlet .bhv as pHelmIvP does: C.4's flags in C.4's order, to
+MISSION=complete, with no BHV_ERROR or all-stop on any path; and it reports what pHelmIvP would
+(MissingDecVars, NothingToDo, ManualOverride) for a .bhv that leaves a mode without a course."""
 from pathlib import Path
 
+import pytest
+
 from auvplume.moos.bhv import BehaviorFile
-from auvplume.sim.helm import Helm, Nav
+from auvplume.sim.helm import Helm, Nav, macro_number
 from auvplume.sim.vehicle import KinematicVehicle
 
 BHV = Path(__file__).resolve().parents[2] / "missions/scott_inlet/scott_inlet.bhv"
 SMALL = {"SEARCH_POINTS": "0,0 : 60,0", "SURVEY_WIDTH": "20", "SURVEY_HEIGHT": "20", "LANE_WIDTH": "10"}
 
 
-def fly(planners, limit=4000.0, dt=0.5):
+def fly(planners, limit=4000.0, dt=0.5, behaviors=None):
     """Run helm + vehicle; ``planners(name, value, helm)`` plays the apps' part."""
-    helm = Helm(BehaviorFile.load(BHV, SMALL))
+    helm = Helm(behaviors or BehaviorFile.load(BHV, SMALL))
     vehicle = KinematicVehicle(Nav(0.0, -20.0))
     helm.post("DEPLOY", "true")
     helm.post("MOOS_MANUAL_OVERRIDE", "false")
     log, t = [], 0.0
-    while t < limit and helm.vars.get("MISSION") != "complete":
+    while t < limit and not (helm.vars.get("MISSION") == "complete" and helm.allstop == "ManualOverride"):
         posts, course = helm.step(t, vehicle.nav)
         for name, value in posts:
             log.append((t, name, value))
@@ -30,24 +34,38 @@ def first(log, name, value, start=0):
     return next(i for i, (_, n, v) in enumerate(log) if i >= start and n == name and v == value)
 
 
-def test_full_mission_follows_appendix_c4():
+def modes(log):
+    return [v for _, n, v in log if n == "MODE"]
+
+
+def assert_no_helm_error(log):
+    """pHelmIvP's fault reports: none while the helm drives (ManualOverride is the park itself)."""
+    assert not [e for e in log if e[1] == "BHV_ERROR"]
+    assert [v for _, n, v in log if n == "IVPHELM_ALLSTOP"] == ["clear", "ManualOverride"]
+
+
+def survey_then_sample(survey, sample):
     def planners(name, value, helm):
         if (name, value) == ("SEARCH_COMPLETE", "true"):
-            helm.post("SURVEY_UPDATES", "polygon = 40,10 : 40,10")
+            helm.post("SURVEY_UPDATES", survey)
             helm.post("SURVEY_REQ", "true")
         if (name, value) == ("SURVEY_COMPLETE", "true"):
-            helm.post("FLUORESCENCE_WAYPOINTS", "polygon = 35,5 : 35,5")
+            helm.post("FLUORESCENCE_WAYPOINTS", sample)
             helm.post("SAMPLE_REQ", "true")
+    return planners
 
-    log, helm = fly(planners)
+
+def test_full_mission_follows_appendix_c4():
+    log, helm = fly(survey_then_sample("polygon = 40,10 : 40,10", "polygon = 35,5 : 35,5"))
     assert helm.vars["MISSION"] == "complete"
     order = [("MODE", "ACTIVE:SEARCH:SEARCH_WAYPOINT"), ("SEARCH_ACTIVE", "true"),
              ("SEARCH_BOWTIE_REQ", "true"), ("MODE", "ACTIVE:SEARCH:SEARCH_BOWTIE"),
              ("SEARCH_BOWTIE_REQ", "false"), ("SEARCH_WAYPOINT_COMPLETE", "true"),
              ("SEARCH_COMPLETE", "true"), ("MODE", "ACTIVE:SURVEY:SURVEY_WAYPOINT"),
-             ("SURVEY_ACTIVE", "true"), ("SURVEY_LAWNMOWER_REQ", "true"),
-             ("MODE", "ACTIVE:SURVEY:SURVEY_LAWNMOWER"), ("SURVEY_WAYPOINT_COMPLETE", "true"),
-             ("SURVEY_COMPLETE", "true"), ("MODE", "ACTIVE:SAMPLE:SAMPLE_WAYPOINT"),
+             # the second copy of the single survey point is captured before the lawnmower starts
+             ("SURVEY_ACTIVE", "true"), ("SURVEY_WAYPOINT_COMPLETE", "true"),
+             ("SURVEY_LAWNMOWER_REQ", "true"), ("MODE", "ACTIVE:SURVEY:SURVEY_LAWNMOWER"),
+             ("SURVEY_LAWNMOWER_COMPLETE", "true"), ("SURVEY_COMPLETE", "true"), ("MODE", "ACTIVE:SAMPLE:SAMPLE_WAYPOINT"),
              ("SAMPLE_WAYPOINT_COMPLETE", "true"), ("MODE", "ACTIVE:SAMPLE:SAMPLE_BOWTIE"),
              ("WATER_SAMPLER_TRIGGER", 1.0), ("SAMPLE_BOWTIE_COMPLETE", "true"),
              ("SAMPLE_COMPLETE", "true"), ("RETURN_REQ", "true"), ("MODE", "ACTIVE:RETURN"),
@@ -55,20 +73,145 @@ def test_full_mission_follows_appendix_c4():
     position = 0
     for name, value in order:  # each flag appears after the one before it
         position = first(log, name, value, position)
-    # the search bowtie is centred where the vehicle captured the waypoint
+    # bowtie and lawnmower are centred on the waypoint captured, as pHelmIvP's $[PX],$[PY] say
     bowtie = next(v for _, n, v in log if n == "SEARCH_BOWTIE_UPDATE")
-    assert bowtie.startswith("points = format=bowtie, x=") and "$[" not in bowtie
+    assert bowtie == "points = format=bowtie, x=0, y=0, height=20, wid1=5, wid2=15, wid3=20"
+    lawnmower = next(v for _, n, v in log if n == "SURVEY_LAWNMOWER_UPDATE")
+    assert lawnmower.startswith("points = format=lawnmower, x=40, y=10, width=20,")
+    assert_no_helm_error(log)
+
+
+def test_one_lawnmower_per_distinct_survey_point():
+    """The duplicated single point ("x,y : x,y") is surveyed once; two distinct points twice."""
+    log, _ = fly(survey_then_sample("polygon = 40,10 : 40,10", "polygon = 35,5 : 35,5"))
+    assert modes(log).count("ACTIVE:SURVEY:SURVEY_LAWNMOWER") == 1
+    log, helm = fly(survey_then_sample("polygon = 40,10 : 90,10", "polygon = 35,5 : 35,5"))
+    assert modes(log).count("ACTIVE:SURVEY:SURVEY_LAWNMOWER") == 2
+    centres = [v.split(", width")[0] for _, n, v in log if n == "SURVEY_LAWNMOWER_UPDATE"]
+    assert centres == ["points = format=lawnmower, x=40, y=10", "points = format=lawnmower, x=90, y=10"]
+    assert helm.vars["MISSION"] == "complete"
+    assert_no_helm_error(log)
+
+
+def test_mode_strings_at_start_and_end_are_the_real_helms():
+    """pHelmIvP posts MODE only while it drives: no INACTIVE before deployment, and the mode it
+    had when the return behaviour handed control back stays."""
+    log, _ = fly(lambda *_: None, limit=2000.0)
+    assert modes(log)[0] == "ACTIVE:SEARCH:SEARCH_WAYPOINT"
+    assert modes(log)[-1] == "ACTIVE:RETURN"
+    assert "INACTIVE" not in modes(log)
 
 
 def test_loiter_times_out_to_return_when_no_planner_answers():
     log, helm = fly(lambda *_: None, limit=2000.0)
     assert first(log, "MODE", "ACTIVE:LOITER") < first(log, "RETURN_REQ", "true")
     assert helm.vars["MISSION"] == "complete"
+    assert_no_helm_error(log)
 
 
 def test_manual_override_parks_the_helm():
     helm = Helm(BehaviorFile.load(BHV, SMALL))
     helm.post("DEPLOY", "true")
     helm.post("MOOS_MANUAL_OVERRIDE", "true")
-    _, course = helm.step(0.0, Nav())
+    posts, course = helm.step(0.0, Nav())
     assert course is None
+    assert ("IVPHELM_ALLSTOP", "ManualOverride") in posts
+    assert not [p for p in posts if p[0] == "MODE"]
+
+
+HANDOVER = """
+initialize PHASE = go
+set MODE = ACTIVE {
+  DEPLOY = true
+} INACTIVE
+set MODE = GO {
+  MODE = ACTIVE
+  PHASE = go
+} WAIT
+Behavior = BHV_ConstantDepth
+{
+  name = depth
+  condition = MODE == ACTIVE
+  depth = 10
+}
+Behavior = BHV_Waypoint
+{
+  name = leg
+  condition = MODE == GO
+  endflag = PHASE = wait
+  speed = 1.0
+  radius = 3
+  points = 0,10
+}
+Behavior = BHV_Timer
+{
+  name = wait_timer
+  condition = MODE == WAIT
+}
+"""
+
+
+def step_until(helm, nav, predicate, limit=200):
+    posts = []
+    for i in range(limit):
+        out, course = helm.step(i * 0.5, nav)
+        posts += out
+        if predicate(out, course):
+            return posts, course
+        nav.y += 0.5
+    raise AssertionError("never happened")
+
+
+def test_a_mode_without_a_course_is_a_bhv_error_and_an_all_stop_as_phelmivp_posts_them():
+    helm = Helm(BehaviorFile.parse(HANDOVER))
+    helm.post("DEPLOY", "true")
+    helm.post("MOOS_MANUAL_OVERRIDE", "false")
+    nav = Nav(0.0, 0.0)
+    posts, course = step_until(helm, nav, lambda out, _: ("PHASE", "wait") in out)
+    # the iteration the leg ends in has only a depth: the helm holds the last course once...
+    assert ("BHV_ERROR", "MissingDecVars:speed,course") in posts
+    assert ("IVPHELM_ALLSTOP", "MissingDecVars:speed,course") in posts
+    assert course is not None and course.owner == "leg"
+    # ...then, in WAIT (a timer and a depth), it all-stops with the same error each iteration
+    posts, course = helm.step(1000.0, nav)
+    assert ("MODE", "ACTIVE:WAIT") in posts and course is None
+    assert ("BHV_ERROR", "MissingDecVars:speed,course") in posts
+    # with no objective function at all it is NothingToDo, with no BHV_ERROR
+    no_depth = Helm(BehaviorFile.parse(HANDOVER.replace("condition = MODE == ACTIVE", "condition = MODE == GO")))
+    no_depth.post("DEPLOY", "true")
+    no_depth.post("MOOS_MANUAL_OVERRIDE", "false")
+    no_depth.post("PHASE", "wait")
+    posts, course = no_depth.step(0.0, Nav())
+    assert ("IVPHELM_ALLSTOP", "NothingToDo") in posts and not [p for p in posts if p[0] == "BHV_ERROR"]
+
+
+CONFIG = """
+Behavior = BHV_Waypoint
+{
+  name = mower
+  condition = GO = true
+  updates = MOWER_UPDATE
+  perpetual = true
+  configflag = MOWER_CONFIGURED = $[BHVNAME]
+  speed = 1.0
+  points = 0,0
+}
+"""
+
+
+def test_configflags_post_at_start_up_and_on_each_new_update_only():
+    helm = Helm(BehaviorFile.parse(CONFIG))
+    helm.post("MOOS_MANUAL_OVERRIDE", "false")
+    assert ("MOWER_CONFIGURED", "mower") in helm.step(0.0, Nav())[0]
+    helm.post("MOWER_UPDATE", "points = 5,5")
+    assert ("MOWER_CONFIGURED", "mower") in helm.step(0.5, Nav())[0]
+    helm.post("MOWER_UPDATE", "points = 5,5")  # identical: ignored, as pHelmIvP does
+    assert ("MOWER_CONFIGURED", "mower") not in helm.step(1.0, Nav())[0]
+    helm.post("MOWER_UPDATE", "points = 6,5")
+    assert ("MOWER_CONFIGURED", "mower") in helm.step(1.5, Nav())[0]
+
+
+@pytest.mark.parametrize("value, text", [(70.39, "70.39"), (0.0, "0"), (-0.0001, "0"), (140.0, "140"),
+                                         (-2.5, "-2.5"), (1.23456, "1.235")])
+def test_macro_numbers_as_phelmivp_writes_them(value, text):
+    assert macro_number(value) == text

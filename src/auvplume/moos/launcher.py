@@ -162,6 +162,8 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
         else:
             argv = [found, *moos_params, *extra]
             is_db = spec.program == "MOOSDB"
+            if spec.program == "pLogger":
+                make_log_folder(mission, spec.alias)
         if spec.flag("NewConsole"):
             if xterm_ok:
                 xconfig = spec.option("XConfig")
@@ -173,6 +175,17 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
                 warnings.append(f"{spec.alias}: NewConsole = true but no xterm/DISPLAY; running in this console")
         children.append(Child(spec, argv, is_db=is_db))
     return children, warnings
+
+
+def make_log_folder(mission: MissionFile, alias: str = "pLogger") -> Path | None:
+    """Create the folder the real pLogger logs into (GLOBALLOGPATH, else its PATH): it makes only
+    the session's own folder inside it, and without it logs into the current directory."""
+    folder = mission.global_value("GLOBALLOGPATH") or mission.process_config(alias).get("PATH")
+    if not folder:
+        return None
+    path = Path(folder).expanduser()
+    path.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 def _own_programs() -> dict[str, str]:

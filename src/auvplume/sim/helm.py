@@ -1,15 +1,26 @@
 """A small stand-in for pHelmIvP that runs a mission's own .bhv file in simulation.
 
-It evaluates the hierarchical modes and the behaviours' conditions, posts their run/idle/end/
-waypoint flags with the ``$[X]``-style macros, applies ``updates =`` variables, and steers with
-the highest-priority running waypoint or loiter behaviour. Behaviour kinds it runs:
-BHV_Waypoint, BHV_Loiter, BHV_Timer, BHV_ConstantDepth; any other kind is kept but inert. No
-IvP optimisation happens: one behaviour owns the course at a time, which is what the
-Search/Survey/Sample mission needs.
+It follows pHelmIvP 24.8 (lib_helmivp BehaviorSet, IvPBehavior, BHV_Waypoint, HelmIvP) where a
+mission can tell the difference, so the mission tests catch what the real helm would:
 
-Flag timing follows pHelmIvP's: runflags on entering the running state, idleflags on leaving
-it, wptflags on each captured waypoint, endflags on completion. A completed perpetual behaviour
-waits for a new update before it runs again.
+* parked (``MOOS_MANUAL_OVERRIDE = true``) it evaluates nothing and posts no MODE, only
+  ``IVPHELM_ALLSTOP = ManualOverride``; so MODE appears with the first DRIVE iteration and stays
+  at its last value (e.g. ``ACTIVE:RETURN``) when the mission hands control back;
+* each iteration: modes from the variables as they were at its start, then every behaviour in
+  file order: new (non-identical) updates are applied and post the ``configflag``s (also on
+  the first iteration), conditions, duration, run/idle/end/wpt flags with pHelmIvP's macros
+  (a waypoint's ``$[X]``/``$[Y]``/``$[PX]``/``$[PY]`` are the captured point, ``$[OSX]``... the
+  vehicle), endflags before wptflags when the last point is captured, runflags after the
+  behaviour's own flags;
+* a perpetual behaviour never completes: a waypoint list starts over, a duration restarts;
+* the decision: the highest-priority course and speed from the behaviours that produce them
+  (BHV_Waypoint, BHV_Loiter: both; BHV_MaintainHeading, BHV_ConstantHeading: course;
+  BHV_ConstantSpeed: speed; BHV_ConstantDepth: depth); with no objective function at all it is
+  ``IVPHELM_ALLSTOP = NothingToDo``, and with some but no course or speed
+  ``BHV_ERROR = MissingDecVars:speed,course`` and an all-stop, as the real helm posts them (the
+  first such iteration holds the last course, as pHelmIvP posts no DESIRED_* then).
+
+No IvP optimisation happens: the highest-priority behaviour owns each decision variable.
 """
 from __future__ import annotations
 
@@ -19,7 +30,11 @@ from dataclasses import dataclass, field
 from auvplume.moos.bhv import Behavior, BehaviorFile
 from auvplume.sim.geometry import PointSpecError, parse_points
 
-COURSE_KINDS = ("BHV_WAYPOINT", "BHV_LOITER")
+COURSE_AND_SPEED = ("BHV_WAYPOINT", "BHV_LOITER")
+COURSE_ONLY = ("BHV_MAINTAINHEADING", "BHV_CONSTANTHEADING")
+SPEED_ONLY = ("BHV_CONSTANTSPEED",)
+DEPTH_ONLY = ("BHV_CONSTANTDEPTH",)
+DECISION_ORDER = ("speed", "course", "depth")  # as pHelmIvP lists missing decision variables
 
 
 @dataclass
@@ -38,21 +53,36 @@ class Course:
     owner: str
 
 
+def macro_number(value: float) -> str:
+    """A number as pHelmIvP's macroExpand writes it: 3 decimals, trailing zeros dropped."""
+    text = f"{value:.3f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
+
+
 @dataclass
 class _State:
     behavior: Behavior
     running: bool = False
-    completed: bool = False
-    started_at: float | None = None   # duration clock
+    completed: bool = False           # non-perpetual behaviours only
+    elapsed: float | None = None      # duration clock, None until first run
+    reset_pending: bool = False
+    config_posted: bool = False
     points: list = field(default_factory=list)
     index: int = 0
     repeats_left: int = 0
+    captured: tuple[float, float] | None = None
+    closest: float | None = None
+    heading: float | None = None      # BHV_MaintainHeading's held heading
     last_update: str | None = None
-    last_distance: float | None = None
+    pending_updates: list = field(default_factory=list)
 
     @property
     def kind(self) -> str:
         return self.behavior.type.upper()
+
+    @property
+    def perpetual(self) -> bool:
+        return self.param("perpetual", "false").lower() == "true"
 
     def param(self, name: str, default: str | None = None) -> str | None:
         return self.behavior.get(name, default)
@@ -68,7 +98,8 @@ class Helm:
     """Run a :class:`BehaviorFile` against a variable table and the vehicle's nav.
 
     ``post(name, value)`` feeds mail in; ``step(now, nav)`` advances one helm iteration and
-    returns the ``(name, value)`` pairs to publish plus the desired course (or None).
+    returns the ``(name, value)`` pairs to publish plus the course to steer (None: all-stop or
+    parked). ``desired_depth`` is the depth decision of the last iteration.
     """
 
     def __init__(self, behaviors: BehaviorFile, ownship: str = "auv"):
@@ -78,73 +109,142 @@ class Helm:
         self.modes: dict[str, str] = {}
         self.desired_depth: float | None = None
         self.warnings: list[str] = []
+        self.allstop: str | None = None
+        self._no_decisions = 0
+        self._last_course: Course | None = None
+        self._last_time: float | None = None
         self._outbox: list[tuple[str, object]] = []
         self.states = [_State(b) for b in behaviors.behaviors]
         for state in self.states:
             self._load_points(state, state.param("points") or state.param("polygon")
                               or state.param("point") or "")
             state.repeats_left = int(state.number("repeat", 0))
-        for variable, value, _ in behaviors.initialize:
-            self._emit(variable, _typed(value))
+        self._initialized: list[tuple[str, object]] = []  # published with the first step
+        for variable, value, _ in behaviors.initialize:  # at start-up, before any mail
+            self.post(variable, _typed(value))
+            self._initialized.append((variable, _typed(value)))
 
     # -- mail ------------------------------------------------------------------------------
     def post(self, name: str, value) -> None:
         self.vars[name] = value
-        if isinstance(value, str):
-            for state in self.states:
-                if name in state.behavior.get_all("updates"):
-                    self._apply_update(state, value)
-                for reset in state.behavior.get_all("duration_reset"):
-                    var, _, val = reset.partition("=")
-                    if var.strip() == name and _typed(val.strip()) == _typed(value):
-                        state.started_at = None
+        if not isinstance(value, str):
+            return
+        for state in self.states:
+            if name in state.behavior.get_all("updates"):
+                state.pending_updates.append(value)
+            for reset in state.behavior.get_all("duration_reset"):
+                var, _, val = reset.partition("=")
+                if var.strip() == name and _typed(val.strip()) == _typed(value):
+                    state.reset_pending = True
 
     # -- one iteration ----------------------------------------------------------------------
     def step(self, now: float, nav: Nav) -> tuple[list[tuple[str, object]], Course | None]:
-        env = {**self.vars}
-        park = str(env.get("MOOS_MANUAL_OVERRIDE", "false")).lower() == "true"
+        dt = 0.0 if self._last_time is None else max(0.0, now - self._last_time)
+        self._last_time = now
+        if str(self.vars.get("MOOS_MANUAL_OVERRIDE", "false")).lower() == "true":
+            self._post_allstop("ManualOverride")
+            self._no_decisions = 0
+            return self._flush(), None
+        env = dict(self.vars)
         self.modes = self.file.evaluate_modes(env)
         for variable, value in self.modes.items():
             if self.vars.get(variable) != value:
                 self._emit(variable, value)
         env.update(self.modes)
-        course_owner: _State | None = None
-        depth = None
+        decisions: dict[str, tuple[float, float, str]] = {}  # variable -> (pwt, value, owner)
+        functions = 0
         for state in self.states:
-            active = not park and all(c.evaluate(env) for c in state.behavior.conditions())
-            if active and not state.completed:
-                if not state.running:
-                    state.running = True
-                    self._on_start(state, nav)
-                    self._flags(state, ("runflag", "activeflag"), nav)
-                if state.started_at is None:
-                    state.started_at = now
-                self._run(state, now, nav)
-                if state.running and not state.completed:
-                    if state.kind in COURSE_KINDS and state.points:
-                        if course_owner is None or state.number("pwt", 100) > course_owner.number("pwt", 100):
-                            course_owner = state
-                    if state.kind == "BHV_CONSTANTDEPTH":
-                        depth = state.number("depth", 0.0)
-            elif state.running:
+            for kind_value in self._iterate(state, env, now, dt, nav):
+                functions += 1
+                for variable, value in kind_value.items():
+                    pwt = state.number("pwt", 100)
+                    if variable not in decisions or pwt > decisions[variable][0]:
+                        decisions[variable] = (pwt, value, state.behavior.name)
+        self.desired_depth = decisions["depth"][1] if "depth" in decisions else None
+        course = self._decide(functions, decisions)
+        return self._flush(), course
+
+    def _decide(self, functions: int, decisions) -> Course | None:
+        if functions == 0:
+            reason = "NothingToDo"
+        else:
+            missing = [v for v in DECISION_ORDER if v not in decisions]
+            reason = "MissingDecVars:" + ",".join(missing) if missing else "clear"
+            if missing:
+                self._emit("BHV_ERROR", reason)
+        self._post_allstop(reason)
+        if reason == "clear":
+            self._no_decisions = 0
+            _, heading, owner = decisions["course"]
+            self._last_course = Course(heading, decisions["speed"][1], owner)
+            return self._last_course
+        self._no_decisions += 1
+        # pHelmIvP holds off one iteration (no DESIRED_* posted) before it zeroes the decision
+        return self._last_course if self._no_decisions == 1 else None
+
+    def _post_allstop(self, reason: str) -> None:
+        if reason != self.allstop:
+            self.allstop = reason
+            self._emit("IVPHELM_ALLSTOP", reason)
+
+    # -- one behaviour, one iteration (BehaviorSet::produceOF) ------------------------------
+    def _iterate(self, state: _State, env, now: float, dt: float, nav: Nav):
+        """The behaviour's objective functions this iteration, as {variable: value} dicts."""
+        if self._apply_updates(state) or not state.config_posted:
+            state.config_posted = True
+            self._flags(state, ("configflag",), nav)
+        if state.completed:
+            return []
+        if not all(c.evaluate(env) for c in state.behavior.conditions()):
+            if state.elapsed is not None and state.param("duration_idle_decay", "true").lower() != "false":
+                state.elapsed += dt
+            if state.running:
                 state.running = False
                 self._flags(state, ("idleflag", "inactiveflag"), nav)
-            if (state.started_at is not None and not state.completed
-                    and (state.running or state.param("duration_idle_decay", "true").lower() != "false")):
-                duration = state.param("duration", "no-time-limit")
-                if duration.lower() != "no-time-limit" and now - state.started_at >= float(duration):
-                    self._complete(state, nav)
-        self.desired_depth = depth
-        course = None
-        if course_owner is not None and course_owner.running:
-            target = course_owner.points[course_owner.index]
-            heading = math.degrees(math.atan2(target[0] - nav.x, target[1] - nav.y)) % 360.0
-            course = Course(heading, course_owner.number("speed", 1.5), course_owner.behavior.name)
-        out, self._outbox = self._outbox, []
-        return out, course
+            return []
+        was_running, state.running = state.running, True
+        if state.reset_pending or state.elapsed is None:
+            state.elapsed, state.reset_pending = 0.0, False
+        elif was_running or state.param("duration_idle_decay", "true").lower() != "false":
+            state.elapsed += dt
+        if not was_running:
+            self._on_start(state, nav)
+        functions = []
+        duration = state.param("duration", "no-time-limit")
+        if duration.lower() != "no-time-limit" and state.elapsed >= _float(duration):
+            self._complete(state, nav)
+            if state.perpetual:
+                state.reset_pending = True
+        if not state.completed:
+            functions = self._run(state, nav)
+        if not was_running:
+            self._flags(state, ("runflag",), nav)
+        return functions
 
-    # -- behaviour mechanics -----------------------------------------------------------------
+    def _apply_updates(self, state: _State) -> bool:
+        applied = False
+        for text in state.pending_updates:
+            if text == state.last_update:
+                continue  # pHelmIvP ignores an update identical to the last one applied
+            pairs = [piece.partition("=") for piece in text.split("#")]
+            names = {name.strip().lower(): value.strip() for name, eq, value in pairs if eq}
+            if "name" in names and names["name"] != state.behavior.name:
+                continue
+            state.last_update = text
+            applied = True
+            for name, value in names.items():
+                if name in ("points", "polygon", "point"):
+                    self._load_points(state, value)
+                elif name != "name":
+                    state.behavior.params.insert(0, (name, value))
+            state.repeats_left = int(state.number("repeat", 0))
+        state.pending_updates.clear()
+        return applied
+
     def _on_start(self, state: _State, nav: Nav) -> None:
+        if state.kind == "BHV_MAINTAINHEADING":
+            held = state.param("heading", "on_active")
+            state.heading = nav.heading if held.lower() == "on_active" else _float(held) % 360.0
         if state.kind == "BHV_LOITER" and state.param("center_activate", "false").lower() == "true":
             spec = state.param("polygon", "")
             fields = spec.split("::", 1)[-1]
@@ -152,65 +252,61 @@ class Helm:
                              f"y={nav.y:.2f}" if p.strip().startswith("y=") else p
                              for p in fields.split(","))
             self._load_points(state, "radial::" + moved)
-            state.index = self._nearest(state, nav)
+            state.index = min(range(len(state.points)), key=lambda i: math.dist(state.points[i], (nav.x, nav.y)))
 
-    def _run(self, state: _State, now: float, nav: Nav) -> None:
-        if state.kind not in COURSE_KINDS or not state.points:
-            return
+    def _run(self, state: _State, nav: Nav) -> list[dict[str, float]]:
+        kind = state.kind
+        if kind in SPEED_ONLY:
+            return [{"speed": state.number("speed", 0.0)}]
+        if kind == "BHV_MAINTAINHEADING":
+            return [{"course": state.heading}]
+        if kind == "BHV_CONSTANTHEADING":
+            return [{"course": state.number("heading", 0.0) % 360.0}]
+        if kind in DEPTH_ONLY:
+            return [{"depth": state.number("depth", 0.0)}]
+        if kind not in COURSE_AND_SPEED or not state.points:
+            return []
+        if self._capture(state, nav):
+            return []  # the last point was captured: no objective function this iteration
+        target = state.points[state.index]
+        heading = math.degrees(math.atan2(target[0] - nav.x, target[1] - nav.y)) % 360.0
+        return [{"course": heading, "speed": state.number("speed", 1.5)}]
+
+    def _capture(self, state: _State, nav: Nav) -> bool:
+        """WaypointEngine::setNextWaypoint; True when the behaviour completed its points."""
         radius = state.number("capture_radius", state.number("radius", 3.0))
         slip = state.number("slip_radius", state.number("nm_radius", 2 * radius))
         target = state.points[state.index]
-        distance = math.hypot(target[0] - nav.x, target[1] - nav.y)
-        closest, state.last_distance = state.last_distance, distance
-        # captured inside the capture radius, or passing it inside the slip radius
-        if distance > radius and not (distance <= slip and closest is not None and distance > closest):
-            return
-        state.last_distance = None
+        distance = math.dist(target, (nav.x, nav.y))
+        if state.closest is None or distance < state.closest:
+            state.closest = distance
+        if not (distance < radius or (slip > radius and distance > state.closest and state.closest <= slip)):
+            return False
+        state.closest = None
         if state.kind == "BHV_LOITER":
             state.index = (state.index + 1) % len(state.points)
-            return
-        self._flags(state, ("wptflag",), nav)
+            return False
+        state.captured = target
         state.index += 1
+        completed = False
         if state.index >= len(state.points):
+            state.index = 0
             if state.repeats_left > 0:
                 state.repeats_left -= 1
-                state.index = 0
+                self._flags(state, ("cycleflag",), nav)
             else:
-                state.index = len(state.points) - 1
+                self._flags(state, ("cycleflag",), nav)
                 self._complete(state, nav)
+                state.repeats_left = int(state.number("repeat", 0))
+                completed = True
+        self._flags(state, ("wptflag",), nav)
+        return completed
 
     def _complete(self, state: _State, nav: Nav) -> None:
-        state.completed = True
         self._flags(state, ("endflag",), nav)
-        if state.running:
+        if not state.perpetual:
+            state.completed = True
             state.running = False
-            self._flags(state, ("idleflag", "inactiveflag"), nav)
-        if state.param("perpetual", "false").lower() != "true":
-            return
-        # a perpetual behaviour re-arms, and runs again once it gets a new update
-        state.started_at = None
-        state.repeats_left = int(state.number("repeat", 0))
-        state.index = 0
-        if state.kind == "BHV_TIMER" or not state.behavior.get_all("updates"):
-            state.completed = False
-
-    def _apply_update(self, state: _State, text: str) -> None:
-        if text == state.last_update:
-            return  # pHelmIvP ignores an identical update
-        state.last_update = text
-        for piece in text.split("#"):
-            name, eq, value = piece.partition("=")
-            name = name.strip().lower()
-            if not eq:
-                continue
-            if name == "name" and value.strip() != state.behavior.name:
-                return
-            if name in ("points", "polygon", "point"):
-                self._load_points(state, value.strip())
-            else:
-                state.behavior.params.insert(0, (name, value.strip()))
-        state.completed = False
-        state.repeats_left = int(state.number("repeat", 0))
 
     def _load_points(self, state: _State, spec: str) -> None:
         if not spec:
@@ -218,13 +314,10 @@ class Helm:
         try:
             state.points = parse_points(spec)
             state.index = 0
+            state.captured = None
+            state.closest = None
         except PointSpecError as error:
             self.warnings.append(f"{state.behavior.name}: {error}")
-
-    @staticmethod
-    def _nearest(state: _State, nav: Nav) -> int:
-        return min(range(len(state.points)),
-                   key=lambda i: math.hypot(state.points[i][0] - nav.x, state.points[i][1] - nav.y))
 
     def _flags(self, state: _State, kinds: tuple[str, ...], nav: Nav) -> None:
         for kind, variable, value in state.behavior.flags():
@@ -232,16 +325,39 @@ class Helm:
                 self._emit(variable, _typed(self._expand(value, state, nav)))
 
     def _expand(self, text: str, state: _State, nav: Nav) -> str:
-        macros = {"X": f"{nav.x:.2f}", "Y": f"{nav.y:.2f}", "SPEED": f"{nav.speed:.2f}",
-                  "HEADING": f"{nav.heading:.1f}", "DEPTH": f"{nav.depth:.1f}",
-                  "OWNSHIP": self.ownship, "BHVNAME": state.behavior.name}
+        """pHelmIvP's behaviour macros (IvPBehavior and BHV_Waypoint::expandMacros)."""
+        if "$[" not in text:
+            return text
+        macros = {"OWNSHIP": self.ownship, "BHVNAME": state.behavior.name, "BHVTYPE": state.behavior.type,
+                  "PWT": macro_number(state.number("pwt", 100)), "OSX": macro_number(nav.x),
+                  "OSY": macro_number(nav.y), "OSH": macro_number(nav.heading), "OSV": macro_number(nav.speed)}
+        if state.kind == "BHV_WAYPOINT":
+            px, py = state.captured or (nav.x, nav.y)
+            nx, ny = state.points[state.index] if state.points else (0.0, 0.0)
+            macros.update({"X": macro_number(px), "Y": macro_number(py), "PX": macro_number(px),
+                           "PY": macro_number(py), "NX": macro_number(nx), "NY": macro_number(ny),
+                           "NI": str(state.index), "SPEED": macro_number(state.number("speed", 0.0))})
         for key, value in macros.items():
             text = text.replace(f"$[{key}]", value)
         return text
 
     def _emit(self, name: str, value) -> None:
-        self.post(name, value)
         self._outbox.append((name, value))
+
+    def _flush(self) -> list[tuple[str, object]]:
+        """This iteration's posts; the helm reads them back (conditions, updates) from the next."""
+        out, self._outbox = self._outbox, []
+        for name, value in out:
+            self.post(name, value)
+        initialized, self._initialized = self._initialized, []
+        return initialized + out
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.inf
 
 
 def _typed(text: str):

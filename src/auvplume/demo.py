@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from auvplume.missions import MISSIONS_DIR
+from auvplume.moos.launcher import free_port
 from auvplume.moos.mission import preprocess
 
 SIM_DIR = MISSIONS_DIR / "sim"
@@ -85,7 +86,7 @@ class Summary:
 
 
 def _points(polygon: str) -> list[tuple[float, float]]:
-    from auvplume.sim.geometry import PointSpecError, parse_update_points
+    from auvplume.sim.waypoints import PointSpecError, parse_update_points
 
     try:
         return parse_update_points(polygon)
@@ -279,8 +280,6 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from auvplume.testing import free_port
-
     try:
         seep = tuple(float(v) for v in args.seep.split(","))
         assert len(seep) == 2

@@ -4,7 +4,7 @@
 * ``MoosDB()`` - ``auvplume db`` in a subprocess; ``with MoosDB() as db: db.port``. It stops by
   itself if the test process dies (``--exit-with-parent``, ``--lifetime``).
 * ``run_process(cmd)`` - any subprocess with its output in a log file, killed (with its process
-  group) on exit. ``run_app`` is the same thing under the name DESIGN.md uses.
+  group) on exit.
 * ``Watcher(port, subscribe=[...])`` - a small embedded MOOS client that records every mail and
   can ``wait_for(name, predicate, timeout)``. It speaks the codec directly, so it is an oracle
   independent of ``auvplume.moos.client``.
@@ -27,17 +27,11 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from auvplume.moos import codec
+from auvplume.moos.launcher import free_port  # noqa: F401  (re-exported for tests)
 from auvplume.moos.codec import DataType, Message, MsgType
 
 LOCALHOST = "127.0.0.1"
 HEARTBEAT_PERIOD = 0.5   # Watcher's TIMING period: well inside any client timeout >= 1 s
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free at the time of the call."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((LOCALHOST, 0))
-        return s.getsockname()[1]
 
 
 def wait_for_port(port: int, host: str = LOCALHOST, timeout: float = 10.0,
@@ -141,8 +135,6 @@ def run_process(cmd: Iterable, *, log_path=None, env=None, cwd=None, grace: floa
     finally:
         proc.stop(grace)
 
-
-run_app = run_process
 
 
 def auvplume_command(*args) -> list[str]:

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from auvplume.testing import MoosDB, Watcher, run_app
+from auvplume.testing import MoosDB, Watcher, run_process
 
 OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
            "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
@@ -56,7 +56,7 @@ def mapper(tmp_path):
         mission = write_mission(tmp_path / "mapper.moos", db.port, log_dir)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission]
-            with run_app(cmd, log_path=tmp_path / "pProbMapper.log") as app:
+            with run_process(cmd, log_path=tmp_path / "pProbMapper.log") as app:
                 # the first appcast comes after the subscriptions: from then on no mail is lost
                 watcher.wait_for("APPCAST", lambda m: "proc=pProbMapper" in m.text, timeout=TIMEOUT)
                 yield Vehicle(watcher), watcher, app, log_dir
@@ -201,7 +201,7 @@ def test_readme_tables_and_example_match_the_code(repo_dir):
 def test_bad_configuration_stops_with_a_clear_error(tmp_path):
     mission = tmp_path / "bad.moos"
     mission.write_text("ServerPort = 9\nCommunity = t\nProcessConfig = pProbMapper\n{\n  cell_size = -2\n}\n")
-    with run_app([sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission],
+    with run_process([sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission],
                  log_path=tmp_path / "bad.log") as app:
         assert app.wait(timeout=TIMEOUT) == 1
         assert "cell_size" in app.output()

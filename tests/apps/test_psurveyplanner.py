@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from auvplume.testing import MoosDB, Watcher, run_app
+from auvplume.testing import MoosDB, Watcher, run_process
 
 OUTPUTS = [
     "SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD",
@@ -66,7 +66,7 @@ def planner(tmp_path, request):
         mission = write_mission(tmp_path / "planner.moos", db.port, width, plan_from)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
-            with run_app(cmd, log_path=tmp_path / "pSurveyPlanner.log") as app:
+            with run_process(cmd, log_path=tmp_path / "pSurveyPlanner.log") as app:
                 p = Planner(db, watcher, app)
                 watcher.wait_for("SURVEY_PLANNER_STATE_STRING", lambda m: m.text == "STANDBY", timeout=TIMEOUT)
                 yield p

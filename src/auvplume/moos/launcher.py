@@ -36,15 +36,24 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
+from auvplume.moos import console
 from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig, preprocess
 
 PROG = "auvplume launch"
 
 
-def say(text: str) -> None:
-    print(f"[{PROG}] {text}", file=sys.stderr, flush=True)
+say = partial(console.say, prog=PROG)
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port on ``host`` that nobody listens on at the time of the call (for a mission's
+    MOOSDB and its simulated sonar)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
 
 
 @dataclass

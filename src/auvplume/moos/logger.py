@@ -38,9 +38,11 @@ import sys
 import threading
 import time as _time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from auvplume import moos as pymoos
+from auvplume.moos import console
 from auvplume.moos.alog import ALogWriter, banner, log_root_name
 from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig
 
@@ -51,8 +53,7 @@ MIN_SYNC_PERIOD = 0.1
 SYSTEM_VARS = ("MOOS_DEBUG", "MOOS_SYSTEM")
 
 
-def say(text: str) -> None:
-    print(f"[{PROG}] {text}", file=sys.stderr, flush=True)
+say = partial(console.say, prog=PROG)
 
 
 @dataclass

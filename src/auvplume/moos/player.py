@@ -36,8 +36,10 @@ import signal
 import sys
 import threading
 import time as _time
+from functools import partial
 from pathlib import Path
 
+from auvplume.moos import console
 # The embedded client, whatever AUVPLUME_MOOS says: faking sources needs its extensions
 # (make_message, fake_source, post, server_request), and it talks to a real MOOSDB as well.
 from auvplume.moos import client as pymoos
@@ -48,8 +50,7 @@ OUTBOX_HIGH_WATER = 512         # messages queued in the client before the playe
 PLAYBACK_TIME_PERIOD = 0.01     # s of wall time between PLAYBACK_DB_TIME posts (uPlayback's tick)
 
 
-def say(text: str) -> None:
-    print(f"[{PROG}] {text}", file=sys.stderr, flush=True)
+say = partial(console.say, prog=PROG)
 
 
 def split_source(logged: str) -> tuple[str, str, str]:

@@ -41,8 +41,9 @@ import time as _time
 import traceback
 from collections import deque
 from datetime import datetime
+from functools import partial
 
-from auvplume.moos import codec
+from auvplume.moos import codec, console
 from auvplume.moos.codec import DataType, Message, MsgType
 
 DEFAULT_PORT = 9000
@@ -58,12 +59,8 @@ WRITE_HIGH_WATER = 256 * 1024    # unread bytes in a socket's buffer before mail
 MAX_TIME_WARP = 400.0
 
 
-def log(text: str) -> None:
-    print(text, flush=True)
-
-
-def warn(text: str) -> None:
-    print(text, file=sys.stderr, flush=True)
+log = partial(console.say, stdout=True)
+warn = console.say
 
 
 class Subscription:

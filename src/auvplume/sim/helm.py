@@ -28,7 +28,7 @@ import math
 from dataclasses import dataclass, field
 
 from auvplume.moos.bhv import Behavior, BehaviorFile
-from auvplume.sim.geometry import PointSpecError, parse_points
+from auvplume.sim.waypoints import PointSpecError, parse_points
 
 COURSE_AND_SPEED = ("BHV_WAYPOINT", "BHV_LOITER")
 COURSE_ONLY = ("BHV_MAINTAINHEADING", "BHV_CONSTANTHEADING")

@@ -21,7 +21,7 @@ import numpy as np
 from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
-from auvplume.sim.geometry import PointSpecError, parse_update_points
+from auvplume.sim.waypoints import PointSpecError, parse_update_points
 from auvplume.survey.planner import parse_cluster_list
 
 # Thesis Appendix C.4, in the order the mission raises them.

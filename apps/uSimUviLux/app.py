@@ -5,7 +5,7 @@ Publishes what the vehicle's UviLux interface gives the MOOSDB (thesis Appendix 
 """
 from __future__ import annotations
 
-from auvplume.moos.app import MOOSApp, Param, Var, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, on_nav, run_app
 from auvplume.sim.fluorometer import PlumeField, UviLuxSimulator
 
 FIELD_PARAMS = {  # ProcessConfig key -> PlumeField attribute
@@ -25,9 +25,9 @@ class USimUviLux(MOOSApp):
         Param(key, "double", getattr(PlumeField(), attr), f"PlumeField.{attr}")
         for key, attr in FIELD_PARAMS.items()
     ] + [
-        Param("noise", "double", 0.15, "Sensor noise, QSU (1 sigma)"),
-        Param("error_rate", "double", 0.01, "Probability of a sampling-error quality flag"),
-        Param("sample_rate", "double", 1.0, "Readings per second of MOOS time"),
+        Param("noise", "double", 0.15, "Sensor noise, QSU (1 sigma)", lo=0),
+        Param("error_rate", "double", 0.01, "Probability of a sampling-error quality flag", lo=0, hi=1),
+        Param("sample_rate", "double", 1.0, "Readings per second of MOOS time", lo=0.01),
         Param("seed", "int", 0, "Random seed"),
     ]
     SUBSCRIBES = [Var("NAV_X", "double", "m"), Var("NAV_Y", "double", "m"), Var("NAV_DEPTH", "double", "m")]
@@ -39,19 +39,19 @@ class USimUviLux(MOOSApp):
     ]
 
     def on_startup(self, config, mission):
-        field = PlumeField(**{attr: config.get_float(key, getattr(PlumeField(), attr))
-                              for key, attr in FIELD_PARAMS.items()})
-        self.sensor = UviLuxSimulator(field, noise_qsu=config.get_float("noise", 0.15, lo=0.0),
-                                      error_rate=config.get_float("error_rate", 0.01, lo=0.0, hi=1.0),
-                                      seed=config.get_int("seed", 0))
-        self.period = 1.0 / config.get_float("sample_rate", 1.0, lo=0.01)
+        field = PlumeField(**{attr: self.param(key) for key, attr in FIELD_PARAMS.items()})
+        self.sensor = UviLuxSimulator(field, noise_qsu=self.param("noise"), error_rate=self.param("error_rate"),
+                                      seed=self.param("seed"))
+        self.period = 1.0 / self.param("sample_rate")
         self.nav = {}
         self.next_sample = None
         self.readings = 0
 
-    def on_mail(self, msg):
-        if msg.is_double():
-            self.nav[msg.key()] = msg.double()
+    def mail_table(self):
+        return on_nav(self._set_nav, ("x", "y", "depth"))
+
+    def _set_nav(self, field, value, time):
+        self.nav[field] = value
 
     def iterate(self):
         if len(self.nav) < 3:
@@ -60,7 +60,7 @@ class USimUviLux(MOOSApp):
         if self.next_sample is not None and now < self.next_sample:
             return
         self.next_sample = now + self.period
-        reading = self.sensor.read(self.nav["NAV_X"], self.nav["NAV_Y"], self.nav["NAV_DEPTH"])
+        reading = self.sensor.read(self.nav["x"], self.nav["y"], self.nav["depth"])
         self.notify("UVILUX_PAH_FLUORESCENCE", reading.pah_qsu)
         self.notify("UVILUX_CDOM_FLUORESCENCE", reading.cdom_qsu)
         self.notify("UVILUX_PAH_QUALITY_FLAG", reading.pah_flag)

@@ -6,10 +6,9 @@ AppTick and every mode and flag the behaviours post, in the order they post them
 """
 from __future__ import annotations
 
-from auvplume.moos.app import REQUIRED, MOOSApp, Param, Var, run_app
-from auvplume.moos.bhv import BehaviorFile
-from auvplume.moos.mission import ConfigError
 from auvplume.geodesy import LocalGrid
+from auvplume.moos.app import REQUIRED, ConfigError, MOOSApp, Param, Var, on_message, run_app
+from auvplume.moos.bhv import BehaviorFile
 from auvplume.sim.helm import Helm, Nav
 from auvplume.sim.vehicle import KinematicVehicle, VehicleLimits
 
@@ -21,10 +20,10 @@ class USimAUV(MOOSApp):
         Param("behaviors", "string", REQUIRED, "The .bhv file to fly (relative to the mission file)"),
         Param("start_pos", "string", "0,0", "Start position x,y in local metres"),
         Param("start_heading", "double", 0.0, "Start heading, compass degrees"),
-        Param("water_depth", "double", 60.0, "Water depth for NAV_ALTITUDE, metres"),
-        Param("deploy_delay", "double", 2.0, "Seconds before DEPLOY=true / MOOS_MANUAL_OVERRIDE=false"),
-        Param("max_turn_rate", "double", 20.0, "Turn-rate limit, degrees per second"),
-        Param("ownship", "string", "community name", "Name used for $[OWNSHIP] in flags"),
+        Param("water_depth", "double", 60.0, "Water depth for NAV_ALTITUDE, metres", lo=0),
+        Param("deploy_delay", "double", 2.0, "Seconds before DEPLOY=true / MOOS_MANUAL_OVERRIDE=false", lo=0),
+        Param("max_turn_rate", "double", 20.0, "Turn-rate limit, degrees per second", lo=1),
+        Param("ownship", "string", None, "Name used for $[OWNSHIP] in flags (default: the community)"),
     ]
     SUBSCRIBES = [Var("<every variable the .bhv reads>", "string|double",
                       "Conditions and updates of the behaviours, e.g. SURVEY_UPDATES, SAMPLE_REQ")]
@@ -51,17 +50,16 @@ class USimAUV(MOOSApp):
         if not path or not bhv_path.is_file():
             raise ConfigError(f"behaviors = {path!r} in ProcessConfig = {config.name} of {config.source}: "
                               "needs an existing .bhv file (relative to the mission file)")
-        self.helm = Helm(BehaviorFile.load(bhv_path, {}), ownship=config.get("ownship") or mission.community)
-        x, _, y = (config.get("start_pos") or "0,0").partition(",")
+        self.helm = Helm(BehaviorFile.load(bhv_path, {}), ownship=self.param("ownship") or mission.community)
+        x, _, y = self.param("start_pos").partition(",")
         try:
-            start = Nav(float(x), float(y), config.get_float("start_heading", 0.0))
+            start = Nav(float(x), float(y), self.param("start_heading"))
         except ValueError:
             raise ConfigError(f"start_pos in ProcessConfig = {config.name} of {config.source} must be x,y, "
-                              f"got {config.get('start_pos')!r}") from None
-        self.vehicle = KinematicVehicle(start, VehicleLimits(
-            max_turn_rate_dps=config.get_float("max_turn_rate", 20.0, lo=1.0)))
-        self.water_depth = config.get_float("water_depth", 60.0, lo=0.0)
-        self.deploy_delay = config.get_float("deploy_delay", 2.0, lo=0.0)
+                              f"got {self.param('start_pos')!r}") from None
+        self.vehicle = KinematicVehicle(start, VehicleLimits(max_turn_rate_dps=self.param("max_turn_rate")))
+        self.water_depth = self.param("water_depth")
+        self.deploy_delay = self.param("deploy_delay")
         self.grid = LocalGrid.from_mission(mission)
         self.started = None
         self.last_time = None
@@ -69,10 +67,10 @@ class USimAUV(MOOSApp):
         for message in self.helm.warnings:
             self.report_config_warning(message)
 
-    def subscriptions(self):
-        return sorted(self.helm.file.variables_read())
+    def mail_table(self):
+        return {name: on_message(self._post) for name in sorted(self.helm.file.variables_read())}
 
-    def on_mail(self, msg):
+    def _post(self, msg):
         self.helm.post(msg.key(), msg.double() if msg.is_double() else msg.string())
 
     def iterate(self):

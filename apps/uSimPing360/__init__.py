@@ -1,0 +1,1 @@
+"""uSimPing360 MOOS app, a simulator for missions/sim (see README.md beside this file)."""

@@ -1,0 +1,1 @@
+"""uSimUviLux MOOS app, a simulator for missions/sim (see README.md beside this file)."""

@@ -7,8 +7,11 @@ simulator seed, followed by ``DB_CLEAR`` so that the next mission starts from an
 new dive would. An independent client subscribes to everything (``*``) and counts what was
 published. It reports:
 
-* every process's resident memory and CPU over time (per mission), and whether memory stayed
-  flat within 10 % after the warm-up (the first mission);
+* every process's resident memory and CPU time per hour of MOOS time, mission by mission, and
+  whether each stayed flat within 10 % after the warm-up (the first mission): the trend, the
+  least-squares growth across the missions, is judged (a leak or a slowdown shows there); the
+  spread from mission to mission is shown too (on a shared machine load moves it, and missions
+  with different seeds fly differently); the long-lived DB and logger are also shown over time;
 * ``.alog`` lines written against messages published (by variable, in a time window both saw
   whole), and so how many the logger lost;
 * every warning, error, dropped client or dropped mail the processes reported.
@@ -16,7 +19,7 @@ published. It reports:
     nice python benchmarks/soak.py                       # 2 h of MOOS time at warp 20, ~8 min
     python benchmarks/soak.py --moos-hours 0.5 --warp 40  # a quick look
 
-It exits 1 when memory grew by more than 10 %, a line was lost, or a mission did not complete.
+It exits 1 when memory or CPU grew by more than 10 %, a line was lost, or a mission did not complete.
 """
 from __future__ import annotations
 
@@ -337,6 +340,70 @@ def warnings_in(paths: list[Path]) -> collections.Counter:
     return found
 
 
+LONG_LIVED = ("MOOSDB", "pLogger")
+
+
+def cpu_per_moos_hour(samples: list[Sample]) -> float:
+    span = samples[-1].moos_elapsed - samples[0].moos_elapsed
+    return (samples[-1].cpu - samples[0].cpu) / (span / 3600.0) if span > 0 else 0.0
+
+
+def after_warmup(per_mission: dict[int, float]) -> list[float]:
+    return [per_mission[i] for i in sorted(per_mission) if i >= 1]
+
+
+def spread(per_mission: dict[int, float]) -> float | None:
+    """Largest relative distance of a mission's figure from the median after the warm-up."""
+    after = after_warmup(per_mission)
+    if len(after) < 2:
+        return None
+    middle = statistics.median(after)
+    return max(abs(v - middle) for v in after) / middle if middle else 0.0
+
+
+def trend(per_mission: dict[int, float]) -> float | None:
+    """Growth over the soak after the warm-up: the least-squares slope across the missions
+    times their number, relative to their mean (a leak or a slowdown shows here; load does not)."""
+    after = after_warmup(per_mission)
+    if len(after) < 2:
+        return None
+    slope = statistics.linear_regression(range(len(after)), after).slope
+    mean = statistics.fmean(after)
+    return slope * (len(after) - 1) / mean if mean else 0.0
+
+
+def over_time(soak: Soak, names, step: float = 900.0) -> list[str]:
+    """A row every ``step`` MOOS seconds: each process's RSS and CPU use since the previous row."""
+    rows, previous = [], {}
+    mark = step
+    by_time = sorted(soak.samples, key=lambda s: s.moos_elapsed)
+    latest: dict[str, Sample] = {}
+    for sample in by_time + [None]:
+        if sample is None or sample.moos_elapsed >= mark:
+            cells = []
+            for name in names:
+                now = latest.get(name)
+                before = previous.get(name)
+                if now is None:
+                    cells.append(f"{'-':>18}")
+                    continue
+                percent = 0.0
+                if before is not None and now.moos_elapsed > before.moos_elapsed:
+                    percent = 100.0 * (now.cpu - before.cpu) / ((now.moos_elapsed - before.moos_elapsed) / soak.args.warp)
+                cells.append(f"{now.rss / 2**20:>11.1f} /{percent:>3.0f}%")
+                previous[name] = now
+            if latest:
+                rows.append(f"{latest[names[0]].moos_elapsed / 60:>7.0f} min " + "".join(cells))
+            if sample is None:
+                break
+            while sample.moos_elapsed >= mark:
+                mark += step
+        if sample.name in names:
+            latest[sample.name] = sample
+            previous.setdefault(sample.name, sample)
+    return rows
+
+
 def report(soak: Soak, published: collections.Counter, mail_dropped: str, lines: int,
            logged: collections.Counter) -> int:
     missions = soak.missions
@@ -352,30 +419,32 @@ def report(soak: Soak, published: collections.Counter, mail_dropped: str, lines:
     if not all(m.completed for m in missions):
         failures.append("a mission did not complete")
     by_name = series(soak)
-    print("\nresident memory (MB, median over the mission) and CPU (% of one core) per mission")
-    header = f"{'process':<16}" + "".join(f"{'m' + str(m.index):>12}" for m in missions) + f"{'growth':>10}"
-    print(header)
-    for name in sorted(by_name, key=lambda n: (n not in ("MOOSDB", "pLogger"), n)):
-        per_mission = by_name[name]
-        rss = {i: statistics.median(s.rss for s in per_mission[i]) / 2**20 for i in per_mission}
-        cpu = {}
-        for i, samples in per_mission.items():
-            if len(samples) > 1:
-                span = samples[-1].moos_elapsed - samples[0].moos_elapsed
-                cpu[i] = 100.0 * (samples[-1].cpu - samples[0].cpu) / (span / soak.args.warp) if span > 0 else 0.0
-        cells = "".join(f"{rss[m.index]:>7.1f}/{cpu.get(m.index, 0):>3.0f}%" if m.index in rss else f"{'-':>12}"
-                        for m in missions)
-        after = [s.rss for i, samples in per_mission.items() if i >= 1 for s in samples]
-        growth = ""
-        if after and 0 in per_mission:
-            warm = statistics.median(s.rss for s in per_mission[1]) if 1 in per_mission else after[0]
-            late = statistics.median(s.rss for s in per_mission[max(per_mission)])
-            change = late / warm - 1.0
-            growth = f"{change * 100:+.1f}%"
-            if abs(change) > FLAT_LIMIT:
-                failures.append(f"{name} memory changed by {growth} after the warm-up")
-        print(f"{name:<16}{cells}{growth:>10}")
-    print("  (growth: median RSS in the last mission against the second; the first is the warm-up)")
+    order = sorted(by_name, key=lambda n: (n not in LONG_LIVED, n))
+    rss = {name: {i: statistics.median(s.rss for s in samples) / 2**20 for i, samples in by_name[name].items()}
+           for name in order}
+    cpu = {name: {i: cpu_per_moos_hour(samples) for i, samples in by_name[name].items() if len(samples) > 2}
+           for name in order}
+    for title, table in (("resident memory, MB (median over each mission)", rss),
+                         ("CPU seconds per hour of MOOS time, each mission", cpu)):
+        print(f"\n{title}")
+        print(f"{'process':<16}" + "".join(f"{'m' + str(m.index):>8}" for m in missions)
+              + f"{'trend':>9}{'spread':>9}")
+        for name in order:
+            values = table[name]
+            cells = "".join(f"{values[m.index]:>8.1f}" if m.index in values else f"{'-':>8}" for m in missions)
+            growth, scatter = trend(values), spread(values)
+            shown = "" if growth is None else f"{growth * 100:>+8.1f}%{scatter * 100:>8.1f}%"
+            measurable = table is rss or statistics.fmean(values.values() or [0]) >= 1.0
+            if growth is not None and measurable and abs(growth) > FLAT_LIMIT:
+                failures.append(f"{name}: {title.split(',')[0]} grew by {growth * 100:+.1f} % after the warm-up")
+            print(f"{name:<16}{cells}{shown}")
+    print(f"  (mission 0 is the warm-up. trend: growth from mission 1 to {len(missions) - 1} on the least-squares "
+          f"line, limit {FLAT_LIMIT * 100:g} %;\n   spread: the largest distance of a mission from their median; "
+          f"CPU under {1.0:g} s per MOOS hour is not judged)")
+    print("\nthe long-lived processes over time (RSS MB / CPU % of one core)")
+    print(f"{'MOOS time':<12}" + "".join(f"{name:>18}" for name in LONG_LIVED))
+    for row in over_time(soak, LONG_LIVED):
+        print(row)
     lost = {k: published[k] - logged.get(k, 0) for k in published if published[k] > logged.get(k, 0)}
     extra = {k: logged[k] - published.get(k, 0) for k in logged if logged[k] > published.get(k, 0)}
     print(f"\nalog lines: {lines} written in all; in the compared window ({WINDOW_MARGIN:g} s MOOS trimmed "

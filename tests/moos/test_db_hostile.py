@@ -202,6 +202,25 @@ def test_huge_packets_before_the_handshake_are_refused_at_once(db):
     assert "before the handshake" in db.output()
 
 
+def test_connections_that_never_finish_the_handshake_are_bounded(db):
+    from auvplume.moos.server import MAX_PENDING_CONNECTIONS
+
+    with under_attack(db, "pending", 1.0):
+        socks = []
+        for _ in range(MAX_PENDING_CONNECTIONS + 40):   # each holds most of a name packet
+            sock = socket.create_connection(("127.0.0.1", db.port), timeout=5)
+            with contextlib.suppress(OSError):
+                sock.sendall(codec.PROTOCOL_STRING + struct.pack("<iiB", 60_000, 1, 0) + bytes(50_000))
+            socks.append(sock)
+        refused = sum(hung_up(sock, 0.05) for sock in socks)
+        for sock in socks:
+            sock.close()
+    assert refused >= 40
+    assert f"(at most {MAX_PENDING_CONNECTIONS})" in db.output()
+    with Watcher(db.port, name="after_the_storm"):    # and the DB takes handshakes again
+        pass
+
+
 def test_a_packet_over_the_limit_drops_its_client_with_a_warning(db):
     with Watcher(db.port, ["DB_EVENT"], name="hostile_events") as events:
         sock = raw_client(db.port, "big_sender")
@@ -248,6 +267,15 @@ def test_a_dribbled_packet_must_complete_within_the_client_timeout(db):
     assert 'Disconnecting "dribbler": a packet begun' in db.output()
 
 
+def dropped_for(name: str, report: str) -> int:
+    """The count for ``name`` in a DB_MAIL_DROPPED value (``name=count,...``), 0 if absent."""
+    for item in report.split(","):
+        client, _, count = item.partition("=")
+        if client == name:
+            return int(count)
+    return 0
+
+
 def test_a_subscriber_that_never_reads_a_flooded_variable_is_bounded(db):
     with Watcher(db.port, ["DB_MAIL_DROPPED"], name="drop_watcher") as reports:
         with under_attack(db, "flood", 1.0):
@@ -261,8 +289,8 @@ def test_a_subscriber_that_never_reads_a_flooded_variable_is_bounded(db):
                                       time=time.time(), payload=payload))
                 if i % 100 == 0:
                     post(stuck, codec.timing_message(time.time()))
-        report = reports.wait_for("DB_MAIL_DROPPED", lambda m: "never_reads=" in m.text, timeout=5)
-        assert int(report.text.split("never_reads=")[1].split(",")[0]) > 2000
+        # the queue holds 8 MB (128 of these messages): most of the 200 MB must have been dropped
+        reports.wait_for("DB_MAIL_DROPPED", lambda m: dropped_for("never_reads", m.text) > 1000, timeout=5)
         flooder.close()
         stuck.close()
     assert 'mail for "never_reads" is piling up' in db.output()

@@ -17,7 +17,8 @@ held for names that are not connected (source faking).
 
 Limits, so that no client can stall or exhaust the DB (the real MOOSDB has none of them):
 
-* before its handshake a connection may send only a name-sized packet (``HANDSHAKE_MAX_PACKET``);
+* before its handshake a connection may send only a name-sized packet (``HANDSHAKE_MAX_PACKET``),
+  and at most ``MAX_PENDING_CONNECTIONS`` may be in their handshake (more are closed at once);
   after it a packet may be at most ``--max-packet`` bytes (mission global ``MaxPacketSize``,
   default ``DEFAULT_MAX_PACKET`` = 16 MB; a 1200-sample ping is 1.3 kB);
 * a packet must arrive whole within the client timeout of its first byte (dribbling is not talking);
@@ -51,6 +52,7 @@ SUMMARY_PERIOD = 2.0             # DB_* refresh period, DB MOOS seconds
 HANDSHAKE_TIMEOUT = 5.0          # seconds for the protocol string and the name packet
 SEND_STALL_TIMEOUT = 6.0         # a client that reads nothing for this long is dropped
 HANDSHAKE_MAX_PACKET = 64 * 1024  # the name packet: a few hundred bytes in practice
+MAX_PENDING_CONNECTIONS = 64     # sockets still in their handshake (each may hold 64 kB for 5 s)
 DEFAULT_MAX_PACKET = 16 * 1024 * 1024
 MAX_QUEUE_BYTES = 8 * 1024 * 1024   # mail waiting for one client, beyond what its socket holds
 MAX_QUEUE_MESSAGES = 50_000
@@ -222,6 +224,7 @@ class MOOSDB:
         self.filters: dict[str, set[tuple[str, str, float]]] = {}
         self.latency: dict[str, Latency] = {}
         self.pending: set[Connection] = set()           # sockets not yet through the handshake
+        self.refusing = False                           # pending is full: new sockets are closed
 
     def time(self) -> float:
         """DB MOOS time: unix time times the warp (the DB's skew is 0)."""
@@ -550,6 +553,15 @@ class Connection(asyncio.Protocol):
         peer = transport.get_extra_info("peername")
         self.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
         transport.set_write_buffer_limits(high=WRITE_HIGH_WATER)
+        if len(self.db.pending) >= MAX_PENDING_CONNECTIONS:
+            if not self.db.refusing:
+                warn(f"refusing connections: {len(self.db.pending)} are still in their handshake "
+                     f"(at most {MAX_PENDING_CONNECTIONS})")
+            self.db.refusing = True
+            self.closed = True
+            transport.abort()
+            return
+        self.db.refusing = False
         self.db.pending.add(self)
 
     def data_received(self, data: bytes) -> None:

@@ -45,7 +45,7 @@ from auvplume.detection.tracking import ConfirmedPlume, PlumeTracker, TrackerCon
 NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS name -> NavHistory field
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
-BATCH_HOLD_SECS = 0.05   # clock seconds after which a batch nothing followed is taken as complete
+BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
                   "TRANSMIT_ENABLE")
 PING = "ping"

@@ -1,15 +1,14 @@
 """pPlumeDetector: finds plume-like high-density clusters in Ping360 sweeps and publishes them.
 
 A thin MOOS shell over ``auvplume.detection`` with the interface of the thesis' app (Appendix
-C.5.4). Pings are range-gated and segmented as they arrive (cheap, on the mail thread); a finished
-sweep is handed as a consistent snapshot (segmented beams and the navigation recorded with each)
-to a worker thread that grids, clusters and georeferences it, so mail keeps flowing meanwhile.
-Results are published from the app thread.
+C.5.4). Its mail feeds the library's sweep pipeline (:class:`SweepPipeline`, which ``auvplume
+detect --alog`` runs too): pings are range-gated and segmented as they arrive (cheap, on the mail
+thread), each beam gets the nav at its own ping time, and a finished sweep is handed to a worker
+thread that grids, clusters and georeferences it, so mail keeps flowing meanwhile. Results are
+published from the app thread.
 """
 from __future__ import annotations
 
-import collections
-import dataclasses
 import math
 import queue
 import sys
@@ -22,17 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from auvplume import moos as pymoos
-from auvplume.detection import Detector, DetectorConfig, SonarMount
-from auvplume.detection.navigation import NavHistory
 from auvplume.apps.conventions import StateVars, default_log_dir
+from auvplume.detection import DetectorConfig, SonarMount
+from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
+from auvplume.detection.products import ClusterRecord, ProductWriter, cluster_records
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.mail import sonar_prefix
-from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
-
-try:  # installed as auvplume.apps.pPlumeDetector; also importable straight from apps/
-    from .products import Detection, ProductWriter
-except ImportError:  # pragma: no cover - run as a script
-    from products import Detection, ProductWriter
+from auvplume.ping360.messages import MalformedPing, decode_ping
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_ERROR": -3}
@@ -40,7 +35,6 @@ STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_E
 # Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
 SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
-NAV_WAIT_SECS = 1.0       # MOOS seconds a finished sweep waits for the nav after its last beam
 TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
 TRACK_MAX_POINTS = 200_000
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
@@ -49,15 +43,8 @@ SPEED_OF_SOUND_LIMITS = (1300.0, 1800.0)  # m/s accepted in [PREFIX_]SPEED_OF_SO
 
 
 @dataclass
-class _Job:
-    scan: int
-    detector: Detector
-    sweep: object
-
-
-@dataclass
 class _Outcome:
-    job: _Job
+    finished: FinishedSweep
     result: object | None
     error: str | None = None          # the sweep could not be processed
     product_error: str | None = None  # it was processed, but its images/text were not saved
@@ -69,7 +56,7 @@ class SweepWorker:
 
     def __init__(self, products: ProductWriter):
         self.products = products
-        self._jobs: queue.Queue[_Job | None] = queue.Queue()
+        self._jobs: queue.Queue[FinishedSweep | None] = queue.Queue()
         self._done: queue.Queue[_Outcome] = queue.Queue()
         self._thread = threading.Thread(target=self._run, name="pPlumeDetector-sweeps", daemon=True)
         self._thread.start()
@@ -78,8 +65,8 @@ class SweepWorker:
     def backlog(self) -> int:
         return self._jobs.qsize()
 
-    def submit(self, job: _Job) -> None:
-        self._jobs.put(job)
+    def submit(self, finished: FinishedSweep) -> None:
+        self._jobs.put(finished)
 
     def finished(self) -> list[_Outcome]:
         out = []
@@ -99,19 +86,18 @@ class SweepWorker:
         while (job := self._jobs.get()) is not None:
             self._done.put(self._process(job))
 
-    def _process(self, job: _Job) -> _Outcome:
+    def _process(self, finished: FinishedSweep) -> _Outcome:
         try:
-            result = job.detector.process(job.sweep)
+            result = finished.process()
         except Exception as exc:  # a bad sweep is reported and skipped; the app keeps running
             traceback.print_exc(file=sys.stderr)
-            return _Outcome(job, None, error=f"scan {job.scan}: {type(exc).__name__}: {exc}")
+            return _Outcome(finished, None, error=f"scan {finished.scan}: {type(exc).__name__}: {exc}")
         started = time.perf_counter()
         try:
-            self.products.save_sweep(job.scan, job.sweep, result)
-            self.products.save_text(job.scan, result, total_secs=result.total_secs + time.perf_counter() - started)
+            self.products.save_sweep(finished, result, total_secs=result.total_secs + time.perf_counter() - started)
         except Exception as exc:
-            return _Outcome(job, result, product_error=f"scan {job.scan} products: {exc}")
-        return _Outcome(job, result, products_secs=time.perf_counter() - started)
+            return _Outcome(finished, result, product_error=f"scan {finished.scan} products: {exc}")
+        return _Outcome(finished, result, products_secs=time.perf_counter() - started)
 
 
 class PlumeDetector(MOOSApp):
@@ -212,32 +198,19 @@ class PlumeDetector(MOOSApp):
                               f"{exc.strerror} ({config.source})") from None
 
         self.sonar = {suffix: prefix + suffix for suffix in SONAR_SUFFIXES}
-        self.products = ProductWriter(log_dir, save_images=self.param("save_images"))
+        self.products = ProductWriter.in_log_dir(log_dir, save_images=self.param("save_images"))
         self.worker = SweepWorker(self.products)
-
-        # Sonar settings as last received (None: not yet).
-        self.start_grads: int | None = None
-        self.stop_grads: int | None = None
-        self.num_steps = 1
+        self.pipeline = SweepPipeline(self.detector_config, clock=pymoos.time)
+        if mission is not None:  # the LatOrigin/LongOrigin globals, until LAT_ORIGIN/LONG_ORIGIN mail
+            self.pipeline.set_origin(mission.lat_origin, mission.long_origin)
         self.num_samples: int | None = None
-        self.range_m: float | None = None
-        self.speed_of_sound = self.detector_config.speed_of_sound
-        self.transmit_enable = False
-        self.lat_origin = mission.lat_origin if mission is not None else None
-        self.long_origin = mission.long_origin if mission is not None else None
-        self.nav_history = NavHistory()
-        self.beam_times: dict[int, float] = {}
-        self.pending_sweeps: collections.deque = collections.deque()
 
-        self.detector: Detector | None = None
-        self._detector_key: tuple | None = None
         # published on every change and again after every (re)connect
         self.flags = StateVars(self, "PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
-        self.num_scans = 0
         self.last_ping_time: float | None = None
         self.active_since: float | None = None
         self.last_clusters: list = []
-        self.detections: list[Detection] = []
+        self.detections: list[ClusterRecord] = []
         self.track: list[tuple[float, float]] = []
         self._circles_posted = 0
 
@@ -248,25 +221,30 @@ class PlumeDetector(MOOSApp):
     # -- mail ----------------------------------------------------------------------------------
 
     def mail_table(self):
-        sonar = self.sonar
+        sonar, pipeline = self.sonar, self.pipeline
+
+        def setting(name):
+            return lambda value: pipeline.set_sonar(name, value)
+
         return {
             sonar["NUMBER_OF_SAMPLES"]: on_number(self._set_num_samples, lo=1),
-            sonar["NUM_STEPS"]: on_number(lambda steps: self._set_sector(steps=max(1, int(round(steps))))),
-            sonar["START_ANGLE_GRADS"]: on_number(lambda start: self._set_sector(start=int(round(start)))),
-            sonar["STOP_ANGLE_GRADS"]: on_number(lambda stop: self._set_sector(stop=int(round(stop)))),
-            sonar["RANGE"]: on_number(self._set_range, lo=MIN_RANGE_M),
+            sonar["NUM_STEPS"]: on_number(setting("NUM_STEPS")),
+            sonar["START_ANGLE_GRADS"]: on_number(setting("START_ANGLE_GRADS")),
+            sonar["STOP_ANGLE_GRADS"]: on_number(setting("STOP_ANGLE_GRADS")),
+            sonar["RANGE"]: on_number(setting("RANGE"), lo=MIN_RANGE_M),
             sonar["PING_DATA"]: self._on_ping_data,
-            sonar["TRANSMIT_ENABLE"]: on_flag(self._set_transmit),
-            sonar["SPEED_OF_SOUND"]: on_number(self._set_speed_of_sound, *SPEED_OF_SOUND_LIMITS),
+            sonar["TRANSMIT_ENABLE"]: on_flag(setting("TRANSMIT_ENABLE")),
+            sonar["SPEED_OF_SOUND"]: on_number(setting("SPEED_OF_SOUND"), *SPEED_OF_SOUND_LIMITS),
             **on_nav(self._set_nav),
-            "LAT_ORIGIN": on_number(self._set_lat_origin, -90, 90),
-            "LONG_ORIGIN": on_number(self._set_long_origin, -180, 180),
+            "LAT_ORIGIN": on_number(lambda lat: pipeline.set_origin(lat=lat), -90, 90),
+            "LONG_ORIGIN": on_number(lambda lon: pipeline.set_origin(lon=lon), -180, 180),
             "PLUME_DETECTOR_CSV_WRITE_CMD": on_flag(self._on_csv_command),
         }
 
     def on_mail(self, msg) -> None:
         self._publish_finished()
         super().on_mail(msg)
+        self._submit_finished()
         self._update_state()
 
     def on_bad_mail(self, name: str, text: str) -> None:
@@ -275,36 +253,10 @@ class PlumeDetector(MOOSApp):
     def _set_num_samples(self, samples: float) -> None:
         self.num_samples = int(round(samples))
 
-    def _set_range(self, range_m: float) -> None:
-        self.range_m = range_m
-
-    def _set_speed_of_sound(self, speed: float) -> None:
-        self.speed_of_sound = speed
-
-    def _set_transmit(self, enabled: bool) -> None:
-        self.transmit_enable = enabled
-
-    def _set_lat_origin(self, lat: float) -> None:
-        self.lat_origin = lat
-
-    def _set_long_origin(self, lon: float) -> None:
-        self.long_origin = lon
-
-    def _set_sector(self, start=None, stop=None, steps=None) -> None:
-        if start is not None:
-            self.start_grads = start % 400
-        if stop is not None:
-            self.stop_grads = stop % 400
-        if steps is not None:
-            self.num_steps = steps
-        if self.detector is not None and self.start_grads is not None and self.stop_grads is not None:
-            self.detector.set_sector(self.start_grads, self.stop_grads, self.num_steps)
-
     def _set_nav(self, field: str, value: float, time: float) -> None:
-        self.nav_history.update(field, float(value), time)
-        self._release_sweeps()
+        self.pipeline.add_nav(field, value, time)
         if field != "heading":
-            nav = self.nav_history.latest()
+            nav = self.pipeline.nav.latest()
             last = self.track[-1] if self.track else None
             if last is None or np.hypot(nav.x - last[0], nav.y - last[1]) >= TRACK_SPACING_M:
                 if len(self.track) < TRACK_MAX_POINTS:
@@ -335,74 +287,31 @@ class PlumeDetector(MOOSApp):
             # what it carries (decode_ping checked that), so it is used as it is.
             self.report_run_warning(f"{name}: pings carry {ping.number_of_samples} samples, "
                                     f"{self.sonar['NUMBER_OF_SAMPLES']} is {self.num_samples}")
-        if ping.message_id == AUTO_DEVICE_DATA and ping.num_steps:
-            sector = (ping.start_angle % 400, ping.stop_angle % 400, max(1, ping.num_steps))
-            if sector != (self.start_grads, self.stop_grads, self.num_steps):
-                self._set_sector(*sector)
         try:
-            beam_time = msg.time()
-            self.beam_times[ping.angle] = beam_time
-            sweep = self._current_detector().add_ping(ping, self.nav_history.at(beam_time))
-        except Exception as exc:  # reported and skipped, the next ping is handled as usual
-            traceback.print_exc(file=sys.stderr)
-            self._processing_error(f"{name} at angle {ping.angle}: {type(exc).__name__}: {exc}")
+            self.pipeline.add_ping(ping, msg.time())
+        except ValueError as exc:  # reported and skipped, the next ping is handled as usual
+            self._processing_error(f"{name} at angle {ping.angle}: {exc}")
             return
         self._set_good()
-        if sweep is not None:
-            last_beam = max(self.beam_times[angle] for angle in sweep.angles)
-            self.pending_sweeps.append((sweep, self.detector, last_beam, pymoos.time()))
-            self._release_sweeps()
 
-    def _release_sweeps(self) -> None:
-        """Hand finished sweeps to the worker once the nav after their last beam is in.
-
-        Each beam then gets the pose interpolated at its own ping time, whatever order the
-        mail came in, so a replay gives exactly the live run's detections. A sweep waits at most
-        NAV_WAIT_SECS (MOOS time) for the nav, then uses the latest there is.
-        """
-        while self.pending_sweeps:
-            sweep, detector, last_beam, finished_at = self.pending_sweeps[0]
-            if self.nav_history.newest_time() < last_beam and pymoos.time() - finished_at < NAV_WAIT_SECS:
-                return
-            self.pending_sweeps.popleft()
-            for angle in sweep.angles:
-                pose = self.nav_history.at(self.beam_times[angle])
-                sweep.nav[angle] = (pose.x, pose.y, pose.heading)
-            self.num_scans += 1
-            self.notify("PLUME_DETECTOR_NUM_SCANS", self.num_scans)
-            self.worker.submit(_Job(self.num_scans, detector, sweep))
+    def _submit_finished(self) -> None:
+        """Hand the sweeps the pipeline has finished (their nav is in) to the worker."""
+        for finished in self.pipeline.poll():
+            self.notify("PLUME_DETECTOR_NUM_SCANS", finished.scan)
+            self.worker.submit(finished)
 
     def _processing_error(self, text: str) -> None:
         self.flags.error(text)
 
-    def _current_detector(self) -> Detector:
-        """The detector for the current settings; rebuilt (dropping a partial sweep) when they change."""
-        origin = None
-        if self.lat_origin is not None and self.long_origin is not None:
-            origin = (self.lat_origin, self.long_origin)
-        key = (self.range_m, self.speed_of_sound, origin)
-        if self.detector is None or key != self._detector_key:
-            config = self.detector_config
-            if self.range_m is not None:
-                config = dataclasses.replace(config, range_m=self.range_m)
-            config = dataclasses.replace(config, speed_of_sound=self.speed_of_sound)
-            self.detector = Detector(config, origin=origin)
-            self.detector.set_sector(self.start_grads, self.stop_grads, self.num_steps)
-            self._detector_key = key
-        return self.detector
-
     # -- state and status ----------------------------------------------------------------------
-
-    def _configured(self) -> bool:
-        return self.start_grads is not None and self.stop_grads is not None
 
     def _update_state(self) -> None:
         if self.flags.status == "DB_REGISTRATION_ERROR":
             return
-        if not self._configured():
+        if not self.pipeline.configured:
             wanted = "DB_CONNECTED"
         else:
-            wanted = "ACTIVE" if self.transmit_enable else "STANDBY"
+            wanted = "ACTIVE" if self.pipeline.transmitting else "STANDBY"
         if wanted == "ACTIVE" and self.flags.state != "ACTIVE":
             self.active_since = pymoos.time()
             self.last_ping_time = None  # the timeout counts from now, not from an older ping
@@ -413,7 +322,7 @@ class PlumeDetector(MOOSApp):
     # -- results -------------------------------------------------------------------------------
 
     def iterate(self) -> None:
-        self._release_sweeps()
+        self._submit_finished()
         self._publish_finished()
         if self.worker.backlog > MAX_BACKLOG:
             self.report_run_warning("sweeps arrive faster than they are processed (queued: "
@@ -439,9 +348,10 @@ class PlumeDetector(MOOSApp):
                 continue
             if outcome.product_error is not None:
                 self.report_run_warning(outcome.product_error)
-            self._publish_result(outcome.job, outcome.result, outcome.products_secs)
+            self._publish_result(outcome.finished, outcome.result, outcome.products_secs)
 
-    def _publish_result(self, job: _Job, result, products_secs: float = 0.0) -> None:
+    def _publish_result(self, finished: FinishedSweep, result, products_secs: float = 0.0) -> None:
+        """A processed sweep's outputs, in scan order: where its clusters come out of the app."""
         clusters = list(result.clusters)
         self.last_clusters = clusters
         self.notify("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", result.block_width_px)
@@ -456,11 +366,7 @@ class PlumeDetector(MOOSApp):
         if self.view_circles:
             self._post_circles(clusters)
         self.notify("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", result.total_secs + products_secs)
-        now = pymoos.time()
-        for c in clusters:
-            auv = job.sweep.nav_at(c.device_angle)  # the vehicle when the beam saw the centre
-            self.detections.append(Detection(job.scan, now, c.x_m, c.y_m, c.radius_m, c.lat, c.lon,
-                                             auv.x, auv.y, auv.heading))
+        self.detections += cluster_records(finished, result)
 
     def _post_circles(self, clusters) -> None:
         shown = min(len(clusters), self.num_outputs)
@@ -479,7 +385,7 @@ class PlumeDetector(MOOSApp):
             print(f"{self.alias}: sweeps still being processed at exit were dropped", file=sys.stderr)
         for outcome in self.worker.finished():
             if outcome.result is not None:
-                self._publish_result(outcome.job, outcome.result, outcome.products_secs)
+                self._publish_result(outcome.finished, outcome.result, outcome.products_secs)
         try:
             if self.detections:
                 self.products.write_csv(self.detections)
@@ -491,17 +397,19 @@ class PlumeDetector(MOOSApp):
             print(f"{self.alias}: track picture {picture}", file=sys.stderr)
 
     def build_report(self) -> str:
-        sector = ("unknown" if not self._configured()
-                  else f"{self.start_grads}-{self.stop_grads} grads, step {self.num_steps}")
-        nav = self.nav_history.latest()
+        pipeline = self.pipeline
+        sector = ("unknown" if not pipeline.configured
+                  else f"{pipeline.start_grads}-{pipeline.stop_grads} grads, step {pipeline.num_steps}")
+        nav = pipeline.nav.latest()
         lines = [
             f"State: {self.flags.state}   Status: {self.flags.status}",
-            f"Sector: {sector}   Range: {self.range_m if self.range_m is not None else 'from pings'} m"
-            f"   Transmit: {'on' if self.transmit_enable else 'off'}",
-            f"Scans: {self.num_scans}   Queued sweeps: {self.worker.backlog}"
+            f"Sector: {sector}   Range: {pipeline.range_m if pipeline.range_m is not None else 'from pings'} m"
+            f"   Transmit: {'on' if pipeline.transmitting else 'off'}",
+            f"Scans: {pipeline.num_scans}   Queued sweeps: {self.worker.backlog}"
             f"   Detections so far: {len(self.detections)}",
             f"Nav: x={nav.x:.1f} y={nav.y:.1f} hdg={nav.heading:.1f}"
-            + ("" if self.nav_history.newest_time() > -math.inf else " (no nav received yet)"),
+            + ("" if pipeline.nav.newest_time() > -math.inf else " (no nav received yet)")
+            + (f"   Player batches reordered: {pipeline.order.reordered_batches}" if pipeline.order.player else ""),
             f"Products: {self.products.root}",
             "",
             "Clusters of the last scan (largest first):",

@@ -17,7 +17,7 @@ import pyproj
 import pytest
 
 from auvplume.detection import Detector, DetectorConfig, NavState
-from auvplume.detection.navigation import NavHistory
+from auvplume.detection.pipeline import SweepPipeline, run_log
 from auvplume.moos.alog import read_alog
 from auvplume.ping360.log import read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping, decode_ping, encode_ping
@@ -414,33 +414,11 @@ def test_mail_keeps_flowing_while_a_sweep_is_clustered(tmp_path):
 
 
 def offline_from_alog(alog_path: Path) -> list[str]:
-    """The detections of a logged run computed without MOOS: the log's entries in time order,
-    each ping with the nav interpolated at its own time (as the app georeferences beams)."""
-    detector = Detector(DetectorConfig(), origin=(LAT0, LON0))
-    entries = read_alog(alog_path).sorted_entries()
-    nav = NavHistory()
-    fields = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}
-    for entry in entries:
-        if entry.name in fields:
-            nav.update(fields[entry.name], float(entry.value), entry.time)
-    sector = {"SONAR_NUM_STEPS": 1}
-    transmitting = False  # the app only listens to the sonar while TRANSMIT_ENABLE is 1
-    lists = []
-    for entry in entries:
-        if entry.name in fields:
-            continue
-        elif entry.name in ("SONAR_START_ANGLE_GRADS", "SONAR_STOP_ANGLE_GRADS", "SONAR_NUM_STEPS"):
-            sector[entry.name] = int(entry.value)
-            if len(sector) == 3:
-                detector.set_sector(sector["SONAR_START_ANGLE_GRADS"], sector["SONAR_STOP_ANGLE_GRADS"],
-                                    sector["SONAR_NUM_STEPS"])
-        elif entry.name == "SONAR_TRANSMIT_ENABLE":
-            transmitting = float(entry.value) == 1
-        elif entry.name == "SONAR_PING_DATA" and transmitting:
-            result = detector.feed(decode_ping(entry.value), nav.at(entry.time))
-            if result is not None:
-                lists.append(centers_list(result.clusters))
-    return lists
+    """The detections of a logged run computed without MOOS: the library's sweep pipeline (the
+    app's own, as `auvplume detect --alog` runs it) over the log's entries in time order."""
+    pipeline = SweepPipeline(DetectorConfig(), origin=(LAT0, LON0))
+    return [centers_list(finished.process().clusters)
+            for finished in run_log(pipeline, read_alog(alog_path).sorted_entries())]
 
 
 def transmitted_frames(alog_path: Path) -> list[bytes]:

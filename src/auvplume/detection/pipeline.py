@@ -41,6 +41,7 @@ from auvplume.detection.navigation import FIELDS as NAV_HISTORY_FIELDS
 from auvplume.detection.navigation import NavHistory
 from auvplume.detection.sweep import FULL_TURN
 from auvplume.detection.tracking import ConfirmedPlume, PlumeTracker, TrackerConfig
+from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_ping
 
 NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS name -> NavHistory field
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
@@ -225,6 +226,8 @@ class SweepPipeline:
         self._waiting: deque[tuple[Sweep, Detector, float]] = deque()  # (sweep, its detector, finished at)
         self.num_scans = 0
         self.tracker = PlumeTracker(confirmation)
+        self.dropped_pings = 0  # pings refused when placed (after add_ping accepted them)
+        self.last_drop = ""
 
     # -- settings (applied at once) ------------------------------------------------------------
 
@@ -314,12 +317,17 @@ class SweepPipeline:
             if kind != PING:
                 self.nav.update(kind, item, time)
                 continue
-            if getattr(item, "message_id", None) == 2301 and item.num_steps:
+            if getattr(item, "message_id", None) == AUTO_DEVICE_DATA and item.num_steps:
                 sector = (item.start_angle % FULL_TURN, item.stop_angle % FULL_TURN, max(1, item.num_steps))
                 if sector != (self.start_grads, self.stop_grads, self.num_steps):
                     self.set_sector(*sector)
             detector = self._current_detector()
-            sweep = detector.add_ping(item, self.nav.at(time), time)
+            try:
+                sweep = detector.add_ping(item, self.nav.at(time), time)
+            except ValueError as exc:  # a range the settings make impossible: skipped, counted
+                self.dropped_pings += 1
+                self.last_drop = f"ping at angle {item.angle}: {exc}"
+                continue
             if sweep is not None:
                 self._waiting.append((sweep, detector, self._now()))
 
@@ -385,8 +393,6 @@ def run_log(pipeline: SweepPipeline, entries: Iterable, sonar_prefix: str = "SON
     an entry that cannot be read (a malformed ping, a value that is no number) goes to
     ``on_bad_entry(entry, error)`` and is skipped.
     """
-    from auvplume.ping360.messages import MalformedPing, decode_ping
-
     ping_name = sonar_prefix + "PING_DATA"
     settings = {sonar_prefix + name: name for name in SONAR_SETTINGS}
     for entry in entries:

@@ -18,13 +18,11 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import StateVars, default_log_dir
 from auvplume.detection import DetectorConfig, SonarMount
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
-from auvplume.detection.products import ClusterRecord, ProductWriter, cluster_records
+from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.mail import sonar_prefix
 from auvplume.ping360.messages import MalformedPing, decode_ping
@@ -35,8 +33,6 @@ STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_E
 # Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
 SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
-TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
-TRACK_MAX_POINTS = 200_000
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
 MIN_RANGE_M = 0.1         # a [PREFIX_]RANGE below this (or NaN/inf) is refused
 SPEED_OF_SOUND_LIMITS = (1300.0, 1800.0)  # m/s accepted in [PREFIX_]SPEED_OF_SOUND (sea water ~1450-1550)
@@ -211,7 +207,7 @@ class PlumeDetector(MOOSApp):
         self.active_since: float | None = None
         self.last_clusters: list = []
         self.detections: list[ClusterRecord] = []
-        self.track: list[tuple[float, float]] = []
+        self.track = Track()
         self._circles_posted = 0
 
     def on_connect(self) -> None:
@@ -257,10 +253,7 @@ class PlumeDetector(MOOSApp):
         self.pipeline.add_nav(field, value, time)
         if field != "heading":
             nav = self.pipeline.nav.latest()
-            last = self.track[-1] if self.track else None
-            if last is None or np.hypot(nav.x - last[0], nav.y - last[1]) >= TRACK_SPACING_M:
-                if len(self.track) < TRACK_MAX_POINTS:
-                    self.track.append((nav.x, nav.y))
+            self.track.add(nav.x, nav.y)
 
     def _on_csv_command(self, write: bool) -> None:
         if not write:
@@ -389,7 +382,7 @@ class PlumeDetector(MOOSApp):
         try:
             if self.detections:
                 self.products.write_csv(self.detections)
-            picture = self.products.write_track_picture(np.array(self.track, float), self.detections)
+            picture = self.products.write_track_picture(self.track.points(), self.detections)
         except OSError as exc:
             print(f"{self.alias}: could not write the track picture: {exc}", file=sys.stderr)
             return

@@ -21,18 +21,20 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from auvplume.detection.clustering import METHODS
 from auvplume.detection.detector import DetectorConfig
 from auvplume.detection.geometry import SonarMount
 from auvplume.detection.pipeline import SweepPipeline, run_log
-from auvplume.detection.products import ProductWriter, cluster_records
+from auvplume.detection.products import ProductWriter, Track, cluster_records
 from auvplume.detection.sweep import SweepTracker
 from auvplume.detection.tracking import TrackerConfig
 
-TRACK_SPACING_M = 0.25    # the track picture keeps a point every this many metres
+
+
+class InputError(Exception):
+    """The log cannot be read."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -121,12 +123,6 @@ def _config_from(args) -> DetectorConfig:
     )
 
 
-def sonar_prefix(value: str) -> str:
-    """iPing360Device's rule: a non-empty prefix gets a trailing underscore, empty means none."""
-    value = value.strip()
-    return value if not value or value.endswith("_") else value + "_"
-
-
 def _bin_sweeps(args, pipeline: SweepPipeline, progress_write):
     """A Ping Viewer log through the pipeline: (finished sweep, its time in log seconds) pairs."""
     from auvplume.ping360.log import LogFormatError, read_log
@@ -136,7 +132,7 @@ def _bin_sweeps(args, pipeline: SweepPipeline, progress_write):
         reader = read_log(args.log)
         records = list(reader)
     except (OSError, LogFormatError) as exc:
-        raise SystemExit(f"cannot read {args.log}: {exc}") from None
+        raise InputError(f"cannot read {args.log}: {exc}") from None
     pipeline.hold_still(*args.nav)
     pipeline.set_sonar("TRANSMIT_ENABLE", 1)
     seconds = []  # a ping's log time, by its stamp: pings are stamped 0, 1, 2... in log order
@@ -164,25 +160,25 @@ def _bin_sweeps(args, pipeline: SweepPipeline, progress_write):
         progress_write(f"skipped {counts['bad']} bad pings and {reader.bad_frames} bad frames")
 
 
-def _alog_sweeps(args, pipeline: SweepPipeline, progress_write, track: list):
+def _alog_sweeps(args, pipeline: SweepPipeline, progress_write, track: Track):
     """A mission log through the pipeline, as pPlumeDetector's mail: (finished sweep, time) pairs."""
     from auvplume.moos.alog import read_alog
+    from auvplume.moos.mail import sonar_prefix
 
     try:
         log = read_alog(args.alog)
     except OSError as exc:
-        raise SystemExit(f"cannot read {args.alog}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read {args.alog}: {exc.strerror or exc}") from None
     entries = log.sorted_entries()
     prefix = sonar_prefix(args.sonar_prefix)
     if not any(e.name == prefix + "PING_DATA" for e in entries):
         progress_write(f"{args.alog} holds no {prefix}PING_DATA")
     nav = {}
     for entry in entries:  # the track, as pPlumeDetector draws it
-        if entry.name in ("NAV_X", "NAV_Y") and isinstance(entry.value, float):
+        if entry.name in ("NAV_X", "NAV_Y") and entry.is_double:
             nav[entry.name] = entry.value
-            if len(nav) == 2 and (not track or np.hypot(nav["NAV_X"] - track[-1][0], nav["NAV_Y"] - track[-1][1])
-                                  >= TRACK_SPACING_M):
-                track.append((nav["NAV_X"], nav["NAV_Y"]))
+            if len(nav) == 2:
+                track.add(nav["NAV_X"], nav["NAV_Y"])
 
     def bad(entry, exc):
         progress_write(f"skipped {entry.name} at {entry.time:.3f}: {exc}")
@@ -217,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         return fail(f"cannot create {out}: {exc}")
     writer = ProductWriter(out, save_images=not args.no_images)
-    records, track, sweeps = [], [], 0
+    records, track, sweeps = [], Track(), 0
     write = lambda text: tqdm.write(text, file=sys.stderr)
     sweeps_of = (_bin_sweeps(args, pipeline, write) if args.log is not None
                  else _alog_sweeps(args, pipeline, write, track))
@@ -230,16 +226,14 @@ def main(argv: list[str] | None = None) -> int:
             sweeps += 1
             records += cluster_records(finished, result, time=log_time)
             writer.save_sweep(finished, result)
-    except SystemExit as exc:
-        return fail(str(exc))
-    except ValueError as exc:
+    except (InputError, ValueError) as exc:
         return fail(str(exc))
     csv_path = writer.write_csv(records)
     confirmed = pipeline.tracker.confirmed
     writer.write_confirmed_csv(confirmed)
     if args.log is not None:
-        track = [tuple(args.nav[:2])]
-    writer.write_track_picture(np.array(track, float), records)
+        track.add(*args.nav[:2])
+    writer.write_track_picture(track.points(), records)
     if not args.quiet:
         print(f"{sweeps} sweeps, {len(records)} clusters -> {csv_path}"
               + ("" if args.no_images else f" and per-sweep pictures in {out}"))

@@ -146,6 +146,24 @@ def sweep_pictures(sweep, result) -> dict[str, np.ndarray]:
     }
 
 
+class Track:
+    """The vehicle's track for the track picture: a point every ``spacing_m``, at most ``max_points``."""
+
+    def __init__(self, spacing_m: float = 0.25, max_points: int = 200_000):
+        self.spacing_m = spacing_m
+        self.max_points = max_points
+        self._points: list[tuple[float, float]] = []
+
+    def add(self, x: float, y: float) -> None:
+        if self._points and math.hypot(x - self._points[-1][0], y - self._points[-1][1]) < self.spacing_m:
+            return
+        if len(self._points) < self.max_points:
+            self._points.append((float(x), float(y)))
+
+    def points(self) -> np.ndarray:
+        return np.array(self._points, float).reshape(-1, 2)
+
+
 class ProductWriter:
     """Writes a run's products under ``root`` (see the module's layout).
 

@@ -7,7 +7,7 @@ import numpy
 from Cython.Build import cythonize
 from setuptools import Extension, find_packages, setup
 
-APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper",
+APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper", "pNavXY",
         "uSimAUV", "uSimUviLux", "uSimPing360"]
 
 extensions = [

@@ -5,6 +5,8 @@
   itself if the test process dies (``--exit-with-parent``, ``--lifetime``).
 * ``run_process(cmd)`` - any subprocess with its output in a log file, killed (with its process
   group) on exit.
+* ``moos_ivp_program(name)`` - a real MOOS-IvP program (nsplug, pHelmIvP, ...) from
+  ``AUVPLUME_MOOS_BIN`` or PATH, or None: tests comparing with the real thing skip without it.
 * ``Watcher(port, subscribe=[...])`` - a small embedded MOOS client that records every mail and
   can ``wait_for(name, predicate, timeout)``. It speaks the codec directly, so it is an oracle
   independent of ``auvplume.moos.client``.
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -32,6 +35,12 @@ from auvplume.moos.codec import DataType, Message, MsgType
 
 LOCALHOST = "127.0.0.1"
 HEARTBEAT_PERIOD = 0.5   # Watcher's TIMING period: well inside any client timeout >= 1 s
+
+
+def moos_ivp_program(name: str) -> str | None:
+    """The path of a real MOOS-IvP program: AUVPLUME_MOOS_BIN first, then PATH."""
+    bin_dir = os.environ.get("AUVPLUME_MOOS_BIN")
+    return (bin_dir and shutil.which(name, path=bin_dir)) or shutil.which(name)
 
 
 def wait_for_port(port: int, host: str = LOCALHOST, timeout: float = 10.0,

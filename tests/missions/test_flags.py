@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from auvplume.apps.iPing360Device.app import iPing360Device
+from auvplume.apps.pNavXY.app import NavXY
 from auvplume.apps.pPlumeDetector.app import PlumeDetector
 from auvplume.apps.pProbMapper.app import ProbMapper
 from auvplume.apps.pSurveyPlanner.app import SurveyPlanner
@@ -23,7 +24,6 @@ VEHICLE_WRITES = {  # README: what the vehicle's own apps must provide
     "pMoosCrossing": {"AUV_OVERRIDE_ALLOW", "AUV_BSD_CTRL", "NAV_LAT", "NAV_LONG", "NAV_SPEED",
                       "NAV_HEADING", "NAV_DEPTH", "NAV_ALTITUDE"} | UVILUX,
     "pBSDOverride": {"AUV_BSD_STATE", "MOOS_MANUAL_OVERRIDE", "DEPLOY"},
-    "pNodeReporter": {"NAV_X", "NAV_Y"},
 }
 VEHICLE_READS = {"pMoosCrossing": {"WATER_SAMPLER_TRIGGER", "MISSION", "AUV_BSD_STATE"},
                  "pBSDOverride": {"AUV_OVERRIDE_ALLOW"},
@@ -38,7 +38,7 @@ STATUS_ONLY = {"MODE", "SAMPLE_ACTIVE", "NUM_SURVEY_WAYPOINTS", "SEARCH_ACTIVE_T
 
 def app_interfaces():
     apps = {}
-    for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper):
+    for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper, NavXY):
         names = lambda table: {v.name.replace("[PREFIX_]", PREFIX) for v in table}
         apps[cls.NAME] = (names(cls.SUBSCRIBES), names(cls.PUBLISHES))
     return apps
@@ -95,8 +95,10 @@ def test_mission_files_configure_every_app_they_run(mission):
     for program in ("MOOSDB", "pLogger", "iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper"):
         assert program in runs
     known = {cls.NAME: {p.name.lower() for p in cls.PARAMETERS} | {"apptick", "commstick"}
-             for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper)}
+             for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper, NavXY)}
     for name, parameters in known.items():
+        if name == "pNavXY" and "pNavXY" not in runs:
+            continue  # the simulators give NAV_X/NAV_Y themselves
         keys = {key.lower() for key, _ in parsed.process_config(name).items()}
         assert keys and keys <= parameters, f"{mission}: {name} has unknown keys {sorted(keys - parameters)}"
     assert parsed.lat_origin is not None and parsed.long_origin is not None

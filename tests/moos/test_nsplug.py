@@ -3,9 +3,7 @@ includes, newlines and the command line behave as the real nsplug's (compared wi
 build is on PATH or in AUVPLUME_MOOS_BIN); bad text is a ConfigError, never a hang."""
 from __future__ import annotations
 
-import os
 import re
-import shutil
 import subprocess
 import sys
 import tracemalloc
@@ -17,15 +15,14 @@ from hypothesis import strategies as st
 
 from auvplume.moos import nsplug
 from auvplume.moos.mission import ConfigError, MissionFile, preprocess
+from auvplume.testing import moos_ivp_program
 
 CASES2 = "data/moos-examples/nsplug-testcases/testcases2"
 CASES = "data/moos-examples/nsplug-testcases/testcases"
 
 
 def real_nsplug() -> str | None:
-    """The real nsplug, from AUVPLUME_MOOS_BIN or PATH."""
-    bin_dir = os.environ.get("AUVPLUME_MOOS_BIN")
-    return (bin_dir and shutil.which("nsplug", path=bin_dir)) or shutil.which("nsplug")
+    return moos_ivp_program("nsplug")
 
 
 def split_case_file(path: Path) -> dict[str, list[str]]:

@@ -1,0 +1,1 @@
+"""pNavXY MOOS app (see README.md beside this file)."""

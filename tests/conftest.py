@@ -34,3 +34,16 @@ def shared_file(shared_dir):
         return path
 
     return find
+
+
+PROCESS_HELPERS = ("MoosDB", "Watcher", "run_process", "auvplume_command")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests in a module that uses the process helpers of auvplume.testing (a MOOSDB, an app
+    process, a MOOS client on a socket) are ``slow``: ``pytest -m "not slow"`` is the quick run
+    of the cores (under a minute); the default run includes everything."""
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and any(name in vars(module) for name in PROCESS_HELPERS):
+            item.add_marker(pytest.mark.slow)

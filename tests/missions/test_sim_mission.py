@@ -216,3 +216,38 @@ def _at(series, t):
     i = min(max(bisect.bisect_left(times, t), 1), len(series) - 1)
     (t0, v0), (t1, v1) = series[i - 1], series[i]
     return v0 if t1 == t0 else v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+
+
+def test_replay_in_uplaybacks_order_into_the_detector(full_run, tmp_path):
+    """`auvplume replay --order uplayback` into pPlumeDetector: what the stock uPlayback's batches
+    would give (with the pings it cannot carry), the same as the pipeline over that order."""
+    from auvplume.moos.alog import LogEntry
+    from auvplume.moos.player import uplayback_order
+
+    _, alog = full_run
+    log = entries(alog)
+    mission = alog.parents[2] / "targ_plume_sim.moos"
+    end = first(log, "SEARCH_COMPLETE", "true").time
+    inputs = [e for e in log if e.name.startswith(("NAV_X", "NAV_Y", "NAV_HEADING", "SONAR_")) and e.time <= end]
+    warp = 50
+    delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
+    expected = [result.clusters for _, result in pipeline_sweeps(delivered)[0]]
+    with MoosDB() as db, Watcher(db.port, subscribe=["PLUME_DETECTOR_CLUSTER_CENTERS_LIST"]) as watcher:
+        with run_process([sys.executable, "-m", "auvplume.apps.pPlumeDetector.app", mission,
+                          f"--moos_port={db.port}"], log_path=tmp_path / "detector.log") as detector:
+            detector.wait_for_output("connected", timeout=20)
+            time.sleep(1.0)
+            subprocess.run([sys.executable, "-m", "auvplume", "replay", str(alog), "--port", str(db.port),
+                            "--warp", str(warp), "--order", "uplayback", "--end", f"{end:.3f}",
+                            "--vars", *sorted({e.name for e in inputs}), "--no-progress"], check=True, timeout=240)
+            watcher.wait_for("PLUME_DETECTOR_CLUSTER_CENTERS_LIST",
+                             lambda m: len(watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")) >= len(expected) - 1,
+                             timeout=30)
+            time.sleep(2.0)
+    replayed = [m.payload.decode() for m in watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")]
+    assert len(replayed) in (len(expected) - 1, len(expected))
+    for listed, clusters in zip(replayed, expected):
+        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        assert len(theirs) == len(clusters)
+        for (x, y, r), c in zip(theirs, clusters):
+            assert (x, y, r) == pytest.approx((c.x_m, c.y_m, c.radius_m), abs=0.011)

@@ -218,3 +218,30 @@ def test_replay_publishes_nothing_from_outside_the_logs_directory(tmp_path):
             assert w.messages("PING")[0].payload == b"inside"
     assert "4 malformed line(s) skipped" in result.stderr
     assert "not a file in the log's directory" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_order_uplayback_delivers_each_tick_newest_first_stamped_on_delivery(tmp_path):
+    """`--order uplayback`: the stock uPlayback's batches (issue 16), binaries included."""
+    alog = tmp_path / "ticks.alog"
+    with ALogWriter(alog, 1000.0) as w:
+        for i, t in enumerate([0.0, 0.01, 0.02, 0.05, 0.25, 0.27]):  # at warp 10: ticks of 0.1 s of log
+            w.write_relative(t, "PING" if i % 2 else "NAV_X", "uSim", bytes([i]) * 3 if i % 2 else float(i))
+        w.write_relative(0.4, "DONE", "uSim", 1.0)
+    with MoosDB() as db, Watcher(db.port, subscribe=["PING", "NAV_X", "DONE"]) as w:
+        result = subprocess.run(auvplume_command("replay", alog, "--port", db.port, "--warp", "10", "--order",
+                                                 "uplayback", "--no-progress"), capture_output=True, text=True,
+                                timeout=60)
+        assert result.returncode == 0, result.stderr
+        w.wait_for("DONE", timeout=10)
+        got = [(m.payload[0] if m.key == "PING" else int(m.double), m.time) for m in w.mail if m.key != "DONE"]
+    assert [i for i, _ in got] == [3, 2, 1, 0, 5, 4]      # per tick, newest first
+    first_tick, second_tick = {t for _, t in got[:4]}, {t for _, t in got[4:]}
+    assert len(first_tick) == len(second_tick) == 1        # one stamp per tick: when it was posted
+    assert second_tick.pop() - first_tick.pop() == pytest.approx(0.02, abs=1e-6)   # the third tick's
+
+
+def test_order_uplayback_needs_a_warp(tmp_path):
+    alog = write_synthetic_log(tmp_path / "syn.alog")
+    result = subprocess.run(auvplume_command("replay", alog, "--warp", "0", "--order", "uplayback"),
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "--order uplayback needs a --warp" in result.stderr

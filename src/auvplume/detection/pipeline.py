@@ -348,7 +348,10 @@ class SweepPipeline:
     def poll(self) -> list[FinishedSweep]:
         """The sweeps whose nav is in (or has been waited for long enough), oldest first."""
         now = self._now()
-        if len(self.order) and now - self._batch_since > BATCH_HOLD_SECS:
+        # A player's tick may reach us in two deliveries: its batches are held as long as a sweep
+        # waits for its nav.
+        hold = max(BATCH_HOLD_SECS, self.nav_wait) if self.order.player else BATCH_HOLD_SECS
+        if len(self.order) and now - self._batch_since > hold:
             self._apply(self.order.release())
         return self._release(now, force=False)
 

@@ -118,6 +118,7 @@ def test_uplayback_order_and_stamps_give_the_same_detections(entries, in_time_or
     assert errors and np.median(errors) < 0.05 and max(errors) < (0.05 if warp == 1 else 0.1), errors
 
 
+@pytest.mark.slow  # runs `auvplume detect` as a process
 def test_detect_alog_writes_the_same_clusters(mission_log, in_time_order, tmp_path):
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "auvplume", "detect", "--alog", str(mission_log), "-o", str(out),
@@ -134,6 +135,7 @@ def test_detect_alog_writes_the_same_clusters(mission_log, in_time_order, tmp_pa
     assert (out / "track_detections.png").stat().st_size > 1000
 
 
+@pytest.mark.slow  # runs `auvplume detect` as a process
 def test_detect_alog_takes_the_sonar_prefix(tmp_path):
     log = write_mission_log(tmp_path / "prefixed.alog", prefix="PING360_", duration=12.0)
     runs = {}

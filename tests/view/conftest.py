@@ -1,9 +1,14 @@
-"""A MOOSDB, ``auvplume view`` on it, the scripted mission publishing into it, a page reader."""
+"""A MOOSDB, ``auvplume view`` on it, the scripted mission publishing into it, a page reader,
+and a real browser: the system's Chromium and chromedriver (``chromium``/``chromedriver`` on
+PATH, or ``AUVPLUME_CHROMIUM``/``AUVPLUME_CHROMEDRIVER``), skipping with how to install them."""
 from __future__ import annotations
 
 import asyncio
 import json
+import os
 import re
+import shutil
+import time
 
 import aiohttp
 import pytest
@@ -98,3 +103,50 @@ def page_stream():
     yield open_stream
     for stream in streams:
         stream.close()
+
+
+INSTALL = ("Chromium is needed for the page's browser tests: on Debian/Ubuntu "
+           "'sudo apt-get install chromium chromium-driver' (or set AUVPLUME_CHROMIUM and "
+           "AUVPLUME_CHROMEDRIVER to a Chrome/Chromium and its chromedriver)")
+
+
+def _find(env: str, *names: str) -> str | None:
+    return os.environ.get(env) or next((p for p in map(shutil.which, names) if p), None)
+
+
+@pytest.fixture
+def browser():
+    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed: pip install -e '.[test]'")
+    from selenium.webdriver.chrome.service import Service
+
+    binary = _find("AUVPLUME_CHROMIUM", "chromium", "chromium-browser", "google-chrome")
+    driver_path = _find("AUVPLUME_CHROMEDRIVER", "chromedriver")
+    if not binary or not driver_path:
+        pytest.skip(INSTALL)
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                "--window-size=1400,1300", "--hide-scrollbars"):
+        options.add_argument(arg)
+    driver = webdriver.Chrome(service=Service(executable_path=driver_path), options=options)
+    driver.set_script_timeout(10)
+    yield driver
+    driver.quit()
+
+
+def _wait_until(driver, script: str, timeout: float = 15.0, what: str = ""):
+    """Poll a JavaScript expression until it is truthy; returns its value."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = driver.execute_script("return " + script)
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the page never showed {what or script}")
+        time.sleep(0.1)
+
+
+@pytest.fixture
+def wait_until():
+    """``wait_until(driver, js_expression, timeout, what)``: poll until the page makes it true."""
+    return _wait_until

@@ -1,13 +1,11 @@
 """The page in a real browser: headless Chromium (Debian's package) driven by Selenium.
 
-The browser and its driver are the system's (``chromium``, ``chromedriver``; or the paths in
-``AUVPLUME_CHROMIUM`` / ``AUVPLUME_CHROMEDRIVER``): Selenium is given the driver's path, so its
-manager never downloads anything. Each test saves a screenshot in its tmp directory.
+The ``browser`` fixture (conftest.py) is the system's Chromium and chromedriver, given to
+Selenium by path so that its manager never downloads anything. Each test saves a screenshot in
+its tmp directory.
 """
 from __future__ import annotations
 
-import os
-import shutil
 import time
 
 import pytest
@@ -15,46 +13,6 @@ import pytest
 from auvplume.view.scripted import DETECTION, MODE, SAMPLE, SONAR_PREFIX, SURVEY
 
 pytestmark = pytest.mark.timeout(180)
-
-INSTALL = ("Chromium is needed for the page's browser tests: on Debian/Ubuntu "
-           "'sudo apt-get install chromium chromium-driver' (or set AUVPLUME_CHROMIUM and "
-           "AUVPLUME_CHROMEDRIVER to a Chrome/Chromium and its chromedriver)")
-
-
-def _find(env: str, *names: str) -> str | None:
-    return os.environ.get(env) or next((p for p in map(shutil.which, names) if p), None)
-
-
-@pytest.fixture
-def browser():
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed: pip install -e '.[test]'")
-    from selenium.webdriver.chrome.service import Service
-
-    binary = _find("AUVPLUME_CHROMIUM", "chromium", "chromium-browser", "google-chrome")
-    driver_path = _find("AUVPLUME_CHROMEDRIVER", "chromedriver")
-    if not binary or not driver_path:
-        pytest.skip(INSTALL)
-    options = webdriver.ChromeOptions()
-    options.binary_location = binary
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                "--window-size=1400,1300", "--hide-scrollbars"):
-        options.add_argument(arg)
-    driver = webdriver.Chrome(service=Service(executable_path=driver_path), options=options)
-    driver.set_script_timeout(10)
-    yield driver
-    driver.quit()
-
-
-def wait_until(driver, script: str, timeout: float = 15.0, what: str = ""):
-    """Poll a JavaScript expression until it is truthy; returns its value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = driver.execute_script("return " + script)
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"the page never showed {what or script}")
-        time.sleep(0.1)
 
 
 def screen_position(driver, selector: str) -> dict:
@@ -75,7 +33,7 @@ def canvas_pixel(driver, x: int, y: int) -> list[int]:
         ".getImageData(arguments[0], arguments[1], 1, 1).data);", x, y)
 
 
-def test_page_shows_the_scripted_mission_live(view, scripted, browser, tmp_path):
+def test_page_shows_the_scripted_mission_live(view, scripted, browser, wait_until, tmp_path):
     url, proc = view
     browser.get(url)
     wait_until(browser, "document.getElementById('db').textContent === 'MOOSDB connected'", what="the DB connected")
@@ -135,7 +93,7 @@ def test_page_shows_the_scripted_mission_live(view, scripted, browser, tmp_path)
     assert proc.alive()
 
 
-def test_malformed_values_are_listed_on_the_page_as_text(view, scripted, browser, tmp_path):
+def test_malformed_values_are_listed_on_the_page_as_text(view, scripted, browser, wait_until, tmp_path):
     url, _ = view
     browser.get(url)
     wait_until(browser, "document.getElementById('db').textContent === 'MOOSDB connected'")

@@ -244,9 +244,9 @@ function rebuild(layerId, key, build) {
 }
 
 function renderMap() {
-  const view = mapView || contentBounds();
-  show("map-empty", !view);
-  if (!view) return;
+  const content = contentBounds();
+  show("map-empty", !content);
+  const view = mapView || content || { x: -50, y: -50, w: 100, h: 100 };
   map.setAttribute("viewBox", `${view.x} ${view.y} ${view.w} ${view.h}`);
   const mpp = metresPerPixel(view);
   rebuild("layer-probmap", S.probmap, (layer) => {

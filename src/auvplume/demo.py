@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="who flies the .bhv: 'real' runs MOOS-IvP's pHelmIvP + uSimMarine + pMarinePID "
                              "in place of uSimAUV (and the demo deploys it, as pBSDOverride would); "
                              "'auto' (default) does so when all three are on PATH")
+    parser.add_argument("--view", action="store_true",
+                        help="serve the live page (auvplume view) and open it; it stays up after the mission until Ctrl-C")
+    parser.add_argument("--view-port", type=int, default=8360, help="the page's port with --view (default: %(default)s)")
     return parser
 
 
@@ -318,6 +321,11 @@ def main(argv: list[str] | None = None) -> int:
     launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission)], cwd=out,
                               stdout=launch_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                               start_new_session=True)
+    view = None
+    if args.view:
+        from auvplume.view import cli as view_cli
+
+        view = view_cli.spawn(mission, args.view_port)
     try:
         completed = _watch(moos_port, launch, args.timeout, args.quiet, deploy=real_helm)
     finally:
@@ -332,6 +340,8 @@ def main(argv: list[str] | None = None) -> int:
     alogs = sorted((out / "logs").rglob("*.alog"))
     if not alogs:
         print(f"auvplume demo: no .alog was written; see {out / 'launch.log'}", file=sys.stderr)
+        if view is not None:
+            view.terminate()
         return 1
     summary = summarise(alogs[-1], seep)
     survey_width = float(defines.get("SURVEY_WIDTH", 40))
@@ -341,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
                            f"wall time:           {wall:.0f} s at warp {args.warp:g}",
                            f"log:                 {alogs[-1]}",
                            f"picture:             {out / 'mission.png'}"]))
+    if view is not None:
+        view_cli.serve_until_interrupted(view)
     if not completed:
         print(f"auvplume demo: the mission did not complete within {args.timeout:g} s; "
               f"see {out / 'launch.log'}", file=sys.stderr)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import signal
+import subprocess
 import sys
 import threading
 import webbrowser
@@ -123,6 +125,29 @@ def load_timeline(alog: Path, sonar: SonarSetup) -> Timeline:
     log = read_alog(alog)
     state = MissionState(sonar, map_dirs=(alog.parent, alog.parent.parent))
     return Timeline.from_entries(log.sorted_entries(), state)
+
+
+def spawn(mission: Path, http_port: int = DEFAULT_HTTP_PORT, open_page: bool = True) -> subprocess.Popen:
+    """``auvplume view mission --open`` beside another command (``auvplume demo --view``); it
+    prints its URL on our output."""
+    cmd = [sys.executable, "-m", "auvplume", "view", str(mission), "--http-port", str(http_port)]
+    return subprocess.Popen(cmd + (["--open"] if open_page else []), stdin=subprocess.DEVNULL)
+
+
+def serve_until_interrupted(view: subprocess.Popen) -> None:
+    """Keep a spawned view up (the page keeps the mission's last state) until Ctrl-C."""
+    if view.poll() is None:
+        print(f"{PROG}: the page stays up; Ctrl-C to stop it", flush=True)
+        try:
+            view.wait()
+        except KeyboardInterrupt:
+            pass
+    if view.poll() is None:
+        view.send_signal(signal.SIGINT)
+        try:
+            view.wait(10)
+        except subprocess.TimeoutExpired:
+            view.kill()
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -227,7 +227,7 @@ function contentBounds() {
   if (S.probmap) for (const [x, y] of S.probmap.cells) add(x, y, S.probmap.cell / 2);
   if (!xs.length) return null;
   const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
-  const w = Math.max(20, x1 - x0), h = Math.max(20, y1 - y0), pad = 0.08 * Math.max(w, h);
+  const w = Math.max(60, x1 - x0), h = Math.max(60, y1 - y0), pad = 0.06 * Math.max(w, h);
   return { x: (x0 + x1) / 2 - w / 2 - pad, y: -((y0 + y1) / 2 + h / 2 + pad), w: w + 2 * pad, h: h + 2 * pad };
 }
 
@@ -253,7 +253,7 @@ function renderMap() {
     if (!S.probmap || !S.probmap.cells.length) return;
     const c = S.probmap.cell;
     for (const [x, y, p] of S.probmap.cells)
-      layer.append(el("rect", { x: x - c / 2, y: -y - c / 2, width: c, height: c, fill: viridis(p), opacity: 0.55, "data-p": p }));
+      layer.append(el("rect", { x: x - c / 2, y: -y - c / 2, width: c, height: c, fill: viridis(p), opacity: 0.15 + 0.45 * p, "data-p": p }));
   });
   const pahKey = `${S.pah.length}:${Math.floor(Date.now() / 1000)}`;
   rebuild("layer-pah", S.pah.length < 50 ? S.pah.length : pahKey, (layer) => {
@@ -261,7 +261,7 @@ function renderMap() {
     const values = S.pah.map((r) => r.v).sort((a, b) => a - b);
     const lo = values[Math.floor(0.05 * (values.length - 1))], hi = values[Math.floor(0.995 * (values.length - 1))];
     for (const r of S.pah)
-      layer.append(el("circle", { class: "pah", cx: r.x, cy: -r.y, r: 0.7, fill: viridis((r.v - lo) / Math.max(hi - lo, 1e-9)) }));
+      layer.append(el("circle", { class: "pah", cx: r.x, cy: -r.y, r: 0.5, fill: viridis((r.v - lo) / Math.max(hi - lo, 1e-9)) }));
   });
   document.getElementById("track").setAttribute("points", S.track.map(([x, y]) => `${x},${-y}`).join(" "));
   rebuild("layer-detections", S.detections.length, (layer) => {
@@ -287,7 +287,7 @@ function renderMap() {
   const vehicle = document.getElementById("layer-vehicle");
   vehicle.replaceChildren();
   if (S.nav) {
-    const L = Math.max(2.5, 14 * mpp);
+    const L = 14 * mpp;
     vehicle.append(el("path", { class: "vehicle", d: `M0,${-L} L${L * 0.45},${L * 0.6} L${-L * 0.45},${L * 0.6} Z`,
       transform: `translate(${S.nav.x},${-S.nav.y}) rotate(${S.nav.h})` }));
   }
@@ -339,6 +339,14 @@ map.addEventListener("dblclick", () => { mapView = null; dirty = true; });
 
 // ---------------------------------------------------------------------------------- mission
 
+const PHASE_COLOURS = { SEARCH: "#8fb8e8", SURVEY: "#f2b36b", SAMPLE: "#8fd19e", RETURN: "#e89090", LOITER: "#c9c9c9" };
+function modeColour(mode) {
+  const phase = mode.split(":").find((p) => PHASE_COLOURS[p.trim()]);
+  if (phase) return PHASE_COLOURS[phase.trim()];
+  const hue = [...mode].reduce((a, c) => (a * 31 + c.charCodeAt(0)) % 360, 7);
+  return `hsl(${hue},35%,80%)`;
+}
+
 function renderTimeline(now) {
   const svg = document.getElementById("timeline");
   svg.replaceChildren();
@@ -360,10 +368,8 @@ function renderTimeline(now) {
     const y = top + row * rowH;
     svg.append(el("text", { class: "name", x: 4, y: y + 11 }, "MODE"));
     segments(S.modeHistory, (h, x, w) => {
-      const phase = (h.value.split(":")[1] || h.value).replace(/[^A-Z]/g, "");
-      const hue = [...phase].reduce((a, c) => (a * 31 + c.charCodeAt(0)) % 360, 7);
       const g = el("g");
-      g.append(el("rect", { class: "mode-seg", x: x, y: y, width: w, height: rowH - 2, fill: `hsl(${hue},55%,72%)` }));
+      g.append(el("rect", { class: "mode-seg", x: x, y: y, width: w, height: rowH - 2, fill: modeColour(h.value) }));
       const label = h.value.split(":").pop();
       if (w > label.length * 6.5) g.append(el("text", { x: x + 2, y: y + 11 }, label));
       g.append(el("title", {}, `${fmtTime(relTime(h.t))} MODE = ${h.value}`));
@@ -419,7 +425,8 @@ function renderApps() {
     for (const name of Object.keys(S.apps[g]).sort()) {
       const v = S.apps[g][name];
       const tr = html("tr");
-      const bad = (name.endsWith("_STATUS_STRING") && v.value !== "GOOD") ||
+      // the apps' statuses are GOOD or an error's NAME; free text (a simulator's) is not an error
+      const bad = (name.endsWith("_STATUS_STRING") && v.value !== "GOOD" && /^[A-Z_]+$/.test(v.value)) ||
         (name.endsWith("_LAST_ERROR") && v.value !== "" && v.value !== "None");
       tr.append(html("td", "var-name", name), html("td", bad ? "warn" : "", v.value));
       table.append(tr);

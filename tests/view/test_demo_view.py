@@ -1,0 +1,49 @@
+"""``auvplume demo --view``: the simulated mission on the live page, watched in a real browser."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+
+import pytest
+
+from auvplume.testing import auvplume_command, run_process
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(420)]
+
+
+def test_demo_view_shows_the_whole_mission(browser, wait_until, tmp_path):
+    env = dict(os.environ, BROWSER="true")  # --open's browser: a no-op here, Selenium's is ours
+    cmd = auvplume_command("demo", "--view", "--view-port", 0, "--out", tmp_path / "demo", "--quiet")
+    with run_process(cmd, log_path=tmp_path / "demo.log", env=env, grace=20) as demo:
+        out = demo.wait_for_output("serving http://", timeout=60)
+        url = re.search(r"serving (http://\S+)", out).group(1)
+        browser.get(url)
+        # mid-mission: the sonar fan fills beam by beam, the vehicle moves, MODE is the search
+        wait_until(browser, "Number(document.getElementById('sonar').dataset.beams) > 20", 120, "sonar beams")
+        wait_until(browser, "document.getElementById('mode').textContent.includes('SEARCH')", 60, "the search MODE")
+        wait_until(browser, "document.getElementById('track').points.length > 20", 60, "a track")
+        wait_until(browser, "document.querySelector('#apps .app')", 60, "the apps' states")
+        browser.save_screenshot(str(tmp_path / "view_demo_search.png"))
+        # the end: detections, survey and sample waypoints, the map
+        demo.wait_for_output("sample waypoint error:", timeout=300)
+        wait_until(browser, "document.querySelector('#layer-probmap rect')", 30, "the probability map")
+        wait_until(browser, "document.querySelector('#layer-sample path')", 30, "the sample waypoint")
+        counts = browser.execute_script("""return {
+            detections: document.querySelectorAll('#layer-detections circle').length,
+            survey: document.querySelectorAll('#layer-survey circle.survey-waypoint').length,
+            pah: document.querySelectorAll('#layer-pah circle').length,
+            cells: document.querySelectorAll('#layer-probmap rect').length,
+            track: document.getElementById('track').points.length,
+            flags: document.querySelectorAll('#timeline text.name').length,
+            bad: document.querySelectorAll('#bad li').length};""")
+        browser.set_window_size(1400, 1900)  # the whole page, apps included
+        wait_until(browser, "document.body.dataset.rendered", 5)
+        browser.save_screenshot(str(tmp_path / "view_demo_end.png"))
+        print(f"counts: {counts}; screenshots in {tmp_path}")
+        assert counts["detections"] > 0 and counts["survey"] >= 1 and counts["pah"] > 50
+        assert counts["cells"] > 10 and counts["track"] > 100 and counts["flags"] > 10
+        assert counts["bad"] == 0
+        assert "RETURN" in browser.find_element("id", "mode").text or "INACTIVE" in browser.find_element("id", "mode").text
+        demo.signal(signal.SIGINT)
+        assert demo.wait(30) == 0

@@ -12,7 +12,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import AgglomerativeClustering
 
 
 @dataclass(frozen=True)
@@ -95,6 +94,8 @@ def group_detections(points: np.ndarray, survey_width: float) -> np.ndarray:
     if len(cell_means) == 1:
         cell_labels = np.zeros(1, dtype=int)
     else:
+        from sklearn.cluster import AgglomerativeClustering  # here: reading cluster lists needs no sklearn
+
         clustering = AgglomerativeClustering(
             n_clusters=None,
             linkage="complete",

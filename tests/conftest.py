@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
@@ -36,14 +37,22 @@ def shared_file(shared_dir):
     return find
 
 
-PROCESS_HELPERS = ("MoosDB", "Watcher", "run_process", "auvplume_command")
+PROCESS_HELPERS = ("MoosDB", "Watcher", "run_process", "auvplume_command", "subprocess")
+FUZZING = ("given",)   # hypothesis
+
+
+def _is_slow_module(module) -> bool:
+    names = vars(module)
+    return any(name in names for name in PROCESS_HELPERS + FUZZING)
 
 
 def pytest_collection_modifyitems(config, items):
-    """Tests in a module that uses the process helpers of auvplume.testing (a MOOSDB, an app
-    process, a MOOS client on a socket) are ``slow``: ``pytest -m "not slow"`` is the quick run
-    of the cores (under a minute); the default run includes everything."""
+    """Tests that start processes or servers (a MOOSDB, an app, ``auvplume ...``, a MOOS client
+    on a socket), directly or through a fixture, and the fuzz tests are ``slow``:
+    ``pytest -m "not slow"`` is the quick run of the cores; the default run includes everything."""
     for item in items:
-        module = getattr(item, "module", None)
-        if module is not None and any(name in vars(module) for name in PROCESS_HELPERS):
+        modules = [getattr(item, "module", None)]
+        for definitions in getattr(item, "_fixtureinfo").name2fixturedefs.values():
+            modules += [sys.modules.get(d.func.__module__) for d in definitions]
+        if any(m is not None and _is_slow_module(m) for m in modules):
             item.add_marker(pytest.mark.slow)

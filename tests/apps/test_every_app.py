@@ -3,14 +3,14 @@ values are valid, and one policy for unknown keys (a config warning, never an er
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 
 import pytest
 
 from auvplume.moos.interface import REQUIRED, read_params
 from auvplume.moos.mission import MissionFile
 
-APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper",
-        "uSimAUV", "uSimUviLux", "uSimPing360"]
+APPS = sorted(p.parent.name for p in (Path(__file__).resolve().parents[2] / "apps").glob("*/app.py"))
 
 
 def app_class(name: str):
@@ -46,3 +46,11 @@ def test_help_shows_every_parameter_with_its_bounds(name):
         assert p.name in text
         if p.lo is not None:
             assert f"{p.lo:g}" in text
+
+
+def test_every_app_is_packaged_with_its_console_script(repo_dir):
+    setup = (repo_dir / "setup.py").read_text()
+    scripts = (repo_dir / "pyproject.toml").read_text()
+    for name in APPS:
+        assert f'"{name}"' in setup, name
+        assert f'{name} = "auvplume.apps.{name}.app:main"' in scripts, name

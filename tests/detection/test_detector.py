@@ -371,32 +371,3 @@ def test_thesis_defaults():
             c.image_width_px, c.instrument_offset_x_m, c.range_m, c.clustering_method) == (
         30.0, 1.0, 30.0, 2.0, 400, 3.0, 15.0, "block")
     assert c.mount == SonarMount(200.0, True)
-
-
-def test_max_elongation_drops_a_wall_and_keeps_the_plume():
-    from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping
-    from auvplume.ping360.scene import Plume, Pose, Scene, Wall
-
-    n, period = 1200, 1333  # 30 m
-    scene = Scene(plumes=[Plume(-6.0, 18.0, radius=1.5, density=0.8)],
-                  walls=[Wall(-30.0, 25.0, 30.0, 25.0, strength=0.7)], seed=3,
-                  noise_line_probability=0.0)
-    pose = Pose(0.0, 0.0, 0.0, 20.0)
-    pings = [Ping(AUTO_DEVICE_DATA, 1, 1, a, 80, period, 750, n, scene.beam(pose, a, n, period),
-                  150, 250, 1, 0) for a in range(150, 251)]
-
-    def clusters(**kwargs):
-        detector = Detector(DetectorConfig(**kwargs))
-        detector.set_sector(150, 250)
-        (result,) = [r for p in pings if (r := detector.feed(p, NavState(0.0, 0.0, 0.0))) is not None]
-        return result.clusters
-
-    def at_plume(found):
-        return [c for c in found if math.hypot(c.x_m + 6.0, c.y_m - 18.0) < 1.0]
-
-    thesis = clusters()
-    assert at_plume(thesis) and any(abs(c.y_m - 25.3) < 0.6 for c in thesis)  # the wall too
-    shaped = clusters(max_elongation=3.0)
-    assert at_plume(shaped) and len(shaped) == 1
-    with pytest.raises(ValueError, match="max_elongation"):
-        DetectorConfig(max_elongation=0.5)

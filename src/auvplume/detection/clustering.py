@@ -162,35 +162,6 @@ def centers_and_radii(clusters: np.ndarray, num_clusters: int) -> tuple[np.ndarr
     return centers, np.sqrt(radii)
 
 
-def elongations(clusters: np.ndarray, num_clusters: int) -> np.ndarray:
-    """How long and thin each labelled cluster is: sqrt of the ratio of the largest to the
-    smallest principal variance of its pixels (1 for a disc, about L for a line L pixels long).
-
-    Not part of Algorithm 1: the detector's optional ``max_elongation`` test uses it to tell a
-    wall, the seabed or surface arc or a noise line from a round plume.
-
-    Examples
-    --------
-    >>> line = np.zeros((3, 12), np.int32); line[1, 1:11] = 1
-    >>> disc = np.zeros((9, 9), np.int32); disc[2:7, 2:7] = 1
-    >>> elongations(line, 1).round(1), elongations(disc, 1)
-    (array([10.]), array([1.]))
-    """
-    rows, cols = np.nonzero(clusters)
-    labels = clusters[rows, cols] - 1
-    counts = np.maximum(np.bincount(labels, minlength=num_clusters), 1).astype(np.float64)
-
-    def mean(values):
-        return np.bincount(labels, values, minlength=num_clusters) / counts
-
-    mr, mc = mean(rows), mean(cols)
-    dr, dc = rows - mr[labels], cols - mc[labels]
-    srr, scc, src = mean(dr * dr), mean(dc * dc), mean(dr * dc)
-    half_trace, spread = (srr + scc) / 2, np.sqrt(((srr - scc) / 2) ** 2 + src ** 2)
-    pixel = 1.0 / 12.0  # the variance of one pixel: a line one pixel wide is not infinitely thin
-    return np.sqrt((half_trace + spread + pixel) / (half_trace - spread + pixel))
-
-
 def dbscan_cluster(input_img, range_m: float, block_width_m: float, min_fill_percent: float):
     """Cluster a segmented image with scikit-learn's DBSCAN, configured as in thesis §3.8.3.
 

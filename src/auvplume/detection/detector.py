@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from auvplume.detection.clustering import METHODS, ClusterResult, cluster, elongations
+from auvplume.detection.clustering import METHODS, ClusterResult, cluster
 from auvplume.detection.geometry import (
     FULL_TURN,
     NavState,
@@ -52,10 +52,6 @@ class DetectorConfig:
         m/s, for a ping's range from its sample period (Eq. 3.2).
     clustering_method : {"block", "dbscan"}
     mount : SonarMount
-    max_elongation : float or None
-        Not in the thesis (None: every cluster is kept). Clusters longer and thinner than this
-        (:func:`~auvplume.detection.clustering.elongations`: 1 round, about length/width for a
-        line) are dropped: walls, the seabed and surface arcs, noise lines and the ring-down.
     """
 
     segmentation_threshold_percent: float = 30.0
@@ -69,7 +65,6 @@ class DetectorConfig:
     speed_of_sound: float = 1500.0
     clustering_method: str = "block"
     mount: SonarMount = SonarMount()
-    max_elongation: float | None = None
 
     def __post_init__(self):
         def need(ok, name, what):
@@ -91,8 +86,6 @@ class DetectorConfig:
              and self.image_width_px >= 8, "image_width_px", "a whole number of pixels >= 8")
         need(self.clustering_method in METHODS, "clustering_method", f"one of {', '.join(METHODS)}")
         need(isinstance(self.mount, SonarMount), "mount", "a SonarMount")
-        need(self.max_elongation is None or (finite("max_elongation") and self.max_elongation >= 1),
-             "max_elongation", "None or a number >= 1")
 
 
 @dataclass(frozen=True)
@@ -461,11 +454,8 @@ class Detector:
                          config.clustering_method)
         clustering_secs = time.perf_counter() - clustering_started
 
-        keep = np.ones(result.num_clusters, bool)
-        if config.max_elongation is not None:
-            keep = elongations(result.clusters, result.num_clusters) <= config.max_elongation
         clusters = [self._georeference(sweep, source, row, col, radius)
-                    for (row, col), radius, kept in zip(result.centers, result.radii, keep) if kept]
+                    for (row, col), radius in zip(result.centers, result.radii)]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)
         return SweepResult(
             scan_index=sweep.scan_index,

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import StateVars, default_log_dir
-from auvplume.detection import DetectorConfig, SonarMount
+from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
@@ -33,6 +33,7 @@ STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_E
 # Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
 SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
+TRACKING = TrackerConfig()  # the library's defaults, from benchmarks/detection.py
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
 MIN_RANGE_M = 0.1         # a [PREFIX_]RANGE below this (or NaN/inf) is refused
 SPEED_OF_SOUND_LIMITS = (1300.0, 1800.0)  # m/s accepted in [PREFIX_]SPEED_OF_SOUND (sea water ~1450-1550)
@@ -124,6 +125,11 @@ class PlumeDetector(MOOSApp):
         Param("log_dir", "string", None, "Where the plume_detector_data_<time> directory is "
               "created (default: /log if it exists, else the working directory)"),
         Param("view_circles", "bool", True, "Post VIEW_CIRCLE so pMarineViewer draws the detections"),
+        Param("confirm_hits", "int", TRACKING.confirm_hits, "Cross-sweep confirmation: a plume is "
+              "confirmed once seen in confirm_hits of the last confirm_window sweeps", lo=1, hi=100),
+        Param("confirm_window", "int", TRACKING.window, "Sweeps the confirmation looks back over", lo=1, hi=100),
+        Param("confirm_gate", "double", TRACKING.gate_m, "A cluster joins a plume seen before when "
+              "within this distance of its refined centre, m", lo=0.01),
     ]
 
     SUBSCRIBES = [
@@ -165,6 +171,11 @@ class PlumeDetector(MOOSApp):
             "georeference and save the images of the last scan, s (posted last for each scan)"),
         Var("VIEW_CIRCLE", "string", "One circle per cluster output for pMarineViewer "
             "(label plume_<N>; inactive when unused)"),
+        Var("PLUME_DETECTOR_CONFIRMED_LIST", "string", "Every plume confirmed so far (seen in "
+            "confirm_hits of the last confirm_window sweeps), in order of confirmation: "
+            "x,y,radius,sightings,uncertainty:... (local m, centre and radius the means of all its "
+            "sightings, uncertainty the 1-sigma of that centre; empty when none); after each scan"),
+        Var("PLUME_DETECTOR_NUM_CONFIRMED", "double", "Plumes confirmed so far"),
     ]
 
     # -- start-up ------------------------------------------------------------------------------
@@ -196,7 +207,12 @@ class PlumeDetector(MOOSApp):
         self.sonar = {suffix: prefix + suffix for suffix in SONAR_SUFFIXES}
         self.products = ProductWriter.in_log_dir(log_dir, save_images=self.param("save_images"))
         self.worker = SweepWorker(self.products)
-        self.pipeline = SweepPipeline(self.detector_config, clock=pymoos.time)
+        try:
+            confirmation = TrackerConfig(confirm_hits=self.param("confirm_hits"),
+                                         window=self.param("confirm_window"), gate_m=self.param("confirm_gate"))
+        except ValueError as exc:
+            raise ConfigError(f"parameters confirm_hits/confirm_window: {exc} ({config.source})") from None
+        self.pipeline = SweepPipeline(self.detector_config, clock=pymoos.time, confirmation=confirmation)
         if mission is not None:  # the LatOrigin/LongOrigin globals, until LAT_ORIGIN/LONG_ORIGIN mail
             self.pipeline.set_origin(mission.lat_origin, mission.long_origin)
         self.num_samples: int | None = None
@@ -358,6 +374,9 @@ class PlumeDetector(MOOSApp):
             self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_RADIUS_M", c.radius_m if c else 0.0)
         if self.view_circles:
             self._post_circles(clusters)
+        confirmed = self.pipeline.confirm(result)
+        self.notify("PLUME_DETECTOR_CONFIRMED_LIST", confirmed_list(confirmed))
+        self.notify("PLUME_DETECTOR_NUM_CONFIRMED", len(confirmed))
         self.notify("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", result.total_secs + products_secs)
         self.detections += cluster_records(finished, result)
 
@@ -382,6 +401,8 @@ class PlumeDetector(MOOSApp):
         try:
             if self.detections:
                 self.products.write_csv(self.detections)
+            if self.pipeline.tracker.confirmed:
+                self.products.write_confirmed_csv(self.pipeline.tracker.confirmed)
             picture = self.products.write_track_picture(self.track.points(), self.detections)
         except OSError as exc:
             print(f"{self.alias}: could not write the track picture: {exc}", file=sys.stderr)
@@ -409,6 +430,11 @@ class PlumeDetector(MOOSApp):
         ]
         lines += [f"  {i}: x={c.x_m:.2f} y={c.y_m:.2f} r={c.radius_m:.2f}"
                   for i, c in enumerate(self.last_clusters, 1)] or ["  none"]
+        tracking = pipeline.tracker.config
+        lines += ["", f"Confirmed plumes ({tracking.confirm_hits} of {tracking.window} sweeps, "
+                      f"gate {tracking.gate_m:g} m):"]
+        lines += [f"  {p.track_id}: x={p.x:.2f} y={p.y:.2f} r={p.radius:.2f} sightings={p.sightings} "
+                  f"+-{p.uncertainty_m:.2f} m" for p in pipeline.tracker.confirmed] or ["  none"]
         if self.flags.last_error:
             lines += ["", f"Last error: {self.flags.last_error}"]
         return "\n".join(lines)

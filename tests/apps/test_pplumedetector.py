@@ -16,7 +16,7 @@ import numpy as np
 import pyproj
 import pytest
 
-from auvplume.detection import Detector, DetectorConfig, NavState
+from auvplume.detection import Detector, DetectorConfig, NavState, PlumeTracker, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import SweepPipeline, run_log
 from auvplume.moos.alog import read_alog
 from auvplume.ping360.log import read_log
@@ -139,7 +139,7 @@ def test_unknown_parameter_is_a_config_warning_naming_the_key_and_the_file(tmp_p
 @pytest.mark.parametrize("key,value", [
     ("min_fill", "lots"), ("min_fill", "120"), ("clustering_method", "kmeans"), ("image_width", "0"),
     ("image_width", "400.5"), ("sonar_clockwise", "sometimes"), ("block_width", "-1"),
-    ("log_dir", "/dev/null/logs"),
+    ("log_dir", "/dev/null/logs"), ("confirm_hits", "0"), ("confirm_gate", "0"),
 ])
 def test_invalid_parameter_is_a_configuration_error_naming_the_key(tmp_path, capsys, key, value):
     path = mission(tmp_path, 1, **{key: value})
@@ -148,11 +148,18 @@ def test_invalid_parameter_is_a_configuration_error_naming_the_key(tmp_path, cap
     assert "configuration error" in err and key in err and str(path) in err, err
 
 
+def test_more_confirm_hits_than_the_window_is_a_configuration_error(tmp_path, capsys):
+    path = mission(tmp_path, 1, confirm_hits=4, confirm_window=3)
+    assert main([str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "confirm_hits" in err and "cannot exceed window" in err and str(path) in err, err
+
+
 # --------------------------------------------------------------------------------------------
 # a real recording: SampleTylerData (5 m pool sector scan, a compact target ~2.5 m ahead)
 
 TYLER_PARAMS = dict(block_width=0.25, min_fill=30, noise_range=1.0, instrument_offset_x=0.0,
-                    num_cluster_outputs=3)
+                    num_cluster_outputs=3, confirm_hits=2, confirm_window=3, confirm_gate=0.5)
 
 
 def offline_sweeps(frames, **config) -> list:
@@ -209,6 +216,18 @@ def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
         radius = client.messages(f"PLUME_DETECTOR_CLUSTER_{n}_RADIUS_M")[-1].double
         assert radius == (pytest.approx(last[n - 1].radius_m) if n <= len(last) else 0.0)
     assert client.messages("PLUME_DETECTOR_CLUSTER_4_X_M") == []
+    # cross-sweep confirmation (confirm_* parameters) as the library's tracker makes it
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=0.5))
+    confirmed = [confirmed_list(tracker.update(r.clusters)) for r in expected]
+    assert [text(m) for m in client.messages("PLUME_DETECTOR_CONFIRMED_LIST")] == confirmed
+    assert confirmed[-1].count(",") == 4  # one plume: the target, x,y,radius,sightings,uncertainty
+    assert client.messages("PLUME_DETECTOR_NUM_CONFIRMED")[-1].double == 1.0
+    order = [m.key for m in client.mail if m.key in ("PLUME_DETECTOR_CONFIRMED_LIST",
+                                                     "PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS")]
+    assert order == ["PLUME_DETECTOR_CONFIRMED_LIST", "PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS"] * len(expected)
+    with open(root / "confirmed_plumes.csv", newline="") as f:
+        (plume,) = csv.DictReader(f)
+    assert int(plume["sightings"]) == int(confirmed[-1].split(",")[3])
 
 
 # --------------------------------------------------------------------------------------------

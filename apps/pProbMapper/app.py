@@ -16,7 +16,7 @@ from pathlib import Path
 
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import default_log_dir
-from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_message, on_nav, on_number, run_app
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number, run_app
 from auvplume.moos.mail import message_number
 from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
 from auvplume.survey import format_polygon
@@ -134,16 +134,13 @@ class ProbMapper(MOOSApp):
             "SURVEY_ACTIVE": on_flag(lambda active: setattr(self, "survey_active", active)),
             "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": on_flag(self._on_survey_command),
             "SURVEY_COMPLETE": on_flag(self._on_survey_complete),
-            **on_nav(self._on_nav, ("x", "y")),
+            **nav_into(self.nav, ("x", "y")),
         }
 
     def on_bad_mail(self, name: str, text: str) -> None:
         if name in self.invalid:
             self.invalid[name] += 1
         self._error(f"{text} (skipped)")
-
-    def _on_nav(self, field: str, value: float, time: float) -> None:
-        self.nav[field] = value
 
     def _on_flag(self, msg) -> None:
         # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)

@@ -14,7 +14,7 @@ import sys
 import traceback
 
 from auvplume.apps.conventions import StateVars
-from auvplume.moos.app import MOOSApp, Param, Var, on_flag, on_nav, on_number, on_text, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
 from auvplume.survey import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
@@ -91,7 +91,7 @@ class SurveyPlanner(MOOSApp):
             "SEARCH_ACTIVE": on_flag(self._on_search_active),
             "SEARCH_COMPLETE": on_flag(self._on_search_complete),
             "SURVEY_AREA_WIDTH": on_number(self._on_survey_area_width, lo=1e-3),
-            **on_nav(self._on_nav, ("x", "y")),
+            **nav_into(self.nav, ("x", "y")),
         }
 
     def on_mail(self, msg) -> None:
@@ -127,9 +127,6 @@ class SurveyPlanner(MOOSApp):
 
     def _on_survey_area_width(self, width: float) -> None:
         self.survey_area_width = width
-
-    def _on_nav(self, field: str, value: float, time: float) -> None:
-        self.nav[field] = value
 
     def _on_search_complete(self, complete: bool) -> None:
         if self.completed or not complete:

@@ -5,7 +5,7 @@ Publishes what the vehicle's UviLux interface gives the MOOSDB (thesis Appendix 
 """
 from __future__ import annotations
 
-from auvplume.moos.app import MOOSApp, Param, Var, on_nav, run_app
+from auvplume.moos.app import MOOSApp, Param, Var, nav_into, run_app
 from auvplume.sim.fluorometer import PlumeField, UviLuxSimulator
 
 FIELD_PARAMS = {  # ProcessConfig key -> PlumeField attribute
@@ -48,10 +48,7 @@ class USimUviLux(MOOSApp):
         self.readings = 0
 
     def mail_table(self):
-        return on_nav(self._set_nav, ("x", "y", "depth"))
-
-    def _set_nav(self, field, value, time):
-        self.nav[field] = value
+        return nav_into(self.nav, ("x", "y", "depth"))
 
     def iterate(self):
         if len(self.nav) < 3:

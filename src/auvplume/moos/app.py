@@ -71,11 +71,11 @@ from auvplume import moos as _moos
 from .appcast import AppCast, AppCastRequests
 from .command_line import run_app
 from .interface import REQUIRED, InterfaceText, Param, Var, read_params
-from .mail import MailError, as_mail, on_flag, on_message, on_nav, on_number, on_text
+from .mail import MailError, as_mail, nav_into, on_flag, on_message, on_nav, on_number, on_text
 from .mission import ConfigError, MissionFile, ProcessConfig
 
 __all__ = ["MOOSApp", "Param", "Var", "REQUIRED", "run_app", "ConfigError", "MailError",
-           "on_flag", "on_message", "on_nav", "on_number", "on_text"]
+           "nav_into", "on_flag", "on_message", "on_nav", "on_number", "on_text"]
 
 STATUS_PERIOD = 2.0      # MOOS seconds between <ALIAS>_STATUS posts (CMOOSApp STATUS_PERIOD)
 DEFAULT_TERM_REPORT_INTERVAL = 0.5

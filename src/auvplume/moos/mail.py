@@ -9,6 +9,8 @@ An app's ``mail_table()`` maps each variable it reads to an entry made here::
                 "PING": self._on_ping,                         # a plain callable gets the message
                 **on_nav(self._set_nav, ("x", "y"))}           # handler(field, value, time)
 
+(``nav_into(self.nav, ("x", "y"))`` just keeps the latest values in a dict.)
+
 The base dispatches each message to its entry; a value that does not fit (a number that is NaN
 or inf, out of range, a flag that is neither 'true' nor 'false', ...) never reaches the handler:
 the app's ``on_bad_mail(name, text)`` gets a text naming the variable, and the last good value
@@ -145,6 +147,11 @@ def on_nav(handler: Callable, fields=("x", "y", "heading")) -> dict[str, Mail]:
     """NAV_X/NAV_Y/NAV_HEADING/NAV_DEPTH entries: ``handler(field, value, time)`` with finite values."""
     return {NAV_VARIABLES[f]: on_number(lambda value, time, f=f: handler(f, value, time), stamped=True)
             for f in fields}
+
+
+def nav_into(store: dict, fields=("x", "y", "heading")) -> dict[str, Mail]:
+    """NAV_* entries that keep the latest finite values in ``store`` (field -> value)."""
+    return on_nav(lambda field, value, time: store.__setitem__(field, value), fields)
 
 
 def as_mail(entry) -> Mail:

@@ -1,9 +1,10 @@
 """A UviLux PAH/CDOM fluorometer in a dissolved-hydrocarbon plume downstream of a seep.
 
-The field is a steady advected plume: from the seep the dissolved fraction drifts with the
-current, decays along it with e-folding length ``decay_length_m`` and spreads across it
-(width growing linearly with distance), in a layer of ``layer_thickness_m`` around
-``layer_depth_m``. Upstream of the source it falls off within ``upstream_length_m``. The peak
+The field is a steady advected plume (the forward model of ``auvplume.probmap.plume``): from
+the seep the dissolved fraction drifts with the current, decays along it with e-folding length
+``decay_length_m`` and spreads across it (width growing linearly with distance), in a layer of
+``layer_thickness_m`` around ``layer_depth_m``. Upstream of the source it falls off within
+``upstream_length_m``. The peak
 is at the seep, which is where a water sample should be taken.
 
 Readings are the field plus Gaussian sensor noise in QSU, with UviLux-style quality flags
@@ -12,10 +13,11 @@ sampling error with probability ``error_rate``. Seedable.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from auvplume.probmap.plume import PlumeShape, plume_shape
 
 ADC_CLIPPING = 1 << 0
 LOW_SIGNAL = 1 << 2
@@ -40,17 +42,10 @@ class PlumeField:
 
     def excess(self, x, y, depth):
         """PAH above background (QSU) at local x, y (m) and depth (m); numpy-broadcastable."""
-        rad = math.radians(self.current_towards_deg)
+        shape = PlumeShape(self.source_width_m, self.upstream_length_m, self.decay_length_m, self.spread_per_m)
         dx, dy = np.asarray(x, float) - self.seep_x, np.asarray(y, float) - self.seep_y
-        along = dx * math.sin(rad) + dy * math.cos(rad)
-        across = dx * math.cos(rad) - dy * math.sin(rad)
-        downstream = np.maximum(along, 0.0)
-        width = self.source_width_m + self.spread_per_m * downstream
-        along_factor = np.where(along >= 0, np.exp(-downstream / self.decay_length_m),
-                                np.exp(along / self.upstream_length_m))
         layer = np.exp(-0.5 * ((np.asarray(depth, float) - self.layer_depth_m) / self.layer_thickness_m) ** 2)
-        return self.peak_qsu * along_factor * np.exp(-0.5 * (across / width) ** 2) \
-            * (self.source_width_m / width) * layer
+        return self.peak_qsu * plume_shape(dx, dy, self.current_towards_deg, shape) * layer
 
 
 @dataclass

@@ -1,0 +1,55 @@
+"""The forward model: dissolved hydrocarbons from a point source drifting in a steady current.
+
+In a frame centred on the source with ``along`` the distance downstream (towards the compass
+direction the water flows to) and ``across`` the distance to the right of it, the excess
+concentration for a unit source is
+
+* downstream (``along >= 0``): ``exp(-along / decay) * (width / w) * exp(-across^2 / (2 w^2))``
+  with ``w = width + spread * along``: the dissolved fraction decays as it drifts and spreads
+  across the current, keeping its cross-current integral (apart from the decay);
+* upstream (``along < 0``): ``exp(along / upstream) * exp(-across^2 / (2 width^2))``: only
+  diffusion carries anything against the current, so it falls off within a few metres.
+
+The peak, 1, is at the source, which is where a water sample should be taken. The same model
+drives the simulated fluorometer (``auvplume.sim.fluorometer``) and is the likelihood of the
+source estimate (``auvplume.probmap.source``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlumeShape:
+    width_m: float = 6.0          # cross-current standard deviation at the source
+    upstream_m: float = 6.0       # e-folding length against the current
+    decay_m: float = 60.0         # e-folding length downstream
+    spread_per_m: float = 0.15    # growth of the width per metre downstream
+
+
+def current_frame(dx, dy, towards_deg):
+    """(along, across) of offsets (dx east, dy north) for a current flowing towards ``towards_deg``
+    (a number; the result has the offsets' precision)."""
+    rad = math.radians(towards_deg)
+    sin, cos = math.sin(rad), math.cos(rad)
+    return dx * sin + dy * cos, dx * cos - dy * sin
+
+
+def plume_shape(dx, dy, towards_deg, shape: PlumeShape):
+    """Unit-peak excess at offsets (dx, dy) from the source (numpy-broadcastable; float32 offsets
+    give a float32 result, which the source estimate uses for speed)."""
+    dx, dy = np.asarray(dx), np.asarray(dy)
+    if dx.dtype != np.float32:
+        dx, dy = dx.astype(float), dy.astype(float)
+    width, upstream_m, decay_m, spread = (float(v) for v in (shape.width_m, shape.upstream_m, shape.decay_m,
+                                                            shape.spread_per_m))
+    along, across = current_frame(dx, dy, float(towards_deg))
+    downstream = np.maximum(along, 0.0)
+    inverse_width = 1.0 / (width + spread * downstream)
+    upstream = np.minimum(along, 0.0) / upstream_m
+    decay = (np.hypot(downstream, width) - width) / decay_m
+    exponent = -0.5 * (upstream**2 + (across * inverse_width) ** 2) - decay
+    return width * inverse_width * np.exp(exponent)

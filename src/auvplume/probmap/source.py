@@ -1,0 +1,440 @@
+"""Where is the seep? The posterior over the source position from PAH readings and sonar targets.
+
+Model (documented for users in apps/pProbMapper/README.md):
+
+* **Forward model** (``auvplume.probmap.plume``): a reading at ``p`` is
+  ``b + A * shape(p - s; current, width, upstream, decay, spread) + e``, with ``s`` the source,
+  ``A >= 0`` its strength, ``b`` the background and ``e`` noise of standard deviation ``sigma``.
+* **Observations, not visits.** Readings are averaged in square bins of ``bin_m`` (about the
+  distance over which successive readings are correlated by the sensor's response and the
+  plume's patchiness). Each bin is one observation whatever the number of readings in it, so
+  a place crossed five times weighs as much as one crossed once, and the same field sampled
+  twice as densely gives the same answer.
+* **Nuisance parameters.** ``b`` and ``A`` are profiled (least squares, ``A >= 0``) at every
+  candidate source. The current direction is marginalised over ``directions`` directions when
+  no current is given (the plume's own asymmetry tells where the water went). The shape
+  (width, upstream length, decay, spread) and ``sigma`` are estimated by a non-linear least
+  squares fit started from the best candidates; ``sigma`` is the fit's residual error, so a
+  field the model does not describe well gets a wider posterior.
+* **Likelihood** of a source at ``s``: ``exp(gain(s) / (2 sigma^2))`` relative to a field with
+  no source, ``gain`` being how much a plume from ``s`` reduces the residual sum of squares.
+* **Sonar prior** (``SonarPrior``): a mixture of a Gaussian at each acoustic target (the mean of
+  the detections grouped within ``sonar_group_m``, with standard deviation ``sonar_sd_m``
+  combined with their scatter) and, with weight ``sonar_miss``, a uniform floor over the map for
+  a seep the sonar missed; a false target (fish, seabed) has no PAH, so the likelihood there is
+  flat and the floor lets the PAH win. No target: the uniform prior alone.
+* **Posterior** ``p(s | readings, sonar) ~ prior(s) * likelihood(s)``; the estimate is its mode
+  (sub-cell, from the fit), the uncertainty the radius of the circle around it that holds
+  ``confidence`` (90 %) of the posterior mass.
+* **Is there a source at all?** ``P = logistic(logit(prior_probability) + gain / (2 sigma^2) -
+  (k / 2) ln n)`` with ``k = 8`` model parameters and ``n`` bins (the BIC approximation of the
+  evidence for a plume against a flat field, which accounts for a fit to noise). Only the PAH
+  decides: a sonar target without PAH never gives a sample. A sample waypoint needs
+  ``P >= min_probability``.
+* **Map**: per cell, the probability that a source is there, ``logistic(logit(prior) +
+  gain(s) / (2 sigma^2) - (k / 2) ln n)``: two seeps both show, the estimate is the stronger.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
+from scipy.special import logsumexp
+
+from auvplume.probmap.model import logistic, logit
+from auvplume.probmap.plume import PlumeShape, plume_shape
+from auvplume.survey import group_detections
+
+NUM_PARAMETERS = 8  # source x, y, current, width, upstream, decay, spread, strength (background in both)
+SHAPE_BOUNDS = ((0.5, 40.0), (0.3, 40.0), (3.0, 500.0), (0.0, 1.0))  # width, upstream, decay, spread
+# Weak priors on the shape (log-normal on the lengths, normal on the spread): a plume is metres
+# wide and does not reach far upstream; they keep a single puff of a patchy plume from passing
+# for a source with an implausibly sharp edge.
+SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 1.5), (0.15, 0.15))
+# Residuals beyond about this many sigmas count less than quadratically (Cauchy) when fits are
+# compared: a patchy plume's puffs are not evidence of a second source.
+ROBUST_SCALE = 2.0
+MAX_CELLS = 400_000  # candidates x observations per vectorised block
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    bin_m: float = 2.0
+    grid_m: float = 2.0
+    margin_m: float = 10.0
+    directions: int = 12
+    current_towards_deg: float | None = None
+    prior_probability: float = 0.01
+    min_probability: float = 0.9
+    min_noise: float = 0.01
+    sonar_sd_m: float = 1.0
+    sonar_miss: float = 0.2
+    sonar_group_m: float = 5.0
+    confidence: float = 0.9
+    shape: PlumeShape = field(default_factory=PlumeShape)
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.bin_m > 0, "bin_m must be > 0"),
+            (self.grid_m > 0, "grid_m must be > 0"),
+            (self.margin_m >= 0, "margin_m must be >= 0"),
+            (self.directions >= 1, "directions must be >= 1"),
+            (0 < self.prior_probability < 1, "prior_probability must be in (0, 1)"),
+            (0 < self.min_probability < 1, "min_probability must be in (0, 1)"),
+            (self.min_noise > 0, "min_noise must be > 0"),
+            (self.sonar_sd_m > 0, "sonar_sd_m must be > 0"),
+            (0 < self.sonar_miss <= 1, "sonar_miss must be in (0, 1]"),
+            (self.sonar_group_m > 0, "sonar_group_m must be > 0"),
+            (0 < self.confidence < 1, "confidence must be in (0, 1)"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+
+
+@dataclass(frozen=True)
+class SonarTarget:
+    x: float
+    y: float
+    sd_m: float
+    detections: int
+
+
+class SonarPrior:
+    """The acoustic targets as a prior on the source: Gaussians plus a uniform floor."""
+
+    def __init__(self, targets: list[SonarTarget], miss: float):
+        self.targets = list(targets)
+        self.miss = miss if self.targets else 1.0
+
+    @classmethod
+    def from_detections(cls, detections, config: SourceConfig) -> SonarPrior:
+        """Group detections (n, 2 or 3: x, y[, radius]) within ``sonar_group_m`` into targets."""
+        points = np.asarray(detections, dtype=float).reshape(-1, np.shape(detections)[-1] if len(detections) else 2)
+        points = points[:, :2]
+        targets = []
+        if len(points):
+            labels = group_detections(points, config.sonar_group_m)
+            for label in range(int(labels.max()) + 1):
+                members = points[labels == label]
+                scatter = float(members.var(axis=0).sum() / 2.0)
+                sd = math.sqrt(config.sonar_sd_m**2 + scatter / len(members))
+                x, y = members.mean(axis=0)
+                targets.append(SonarTarget(float(x), float(y), sd, len(members)))
+        return cls(targets, config.sonar_miss)
+
+    def log_density(self, points: np.ndarray, area_m2: float) -> np.ndarray:
+        """log prior density (per m^2) at points (..., 2) of a map of ``area_m2``."""
+        points = np.asarray(points, dtype=float)
+        terms = [np.full(points.shape[:-1], math.log(self.miss / area_m2))]
+        weight = (1.0 - self.miss) / max(len(self.targets), 1)
+        for t in self.targets:
+            d2 = (points[..., 0] - t.x) ** 2 + (points[..., 1] - t.y) ** 2
+            terms.append(math.log(weight / (2 * math.pi * t.sd_m**2)) - d2 / (2 * t.sd_m**2))
+        return logsumexp(np.stack(terms), axis=0)
+
+    def nearest(self, x: float, y: float) -> SonarTarget | None:
+        if not self.targets:
+            return None
+        return min(self.targets, key=lambda t: math.hypot(t.x - x, t.y - y))
+
+
+NO_SONAR = SonarPrior([], 1.0)
+
+
+@dataclass(frozen=True)
+class Observations:
+    """Readings averaged per bin: positions (n, 2), mean values (n,), readings per bin (n,)."""
+
+    xy: np.ndarray
+    values: np.ndarray
+    counts: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+
+def decluster(xy, values, bin_m: float) -> Observations:
+    """One observation per occupied ``bin_m`` square: the mean position and the mean reading."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    values = np.asarray(values, dtype=float)
+    _, inverse, counts = np.unique(np.floor(xy / bin_m).astype(np.int64), axis=0,
+                                   return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    sums = np.zeros((len(counts), 2))
+    np.add.at(sums, inverse, xy)
+    return Observations(sums / counts[:, None], np.bincount(inverse, values) / counts, counts)
+
+
+@dataclass
+class PlumeFit:
+    x: float
+    y: float
+    towards_deg: float
+    shape: PlumeShape
+    strength: float
+    background: float
+    rss: float  # residual sum of squares over the observations
+    shape_cost: float  # minus the log prior of the shape
+    position_sd_m: float  # Laplace approximation of the position's standard deviation
+    fit_noise: float  # the sigma the residuals were scaled by in the fit
+    residual: np.ndarray  # model - observation, per observation
+
+
+@dataclass
+class SourceMap:
+    """The map on a grid (row 0 = southmost): cell (row, col) is centred on
+    (x0 + col * step, y0 + row * step)."""
+
+    x0: float
+    y0: float
+    step_m: float
+    log_likelihood: np.ndarray  # gain / (2 sigma^2), current marginalised; -inf off the readings
+    source_probability: np.ndarray  # P(a source in this cell), PAH only
+    posterior: np.ndarray  # posterior mass per cell (sums to 1), with the sonar prior if any
+    observations: np.ndarray  # observations per cell
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.log_likelihood.shape
+
+    def centre(self, row: int, col: int) -> tuple[float, float]:
+        return self.x0 + col * self.step_m, self.y0 + row * self.step_m
+
+
+@dataclass
+class SourceEstimate:
+    x: float
+    y: float
+    radius_m: float  # around (x, y), holding ``confidence`` of the posterior
+    probability: float  # P(a source in the surveyed area) from the PAH
+    detected: bool  # probability >= min_probability: worth a sample
+    fit: PlumeFit
+    noise: float  # sigma of one observation (residual error of the fit)
+    observations: int
+    sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
+    map: SourceMap
+
+
+def _gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, shape: PlumeShape) -> np.ndarray:
+    """RSS reduction over a flat field, (directions, candidates), of a plume from each candidate
+    (background and strength >= 0 fitted by least squares)."""
+    y = (obs.values - obs.values.mean()).astype(np.float32)
+    n = len(obs)
+    xy = obs.xy.astype(np.float32)
+    out = np.zeros((len(directions), len(candidates)))
+    block = max(1, MAX_CELLS // max(n, 1))
+    for start in range(0, len(candidates), block):
+        cand = candidates[start:start + block].astype(np.float32)
+        dx = xy[None, :, 0] - cand[:, None, 0]
+        dy = xy[None, :, 1] - cand[:, None, 1]
+        for i, towards in enumerate(directions):
+            f = plume_shape(dx, dy, towards, shape)
+            sfy = (f @ y).astype(float)
+            sff = np.einsum("ij,ij->i", f, f).astype(float) - f.sum(axis=1, dtype=float) ** 2 / n
+            out[i, start:start + block] = np.where(sfy > 0, sfy**2 / np.maximum(sff, 1e-12), 0.0)
+    return out
+
+
+def _linear_fit(f: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(background, strength >= 0) minimising sum (b + A f - y)^2."""
+    fc, yc = f - f.mean(), y - y.mean()
+    sff = float(fc @ fc)
+    strength = max(float(fc @ yc) / sff, 0.0) if sff > 1e-12 else 0.0
+    return float(y.mean() - strength * f.mean()), strength
+
+
+def _unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
+    return p[0], p[1], math.degrees(p[2]) % 360.0, PlumeShape(*np.exp(p[3:6]), p[6])
+
+
+def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, sigma: float,
+         target: SonarTarget | None, current_known: bool, robust: bool = False) -> PlumeFit:
+    """Non-linear least squares of the source, current and shape (background and strength
+    solved linearly inside), with the acoustic target's Gaussian as extra residuals."""
+    x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
+                   math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m])
+    lo = [-np.inf, -np.inf, -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
+    hi = [np.inf, np.inf, np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
+    if current_known:  # the direction is held (a tiny box: least_squares needs lo < hi)
+        lo[2], hi[2] = x0[2] - 1e-6, x0[2] + 1e-6
+    x0 = np.clip(x0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
+
+    def residuals(p):
+        sx, sy, towards, s = _unpack(p)
+        f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
+        b, a = _linear_fit(f, obs.values)
+        r = [(b + a * f - obs.values) / sigma, _shape_residuals(p)]
+        if target is not None:
+            r.append([(sx - target.x) / target.sd_m, (sy - target.y) / target.sd_m])
+        return np.concatenate(r)
+
+    solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                             loss="cauchy" if robust else "linear", f_scale=ROBUST_SCALE)
+    sx, sy, towards, s = _unpack(solution.x)
+    f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
+    b, a = _linear_fit(f, obs.values)
+    residual = b + a * f - obs.values
+    rss = float(residual @ residual)
+    jac = solution.jac
+    try:
+        cov = np.linalg.pinv(jac.T @ jac)[:2, :2]
+        sd = math.sqrt(max(float(np.trace(cov)) / 2.0, 0.0))
+    except np.linalg.LinAlgError:
+        sd = math.inf
+    shape_cost = 0.5 * float(np.sum(_shape_residuals(solution.x) ** 2))
+    return PlumeFit(float(sx), float(sy), towards, s, a, b, rss, shape_cost, sd, sigma, residual)
+
+
+def _shape_residuals(p: np.ndarray) -> np.ndarray:
+    return np.array([(value - mean) / sd for value, (mean, sd) in zip(p[3:7], SHAPE_PRIOR)])
+
+
+def _modes(scores: np.ndarray, points: np.ndarray, count: int, separation: float) -> list[int]:
+    """Indices of the ``count`` best points at least ``separation`` apart (greedy)."""
+    chosen: list[int] = []
+    for index in np.argsort(scores)[::-1]:
+        if not np.isfinite(scores[index]):
+            break
+        if all(math.dist(points[index], points[c]) >= separation for c in chosen):
+            chosen.append(int(index))
+            if len(chosen) == count:
+                break
+    return chosen
+
+
+def _marginal(gains: np.ndarray, sigma: float, span_deg: float) -> np.ndarray:
+    """log of the direction-averaged likelihood ratio; the directions cover ``span_deg`` of 360."""
+    return logsumexp(gains / (2 * sigma**2), axis=0) - math.log(gains.shape[0]) + math.log(span_deg / 360.0)
+
+
+def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPrior = NO_SONAR,
+                  noise: float | None = None) -> SourceEstimate | None:
+    """The source estimate from PAH readings at positions xy (n, 2), or None with too few readings
+    to fit the model. ``noise`` is the background noise of one reading if known (it only seeds
+    the search; the fit's residual error is the one used)."""
+    cfg = config or SourceConfig()
+    obs = decluster(xy, values, cfg.bin_m)
+    n = len(obs)
+    if n <= NUM_PARAMETERS + 2:
+        return None
+    # candidate sources: a grid aligned to the local origin, within margin_m of an observation
+    step = cfg.grid_m
+    low = np.floor((obs.xy.min(axis=0) - cfg.margin_m) / step).astype(int)
+    high = np.ceil((obs.xy.max(axis=0) + cfg.margin_m) / step).astype(int)
+    cols, rows = (high - low + 1).tolist()
+    gx, gy = np.meshgrid((low[0] + np.arange(cols)) * step, (low[1] + np.arange(rows)) * step)
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    near, _ = cKDTree(obs.xy).query(grid, distance_upper_bound=cfg.margin_m)
+    reach = np.isfinite(near)
+    candidates = grid[reach]
+    area = len(candidates) * step**2
+    coarse = candidates[(np.round(candidates / step).astype(int) % 2 == 0).all(axis=1)]
+
+    known = cfg.current_towards_deg is not None
+    directions = (np.array([cfg.current_towards_deg % 360.0]) if known
+                  else np.arange(cfg.directions) * 360.0 / cfg.directions)
+    span = 360.0 / cfg.directions if known else 360.0
+    sigma0 = max(noise if noise else float(np.std(obs.values)), cfg.min_noise)
+
+    # 1. the best candidates (every other grid node) under the default shape, with and without
+    #    the sonar prior
+    gains = _gains(coarse, obs, directions, cfg.shape)
+    pah_score = _marginal(gains, sigma0, span)
+    separation = 3 * cfg.shape.width_m
+    starts = set(_modes(pah_score, coarse, 2, separation))
+    starts |= set(_modes(pah_score + sonar.log_density(coarse, area), coarse, 1, separation))
+
+    # 2. fit source, current and shape from each; sigma = residual error of the best fit,
+    #    inflated by the correlation of neighbouring residuals (model error is not white)
+    fits = []
+    for i in sorted(starts):
+        towards = float(directions[int(np.argmax(gains[:, i]))])
+        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, sigma0, None, known))
+    pah_fit = min(fits, key=lambda f: f.rss / (2 * sigma0**2) + f.shape_cost)
+    inflation = _correlation_inflation(obs, pah_fit, 1.5 * cfg.bin_m)
+    n_eff = n / inflation
+    sigma = max(math.sqrt(pah_fit.rss / max(n - NUM_PARAMETERS - 1, 1) * inflation), cfg.min_noise)
+    for target in sonar.targets:
+        nearest = min(fits, key=lambda f: math.hypot(f.x - target.x, f.y - target.y))
+        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, target, known,
+                         robust=True))
+    flat_rss = float(np.sum((obs.values - obs.values.mean()) ** 2))
+
+    def log_posterior(f: PlumeFit) -> float:
+        robust_cost = 0.5 * ROBUST_SCALE**2 * float(np.sum(np.log1p((f.residual / (sigma * ROBUST_SCALE)) ** 2)))
+        return -robust_cost - f.shape_cost + float(sonar.log_density(np.array([f.x, f.y]), area))
+
+    best = max(fits, key=log_posterior)
+    penalty = 0.5 * NUM_PARAMETERS * math.log(max(n_eff, 2.0)) - logit(cfg.prior_probability)
+
+    def probability(f: PlumeFit) -> float:
+        return float(logistic((flat_rss - f.rss) / (2 * sigma**2) - penalty))
+
+    if probability(best) < cfg.min_probability <= probability(pah_fit):
+        best = pah_fit  # the sonar target has no PAH worth sampling: follow the PAH alone
+
+    # 3. the posterior over the map with the fitted shape, and around the estimate in detail
+    log_like = _marginal(_gains(candidates, obs, directions, best.shape), sigma, span)
+    log_post = log_like + sonar.log_density(candidates, area)
+    radius = _credible_radius(obs, best, sigma, sonar, area, candidates, log_post, step, cfg, known)
+
+    full = np.full(rows * cols, -np.inf)
+    full[reach] = log_like
+    post = np.zeros(rows * cols)
+    post[reach] = np.exp(log_post - logsumexp(log_post))
+    counts = np.zeros(rows * cols)
+    cell_of = np.round((obs.xy - low * step) / step).astype(int)
+    np.add.at(counts, cell_of[:, 1] * cols + cell_of[:, 0], 1)
+    source_map = SourceMap(
+        x0=float(low[0] * step), y0=float(low[1] * step), step_m=step,
+        log_likelihood=full.reshape(rows, cols),
+        source_probability=logistic(full.reshape(rows, cols) - penalty),
+        posterior=post.reshape(rows, cols), observations=counts.reshape(rows, cols))
+    p = probability(best)
+    target = sonar.nearest(best.x, best.y)
+    if target is not None and math.hypot(target.x - best.x, target.y - best.y) > 3 * target.sd_m:
+        target = None
+    return SourceEstimate(best.x, best.y, radius, p, p >= cfg.min_probability, best, sigma, n, target,
+                          source_map)
+
+
+def _correlation_inflation(obs: Observations, fit: PlumeFit, distance: float) -> float:
+    """Variance inflation (1 + rho) / (1 - rho) from the correlation rho of the fit's residuals
+    at neighbouring observations: white noise gives 1, a smooth misfit up to 20."""
+    f = plume_shape(obs.xy[:, 0] - fit.x, obs.xy[:, 1] - fit.y, fit.towards_deg, fit.shape)
+    r = fit.background + fit.strength * f - obs.values
+    pairs = cKDTree(obs.xy).query_pairs(distance, output_type="ndarray")
+    if len(pairs) < 10:
+        return 1.0
+    a, b = r[pairs[:, 0]], r[pairs[:, 1]]
+    rho = float(np.clip(np.sum(a * b) / max(np.sum(0.5 * (a * a + b * b)), 1e-300), 0.0, 0.9))
+    return min((1 + rho) / (1 - rho), 20.0)
+
+
+def _credible_radius(obs, best: PlumeFit, sigma, sonar, area, candidates, log_post, step, cfg, known) -> float:
+    """Radius of the circle around the estimate holding ``confidence`` of the posterior: a fine
+    grid near the estimate, the map's cells beyond it."""
+    laplace_sd = best.position_sd_m * sigma / best.fit_noise
+    half = min(max(4.0 * laplace_sd, step / 2.0), 2.0 * step) if math.isfinite(laplace_sd) else 2.0 * step
+    fine_step = half / 12.0
+    offsets = np.arange(-half, half + 1e-9, fine_step)
+    fx, fy = np.meshgrid(best.x + offsets, best.y + offsets)
+    fine = np.column_stack([fx.ravel(), fy.ravel()])
+    if known:
+        directions, span = np.array([best.towards_deg]), 360.0 / cfg.directions
+    else:
+        directions = best.towards_deg + np.arange(-15.0, 15.1, 7.5)
+        span = 30.0 + 7.5
+    fine_post = _marginal(_gains(fine, obs, directions, best.shape), sigma, span) + sonar.log_density(fine, area)
+    outside = np.max(np.abs(candidates - [best.x, best.y]), axis=1) > half + step / 2
+    log_mass = np.concatenate([fine_post + 2 * math.log(fine_step), log_post[outside] + 2 * math.log(step)])
+    distance = np.concatenate([np.hypot(*(fine - [best.x, best.y]).T),
+                               np.hypot(*(candidates[outside] - [best.x, best.y]).T)])
+    order = np.argsort(distance)
+    mass = np.exp(log_mass[order] - logsumexp(log_mass))
+    index = int(np.searchsorted(np.cumsum(mass), cfg.confidence))
+    return float(distance[order][min(index, len(order) - 1)])

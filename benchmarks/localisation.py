@@ -31,7 +31,7 @@ import numpy as np
 
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
-from auvplume.probmap.source import SonarPrior, SourceConfig, locate_source
+from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
 
 KINDS = ("model", "round", "meander", "puffy", "two-seeps", "false-target", "flat")
 WEIGHTS = (0.3, 0.1, 0.15, 0.15, 0.1, 0.12, 0.08)
@@ -177,8 +177,9 @@ def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig):
     fmap = FluorescenceMap()
     for (x, y), value, phase in zip(scenario.xy, scenario.values, scenario.phases):
         fmap.add_pah(x, y, value, phase)
-    sonar = SonarPrior.from_detections(scenario.detections, config) if fused else SonarPrior([], 1.0)
-    estimate = locate_source(scenario.xy, scenario.values, config, sonar, noise=fmap.background().noise)
+    sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
+    xy, values = fmap.pah_readings()
+    estimate = locate_source(xy, values, config, sonar, noise=fmap.background().noise)
     if estimate is None or not estimate.detected:
         return None, estimate
     return (estimate.x, estimate.y), estimate

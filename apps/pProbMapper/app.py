@@ -1,11 +1,12 @@
-"""pProbMapper: a probability map of oil from PAH fluorescence; the sample (and fallback survey)
-waypoint generator.
+"""pProbMapper: where the seep is, from PAH fluorescence fused with the sonar's targets; the
+sample (and fallback survey) waypoint generator.
 
 A thin MOOS shell over ``auvplume.probmap`` with the interface of the thesis' app (Appendix
 C.5.7). Readings taken while SEARCH_ACTIVE or SURVEY_ACTIVE is 'true' are paired with their
-quality flags and placed at the vehicle's position on a local grid. GEN_FLUOR_SURVEY_WAYPOINTS_CMD
-asks for one survey waypoint at the highest PAH reading of the search; SURVEY_COMPLETE asks for
-the sample waypoint at the most probable cell, and saves the map (PNG and CSV).
+quality flags and placed at the vehicle's position; so are the plume detector's clusters.
+GEN_FLUOR_SURVEY_WAYPOINTS_CMD asks for one survey waypoint at the highest PAH reading of the
+search; SURVEY_COMPLETE asks for the sample waypoint at the posterior's best estimate of the
+source, with its uncertainty, and saves the map (PNG and CSV).
 """
 from __future__ import annotations
 
@@ -16,36 +17,43 @@ from pathlib import Path
 
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import default_log_dir
-from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number, run_app
+from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number,
+                               on_text, run_app)
 from auvplume.moos.mail import message_number
-from auvplume.probmap import ALL_BITS, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, save_csv, save_png
-from auvplume.survey import format_polygon
+from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
+                              SourceConfig, locate_source, save_csv, save_png)
+from auvplume.survey import format_polygon, parse_cluster_list
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
 CDOM = "UVILUX_CDOM_FLUORESCENCE"
 FLAG_SUFFIX = "_QUALITY_FLAG"
 PAH_FLAG = "UVILUX_PAH" + FLAG_SUFFIX
 CDOM_FLAG = "UVILUX_CDOM" + FLAG_SUFFIX
+CLUSTERS = "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"
 
 
 class ProbMapper(MOOSApp):
     NAME = "pProbMapper"
-    SUMMARY = "Maps the probability of oil from PAH fluorescence and publishes the sample waypoint"
+    SUMMARY = "Estimates the seep position from PAH fluorescence and sonar targets; publishes the sample waypoint"
 
     PARAMETERS = [
-        Param("cell_size", "double", 5.0, "Grid cell size, m (cells aligned to the local origin)", lo=1e-3),
-        Param("plume_shift", "double", 3.0, "Plume model: a plume reading is the background raised "
-              "by this many noise standard deviations", lo=1e-3),
-        Param("prior_probability", "double", 0.01, "Prior probability of oil in a cell", lo=1e-9, hi=1 - 1e-9),
-        Param("min_probability", "double", 0.9, "A sample waypoint needs a cell at least this probable",
+        Param("cell_size", "double", 2.0, "Step of the source map, m (cells centred on multiples of it)", lo=0.1),
+        Param("bin_size", "double", 2.0, "Readings within one square of this size are one observation "
+              "(so a place visited often does not weigh more)", lo=0.1),
+        Param("current_towards", "double", None, "Direction the current flows to, degrees true; "
+              "default: unknown, estimated from the plume (marginalised over all directions)", lo=0.0, hi=360.0),
+        Param("prior_probability", "double", 0.01, "Prior probability of a seep in the surveyed area",
               lo=1e-9, hi=1 - 1e-9),
-        Param("smoothing", "double", 5.0, "Standard deviation (m) of the Gaussian that shares a "
-              "reading's evidence with nearby cells; 0 = off", lo=0.0),
-        Param("max_effective_readings", "double", 10.0, "Evidence per cell is capped at this many "
-              "readings (successive readings are correlated)", lo=1e-3),
+        Param("min_probability", "double", 0.9, "A sample waypoint needs the PAH to make a seep at least "
+              "this probable", lo=1e-9, hi=1 - 1e-9),
+        Param("sonar_position_sd", "double", 1.0, "Standard deviation of an acoustic target's position "
+              "as a seep position, m (navigation, bubble drift)", lo=0.01),
+        Param("sonar_miss", "double", 0.2, "Prior weight of a seep away from every acoustic target "
+              "(missed by the sonar); the rest is shared by the targets", lo=1e-6, hi=1.0),
+        Param("sonar_group", "double", 5.0, "Detections within this distance are one acoustic target, m", lo=0.1),
         Param("min_noise", "double", 0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12),
         Param("min_background_readings", "int", 20, "Search readings needed to estimate the "
-              "background from the search alone (else all readings are used)", lo=1),
+              "background noise from the search alone (else all readings are used)", lo=1),
         Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
               "nearest to it within this many seconds (else the last one before it)", lo=0.0, hi=60.0),
         Param("quality_flag_mask", "int", ALL_BITS, "Quality flag bits that reject a reading "
@@ -67,6 +75,8 @@ class ProbMapper(MOOSApp):
             "the highest PAH reading of the search (once)"),
         Var("SURVEY_COMPLETE", "string", "'true': compute the map, publish the sample waypoint, "
             "save the map (once)"),
+        Var(CLUSTERS, "string", "Plume detector clusters 'x,y,r:x,y,r' (local m), recorded while SEARCH_ACTIVE "
+            "or SURVEY_ACTIVE is 'true': the acoustic targets, a prior on the seep's position"),
         Var("NAV_X", "double", "Vehicle easting in the local frame, m (where readings are placed)"),
         Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
     ]
@@ -76,10 +86,12 @@ class ProbMapper(MOOSApp):
             "(written twice for the waypoint behaviour)"),
         Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
         Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
-        Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint: 'polygon = x,y : x,y' "
-            "(two waypoints, the first is used)"),
-        Var("SAMPLE_REQ", "string", "'true' with a sample waypoint, 'false' when no cell reaches "
-            "min_probability"),
+        Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint, the best estimate of the seep: "
+            "'polygon = x,y : x,y' (two waypoints, the first is used)"),
+        Var("SAMPLE_WAYPOINT_UNCERTAINTY", "double", "Radius around the sample waypoint holding 90 % of "
+            "the posterior of the seep's position, m (published before FLUORESCENCE_WAYPOINTS)"),
+        Var("SAMPLE_REQ", "string", "'true' with a sample waypoint, 'false' when the PAH does not make a "
+            "seep min_probability probable"),
         Var("RETURN_REQ", "string", "'true' when there is no survey or sample waypoint"),
         Var("PROB_MAP_FILE", "string", "Path of the saved map's CSV (prob_map_<time>.csv, the PNG "
             "beside it), posted when it is saved: auvplume view draws it"),
@@ -88,16 +100,19 @@ class ProbMapper(MOOSApp):
     # -- start-up ------------------------------------------------------------------------------
 
     def on_startup(self, config, mission) -> None:
-        self.map_config = MapConfig(
-            cell_size_m=self.param("cell_size"),
-            plume_shift_sigmas=self.param("plume_shift"),
+        self.source_config = SourceConfig(
+            bin_m=self.param("bin_size"),
+            grid_m=self.param("cell_size"),
+            current_towards_deg=self.param("current_towards"),
             prior_probability=self.param("prior_probability"),
             min_probability=self.param("min_probability"),
-            smoothing_m=self.param("smoothing"),
-            max_effective_readings=self.param("max_effective_readings"),
             min_noise=self.param("min_noise"),
-            min_background_readings=self.param("min_background_readings"),
+            sonar_sd_m=self.param("sonar_position_sd"),
+            sonar_miss=self.param("sonar_miss"),
+            sonar_group_m=self.param("sonar_group"),
         )
+        self.map_config = MapConfig(min_noise=self.param("min_noise"),
+                                    min_background_readings=self.param("min_background_readings"))
         tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")
         self.decimals = self.param("waypoint_decimals")
         log_dir = Path(self.param("log_dir") or default_log_dir()).expanduser()
@@ -115,6 +130,8 @@ class ProbMapper(MOOSApp):
         self.search_active = False
         self.survey_active = False
         self.nav: dict[str, float] = {}
+        self.detections: list[tuple[float, float, float]] = []
+        self.sonar = NO_SONAR
         self.survey_done = False
         self.sample_done = False
         self.saved: list[Path] = []
@@ -130,6 +147,7 @@ class ProbMapper(MOOSApp):
             CDOM: on_number(lambda value, time: self._on_reading(CDOM, value, time), stamped=True),
             PAH_FLAG: on_message(self._on_flag),
             CDOM_FLAG: on_message(self._on_flag),
+            CLUSTERS: on_text(self._on_clusters),
             "SEARCH_ACTIVE": on_flag(lambda active: setattr(self, "search_active", active)),
             "SURVEY_ACTIVE": on_flag(lambda active: setattr(self, "survey_active", active)),
             "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": on_flag(self._on_survey_command),
@@ -158,6 +176,14 @@ class ProbMapper(MOOSApp):
             return
         phase = SEARCH if self.search_active else SURVEY
         self.gates[sensor].add_reading(time, value, (self.nav["x"], self.nav["y"], phase))
+
+    def _on_clusters(self, text: str) -> None:
+        if not (self.search_active or self.survey_active):
+            return
+        detections, errors = parse_cluster_list(text)
+        self.detections += [(d.x, d.y, d.radius) for d in detections]
+        for error in errors:
+            self._error(f"{CLUSTERS}: {error} (skipped)")
 
     def _release(self, now: float | None) -> None:
         """Move readings whose quality flag is settled into the map (all of them when now is None)."""
@@ -192,32 +218,44 @@ class ProbMapper(MOOSApp):
         self.sample_done = True
         self._release(None)
         try:
-            result = self.map.compute()
-            best = result.most_probable(self.map_config.min_probability) if result is not None else None
+            estimate = self._estimate()
         except Exception as exc:  # reported; the vehicle is sent home rather than left loitering
             traceback.print_exc(file=sys.stderr)
-            self._error(f"probability map failed: {type(exc).__name__}: {exc}")
-            result, best = None, None
-        if best is None:
+            self._error(f"source estimate failed: {type(exc).__name__}: {exc}")
+            estimate = None
+        if estimate is None or not estimate.detected:
             self.notify("SAMPLE_REQ", "false")
             self.notify("RETURN_REQ", "true")
-            top = float(result.probability.max()) if result is not None else 0.0
-            self.sample_result = (f"no cell reaches P = {self.map_config.min_probability:g} "
-                                  f"(highest {top:.3f}): SAMPLE_REQ = false, RETURN_REQ = true")
+            found = "too few readings" if estimate is None else f"P(seep) = {estimate.probability:.3f}"
+            self.sample_result = (f"no seep in the PAH ({found} < {self.source_config.min_probability:g}): "
+                                  "SAMPLE_REQ = false, RETURN_REQ = true")
         else:
-            x, y, probability = best
-            update = format_polygon([(x, y)], self.decimals)
+            update = format_polygon([(estimate.x, estimate.y)], self.decimals)
+            self.notify("SAMPLE_WAYPOINT_UNCERTAINTY", round(estimate.radius_m, 3))
             self.notify("FLUORESCENCE_WAYPOINTS", update)
             self.notify("SAMPLE_REQ", "true")
-            self.sample_result = f"sample at P = {probability:.3f}: {update}"
+            sonar = ("near an acoustic target" if estimate.sonar_target is not None
+                     else "no acoustic target near" if self.detections else "no acoustic target")
+            self.sample_result = (f"sample at P(seep) = {estimate.probability:.3f}, 90 % within "
+                                  f"{estimate.radius_m:.2f} m, {sonar}: {update}")
         self.report_event(self.sample_result)
-        if result is not None:
-            self._save(result, [best[:2]] if best else [])
+        if estimate is not None:
+            self._save(estimate)
 
-    def _save(self, result, marks) -> None:
+    def _estimate(self):
+        """The fused source estimate from every reading and detection recorded (None: too few readings)."""
+        background = self.map.background()
+        if background is None:
+            return None
+        self.sonar = SonarPrior.from_detections(self.detections, self.source_config)
+        xy, values = self.map.pah_readings()
+        return locate_source(xy, values, self.source_config, self.sonar, noise=background.noise)
+
+    def _save(self, estimate) -> None:
         stem = self.log_dir / time.strftime("prob_map_%Y%m%d_%H%M%S")
         try:
-            self.saved = [save_png(result, stem.with_suffix(".png"), marks), save_csv(result, stem.with_suffix(".csv"))]
+            self.saved = [save_png(estimate, stem.with_suffix(".png"), self.sonar.targets),
+                          save_csv(estimate, stem.with_suffix(".csv"))]
         except OSError as exc:
             self._error(f"could not save the map: {exc}")
             return
@@ -232,9 +270,13 @@ class ProbMapper(MOOSApp):
     def on_quit(self) -> None:
         self._release(None)
         if not self.saved and self.map.num_readings:
-            result = self.map.compute()
-            if result is not None:
-                self._save(result, [])
+            try:
+                estimate = self._estimate()
+            except Exception as exc:  # at exit: reported, nothing more to lose
+                self._error(f"source estimate failed: {type(exc).__name__}: {exc}")
+                return
+            if estimate is not None:
+                self._save(estimate)
 
     def _error(self, text: str) -> None:
         self.last_error = text
@@ -257,6 +299,7 @@ class ProbMapper(MOOSApp):
             lines.append(f"{sensor}: used {gate.accepted}, flagged {gate.rejected}, waiting {gate.pending}, "
                          f"outside search/survey {self.ignored_inactive[sensor]}, "
                          f"no position {self.ignored_no_position[sensor]}, invalid {self.invalid[sensor]}")
+        lines.append(f"Sonar detections recorded: {len(self.detections)}")
         lines += [f"Survey waypoint: {self.survey_result}", f"Sample waypoint: {self.sample_result}"]
         if self.saved:
             lines.append(f"Map: {self.saved[0]}")

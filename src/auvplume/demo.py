@@ -42,6 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="no bubble plume for the sonar: exercises the fluorescence-survey fallback")
     parser.add_argument("--no-fluorescence", action="store_true",
                         help="no PAH signal: the mission ends with RETURN_REQ")
+    parser.add_argument("--current", type=float, default=90.0, metavar="DEG",
+                        help="direction the simulated current flows to, degrees true: the PAH plume is "
+                             "advected along it (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="give up after this many wall-clock seconds (default: %(default)s)")
@@ -295,7 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     moos_port, ping_port = free_port(), free_port()
     defines = {"MOOS_PORT": str(moos_port), "PING_PORT": str(ping_port), "WARP": f"{args.warp:g}",
                "SEEP_X": f"{seep[0]:g}", "SEEP_Y": f"{seep[1]:g}", "SEED": str(args.seed),
-               "LOG_DIR": str(out / "logs"), "SEARCH_POINTS": args.search_points}
+               "LOG_DIR": str(out / "logs"), "SEARCH_POINTS": args.search_points,
+               "CURRENT": f"{args.current % 360:g}"}
     if args.no_sonar_target:
         defines["PLUME_DENSITY"] = "0"
     if args.no_fluorescence:

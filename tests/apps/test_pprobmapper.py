@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import re
 import sys
 import time
@@ -13,7 +14,7 @@ import pytest
 from auvplume.testing import MoosDB, Watcher, run_process
 
 OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
-           "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
+           "SAMPLE_WAYPOINT_UNCERTAINTY", "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
 TIMEOUT = 30.0
 CELL = 5.0
 BACKGROUND, NOISE = 1.0, 0.15
@@ -137,7 +138,9 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     w.notify("SURVEY_COMPLETE", "true")
     assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
     x, y = polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text)
-    assert abs(x - peak[0]) <= CELL and abs(y - peak[1]) <= CELL
+    assert math.dist((x, y), peak) <= 2.0  # sub-cell: not a cell centre
+    radius = w.latest("SAMPLE_WAYPOINT_UNCERTAINTY")
+    assert radius.data_type == "D" and 0 < radius.double < 5.0
     assert w.messages("RETURN_REQ") == []
     # the map files appear once the result is published
     table = _wait_for_files(log_dir, "prob_map_*.csv")
@@ -145,11 +148,10 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     assert png is not None
     with table.open() as stream:
         rows = list(csv.DictReader(stream))
-    best = max(rows, key=lambda r: float(r["log_odds"]))
-    assert (float(best["x_m"]), float(best["y_m"])) == (x, y)
-    # readings counted: the search, the survey, not the flagged or inactive ones
-    used = sum(int(r["count"]) for r in rows)
-    assert used == 4 * 41 + 7 * 27
+    best = max(rows, key=lambda r: float(r["posterior"]))
+    assert math.dist((float(best["x_m"]), float(best["y_m"])), (x, y)) <= 3.0  # within a 2 m cell or so
+    assert sum(float(r["posterior"]) for r in rows) == pytest.approx(1.0, abs=1e-3)
+    used = 4 * 41 + 7 * 27  # readings: the search, the survey, not the flagged or inactive ones
     # the appcast says the same
     since = len(w.mail)
     w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
@@ -157,6 +159,54 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
                       since=since)
     assert f"UVILUX_PAH_FLUORESCENCE: used {used}, flagged 7," in cast.text
     assert "outside search/survey 1," in cast.text
+
+
+def _plume_survey(vehicle, excess, rng):
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-40.0, 0.0, 40.0], -50, 50, step=3.0), excess, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-20.0, 20.1, 8.0), -20, 20), excess, rng)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+
+
+def test_the_sonar_target_sharpens_the_sample_waypoint(mapper):
+    """A seep the PAH alone places within metres: the acoustic target (recorded while the search
+    or survey is active) pins it, and the uncertainty shrinks to the sonar's."""
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(3)
+    seep = (4.3, -6.1)
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "40,40,1")  # before any phase: not recorded
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "4.1,-6.3,1.2:4.6,-5.9,0.8")
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "4.2,-6,1:bad,entry")
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    round_peak = field(seep, amplitude=1.0, width=5.0)
+    _plume_survey(vehicle, lambda x, y: round_peak(x, y) * (1 + 0.6 * np.sin(x)), rng)  # patchy
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
+    x, y = polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text)
+    assert math.dist((x, y), seep) <= 1.0
+    assert w.latest("SAMPLE_WAYPOINT_UNCERTAINTY").double <= 3.0
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "Sample waypoint: sample" in m.text, timeout=TIMEOUT, since=since)
+    assert "Sonar detections recorded: 3" in cast.text and "near an acoustic target" in cast.text
+    assert "entry 2 'bad,entry'" in cast.text
+
+
+def test_a_sonar_target_without_pah_is_never_sampled(mapper):
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(4)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    for _ in range(20):
+        w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "10,10,2")
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    _plume_survey(vehicle, lambda x, y: 0.0, rng)
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "false"
+    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
+    assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_WAYPOINT_UNCERTAINTY") == []
 
 
 def test_flat_field_sends_the_vehicle_home(mapper):
@@ -195,7 +245,8 @@ def test_readme_tables_and_example_match_the_code(repo_dir):
     example = MissionFile.load(app_dir / "example.moos").process_config("pProbMapper")
     keys = {key.lower() for key, _ in example.items()}
     documented = {p.name.lower() for p in ProbMapper.PARAMETERS} | {"apptick", "commstick"}
-    assert keys == documented - {"log_dir"}  # log_dir is machine-specific, shown commented out
+    # log_dir is machine-specific and current_towards unknown by default: both shown commented out
+    assert keys == documented - {"log_dir", "current_towards"}
 
 
 def test_bad_configuration_stops_with_a_clear_error(tmp_path):

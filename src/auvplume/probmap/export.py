@@ -1,4 +1,4 @@
-"""Writing a probability map as a picture (OpenCV PNG) and as a table (CSV), for after the dive."""
+"""Writing the source map as a picture (OpenCV PNG) and as a table (CSV), for after the dive."""
 from __future__ import annotations
 
 import csv
@@ -8,29 +8,27 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from auvplume.probmap.model import MapResult
+from auvplume.probmap.source import SonarTarget, SourceEstimate
 
-CSV_COLUMNS = (
-    "x_m", "y_m", "row", "col", "count", "mean_pah", "mean_cdom", "evidence", "log_odds", "probability",
-)
+CSV_COLUMNS = ("x_m", "y_m", "row", "col", "observations", "log_likelihood", "source_probability", "posterior")
 HEADER_PX = 28
 
 
-def save_csv(result: MapResult, path: str | Path) -> Path:
-    """One row per cell (centre coordinates, local frame); empty fields where no reading."""
+def save_csv(estimate: SourceEstimate, path: str | Path) -> Path:
+    """One row per map cell (centre coordinates, local frame); empty fields where not computed."""
     path = Path(path)
-    rows, cols = result.shape
+    m = estimate.map
+    rows, cols = m.shape
     with path.open("w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(CSV_COLUMNS)
         for row in range(rows):
             for col in range(cols):
-                x, y = result.cell_centre(row, col)
+                x, y = m.centre(row, col)
                 writer.writerow([
-                    _number(x), _number(y), row, col, int(result.counts[row, col]),
-                    _number(result.mean_pah[row, col]), _number(result.mean_cdom[row, col]),
-                    _number(result.evidence[row, col]), _number(result.log_odds[row, col]),
-                    _number(result.probability[row, col]),
+                    _number(x), _number(y), row, col, int(m.observations[row, col]),
+                    _number(m.log_likelihood[row, col]), _number(m.source_probability[row, col]),
+                    _number(m.posterior[row, col]),
                 ])
     return path
 
@@ -39,33 +37,39 @@ def _number(value: float) -> str:
     return "" if not math.isfinite(value) else f"{value:.6g}"
 
 
-def render(result: MapResult, marks: list[tuple[float, float]] = (), min_width_px: int = 400) -> np.ndarray:
-    """BGR picture: probability in viridis (north up), a dot on every cell with readings,
-    a white ring at each mark (the sample waypoint), and a one-line legend."""
-    rows, cols = result.shape
+def render(estimate: SourceEstimate, targets: list[SonarTarget] = (), min_width_px: int = 400) -> np.ndarray:
+    """BGR picture, north up: P(a source here) in viridis, a grey dot on every cell with
+    observations, red crosses at the sonar targets, and the estimate (white dot) with its
+    uncertainty circle (white ring, ``confidence`` of the posterior) when it is worth a sample."""
+    m = estimate.map
+    rows, cols = m.shape
     scale = max(1, min(24, math.ceil(min_width_px / cols)))
-    levels = np.clip(np.round(result.probability[::-1] * 255), 0, 255).astype(np.uint8)
+    levels = np.clip(np.round(m.source_probability[::-1] * 255), 0, 255).astype(np.uint8)
     picture = cv2.applyColorMap(levels, cv2.COLORMAP_VIRIDIS)
     picture = cv2.resize(picture, (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
-    for row, col in zip(*np.nonzero(result.counts[::-1])):
-        centre = (int(col * scale + scale // 2), int(row * scale + scale // 2))
-        cv2.circle(picture, centre, max(1, scale // 8), (160, 160, 160), -1)
-    for x, y in marks:
-        px = int(round((x - result.x0) / result.cell_size_m * scale))
-        py = int(round(rows * scale - (y - result.y0) / result.cell_size_m * scale))
-        cv2.circle(picture, (px, py), max(4, scale), (255, 255, 255), 2)
+
+    def pixel(x: float, y: float) -> tuple[int, int]:
+        return (int(round((x - m.x0) / m.step_m * scale + scale / 2)),
+                int(round(rows * scale - (y - m.y0) / m.step_m * scale - scale / 2)))
+
+    for row, col in zip(*np.nonzero(m.observations)):
+        cv2.circle(picture, pixel(*m.centre(row, col)), max(1, scale // 8), (160, 160, 160), -1)
+    for target in targets:
+        cv2.drawMarker(picture, pixel(target.x, target.y), (0, 0, 255), cv2.MARKER_CROSS, max(8, 2 * scale), 2)
+    if estimate.detected:
+        centre = pixel(estimate.x, estimate.y)
+        cv2.circle(picture, centre, max(3, int(round(estimate.radius_m / m.step_m * scale))), (255, 255, 255), 2)
+        cv2.circle(picture, centre, 2, (255, 255, 255), -1)
     header = np.zeros((HEADER_PX, picture.shape[1], 3), dtype=np.uint8)
-    bg = result.background
-    legend = (
-        f"P(oil) 0-1  cell {result.cell_size_m:g} m  background {bg.level:.3g}+-{bg.noise:.3g} QSU"
-        f"  max P {float(result.probability.max()):.3f}"
-    )
+    legend = (f"P(source) 0-1  cell {m.step_m:g} m  P {estimate.probability:.3f}  "
+              + (f"estimate {estimate.x:.1f},{estimate.y:.1f} +-{estimate.radius_m:.1f} m"
+                 if estimate.detected else "no sample"))
     cv2.putText(header, legend, (4, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
     return np.vstack([header, picture])
 
 
-def save_png(result: MapResult, path: str | Path, marks: list[tuple[float, float]] = ()) -> Path:
+def save_png(estimate: SourceEstimate, path: str | Path, targets: list[SonarTarget] = ()) -> Path:
     path = Path(path)
-    if not cv2.imwrite(str(path), render(result, marks)):
+    if not cv2.imwrite(str(path), render(estimate, targets)):
         raise OSError(f"could not write {path}")
     return path

@@ -208,6 +208,11 @@ class FluorescenceMap:
             raise ValueError(f"reading with non-finite values x={x} y={y} value={value}")
         return Reading(float(x), float(y), float(value), phase)
 
+    def pah_readings(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (n, 2) and values (n,) of every PAH reading, both phases."""
+        xy = np.array([(r.x, r.y) for r in self._pah], dtype=float).reshape(-1, 2)
+        return xy, np.array([r.value for r in self._pah], dtype=float)
+
     def peak(self, phase: str = SEARCH) -> Reading | None:
         """The highest PAH reading of a phase (the fallback survey waypoint), or None."""
         readings = [r for r in self._pah if r.phase == phase]

@@ -4,11 +4,16 @@ In a frame centred on the source with ``along`` the distance downstream (towards
 direction the water flows to) and ``across`` the distance to the right of it, the excess
 concentration for a unit source is
 
-* downstream (``along >= 0``): ``exp(-along / decay) * (width / w) * exp(-across^2 / (2 w^2))``
-  with ``w = width + spread * along``: the dissolved fraction decays as it drifts and spreads
-  across the current, keeping its cross-current integral (apart from the decay);
-* upstream (``along < 0``): ``exp(along / upstream) * exp(-across^2 / (2 width^2))``: only
-  diffusion carries anything against the current, so it falls off within a few metres.
+* downstream (``along >= 0``): ``exp(-(sqrt(along^2 + width^2) - width) / decay) * (width / w)
+  * exp(-across^2 / (2 w^2))`` with ``w = width + spread * along``: the dissolved fraction decays
+  as it drifts and spreads across the current, keeping its cross-current integral (apart from
+  the decay);
+* upstream (``along < 0``): ``exp(-(sqrt(along^2 + width^2) - width) / upstream) *
+  exp(-across^2 / (2 width^2))``: only diffusion carries anything against the current, so it
+  falls off within a few metres (exponentially, as in the steady advection-diffusion solution).
+
+The square root rounds the peak (a seep has a size) and makes the model symmetric when
+``upstream == decay`` and ``spread == 0``: a round patch with no current is a special case.
 
 The peak, 1, is at the source, which is where a water sample should be taken. The same model
 drives the simulated fluorometer (``auvplume.sim.fluorometer``) and is the likelihood of the
@@ -49,7 +54,6 @@ def plume_shape(dx, dy, towards_deg, shape: PlumeShape):
     along, across = current_frame(dx, dy, float(towards_deg))
     downstream = np.maximum(along, 0.0)
     inverse_width = 1.0 / (width + spread * downstream)
-    upstream = np.minimum(along, 0.0) / upstream_m
-    decay = (np.hypot(downstream, width) - width) / decay_m
-    exponent = -0.5 * (upstream**2 + (across * inverse_width) ** 2) - decay
+    length = np.where(along >= 0, decay_m, upstream_m)
+    exponent = -(np.hypot(along, width) - width) / length - 0.5 * (across * inverse_width) ** 2
     return width * inverse_width * np.exp(exponent)

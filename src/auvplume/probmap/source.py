@@ -44,7 +44,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 from scipy.special import logsumexp
 
-from auvplume.probmap.model import logistic, logit
+from auvplume.probmap.model import estimate_background, logistic, logit
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.survey import group_detections
 
@@ -53,7 +53,7 @@ SHAPE_BOUNDS = ((0.5, 40.0), (0.3, 40.0), (3.0, 500.0), (0.0, 1.0))  # width, up
 # Weak priors on the shape (log-normal on the lengths, normal on the spread): a plume is metres
 # wide and does not reach far upstream; they keep a single puff of a patchy plume from passing
 # for a source with an implausibly sharp edge.
-SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 1.5), (0.15, 0.15))
+SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 3.0), (0.15, 0.3))
 # Residuals beyond about this many sigmas count less than quadratically (Cauchy) when fits are
 # compared: a patchy plume's puffs are not evidence of a second source.
 ROBUST_SCALE = 2.0
@@ -329,16 +329,22 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     gx, gy = np.meshgrid((low[0] + np.arange(cols)) * step, (low[1] + np.arange(rows)) * step)
     grid = np.column_stack([gx.ravel(), gy.ravel()])
     near, _ = cKDTree(obs.xy).query(grid, distance_upper_bound=cfg.margin_m)
-    reach = np.isfinite(near)
-    candidates = grid[reach]
-    area = len(candidates) * step**2
-    coarse = candidates[(np.round(candidates / step).astype(int) % 2 == 0).all(axis=1)]
-
+    area = np.isfinite(near).sum() * step**2  # the surveyed area: the sonar prior's floor spreads over it
     known = cfg.current_towards_deg is not None
     directions = (np.array([cfg.current_towards_deg % 360.0]) if known
                   else np.arange(cfg.directions) * 360.0 / cfg.directions)
     span = 360.0 / cfg.directions if known else 360.0
-    sigma0 = max(noise if noise else float(np.std(obs.values)), cfg.min_noise)
+    level, robust_noise = estimate_background(obs.values, cfg.min_noise)
+    sigma0 = max(noise or robust_noise, cfg.min_noise)
+    # a source has raised readings within margin_m of it: elsewhere the posterior is negligible
+    raised = obs.xy[obs.values > level + 2 * sigma0]
+    if len(raised) >= 3:
+        near, _ = cKDTree(raised).query(grid, distance_upper_bound=cfg.margin_m)
+    reach = np.isfinite(near)
+    candidates = grid[reach]
+    coarse = candidates[(np.round(candidates / step).astype(int) % 2 == 0).all(axis=1)]
+    if len(coarse) == 0:
+        coarse = candidates
 
     # 1. the best candidates (every other grid node) under the default shape, with and without
     #    the sonar prior
@@ -378,6 +384,9 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         best = pah_fit  # the sonar target has no PAH worth sampling: follow the PAH alone
 
     # 3. the posterior over the map with the fitted shape, and around the estimate in detail
+    #    (the current is one for the whole area: near the fitted direction)
+    if not known:
+        directions, span = best.towards_deg + np.arange(-15.0, 15.1, 7.5), 30.0 + 7.5
     log_like = _marginal(_gains(candidates, obs, directions, best.shape), sigma, span)
     log_post = log_like + sonar.log_density(candidates, area)
     radius = _credible_radius(obs, best, sigma, sonar, area, candidates, log_post, step, cfg, known)

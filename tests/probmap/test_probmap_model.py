@@ -1,4 +1,5 @@
-"""The fluorescence probability map without MOOS: background, evidence, smoothing, waypoints."""
+"""The first version's per-cell map (the localisation benchmark's baseline) and the reading store:
+background, evidence, smoothing, quality flags."""
 from __future__ import annotations
 
 import csv
@@ -17,8 +18,6 @@ from auvplume.probmap import (
     estimate_background,
     logistic,
     reading_log_likelihood_ratio,
-    save_csv,
-    save_png,
     smoothing_kernel,
 )
 
@@ -188,26 +187,6 @@ def test_grid_is_aligned_to_the_local_origin():
     assert (result.x0, result.y0, result.shape) == (-4.0, 0.0, (3, 3))
     assert result.counts[2, 0] == 1 and result.counts[0, 2] == 1
     assert result.cell_centre(2, 0) == (-2.0, 10.0)
-
-
-def test_csv_and_png_exports(tmp_path):
-    rng = np.random.default_rng(1)
-    fmap = survey_map(rng, plume((30.0, -15.0)))
-    for x, y in lawnmower((30.0, -15.0)):
-        fmap.add_cdom(x, y, 3.0, SURVEY)
-    result = fmap.compute()
-    x, y, _ = result.most_probable(0.9)
-    csv_path = save_csv(result, tmp_path / "map.csv")
-    with csv_path.open() as stream:
-        rows = list(csv.DictReader(stream))
-    assert len(rows) == result.counts.size
-    assert sum(int(r["count"]) for r in rows) == fmap.num_readings
-    best = max(rows, key=lambda r: float(r["log_odds"]))
-    assert (float(best["x_m"]), float(best["y_m"])) == (x, y)
-    assert float(best["mean_cdom"]) == 3.0
-    assert any(r["mean_pah"] == "" for r in rows)
-    png = cv2.imread(str(save_png(result, tmp_path / "map.png", [(x, y)])))
-    assert png is not None and png.shape[1] >= result.shape[1] and png.shape[0] > result.shape[0]
 
 
 class TestQualityGate:

@@ -10,7 +10,7 @@ import numpy as np
 
 from auvplume.probmap.source import SonarTarget, SourceEstimate
 
-CSV_COLUMNS = ("x_m", "y_m", "row", "col", "observations", "log_likelihood", "source_probability", "posterior")
+CSV_COLUMNS = ("x_m", "y_m", "row", "col", "observations", "log_likelihood", "relative_likelihood", "posterior")
 HEADER_PX = 28
 
 
@@ -27,7 +27,7 @@ def save_csv(estimate: SourceEstimate, path: str | Path) -> Path:
                 x, y = m.centre(row, col)
                 writer.writerow([
                     _number(x), _number(y), row, col, int(m.observations[row, col]),
-                    _number(m.log_likelihood[row, col]), _number(m.source_probability[row, col]),
+                    _number(m.log_likelihood[row, col]), _number(m.relative_likelihood[row, col]),
                     _number(m.posterior[row, col]),
                 ])
     return path
@@ -38,13 +38,13 @@ def _number(value: float) -> str:
 
 
 def render(estimate: SourceEstimate, targets: list[SonarTarget] = (), min_width_px: int = 400) -> np.ndarray:
-    """BGR picture, north up: P(a source here) in viridis, a grey dot on every cell with
+    """BGR picture, north up: the relative likelihood of a source in each cell in viridis, a grey dot on every cell with
     observations, red crosses at the sonar targets, and the estimate (white dot) with its
     uncertainty circle (white ring, ``confidence`` of the posterior) when it is worth a sample."""
     m = estimate.map
     rows, cols = m.shape
     scale = max(1, min(24, math.ceil(min_width_px / cols)))
-    levels = np.clip(np.round(m.source_probability[::-1] * 255), 0, 255).astype(np.uint8)
+    levels = np.clip(np.round(m.relative_likelihood[::-1] * 255), 0, 255).astype(np.uint8)
     picture = cv2.applyColorMap(levels, cv2.COLORMAP_VIRIDIS)
     picture = cv2.resize(picture, (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
 
@@ -61,7 +61,7 @@ def render(estimate: SourceEstimate, targets: list[SonarTarget] = (), min_width_
         cv2.circle(picture, centre, max(3, int(round(estimate.radius_m / m.step_m * scale))), (255, 255, 255), 2)
         cv2.circle(picture, centre, 2, (255, 255, 255), -1)
     header = np.zeros((HEADER_PX, picture.shape[1], 3), dtype=np.uint8)
-    legend = (f"P(source) 0-1  cell {m.step_m:g} m  P {estimate.probability:.3f}  "
+    legend = (f"source likelihood 0-1  cell {m.step_m:g} m  P {estimate.probability:.3f}  "
               + (f"estimate {estimate.x:.1f},{estimate.y:.1f} +-{estimate.radius_m:.1f} m"
                  if estimate.detected else "no sample"))
     cv2.putText(header, legend, (4, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)

@@ -31,8 +31,9 @@ Model (documented for users in apps/pProbMapper/README.md):
   evidence for a plume against a flat field, which accounts for a fit to noise). Only the PAH
   decides: a sonar target without PAH never gives a sample. A sample waypoint needs
   ``P >= min_probability``.
-* **Map**: per cell, the probability that a source is there, ``logistic(logit(prior) +
-  gain(s) / (2 sigma^2) - (k / 2) ln n)``: two seeps both show, the estimate is the stronger.
+* **Map**: per cell, the likelihood of the source there relative to the best cell and, when
+  what the best fit leaves unexplained is worth a second source by the same test, that second
+  source's relative likelihood: two seeps both show, the estimate is the stronger.
 """
 from __future__ import annotations
 
@@ -192,8 +193,8 @@ class SourceMap:
     x0: float
     y0: float
     step_m: float
-    log_likelihood: np.ndarray  # gain / (2 sigma^2), current marginalised; -inf off the readings
-    source_probability: np.ndarray  # P(a source in this cell), PAH only
+    log_likelihood: np.ndarray  # of a source in the cell against none (PAH only); -inf: not computed
+    relative_likelihood: np.ndarray  # of a source in the cell, 1 at the best; a second seep's own
     posterior: np.ndarray  # posterior mass per cell (sums to 1), with the sonar prior if any
     observations: np.ndarray  # observations per cell
 
@@ -252,13 +253,14 @@ def _unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
 
 
 def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, sigma: float,
-         target: SonarTarget | None, current_known: bool, robust: bool = False) -> PlumeFit:
-    """Non-linear least squares of the source, current and shape (background and strength
-    solved linearly inside), with the acoustic target's Gaussian as extra residuals."""
+         box: tuple[float, float, float, float], current_known: bool, robust: bool = False) -> PlumeFit:
+    """Non-linear least squares of the source (within ``box`` = x_lo, y_lo, x_hi, y_hi), the
+    current and the shape (background and strength solved linearly inside); ``robust``: Cauchy
+    loss, so that a patchy plume's puffs do not drag the source."""
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m])
-    lo = [-np.inf, -np.inf, -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
-    hi = [np.inf, np.inf, np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
+    lo = [box[0], box[1], -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
+    hi = [box[2], box[3], np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
     if current_known:  # the direction is held (a tiny box: least_squares needs lo < hi)
         lo[2], hi[2] = x0[2] - 1e-6, x0[2] + 1e-6
     x0 = np.clip(x0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
@@ -267,10 +269,7 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
         sx, sy, towards, s = _unpack(p)
         f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
         b, a = _linear_fit(f, obs.values)
-        r = [(b + a * f - obs.values) / sigma, _shape_residuals(p)]
-        if target is not None:
-            r.append([(sx - target.x) / target.sd_m, (sy - target.y) / target.sd_m])
-        return np.concatenate(r)
+        return np.concatenate([(b + a * f - obs.values) / sigma, _shape_residuals(p)])
 
     solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
                              loss="cauchy" if robust else "linear", f_scale=ROBUST_SCALE)
@@ -337,7 +336,10 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     level, robust_noise = estimate_background(obs.values, cfg.min_noise)
     sigma0 = max(noise or robust_noise, cfg.min_noise)
     # a source has raised readings within margin_m of it: elsewhere the posterior is negligible
-    raised = obs.xy[obs.values > level + 2 * sigma0]
+    # ("raised": 2 sigma above the background, or a fifth of the way up to the highest reading
+    # if the plume covered so much of the survey that the background estimate is high)
+    floor = float(np.percentile(obs.values, 5))
+    raised = obs.xy[obs.values > min(level + 2 * sigma0, floor + 0.2 * (obs.values.max() - floor))]
     if len(raised) >= 3:
         near, _ = cKDTree(raised).query(grid, distance_upper_bound=cfg.margin_m)
     reach = np.isfinite(near)
@@ -357,16 +359,19 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     # 2. fit source, current and shape from each; sigma = residual error of the best fit,
     #    inflated by the correlation of neighbouring residuals (model error is not white)
     fits = []
+    survey_box = (*(low * step).astype(float), *(high * step).astype(float))
     for i in sorted(starts):
         towards = float(directions[int(np.argmax(gains[:, i]))])
-        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, sigma0, None, known))
+        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, sigma0, survey_box, known))
     pah_fit = min(fits, key=lambda f: f.rss / (2 * sigma0**2) + f.shape_cost)
-    inflation = _correlation_inflation(obs, pah_fit, 1.5 * cfg.bin_m)
+    inflation = _correlation_inflation(obs, pah_fit.residual, 1.5 * cfg.bin_m)
     n_eff = n / inflation
     sigma = max(math.sqrt(pah_fit.rss / max(n - NUM_PARAMETERS - 1, 1) * inflation), cfg.min_noise)
     for target in sonar.targets:
         nearest = min(fits, key=lambda f: math.hypot(f.x - target.x, f.y - target.y))
-        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, target, known,
+        reach_m = 3 * target.sd_m  # the source stays where the target's Gaussian holds it
+        box = (target.x - reach_m, target.y - reach_m, target.x + reach_m, target.y + reach_m)
+        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, box, known,
                          robust=True))
     flat_rss = float(np.sum((obs.values - obs.values.mean()) ** 2))
 
@@ -393,6 +398,10 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
 
     full = np.full(rows * cols, -np.inf)
     full[reach] = log_like
+    relative = np.exp(full - log_like.max())
+    second, gain = _second_source(obs, best, candidates, directions, span, cfg)
+    if gain > penalty:  # a further seep is worth a source of its own: show it beside the first
+        relative[reach] = np.maximum(relative[reach], np.exp(second - second.max()))
     post = np.zeros(rows * cols)
     post[reach] = np.exp(log_post - logsumexp(log_post))
     counts = np.zeros(rows * cols)
@@ -401,7 +410,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     source_map = SourceMap(
         x0=float(low[0] * step), y0=float(low[1] * step), step_m=step,
         log_likelihood=full.reshape(rows, cols),
-        source_probability=logistic(full.reshape(rows, cols) - penalty),
+        relative_likelihood=relative.reshape(rows, cols),
         posterior=post.reshape(rows, cols), observations=counts.reshape(rows, cols))
     p = probability(best)
     target = sonar.nearest(best.x, best.y)
@@ -411,17 +420,54 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
                           source_map)
 
 
-def _correlation_inflation(obs: Observations, fit: PlumeFit, distance: float) -> float:
-    """Variance inflation (1 + rho) / (1 - rho) from the correlation rho of the fit's residuals
-    at neighbouring observations: white noise gives 1, a smooth misfit up to 20."""
-    f = plume_shape(obs.xy[:, 0] - fit.x, obs.xy[:, 1] - fit.y, fit.towards_deg, fit.shape)
-    r = fit.background + fit.strength * f - obs.values
+def _correlation_inflation(obs: Observations, residual: np.ndarray, distance: float) -> float:
+    """Variance inflation (1 + rho) / (1 - rho) from the correlation rho of a fit's residuals at
+    neighbouring observations: white noise gives 1, a smooth misfit up to 20."""
     pairs = cKDTree(obs.xy).query_pairs(distance, output_type="ndarray")
     if len(pairs) < 10:
         return 1.0
-    a, b = r[pairs[:, 0]], r[pairs[:, 1]]
+    a, b = residual[pairs[:, 0]], residual[pairs[:, 1]]
     rho = float(np.clip(np.sum(a * b) / max(np.sum(0.5 * (a * a + b * b)), 1e-300), 0.0, 0.9))
     return min((1 + rho) / (1 - rho), 20.0)
+
+
+def _second_source(obs: Observations, best: PlumeFit, candidates, directions, span, cfg) -> tuple[np.ndarray, float]:
+    """log likelihood ratio of a further source at each candidate, and that of the best one:
+    a second source started where the best fit leaves the most unexplained, both refitted
+    together (one current, one shape), with the pair's own residual error. A weaker seep shows
+    on the map."""
+    rest = Observations(obs.xy, -best.residual, obs.counts)
+    first = int(np.argmax(_gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape)))
+
+    def model(p):
+        _, _, towards, shape = _unpack(np.concatenate([p[:2], p[4:]]))
+        f1 = plume_shape(obs.xy[:, 0] - p[0], obs.xy[:, 1] - p[1], towards, shape)
+        f2 = plume_shape(obs.xy[:, 0] - p[2], obs.xy[:, 1] - p[3], towards, shape)
+        design = np.column_stack([np.ones(len(obs)), f1, f2])
+        return design, np.linalg.lstsq(design, obs.values, rcond=None)[0]
+
+    def residuals(p):
+        design, coefficients = model(p)
+        return np.concatenate([(design @ coefficients - obs.values) / best.fit_noise,
+                               _shape_residuals(np.concatenate([p[:2], p[4:]]))])
+
+    start = [best.x, best.y, *candidates[first], math.radians(best.towards_deg), math.log(best.shape.width_m),
+             math.log(best.shape.upstream_m), math.log(best.shape.decay_m), SHAPE_PRIOR[3][0]]
+    lo = [-np.inf] * 5 + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
+    hi = [np.inf] * 5 + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
+    start = np.clip(start, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
+    pair = least_squares(residuals, start, bounds=(lo, hi), x_scale="jac", max_nfev=100).x
+    design, (b, a1, a2) = model(pair)
+    residual = design @ [b, a1, a2] - obs.values
+    dof = max(len(obs) - 2 * NUM_PARAMETERS - 1, 1)
+    inflation = _correlation_inflation(obs, residual, 1.5 * cfg.bin_m)
+    sigma = max(math.sqrt(float(residual @ residual) / dof * inflation), cfg.min_noise)
+    if min(a1, a2) <= 0:
+        return np.full(len(candidates), -np.inf), -np.inf
+    gain = (best.rss - float(residual @ residual)) / (2 * sigma**2)
+    others = Observations(obs.xy, obs.values - b - a1 * design[:, 1], obs.counts)
+    _, _, towards, shape = _unpack(np.concatenate([pair[:2], pair[4:]]))
+    return _marginal(_gains(candidates, others, towards + directions - best.towards_deg, shape), sigma, span), gain
 
 
 def _credible_radius(obs, best: PlumeFit, sigma, sonar, area, candidates, log_post, step, cfg, known) -> float:

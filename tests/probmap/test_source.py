@@ -1,0 +1,205 @@
+"""The source estimate without MOOS: its own forward model, sampling density, flat fields, two
+seeps, the round peak of issue 12, the sonar prior and the exported map."""
+from __future__ import annotations
+
+import csv
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from auvplume.probmap import (
+    NO_SONAR,
+    SURVEY,
+    FluorescenceMap,
+    PlumeShape,
+    SonarPrior,
+    SourceConfig,
+    decluster,
+    locate_source,
+    plume_shape,
+    save_csv,
+    save_png,
+)
+
+BACKGROUND, NOISE = 1.0, 0.15
+
+
+def track(points, step):
+    """Positions every ``step`` metres along a polyline."""
+    out = []
+    for (x0, y0), (x1, y1) in zip(points[:-1], points[1:]):
+        length = math.hypot(x1 - x0, y1 - y0)
+        out += [(x0 + (x1 - x0) * t / length, y0 + (y1 - y0) * t / length) for t in np.arange(0, length, step)]
+    return np.array(out)
+
+
+def lawnmower(centre, size=40.0, lane=10.0, step=1.5):
+    cx, cy = centre
+    points = []
+    for i, x in enumerate(np.arange(cx - size / 2, cx + size / 2 + 1e-9, lane)):
+        ends = (cy - size / 2, cy + size / 2)
+        points += [(x, ends[i % 2]), (x, ends[1 - i % 2])]
+    return track(points, step)
+
+
+def mission(centre, step=1.5, lane=10.0):
+    """Two search lines past the centre, then a lawnmower on it (as the simulated mission flies)."""
+    cx, cy = centre
+    search = np.vstack([track([(cx - 60, cy + dy), (cx + 60, cy + dy)], step) for dy in (-12.0, 17.0)])
+    return np.vstack([search, lawnmower(centre, lane=lane, step=step)])
+
+
+def plume_readings(xy, seep, towards, rng, peak=8.0, shape=PlumeShape(), noise=NOISE):
+    excess = peak * plume_shape(xy[:, 0] - seep[0], xy[:, 1] - seep[1], towards, shape)
+    return BACKGROUND + excess + rng.normal(0, noise, len(xy))
+
+
+@pytest.mark.parametrize("towards, seed", [(0.0, 1), (90.0, 2), (225.0, 3), (313.0, 4)])
+def test_recovers_a_known_source_from_its_own_forward_model(towards, seed):
+    rng = np.random.default_rng(seed)
+    seep = (70.0 + rng.uniform(-3, 3), 8.0 + rng.uniform(-3, 3))
+    xy = mission((69.3, 7.3))
+    estimate = locate_source(xy, plume_readings(xy, seep, towards, rng))
+    assert estimate.detected and estimate.probability > 0.999
+    assert math.dist((estimate.x, estimate.y), seep) < 0.6
+    assert 0 < estimate.radius_m < 2.0
+    direction_error = (estimate.fit.towards_deg - towards + 180) % 360 - 180
+    assert abs(direction_error) < 10  # the current is estimated from the plume itself
+
+
+def test_a_known_current_is_held():
+    rng = np.random.default_rng(5)
+    xy = mission((70.0, 8.0))
+    estimate = locate_source(xy, plume_readings(xy, (71.0, 9.0), 135.0, rng), SourceConfig(current_towards_deg=135.0))
+    assert estimate.fit.towards_deg == pytest.approx(135.0, abs=1e-3)
+    assert math.dist((estimate.x, estimate.y), (71.0, 9.0)) < 0.6
+
+
+def test_the_answer_does_not_depend_on_how_densely_or_how_often_a_place_was_sampled():
+    rng = np.random.default_rng(6)
+    seep, towards = (70.0, 8.0), 90.0
+    sparse = mission((69.0, 7.0), step=1.5)
+    dense = mission((69.0, 7.0), step=0.75)
+    # and a third: the plume's tail, where the old map piled up evidence, crossed five times more
+    tail = np.vstack([sparse] + [track([(75.0, y), (110.0, y)], 1.5) for y in (2.0, 8.0, 14.0)] * 5)
+    estimates = [locate_source(xy, plume_readings(xy, seep, towards, rng)) for xy in (sparse, dense, tail)]
+    for estimate in estimates:
+        assert math.dist((estimate.x, estimate.y), seep) < 0.6
+    for other in estimates[1:]:
+        assert math.dist((other.x, other.y), (estimates[0].x, estimates[0].y)) < 0.6
+        assert 0.3 < other.radius_m / estimates[0].radius_m < 3.0
+    # twice the readings, not twice the observations: each bin_m square counts once
+    assert len(decluster(dense, np.zeros(len(dense)), 2.0)) < 1.2 * len(decluster(sparse, np.zeros(len(sparse)), 2.0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_flat_field_gives_no_waypoint(seed):
+    rng = np.random.default_rng(10 + seed)
+    xy = mission((0.0, 0.0))
+    values = BACKGROUND + rng.normal(0, NOISE, len(xy))
+    estimate = locate_source(xy, values)
+    assert not estimate.detected and estimate.probability < 0.5
+    # a sonar target there changes nothing: PAH alone decides whether to sample
+    sonar = SonarPrior.from_detections([(5.0, 5.0, 1.0)] * 20, SourceConfig())
+    assert not locate_source(xy, values, sonar=sonar).detected
+
+
+def test_constant_readings_and_too_few_readings():
+    xy = mission((0.0, 0.0))
+    assert not locate_source(xy, np.full(len(xy), 0.42)).detected
+    assert locate_source(xy[:5], np.ones(5)) is None
+
+
+def test_two_seeps_the_stronger_is_the_estimate_and_the_map_shows_both():
+    rng = np.random.default_rng(7)
+    strong, weak, towards = (60.0, 0.0), (85.0, 10.0), 90.0
+    xy = np.vstack([mission((72.0, 5.0)), lawnmower((72.0, 5.0), size=50.0, lane=5.0)])
+    excess = 8.0 * plume_shape(xy[:, 0] - strong[0], xy[:, 1] - strong[1], towards, PlumeShape()) \
+        + 4.0 * plume_shape(xy[:, 0] - weak[0], xy[:, 1] - weak[1], towards, PlumeShape())
+    estimate = locate_source(xy, BACKGROUND + excess + rng.normal(0, NOISE, len(xy)))
+    assert math.dist((estimate.x, estimate.y), strong) < 1.5
+    m = estimate.map
+
+    def likelihood_near(point, reach=2.0):
+        rows, cols = np.indices(m.shape)
+        x, y = m.x0 + cols * m.step_m, m.y0 + rows * m.step_m
+        return m.relative_likelihood[np.hypot(x - point[0], y - point[1]) <= reach].max()
+
+    assert likelihood_near(strong) == 1.0 and likelihood_near(weak) > 0.5
+    assert likelihood_near((45.0, 15.0)) < 0.01 and likelihood_near((72.0, 5.0)) < 0.01  # no source there
+
+
+@pytest.mark.parametrize("peak", [(0.0, 0.0), (60.0, -40.0), (2.5, 2.5), (3.0, 0.0), (4.4, 1.1), (-1.7, 5.2)])
+def test_the_round_peak_of_issue_12_wherever_it_lies_relative_to_the_cells(peak):
+    """40 QSU above 5, sigma 12 m, noise 1, a regular 6 m grid of readings: the old cell map put the
+    waypoint 7-11 m off; a round patch is the no-current case of the forward model."""
+    rng = np.random.default_rng(8)
+    grid = np.arange(-60.0, 60.1, 6.0)
+    gx, gy = np.meshgrid(grid + peak[0] // 6 * 6, grid + peak[1] // 6 * 6)
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    values = 5.0 + 40.0 * np.exp(-((xy[:, 0] - peak[0]) ** 2 + (xy[:, 1] - peak[1]) ** 2) / (2 * 12.0**2))
+    estimate = locate_source(xy, values + rng.normal(0, 1.0, len(xy)))
+    assert estimate.detected
+    assert math.dist((estimate.x, estimate.y), peak) <= 2.0
+
+
+def test_the_sonar_target_pins_the_source_and_a_false_target_does_not():
+    rng = np.random.default_rng(9)
+    seep, towards = (70.0, 8.0), 90.0
+    xy = mission((69.0, 7.0))
+    # a meandering plume: not the model's, so the PAH alone is off by a metre or more
+    along = np.maximum(xy[:, 0] - seep[0], 0.0)
+    swing = 4.0 * np.sin(2 * math.pi * along / 30.0) * np.minimum(along / 10.0, 1.0)
+    values = plume_readings(np.column_stack([xy[:, 0], xy[:, 1] - swing]), seep, towards, rng)
+    config = SourceConfig()
+    pah_only = locate_source(xy, values, config)
+    target = SonarPrior.from_detections([(70.2 + rng.normal(0, 0.5), 7.9 + rng.normal(0, 0.5), 1.0)
+                                         for _ in range(15)], config)
+    fused = locate_source(xy, values, config, target)
+    assert fused.sonar_target is not None
+    assert math.dist((fused.x, fused.y), seep) <= min(1.0, math.dist((pah_only.x, pah_only.y), seep))
+    assert fused.radius_m <= pah_only.radius_m
+    # a fish school 20 m away with no PAH: the estimate stays with the PAH
+    fish = SonarPrior.from_detections([(70.0 + rng.normal(0, 0.5), 28.0 + rng.normal(0, 0.5), 2.0)
+                                       for _ in range(30)], config)
+    misled = locate_source(xy, values, config, fish)
+    assert misled.sonar_target is None and misled.detected
+    assert math.dist((misled.x, misled.y), (pah_only.x, pah_only.y)) < 0.5
+
+
+def test_detections_are_grouped_into_targets_with_their_scatter():
+    config = SourceConfig(sonar_sd_m=0.5, sonar_group_m=5.0)
+    prior = SonarPrior.from_detections([(0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1), (30, 30, 2)], config)
+    assert [(t.x, t.y, t.detections) for t in prior.targets] == [(0.5, 0.5, 4), (30.0, 30.0, 1)]
+    assert prior.targets[0].sd_m == pytest.approx(math.sqrt(0.25 + 0.25 / 4))
+    assert prior.targets[1].sd_m == pytest.approx(0.5)
+    assert NO_SONAR.targets == [] and SonarPrior.from_detections([], config).miss == 1.0
+
+
+def test_map_exports(tmp_path):
+    rng = np.random.default_rng(11)
+    fmap = FluorescenceMap()
+    xy = mission((70.0, 8.0))
+    for (x, y), value in zip(xy, plume_readings(xy, (70.0, 8.0), 90.0, rng)):
+        fmap.add_pah(x, y, value, SURVEY)
+    positions, values = fmap.pah_readings()
+    sonar = SonarPrior.from_detections([(70.3, 8.1, 1.0)], SourceConfig())
+    estimate = locate_source(positions, values, sonar=sonar)
+    rows = list(csv.DictReader(save_csv(estimate, tmp_path / "map.csv").open()))
+    assert len(rows) == estimate.map.log_likelihood.size
+    assert sum(int(r["observations"]) for r in rows) == estimate.observations
+    assert sum(float(r["posterior"]) for r in rows) == pytest.approx(1.0, abs=1e-6)
+    best = max(rows, key=lambda r: float(r["posterior"]))
+    assert math.dist((float(best["x_m"]), float(best["y_m"])), (estimate.x, estimate.y)) <= 2.0
+    assert any(r["log_likelihood"] == "" for r in rows)  # far from any raised reading: not computed
+    png = cv2.imread(str(save_png(estimate, tmp_path / "map.png", sonar.targets)))
+    assert png is not None and png.shape[1] >= estimate.map.shape[1]
+
+
+@pytest.mark.parametrize("field, value", [("bin_m", 0), ("prior_probability", 1.0), ("sonar_miss", 0.0),
+                                          ("confidence", 1.0), ("directions", 0)])
+def test_config_is_checked(field, value):
+    with pytest.raises(ValueError, match=field):
+        SourceConfig(**{field: value})

@@ -16,7 +16,7 @@ from auvplume.testing import MoosDB, Watcher, run_process
 OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
            "SAMPLE_WAYPOINT_UNCERTAINTY", "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
 TIMEOUT = 30.0
-CELL = 5.0
+CELL = 2.0
 BACKGROUND, NOISE = 1.0, 0.15
 POLYGON = re.compile(r"^polygon = (-?[\d.]+),(-?[\d.]+) : (-?[\d.]+),(-?[\d.]+)$")
 
@@ -149,7 +149,7 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     with table.open() as stream:
         rows = list(csv.DictReader(stream))
     best = max(rows, key=lambda r: float(r["posterior"]))
-    assert math.dist((float(best["x_m"]), float(best["y_m"])), (x, y)) <= 3.0  # within a 2 m cell or so
+    assert math.dist((float(best["x_m"]), float(best["y_m"])), (x, y)) <= CELL * math.sqrt(0.5)  # its cell
     assert sum(float(r["posterior"]) for r in rows) == pytest.approx(1.0, abs=1e-3)
     used = 4 * 41 + 7 * 27  # readings: the search, the survey, not the flagged or inactive ones
     # the appcast says the same

@@ -394,7 +394,8 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         directions, span = best.towards_deg + np.arange(-15.0, 15.1, 7.5), 30.0 + 7.5
     log_like = _marginal(_gains(candidates, obs, directions, best.shape), sigma, span)
     log_post = log_like + sonar.log_density(candidates, area)
-    radius = _credible_radius(obs, best, sigma, sonar, area, candidates, log_post, step, cfg, known)
+    points, mass = _posterior_mass(obs, best, sigma, sonar, area, candidates, log_post, step, cfg, known)
+    radius = _credible_radius(points, mass, (best.x, best.y), cfg.confidence)
 
     full = np.full(rows * cols, -np.inf)
     full[reach] = log_like
@@ -402,11 +403,14 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     second, gain = _second_source(obs, best, candidates, directions, span, cfg)
     if gain > penalty:  # a further seep is worth a source of its own: show it beside the first
         relative[reach] = np.maximum(relative[reach], np.exp(second - second.max()))
+    def cell_index(xy: np.ndarray) -> np.ndarray:
+        cell = np.clip(np.round((xy - low * step) / step).astype(int), 0, [cols - 1, rows - 1])
+        return cell[:, 1] * cols + cell[:, 0]
+
     post = np.zeros(rows * cols)
-    post[reach] = np.exp(log_post - logsumexp(log_post))
+    np.add.at(post, cell_index(points), mass)
     counts = np.zeros(rows * cols)
-    cell_of = np.round((obs.xy - low * step) / step).astype(int)
-    np.add.at(counts, cell_of[:, 1] * cols + cell_of[:, 0], 1)
+    np.add.at(counts, cell_index(obs.xy), 1)
     source_map = SourceMap(
         x0=float(low[0] * step), y0=float(low[1] * step), step_m=step,
         log_likelihood=full.reshape(rows, cols),
@@ -470,9 +474,9 @@ def _second_source(obs: Observations, best: PlumeFit, candidates, directions, sp
     return _marginal(_gains(candidates, others, towards + directions - best.towards_deg, shape), sigma, span), gain
 
 
-def _credible_radius(obs, best: PlumeFit, sigma, sonar, area, candidates, log_post, step, cfg, known) -> float:
-    """Radius of the circle around the estimate holding ``confidence`` of the posterior: a fine
-    grid near the estimate, the map's cells beyond it."""
+def _posterior_mass(obs, best: PlumeFit, sigma, sonar, area, candidates, log_post, step, cfg, known):
+    """The posterior as points (k, 2) and masses (k,) summing to 1: a fine grid near the
+    estimate (a sharp posterior falls between the map's nodes), the map's nodes beyond it."""
     laplace_sd = best.position_sd_m * sigma / best.fit_noise
     half = min(max(4.0 * laplace_sd, step / 2.0), 2.0 * step) if math.isfinite(laplace_sd) else 2.0 * step
     fine_step = half / 12.0
@@ -487,9 +491,12 @@ def _credible_radius(obs, best: PlumeFit, sigma, sonar, area, candidates, log_po
     fine_post = _marginal(_gains(fine, obs, directions, best.shape), sigma, span) + sonar.log_density(fine, area)
     outside = np.max(np.abs(candidates - [best.x, best.y]), axis=1) > half + step / 2
     log_mass = np.concatenate([fine_post + 2 * math.log(fine_step), log_post[outside] + 2 * math.log(step)])
-    distance = np.concatenate([np.hypot(*(fine - [best.x, best.y]).T),
-                               np.hypot(*(candidates[outside] - [best.x, best.y]).T)])
+    return np.vstack([fine, candidates[outside]]), np.exp(log_mass - logsumexp(log_mass))
+
+
+def _credible_radius(points: np.ndarray, mass: np.ndarray, centre: tuple[float, float], confidence: float) -> float:
+    """Radius of the circle around ``centre`` holding ``confidence`` of the mass."""
+    distance = np.hypot(*(points - centre).T)
     order = np.argsort(distance)
-    mass = np.exp(log_mass[order] - logsumexp(log_mass))
-    index = int(np.searchsorted(np.cumsum(mass), cfg.confidence))
+    index = int(np.searchsorted(np.cumsum(mass[order]), confidence))
     return float(distance[order][min(index, len(order) - 1)])

@@ -253,10 +253,11 @@ def _unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
 
 
 def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, sigma: float,
-         box: tuple[float, float, float, float], current_known: bool, robust: bool = False) -> PlumeFit:
+         box: tuple[float, float, float, float], current_known: bool, target: SonarTarget | None = None) -> PlumeFit:
     """Non-linear least squares of the source (within ``box`` = x_lo, y_lo, x_hi, y_hi), the
-    current and the shape (background and strength solved linearly inside); ``robust``: Cauchy
-    loss, so that a patchy plume's puffs do not drag the source."""
+    current and the shape (background and strength solved linearly inside). With an acoustic
+    ``target``: its Gaussian as two more residuals, and a Cauchy loss on the readings so that a
+    patchy plume's puffs do not drag the source off it."""
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m])
     lo = [box[0], box[1], -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
@@ -269,10 +270,13 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
         sx, sy, towards, s = _unpack(p)
         f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
         b, a = _linear_fit(f, obs.values)
-        return np.concatenate([(b + a * f - obs.values) / sigma, _shape_residuals(p)])
+        z = (b + a * f - obs.values) / sigma
+        if target is None:
+            return np.concatenate([z, _shape_residuals(p)])
+        return np.concatenate([_robust(z), _shape_residuals(p),
+                               [(sx - target.x) / target.sd_m, (sy - target.y) / target.sd_m]])
 
-    solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
-                             loss="cauchy" if robust else "linear", f_scale=ROBUST_SCALE)
+    solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100)
     sx, sy, towards, s = _unpack(solution.x)
     f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
     b, a = _linear_fit(f, obs.values)
@@ -286,6 +290,11 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
         sd = math.inf
     shape_cost = 0.5 * float(np.sum(_shape_residuals(solution.x) ** 2))
     return PlumeFit(float(sx), float(sy), towards, s, a, b, rss, shape_cost, sd, sigma, residual)
+
+
+def _robust(z: np.ndarray) -> np.ndarray:
+    """Residuals whose half squares are the Cauchy cost ``c^2/2 log(1 + (z/c)^2)``, c = ROBUST_SCALE."""
+    return np.sign(z) * ROBUST_SCALE * np.sqrt(np.log1p((z / ROBUST_SCALE) ** 2))
 
 
 def _shape_residuals(p: np.ndarray) -> np.ndarray:
@@ -371,12 +380,11 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         nearest = min(fits, key=lambda f: math.hypot(f.x - target.x, f.y - target.y))
         reach_m = 3 * target.sd_m  # the source stays where the target's Gaussian holds it
         box = (target.x - reach_m, target.y - reach_m, target.x + reach_m, target.y + reach_m)
-        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, box, known,
-                         robust=True))
+        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, box, known, target))
     flat_rss = float(np.sum((obs.values - obs.values.mean()) ** 2))
 
     def log_posterior(f: PlumeFit) -> float:
-        robust_cost = 0.5 * ROBUST_SCALE**2 * float(np.sum(np.log1p((f.residual / (sigma * ROBUST_SCALE)) ** 2)))
+        robust_cost = 0.5 * float(np.sum(_robust(f.residual / sigma) ** 2))
         return -robust_cost - f.shape_cost + float(sonar.log_density(np.array([f.x, f.y]), area))
 
     best = max(fits, key=log_posterior)

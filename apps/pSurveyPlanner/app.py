@@ -76,6 +76,9 @@ class SurveyPlanner(MOOSApp):
         self.nav: dict[str, float] = {}
         self.waypoints: list[tuple[float, float]] = []
         self.result = "waiting for SEARCH_COMPLETE"
+        # The planner loads scikit-learn only when it plans; load it now, while nothing waits:
+        # on a busy payload computer the import takes seconds, mission time at SEARCH_COMPLETE.
+        import sklearn.cluster  # noqa: F401
 
     def on_connect(self) -> None:
         self.states.set_state("DB_CONNECTED")

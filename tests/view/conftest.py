@@ -68,22 +68,36 @@ class PageStream:
 
     def wait_for(self, predicate, timeout: float = 10.0) -> dict:
         """The first event so far or to come that satisfies ``predicate``."""
-        async def read():
-            seen = 0
-            while True:
-                for event in self.events[seen:]:
-                    if predicate(event):
-                        return event
-                seen = len(self.events)
-                message = await self._ws.receive(timeout=timeout)
-                if message.type != aiohttp.WSMsgType.TEXT:
-                    raise ConnectionError(f"the view's WebSocket ended: {message}")
-                self._take(message.data)
-        try:
-            return self._loop.run_until_complete(asyncio.wait_for(read(), timeout))
-        except asyncio.TimeoutError:
-            kinds = sorted({(e["k"], e.get("name", "")) for e in self.events})
-            raise TimeoutError(f"no matching event within {timeout:g} s; seen: {kinds}") from None
+        return self._wait(self.events, predicate, timeout)
+
+    def wait_for_message(self, predicate, timeout: float = 10.0) -> dict:
+        """The first message so far or to come (hello, batch, db) that satisfies ``predicate``."""
+        return self._wait(self.messages, predicate, timeout)
+
+    def _wait(self, items: list[dict], predicate, timeout: float) -> dict:
+        deadline = time.monotonic() + timeout
+        seen = 0
+        while True:
+            for item in items[seen:]:
+                if predicate(item):
+                    return item
+            seen = len(items)
+            left = deadline - time.monotonic()
+            try:
+                if left <= 0:
+                    raise asyncio.TimeoutError
+                message = self._loop.run_until_complete(asyncio.wait_for(self._ws.receive(), left))
+            except asyncio.TimeoutError:
+                kinds = sorted({(e["k"], e.get("name", "")) for e in self.events})
+                raise TimeoutError(f"nothing matching within {timeout:g} s; events seen: {kinds}") from None
+            if message.type != aiohttp.WSMsgType.TEXT:
+                raise ConnectionError(f"the view's WebSocket ended: {message}")
+            self._take(message.data)
+
+    def send(self, data) -> None:
+        """Send the view something, as a page (or anything else on the network) could."""
+        send = self._ws.send_bytes if isinstance(data, bytes) else self._ws.send_str
+        self._loop.run_until_complete(send(data))
 
     def close(self) -> None:
         async def shut():

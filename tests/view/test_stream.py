@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from auvplume.detection.geometry import SonarMount
+from auvplume.testing import Watcher
 from auvplume.view.state import BEAM_BINS, FLAGS, MissionState, SonarSetup
 from auvplume.view.scripted import DETECTION, SAMPLE, SONAR_PREFIX, SURVEY, ping_frame
 
@@ -87,6 +88,33 @@ def test_a_page_that_connects_later_gets_everything_so_far(view, scripted, page_
     assert {"nav", "ping", "clusters", "survey", "sample", "var", "appcast", "pah", "probmap"} <= kinds
     beams = {e["bearing"] for e in late.events if e["k"] == "ping"}
     assert len(beams) == len(range(150, 251, 2))
+
+
+def test_the_page_is_told_when_the_db_goes_and_comes_back(moosdb, view, page_stream):
+    url, proc = view
+    stream = page_stream(url)
+    stream.wait_for_message(lambda m: m.get("connected") is True)   # hello or a db message
+    moosdb.kill()
+    stream.wait_for_message(lambda m: m == {"k": "db", "connected": False}, timeout=15)
+    moosdb.start()
+    stream.wait_for_message(lambda m: m == {"k": "db", "connected": True}, timeout=30)
+    publisher = Watcher(moosdb.port, name="uAfterRestart")
+    publisher.notify("MODE", "ACTIVE:RETURN")
+    assert stream.wait_for(lambda e: e["k"] == "var" and e["name"] == "MODE")["value"] == "ACTIVE:RETURN"
+    publisher.close()
+    assert proc.alive()
+
+
+def test_whatever_a_page_sends_is_ignored(view, scripted, page_stream):
+    url, proc = view
+    rude = page_stream(url)
+    rude.send("{not json")
+    rude.send(b"\x00" * 100)
+    rude.send("x" * 100_000)                # over the size a page may send: this page is closed
+    polite = page_stream(url)
+    scripted.watcher.notify("MODE", "ACTIVE:SEARCH")
+    assert polite.wait_for(lambda e: e["k"] == "var" and e["name"] == "MODE")["value"] == "ACTIVE:SEARCH"
+    assert proc.alive() and "Traceback" not in proc.output()
 
 
 MALFORMED = [

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import webbrowser
 from pathlib import Path
 
@@ -23,6 +24,7 @@ PROG = "auvplume view"
 CLIENT_NAME = "uAuvplumeView"
 DEFAULT_HTTP_PORT = 8360
 APPCAST_PERIOD = 2.0      # MOOS seconds between APPCAST_REQ posts (uMAC's cadence)
+CONNECTION_POLL = 0.25    # seconds between looks at the connection (the page shows it)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,7 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def run_moos_client(server: ViewServer, host: str, port: int):
-    """Connect as ``uAuvplumeView``; mail and connection changes go to ``server``."""
+    """Connect as ``uAuvplumeView``; mail and connection changes go to ``server``. Only pymoos'
+    own API is used, so this runs on the real pymoos too (``AUVPLUME_MOOS=pymoos``)."""
     from auvplume import moos as pymoos
 
     comms = pymoos.comms()
@@ -57,11 +60,7 @@ def run_moos_client(server: ViewServer, host: str, port: int):
     def on_connect():
         comms.register("*", "*", 0.0)
         comms.notify("APPCAST_REQ", request)
-        server.post_connected(True)
-        return True
-
-    def on_disconnect():
-        server.post_connected(False)
+        report(True)
         return True
 
     def on_mail():
@@ -77,16 +76,33 @@ def run_moos_client(server: ViewServer, host: str, port: int):
         server.post_mail(mail)
         return True
 
-    def ask_for_appcasts():
-        while not stop.wait(APPCAST_PERIOD / pymoos.get_moos_timewarp()):
-            if comms.is_connected():
+    reported = [False]
+    lock = threading.Lock()
+
+    def report(connected: bool) -> None:
+        """Tell the page (and stderr) when the connection comes and goes."""
+        with lock:
+            if connected == reported[0]:
+                return
+            reported[0] = connected
+        server.post_connected(connected)
+        print(f"{PROG}: {'connected to' if connected else 'lost'} the MOOSDB at {host}:{port}",
+              file=sys.stderr, flush=True)
+
+    def watch():
+        """Notice a lost connection (pymoos has no disconnect callback); keep the appcasts coming."""
+        last_request = 0.0
+        while not stop.wait(CONNECTION_POLL):
+            connected = comms.is_connected()
+            report(connected)
+            if connected and time.monotonic() - last_request >= APPCAST_PERIOD / pymoos.get_moos_timewarp():
+                last_request = time.monotonic()
                 comms.notify("APPCAST_REQ", request)
 
     comms.set_on_connect_callback(on_connect)
-    comms.set_on_disconnect_callback(on_disconnect)
     comms.set_on_mail_callback(on_mail)
     comms.run(host, port, CLIENT_NAME)
-    threading.Thread(target=ask_for_appcasts, name="appcast requests", daemon=True).start()
+    threading.Thread(target=watch, name="connection and appcasts", daemon=True).start()
 
     def close():
         stop.set()

@@ -170,7 +170,7 @@ def test_live_stamps_are_kept_even_out_of_order():
 
 
 def test_a_players_batch_is_put_in_order_and_spread_over_its_tick():
-    order = ArrivalOrder(tick=0.01)
+    order = ArrivalOrder(tick=0.01, smoothing=0)
     released = order.add(0.99, "ping", 244)
     # uPlayback's tick: 246, 248, 250, 248 and nav, delivered newest first with one stamp
     for kind, item in [("ping", 248), ("x", 2.0), ("ping", 250), ("ping", 248), ("x", 1.0), ("ping", 246)]:
@@ -180,6 +180,27 @@ def test_a_players_batch_is_put_in_order_and_spread_over_its_tick():
     times = [t for t, _, _ in released]
     assert times == sorted(times) and 0.99 < times[1] and times[-1] < 1.0
     assert order.player
+
+
+@pytest.mark.parametrize("period", [0.0031, 0.0047, 0.0083])
+def test_a_players_entries_are_retimed_on_their_steady_rate(period):
+    """Pings at a steady rate delivered per 10 ms tick, newest first, stamped on delivery: read off
+    the line through their neighbours, their times are nearer the truth than spread in their tick."""
+    true_times = [0.0005 + period * i for i in range(400)]
+    errors = {}
+    for smoothing in (0, 4):
+        order = ArrivalOrder(tick=0.01, smoothing=smoothing)
+        released = []
+        for tick in range(int(true_times[-1] / 0.01) + 1):
+            batch = [(t, i) for i, t in enumerate(true_times) if tick * 0.01 <= t < (tick + 1) * 0.01]
+            for _, i in reversed(batch):
+                released += order.add((tick + 1) * 0.01, "ping", 150 + i % 100)
+        released += order.release(final=True)
+        assert len(released) == len(true_times)
+        offsets = np.array([t for t, _, _ in released]) - true_times
+        errors[smoothing] = np.abs(offsets - offsets.mean())  # a constant delay does not matter
+    assert errors[4].mean() < 0.6 * errors[0].mean(), errors
+    assert errors[4][10:-10].max() < errors[0][10:-10].max()  # away from the ends, both sides known
 
 
 def test_a_sweep_waits_for_the_nav_after_its_last_beam():

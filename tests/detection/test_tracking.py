@@ -64,7 +64,7 @@ def test_a_split_plume_is_one_sighting_and_clusters_beyond_the_gate_are_another_
 
 
 def test_two_plumes_keep_their_own_tracks_and_clusters_work_as_input():
-    tracker = PlumeTracker()
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=3, window=4))
     def cluster(x, y, r):
         return Cluster(x_m=x, y_m=y, radius_m=r, lat=None, lon=None, row=0.0, col=0.0, radius_px=1.0)
     for _ in range(3):
@@ -88,5 +88,6 @@ def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
     ({"window": 2.5}, "window"),
 ])
 def test_bad_configuration_names_the_field(kwargs, word):
+    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (4, 5)  # benchmarks/detection.py
     with pytest.raises(ValueError, match=word):
         TrackerConfig(**kwargs)

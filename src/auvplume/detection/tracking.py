@@ -34,7 +34,12 @@ import numpy as np
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """How sightings become confirmed plumes (defaults from ``benchmarks/detection.py``).
+    """How sightings become confirmed plumes.
+
+    The defaults are ``benchmarks/detection.py``'s: at the thesis' settings (block clustering),
+    4 of 5 sweeps within 1 m confirm 83 % of the plumes seen in 4 or more sweeps (centre error
+    median 0.09 m, p90 0.29 m) while clutter-only scenes give 0.006 confirmed false plumes per
+    sweep; 2 of 3 confirms 89 % but 0.30 false per sweep, 3 of 4 85 % and 0.037.
 
     Attributes
     ----------
@@ -48,8 +53,8 @@ class TrackerConfig:
         Tracks kept at most; the least recently seen go first.
     """
 
-    confirm_hits: int = 2
-    window: int = 3
+    confirm_hits: int = 4
+    window: int = 5
     gate_m: float = 1.0
     min_sigma_m: float = 0.3
     max_tracks: int = 200

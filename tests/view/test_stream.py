@@ -69,6 +69,7 @@ def test_stream_follows_the_scripted_mission_event_by_event(view, scripted, page
     assert pah[0]["x"] == 49.0 and pah[0]["v"] == 1.0
     probmap = stream.wait_for(lambda e: e["k"] == "probmap")
     assert "error" not in probmap and probmap["cell"] == 5.0 and len(probmap["cells"]) == 24
+    assert probmap["value"] == "probability"
     best = max(probmap["cells"], key=lambda c: c[2])
     assert best[:2] == [57.5, 17.5]
     # hello came first, then batches only
@@ -177,6 +178,19 @@ def test_a_value_of_the_wrong_type_is_reported_not_raised(name, value):
 def test_a_bad_time_stamp_is_reported_not_raised():
     (event,) = MissionState(MOUNT).feed("MODE", "ACTIVE", float("nan"))
     assert event["k"] == "bad" and event["t"] == 0.0 and "time" in event["error"]
+
+
+def test_a_source_map_is_read_by_its_relative_likelihood(tmp_path):
+    """pProbMapper's later maps hold where the source is, relative to the best cell."""
+    csv = tmp_path / "prob_map_20261215_053212.csv"
+    csv.write_text("x_m,y_m,row,col,observations,log_likelihood,relative_likelihood,posterior\n"
+                   "2.5,2.5,0,0,3,-1.0,1,0.7\n7.5,2.5,0,1,0,,,\n2.5,7.5,1,0,1,-2.0,0.25,0.3\n")
+    (event,) = MissionState(MOUNT).feed("PROB_MAP_FILE", str(csv), 5.0)
+    assert event["k"] == "probmap" and event["value"] == "relative_likelihood" and event["cell"] == 5.0
+    assert event["cells"] == [[2.5, 2.5, 1.0], [2.5, 7.5, 0.25]]
+    csv.write_text("x_m,y_m,colour\n1,2,red\n")
+    (event,) = MissionState(MOUNT).feed("PROB_MAP_FILE", str(csv), 6.0)
+    assert event["cells"] == [] and "none of the columns" in event["error"]
 
 
 def test_sonar_mount_maps_device_angles_to_bearings_from_the_bow():

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import signal
 import subprocess
 import sys
 import threading
@@ -151,15 +150,14 @@ def spawn(mission: Path, http_port: int = DEFAULT_HTTP_PORT, open_page: bool = T
 
 
 def serve_until_interrupted(view: subprocess.Popen) -> None:
-    """Keep a spawned view up (the page keeps the mission's last state) until Ctrl-C."""
-    if view.poll() is None:
-        print(f"{PROG}: the page stays up; Ctrl-C to stop it", flush=True)
-        try:
-            view.wait()
-        except KeyboardInterrupt:
-            pass
-    if view.poll() is None:
-        view.send_signal(signal.SIGINT)
+    """Keep a spawned view up (the page keeps the mission's last state) until Ctrl-C, which
+    reaches the view too (it is in our process group)."""
+    if view.poll() is not None:
+        return
+    print(f"{PROG}: the page stays up; Ctrl-C to stop it", flush=True)
+    try:
+        view.wait()
+    except KeyboardInterrupt:
         try:
             view.wait(10)
         except subprocess.TimeoutExpired:

@@ -95,27 +95,37 @@ def beam_bins(samples: np.ndarray, bins: int = BEAM_BINS) -> np.ndarray:
     return np.maximum.reduceat(samples, edges).astype(np.uint8)
 
 
+# What a saved map's CSV holds per cell, best first: the probability of oil in the cell (the
+# first pProbMapper), or the likelihood of the source being there relative to the best cell.
+MAP_VALUES = ("probability", "relative_likelihood")
+
+
 def read_prob_map(path: Path) -> dict:
-    """The cells of pProbMapper's saved CSV that have a probability: ``{"cell", "cells"}``."""
+    """The cells of pProbMapper's saved CSV that have a value: ``{"cell", "value", "cells"}``
+    (``value`` names the column, each cell is ``[x, y, value]`` with the value in 0..1)."""
     if not PROB_MAP_NAME.fullmatch(path.name):
         raise ValueError(f"{path.name!r} is not a pProbMapper map (prob_map_<time>.csv)")
     if path.stat().st_size > PROB_MAP_MAX_BYTES:
         raise ValueError(f"{path} is larger than {PROB_MAP_MAX_BYTES} bytes")
     cells = []
     with path.open(newline="") as stream:
-        for row in csv.DictReader(stream):
+        reader = csv.DictReader(stream)
+        column = next((c for c in MAP_VALUES if c in (reader.fieldnames or ())), None)
+        if column is None:
+            raise ValueError(f"{path} has none of the columns {', '.join(MAP_VALUES)}")
+        for row in reader:
             try:
-                x, y, p = float(row["x_m"]), float(row["y_m"]), float(row["probability"])
+                x, y, value = float(row["x_m"]), float(row["y_m"]), float(row[column])
             except (KeyError, TypeError, ValueError):
                 continue
-            if all(map(math.isfinite, (x, y, p))):
-                cells.append([_round(x, 2), _round(y, 2), _round(p, 4)])
+            if all(map(math.isfinite, (x, y, value))):
+                cells.append([_round(x, 2), _round(y, 2), _round(min(max(value, 0.0), 1.0), 4)])
     if not cells:
-        raise ValueError(f"{path} has no cell with a probability")
+        raise ValueError(f"{path} has no cell with a {column}")
     xs = sorted({c[0] for c in cells})
     ys = sorted({c[1] for c in cells})
     steps = [b - a for axis in (xs, ys) for a, b in zip(axis, axis[1:]) if b - a > 1e-6]
-    return {"cell": min(steps) if steps else 1.0, "cells": cells}
+    return {"cell": min(steps) if steps else 1.0, "value": column, "cells": cells}
 
 
 class MissionState:

@@ -313,7 +313,8 @@ function renderLegend() {
   item("#0a9d3a", S.sample ? `sample waypoint ${S.sample.points[0].map((v) => v.toFixed(1)).join(", ")}` : "sample waypoint: none yet");
   item(viridis(0.7), S.pah.length ? `PAH readings (${S.pah.length}, low→high)` : "PAH readings: none yet");
   if (S.probmap && S.probmap.error) item("#999", `probability map: ${S.probmap.error}`);
-  else item(viridis(1), S.probmap ? `probability map (${S.probmap.cells.length} cells)` : "probability map: not saved yet");
+  else item(viridis(1), S.probmap ? `pProbMapper's map: ${S.probmap.value.replace("_", " ")} (${S.probmap.cells.length} cells)`
+    : "pProbMapper's map: not saved yet");
 }
 
 map.addEventListener("wheel", (e) => {

@@ -42,6 +42,10 @@ class USimAUV(MOOSApp):
         Var("DESIRED_SPEED", "double", "m/s"),
         Var("DESIRED_DEPTH", "double", "metres"),
         Var("IVPHELM_STATE", "string", "DRIVE or PARK"),
+        Var("IVPHELM_ALLSTOP", "string", "clear, or why the helm stopped: ManualOverride, NothingToDo, "
+            "MissingDecVars:speed,course (as pHelmIvP posts it, on change)"),
+        Var("BHV_ERROR", "string", "MissingDecVars:... for each iteration of an ACTIVE mode with no "
+            "course or speed behaviour, as pHelmIvP posts it"),
     ]
 
     def on_startup(self, config, mission):

@@ -267,8 +267,10 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
             if msg.key() == "MISSION" and value == "complete":
                 done = True
             if deploy and msg.key() == "IVPHELM_STATE":  # the helm has posted its initialize values
-                comms.notify("MOOS_MANUAL_OVERRIDE", "false")
+                # DEPLOY first: a helm that drives before it knows DEPLOY = true has no ACTIVE
+                # mode for an iteration, and all-stops with NothingToDo
                 comms.notify("DEPLOY", "true")
+                comms.notify("MOOS_MANUAL_OVERRIDE", "false")
                 deploy = False
         return True
 

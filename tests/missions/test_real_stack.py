@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 
 REAL_HELM = ("pHelmIvP", "uSimMarine", "pMarinePID")
 SHORT = ["--warp", "10", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
-         "--define", "LOITER_TIMEOUT=60", "--seep", "70,8", "--quiet", "--timeout", "300"]
+         "--seep", "70,8", "--quiet", "--timeout", "300"]
 
 
 def moos_ivp_env(*programs: str) -> dict[str, str]:
@@ -51,18 +51,20 @@ def helm_record(alog: Path):
 
 def fly_real(out: Path, *extra: str) -> tuple[str, list[str]]:
     result = subprocess.run([sys.executable, "-m", "auvplume", "demo", "--helm", "real", "--out", str(out),
-                             *SHORT, *extra], capture_output=True, text=True, timeout=420,
+                             *SHORT, *extra], capture_output=True, text=True, timeout=800,
                             env=moos_ivp_env(*REAL_HELM, "MOOSDB", "pLogger"))
     assert result.returncode == 0, result.stdout + result.stderr + (out / "launch.log").read_text()[-3000:]
     (alog,) = (out / "logs").rglob("*.alog")
     modes, errors, allstops = helm_record(alog)
     assert not errors, errors
-    # the only all-stops: parked before deployment and after the return hands control back
-    assert allstops == ["ManualOverride", "ManualOverride"], allstops
+    # the only all-stops: parked before deployment (when pLogger is up in time to log it) and
+    # after the return hands control back
+    assert set(allstops) == {"ManualOverride"} and len(allstops) <= 2, allstops
     assert modes[-1] == "ACTIVE:RETURN" and "INACTIVE" not in modes
     return result.stdout, modes
 
 
+@pytest.mark.timeout(900)
 def test_full_path_on_the_real_helm(tmp_path):
     stdout, modes = fly_real(tmp_path)
     assert "helm:                pHelmIvP + uSimMarine + pMarinePID (MOOS-IvP)" in stdout
@@ -71,12 +73,14 @@ def test_full_path_on_the_real_helm(tmp_path):
     assert "ACTIVE:SAMPLE:SAMPLE_BOWTIE" in modes
 
 
+@pytest.mark.timeout(900)
 def test_fluorescence_fallback_on_the_real_helm(tmp_path):
     stdout, modes = fly_real(tmp_path, "--no-sonar-target")
     assert "(from pProbMapper)" in stdout and "mission complete:    yes" in stdout
     assert modes.count("ACTIVE:SURVEY:SURVEY_LAWNMOWER") == 1
 
 
+@pytest.mark.timeout(900)
 def test_no_signal_returns_on_the_real_helm(tmp_path):
     stdout, modes = fly_real(tmp_path, "--no-sonar-target", "--no-fluorescence")
     assert "mission complete:    yes" in stdout and "sample waypoint:     none" in stdout

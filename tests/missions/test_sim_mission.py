@@ -20,9 +20,10 @@ from auvplume.testing import MoosDB, Watcher, run_process
 pytestmark = pytest.mark.slow
 
 SEEP = (70.0, 8.0)
+# the mission's own loiter timeout (240 s) leaves the planners time to answer on a busy machine
+# (one that answers after the loiter timeout sends the vehicle home)
 SHORT = ["--warp", "20", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
-         "--define", "LOITER_TIMEOUT=60", "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet",
-         "--timeout", "240"]
+         "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet", "--timeout", "240", "--helm", "standin"]
 
 
 def run_demo(out: Path, *extra: str) -> tuple[str, Path]:
@@ -39,7 +40,13 @@ def points(polygon: str) -> list[tuple[float, float]]:
 
 
 def entries(alog: Path):
-    return read_alog(alog, report=False).sorted_entries()
+    log = read_alog(alog, report=False).sorted_entries()
+    # the helm stand-in reports what pHelmIvP would: nothing while it drives
+    assert not [e for e in log if e.name == "BHV_ERROR"]
+    assert {e.value for e in log if e.name == "IVPHELM_ALLSTOP"} <= {"clear", "ManualOverride"}
+    modes = [e.value for e in log if e.name == "MODE"]
+    assert modes[0].startswith("ACTIVE:SEARCH") and modes[-1] == "ACTIVE:RETURN"
+    return log
 
 
 def first(log, name, value=None, after=-1.0):

@@ -1,6 +1,9 @@
 """Every mission template expands, from the nsplug command lines its README gives, to the
 expected files in tests/missions/expected (byte for byte what MOOS-IvP 24.8's nsplug writes), through
-`auvplume nsplug` and, when a build is on PATH or in AUVPLUME_MOOS_BIN, the real nsplug."""
+`auvplume nsplug` and, when a build is on PATH or in AUVPLUME_MOOS_BIN, the real nsplug.
+
+After editing a mission template, ``python tests/missions/test_nsplug_missions.py`` writes the
+expected files anew (review the diff: it is the change the vehicle will see)."""
 from __future__ import annotations
 
 import shlex
@@ -47,7 +50,8 @@ def test_the_readmes_expand_every_mission_template():
 @pytest.mark.parametrize("folder, args", COMMANDS, ids=[f"{f.name}/{a[1]}" for f, a in COMMANDS])
 def test_auvplume_nsplug_gives_the_expected_expansion(folder, args, tmp_path):
     got = expand([sys.executable, "-m", "auvplume", "nsplug"], folder, args, tmp_path / args[1])
-    assert got == (EXPECTED / folder.name / args[1]).read_bytes()
+    assert got == (EXPECTED / folder.name / args[1]).read_bytes(), \
+        "expansion changed: rerun `python tests/missions/test_nsplug_missions.py` and review the diff"
 
 
 @pytest.mark.skipif(moos_ivp_program("nsplug") is None,
@@ -56,3 +60,9 @@ def test_auvplume_nsplug_gives_the_expected_expansion(folder, args, tmp_path):
 def test_the_real_nsplug_gives_the_expected_expansion(folder, args, tmp_path):
     got = expand([moos_ivp_program("nsplug")], folder, args, tmp_path / args[1])
     assert got == (EXPECTED / folder.name / args[1]).read_bytes()
+
+
+if __name__ == "__main__":
+    for folder, args in COMMANDS:
+        (EXPECTED / folder.name).mkdir(parents=True, exist_ok=True)
+        expand([sys.executable, "-m", "auvplume", "nsplug"], folder, args, EXPECTED / folder.name / args[1])

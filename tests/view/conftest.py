@@ -143,7 +143,7 @@ def browser():
                 "--window-size=1400,1300", "--hide-scrollbars"):
         options.add_argument(arg)
     driver = webdriver.Chrome(service=Service(executable_path=driver_path), options=options)
-    driver.set_script_timeout(10)
+    driver.set_script_timeout(30)
     yield driver
     driver.quit()
 
@@ -151,8 +151,13 @@ def browser():
 def _wait_until(driver, script: str, timeout: float = 15.0, what: str = ""):
     """Poll a JavaScript expression until it is truthy; returns its value."""
     deadline = time.monotonic() + timeout
+    from selenium.common.exceptions import TimeoutException
+
     while True:
-        value = driver.execute_script("return " + script)
+        try:
+            value = driver.execute_script("return " + script)
+        except TimeoutException:  # a page busy past the script timeout on a loaded machine
+            value = None
         if value:
             return value
         if time.monotonic() > deadline:

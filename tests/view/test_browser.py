@@ -50,6 +50,8 @@ def test_page_shows_the_scripted_mission_live(view, scripted, browser, wait_unti
     assert (position["svgX"], position["svgY"]) == (DETECTION[0], -DETECTION[1])
     assert position["cx"] == pytest.approx(position["ex"], abs=1.0)
     assert position["cy"] == pytest.approx(position["ey"], abs=1.0)
+    confirmed = screen_position(browser, "#layer-confirmed circle.confirmed")
+    assert (confirmed["cx"], confirmed["cy"]) == (position["cx"], position["cy"])
     survey = screen_position(browser, "#layer-survey circle.survey-waypoint")
     assert (survey["svgX"], survey["svgY"]) == (SURVEY[0][0], -SURVEY[0][1])
     sample = browser.execute_script("return document.querySelector('#layer-sample path').dataset")

@@ -54,6 +54,7 @@ def test_stream_follows_the_scripted_mission_event_by_event(view, scripted, page
     clusters = stream.wait_for(lambda e: e["k"] == "clusters")
     assert clusters["list"] == [list(DETECTION)]
     assert clusters["pose"] == [49.0, 17.0, 90.0]      # the nav when the sweep's clusters came
+    assert stream.wait_for(lambda e: e["k"] == "confirmed")["list"] == [list(DETECTION)]
     assert stream.wait_for(lambda e: e["k"] == "survey")["points"] == [list(p) for p in SURVEY]
     assert stream.wait_for(lambda e: e["k"] == "sample")["points"] == [list(SAMPLE)]
     mode = stream.wait_for(lambda e: e["k"] == "var" and e["name"] == "MODE" and "SURVEY" in e["value"])

@@ -82,6 +82,7 @@ class ScriptedMission:
         self.navigation()
         self.sonar_sweep()
         w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", ",".join(f"{v:.2f}" for v in DETECTION))
+        w.notify("PLUME_DETECTOR_CONFIRMED_LIST", ",".join(f"{v:.2f}" for v in DETECTION) + ",4,0.25")
         for i in range(20):
             w.notify("UVILUX_PAH_FLUORESCENCE", 1.0 + 0.1 * i)
         w.notify("SEARCH_ACTIVE", "false")

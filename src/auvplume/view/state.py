@@ -22,7 +22,7 @@ from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
 from auvplume.sim.waypoints import PointSpecError, parse_update_points
-from auvplume.survey.planner import parse_cluster_list
+from auvplume.survey.planner import CONFIRMED_FIELDS, parse_cluster_list
 
 # Thesis Appendix C.4, in the order the mission raises them.
 FLAGS = (
@@ -148,6 +148,7 @@ class MissionState:
             "NAV_X": self._on_nav, "NAV_Y": self._on_nav, "NAV_HEADING": self._on_nav,
             "UVILUX_PAH_FLUORESCENCE": self._on_pah,
             "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": self._on_clusters,
+            "PLUME_DETECTOR_CONFIRMED_LIST": self._on_confirmed,
             "SURVEY_UPDATES": self._on_waypoints, "FLUORESCENCE_WAYPOINTS": self._on_waypoints,
             "APPCAST": self._on_appcast, PROB_MAP_VARIABLE: self._on_prob_map,
         }
@@ -227,6 +228,17 @@ class MissionState:
         detections, errors = parse_cluster_list(value)
         events = [{"k": "clusters", "t": time, "src": source, "pose": self._pose(),
                    "list": [[_round(d.x, 2), _round(d.y, 2), _round(d.radius, 2)] for d in detections]}]
+        if errors:
+            events.append(self._bad(name, value, time, source, "; ".join(errors)))
+        return events
+
+    def _on_confirmed(self, name: str, value, time: float, source: str) -> list[dict]:
+        """Every plume confirmed so far (the whole list each time)."""
+        if not isinstance(value, str):
+            raise ValueError(f"{name} should be a string 'x,y,r,sightings,sigma:...', got {shown(value)}")
+        plumes, errors = parse_cluster_list(value, CONFIRMED_FIELDS)
+        events = [{"k": "confirmed", "t": time, "src": source,
+                   "list": [[_round(p.x, 2), _round(p.y, 2), _round(p.radius, 2)] for p in plumes]}]
         if errors:
             events.append(self._bad(name, value, time, source, "; ".join(errors)))
         return events

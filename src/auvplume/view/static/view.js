@@ -12,7 +12,7 @@ let dirty = true;
 
 function freshState() {
   return {
-    t0: null, tLast: null, nav: null, track: [], pah: [], detections: [], clusters: null,
+    t0: null, tLast: null, nav: null, track: [], pah: [], detections: [], clusters: null, confirmed: null,
     survey: null, sample: null, probmap: null, mode: null, flags: {}, modeHistory: [],
     apps: {}, appcasts: {}, bad: [], sonar: {}, sonarPrefix: null, lastPing: null,
   };
@@ -35,6 +35,7 @@ function apply(ev) {
         S.clusters = ev;
         for (const c of ev.list) S.detections.push({ x: c[0], y: c[1], r: c[2], t: t });
         break;
+      case "confirmed": S.confirmed = ev; break;
       case "survey": S.survey = ev; break;
       case "sample": S.sample = ev; break;
       case "probmap": S.probmap = ev; break;
@@ -221,6 +222,7 @@ function contentBounds() {
   const add = (x, y, r) => { xs.push(x - (r || 0), x + (r || 0)); ys.push(y - (r || 0), y + (r || 0)); };
   for (const [x, y] of S.track) add(x, y);
   for (const d of S.detections) add(d.x, d.y, d.r);
+  if (S.confirmed) for (const [x, y, r] of S.confirmed.list) add(x, y, r);
   const half = hello.survey_width / 2;
   if (S.survey) for (const [x, y] of S.survey.points) add(x, y, half);
   if (S.sample) for (const [x, y] of S.sample.points) add(x, y);
@@ -268,6 +270,10 @@ function renderMap() {
     for (const d of S.detections)
       layer.append(el("circle", { class: "detection", cx: d.x, cy: -d.y, r: Math.max(d.r, 0.3), "data-x": d.x, "data-y": d.y }));
   });
+  rebuild("layer-confirmed", S.confirmed, (layer) => {
+    if (S.confirmed) for (const [x, y, r] of S.confirmed.list)
+      layer.append(el("circle", { class: "confirmed", cx: x, cy: -y, r: Math.max(r, 0.5), "data-x": x, "data-y": y }));
+  });
   const marker = 6 * mpp;
   const survey = document.getElementById("layer-survey");
   survey.replaceChildren();
@@ -309,6 +315,7 @@ function renderLegend() {
   };
   item("#555", S.track.length ? `track (${S.track.length} fixes)` : "track: no NAV_X/NAV_Y yet");
   item("#e0301e", S.detections.length ? `detections (${S.detections.length})` : "detections: none yet");
+  if (S.confirmed) item("#8b0000", `confirmed plumes (${S.confirmed.list.length})`);
   item("#0078c8", S.survey ? `survey waypoints (${S.survey.points.length}, from ${S.survey.src || "?"})` : "survey waypoints: none yet");
   item("#0a9d3a", S.sample ? `sample waypoint ${S.sample.points[0].map((v) => v.toFixed(1)).join(", ")}` : "sample waypoint: none yet");
   item(viridis(0.7), S.pah.length ? `PAH readings (${S.pah.length}, low→high)` : "PAH readings: none yet");
@@ -473,7 +480,13 @@ function render() {
   document.body.dataset.rendered = String(Date.now());
 }
 
-function frame() { render(); requestAnimationFrame(frame); }
+// at most 5 frames a second: the DB sends batches every 0.1 s, and a busy ship's laptop has
+// other work to do
+let lastRender = 0;
+function frame(now) {
+  if (now - lastRender >= 200) { lastRender = now; render(); }
+  requestAnimationFrame(frame);
+}
 
 // ---------------------------------------------------------------------------------- log slider
 

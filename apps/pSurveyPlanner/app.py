@@ -10,7 +10,9 @@ With nothing recorded, pProbMapper is asked for a fluorescence-based survey wayp
 """
 from __future__ import annotations
 
+import importlib
 import sys
+import threading
 import traceback
 
 from auvplume.apps.conventions import StateVars
@@ -76,9 +78,10 @@ class SurveyPlanner(MOOSApp):
         self.nav: dict[str, float] = {}
         self.waypoints: list[tuple[float, float]] = []
         self.result = "waiting for SEARCH_COMPLETE"
-        # The planner loads scikit-learn only when it plans; load it now, while nothing waits:
-        # on a busy payload computer the import takes seconds, mission time at SEARCH_COMPLETE.
-        import sklearn.cluster  # noqa: F401
+        # scikit-learn (the grouping) takes seconds to import: load it beside the mail from the
+        # start, so that SEARCH_COMPLETE is answered at once (at a high time warp the helm would
+        # give up waiting first), without delaying the connection to the DB
+        threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
 
     def on_connect(self) -> None:
         self.states.set_state("DB_CONNECTED")

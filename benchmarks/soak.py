@@ -2,16 +2,20 @@
 again and again for hours of MOOS time at high warp, against one long-lived MOOSDB and pLogger.
 
 One ``auvplume db`` and one ``auvplume log`` run for the whole soak; each mission is a fresh
-``auvplume launch`` of the mission's other processes (the simulators and the four apps) with a new
-simulator seed, followed by ``DB_CLEAR`` so that the next mission starts from an empty DB, as a
-new dive would. An independent client subscribes to everything (``*``) and counts what was
+``auvplume launch`` of the mission's other processes (the simulators and the four apps), the same
+mission each time, followed by ``DB_CLEAR`` so that the next mission starts from an empty DB, as a
+new dive would. The vehicle deploys ``--deploy-wall`` seconds of wall time after it starts (the
+mission's 3 MOOS seconds are 0.15 s at warp 20: the vehicle would search before the apps have
+connected). An independent client subscribes to everything (``*``) and counts what was
 published. It reports:
 
 * every process's resident memory and CPU time per hour of MOOS time, mission by mission, and
-  whether each stayed flat within 10 % after the warm-up (the first mission): the trend, the
-  least-squares growth across the missions, is judged (a leak or a slowdown shows there); the
-  spread from mission to mission is shown too (on a shared machine load moves it, and missions
-  with different seeds fly differently); the long-lived DB and logger are also shown over time;
+  the DB's and logger's CPU time per message published; after the warm-up (the first mission)
+  memory and CPU per message must stay flat within 10 %: their trend, the least-squares change
+  across the missions, must not grow past +10 % (a leak or a slowdown). CPU per MOOS hour is
+  shown but not judged: on a loaded machine the apps run fewer iterations per MOOS second. The
+  spread from mission to mission is shown too; the DB and logger are also shown over time with
+  the machine's load average;
 * ``.alog`` lines written against messages published (by variable, in a time window both saw
   whole), and so how many the logger lost;
 * every warning, error, dropped client or dropped mail the processes reported.
@@ -19,11 +23,13 @@ published. It reports:
     nice python benchmarks/soak.py                       # 2 h of MOOS time at warp 20, ~8 min
     python benchmarks/soak.py --moos-hours 0.5 --warp 40  # a quick look
 
-It exits 1 when memory or CPU grew by more than 10 %, a line was lost, or a mission did not complete.
+It exits 1 when memory or CPU per message grew by more than 10 %, a line was lost, or a mission
+did not complete.
 """
 from __future__ import annotations
 
 import argparse
+import bisect
 import collections
 import contextlib
 import math
@@ -180,9 +186,11 @@ class Soak:
     started_moos: float = 0.0
     current: int = 0
     watched: dict[int, str] = field(default_factory=dict)
+    load: list[tuple[float, float]] = field(default_factory=list)   # (MOOS elapsed, 1-min load average)
 
     def sample(self, roots: list[psutil.Process]) -> None:
         elapsed = now_moos(self.args.warp) - self.started_moos
+        self.load.append((elapsed, os.getloadavg()[0]))
         procs = []
         for root in roots:
             with contextlib.suppress(psutil.Error):
@@ -245,13 +253,14 @@ def alog_counts(path: Path, window: tuple[int, int]) -> tuple[int, collections.C
 
 def fly(soak: Soak, counter: Counter, index: int, sampler_roots: list, ports: dict) -> Mission:
     args = soak.args
-    seed = args.seed + index
+    seed = args.seed + index if args.vary_seed else args.seed
     mission = Mission(index, seed)
     defines = {"MOOS_PORT": str(ports["moos"]), "PING_PORT": str(ports["ping"]), "WARP": f"{args.warp:g}",
                "SEED": str(seed), "LOG_DIR": str(soak.out / "logs")}
     moos = expand_mission(soak.out, defines)
     apps = soak.out / "targ_plume_sim_apps.moos"
-    apps.write_text(apps_only(moos.read_text()))
+    apps.write_text(re.sub(r"(?m)^(\s*deploy_delay\s*=).*$", rf"\g<1> {args.deploy_wall * args.warp:g}",
+                           apps_only(moos.read_text())))
     with counter.changed:
         counter.latest.clear()
     started_wall, started_moos = time.monotonic(), now_moos(args.warp)
@@ -289,6 +298,7 @@ def run(args) -> int:
     counter = Counter(ports["moos"], args.warp)
     logger = start([sys.executable, "-m", "auvplume", "log", str(mission_file)], out / "logger.log", out)
     roots = [psutil.Process(db.pid), psutil.Process(logger.pid)]
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))      # stop the DB and logger too
     stopping = threading.Event()
 
     def sampler():
@@ -310,6 +320,10 @@ def run(args) -> int:
                   f"{mission.wall:.0f} s wall, {mission.moos / 60:.1f} min MOOS; "
                   f"MOOS time so far {(now_moos(args.warp) - soak.started_moos) / 3600:.2f} h", flush=True)
             index += 1
+            if not mission.completed:
+                print(f"soak: mission {mission.index} did not complete; the end of {mission.log}:", flush=True)
+                print("\n".join(mission.log.read_text(errors="replace").splitlines()[-15:]), flush=True)
+                break
         window_end = math.floor(now_moos(args.warp) - WINDOW_MARGIN)
         time.sleep(3.0)
     finally:
@@ -320,7 +334,11 @@ def run(args) -> int:
         stop(db, signal.SIGTERM)
     alogs = sorted((out / "logs").rglob("*.alog"))
     lines, logged = alog_counts(alogs[-1], (window_start, window_end))
-    return report(soak, counter.published((window_start, window_end)), counter.mail_dropped, lines, logged)
+    totals: collections.Counter[int] = collections.Counter()
+    for (_, second), n in counter.per_second.items():
+        totals[second] += n
+    return report(soak, counter.published((window_start, window_end)), counter.mail_dropped, lines, logged,
+                  totals)
 
 
 def series(soak: Soak) -> dict[str, dict[int, list[Sample]]]:
@@ -346,6 +364,14 @@ LONG_LIVED = ("MOOSDB", "pLogger")
 def cpu_per_moos_hour(samples: list[Sample]) -> float:
     span = samples[-1].moos_elapsed - samples[0].moos_elapsed
     return (samples[-1].cpu - samples[0].cpu) / (span / 3600.0) if span > 0 else 0.0
+
+
+def cpu_per_message(samples: list[Sample], per_second: collections.Counter, started_moos: float) -> float:
+    """CPU milliseconds per 1000 messages published while ``samples`` were taken."""
+    first, last = samples[0], samples[-1]
+    messages = sum(per_second.get(t, 0) for t in range(math.floor(started_moos + first.moos_elapsed),
+                                                      math.floor(started_moos + last.moos_elapsed)))
+    return 1e6 * (last.cpu - first.cpu) / messages if messages else 0.0
 
 
 def after_warmup(per_mission: dict[int, float]) -> list[float]:
@@ -393,7 +419,8 @@ def over_time(soak: Soak, names, step: float = 900.0) -> list[str]:
                 cells.append(f"{now.rss / 2**20:>11.1f} /{percent:>3.0f}%")
                 previous[name] = now
             if latest:
-                rows.append(f"{latest[names[0]].moos_elapsed / 60:>7.0f} min " + "".join(cells))
+                load = soak.load[bisect.bisect_left(soak.load, (latest[names[0]].moos_elapsed,)) - 1][1]
+                rows.append(f"{latest[names[0]].moos_elapsed / 60:>7.0f} min " + "".join(cells) + f"{load:>8.1f}")
             if sample is None:
                 break
             while sample.moos_elapsed >= mark:
@@ -405,7 +432,7 @@ def over_time(soak: Soak, names, step: float = 900.0) -> list[str]:
 
 
 def report(soak: Soak, published: collections.Counter, mail_dropped: str, lines: int,
-           logged: collections.Counter) -> int:
+           logged: collections.Counter, per_second: collections.Counter) -> int:
     missions = soak.missions
     failures = []
     print("\nsoak summary")
@@ -424,25 +451,31 @@ def report(soak: Soak, published: collections.Counter, mail_dropped: str, lines:
            for name in order}
     cpu = {name: {i: cpu_per_moos_hour(samples) for i, samples in by_name[name].items() if len(samples) > 2}
            for name in order}
+    per_message = {name: {i: cpu_per_message(samples, per_second, soak.started_moos)
+                          for i, samples in by_name[name].items() if len(samples) > 2} for name in LONG_LIVED}
     for title, table in (("resident memory, MB (median over each mission)", rss),
-                         ("CPU seconds per hour of MOOS time, each mission", cpu)):
+                         ("CPU seconds per hour of MOOS time, each mission (shown, not judged)", cpu),
+                         ("CPU ms per 1000 messages published, the DB and logger that live through the soak",
+                          per_message)):
         print(f"\n{title}")
         print(f"{'process':<16}" + "".join(f"{'m' + str(m.index):>8}" for m in missions)
               + f"{'trend':>9}{'spread':>9}")
         for name in order:
+            if name not in table:
+                continue
             values = table[name]
             cells = "".join(f"{values[m.index]:>8.1f}" if m.index in values else f"{'-':>8}" for m in missions)
             growth, scatter = trend(values), spread(values)
             shown = "" if growth is None else f"{growth * 100:>+8.1f}%{scatter * 100:>8.1f}%"
-            measurable = table is rss or statistics.fmean(values.values() or [0]) >= 1.0
-            if growth is not None and measurable and abs(growth) > FLAT_LIMIT:
+            if growth is not None and table is not cpu and growth > FLAT_LIMIT:
                 failures.append(f"{name}: {title.split(',')[0]} grew by {growth * 100:+.1f} % after the warm-up")
             print(f"{name:<16}{cells}{shown}")
     print(f"  (mission 0 is the warm-up. trend: growth from mission 1 to {len(missions) - 1} on the least-squares "
-          f"line, limit {FLAT_LIMIT * 100:g} %;\n   spread: the largest distance of a mission from their median; "
-          f"CPU under {1.0:g} s per MOOS hour is not judged)")
-    print("\nthe long-lived processes over time (RSS MB / CPU % of one core)")
-    print(f"{'MOOS time':<12}" + "".join(f"{name:>18}" for name in LONG_LIVED))
+          f"line, limit +{FLAT_LIMIT * 100:g} %;\n   spread: the largest distance of a mission from their median. "
+          f"CPU per MOOS hour follows the machine's load (shown below):\n   a loaded machine runs fewer app "
+          f"iterations per MOOS second; CPU per message published is the work-normalised figure)")
+    print("\nthe long-lived processes over time (RSS MB / CPU % of one core), and the machine's load average")
+    print(f"{'MOOS time':<12}" + "".join(f"{name:>18}" for name in LONG_LIVED) + f"{'load':>8}")
     for row in over_time(soak, LONG_LIVED):
         print(row)
     lost = {k: published[k] - logged.get(k, 0) for k in published if published[k] > logged.get(k, 0)}
@@ -470,7 +503,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--moos-hours", type=float, default=2.0, help="MOOS time to fly (default 2 h)")
     p.add_argument("--warp", type=float, default=20.0, help="MOOS time warp (default 20)")
-    p.add_argument("--seed", type=int, default=1, help="simulator seed of the first mission")
+    p.add_argument("--seed", type=int, default=1, help="simulator seed (default 1)")
+    p.add_argument("--vary-seed", action="store_true", help="the next seed for each mission")
+    p.add_argument("--deploy-wall", type=float, default=15.0,
+                   help="wall seconds from the vehicle's start to its deployment (default 15)")
     p.add_argument("--sample", type=float, default=2.0, help="wall seconds between RSS/CPU samples")
     p.add_argument("--mission-timeout", type=float, default=600.0, help="wall seconds a mission may take")
     p.add_argument("--out", help="working folder (default: a new temporary folder)")

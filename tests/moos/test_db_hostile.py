@@ -169,18 +169,19 @@ def test_an_overlong_wildcard_pattern_is_refused_with_a_warning(db):
 
 
 def test_wildcard_registrations_per_client_are_bounded(db):
+    registrations = [codec.encode_packet([                 # 2,000 patterns, 200 per packet
+        Message(MsgType.WILDCARD_REGISTER, DataType.STRING, "glob_hoarder", 0, "glob_hoarder", time=time.time(),
+                payload=codec.format_wildcard(f"*a*{chunk}_{i}*b").encode()) for i in range(200)])
+        for chunk in range(10)]
     with under_attack(db, "many_globs", 1.0):
         attacker = raw_client(db.port, "glob_hoarder")
-        for chunk in range(10):                    # 2,000 patterns, 200 per packet
-            post(attacker, *[Message(MsgType.WILDCARD_REGISTER, DataType.STRING, "glob_hoarder", 0,
-                                     "glob_hoarder", time=time.time(),
-                                     payload=codec.format_wildcard(f"*a*{chunk}_{i}*b").encode())
-                             for i in range(200)])
+        for packet in registrations:
+            attacker.sendall(packet)
         for i in range(20):                        # each new variable meets every pattern
             post(attacker, Message(MsgType.NOTIFY, DataType.DOUBLE, f"HOARD_{i}", i, "glob_hoarder",
                                    time=time.time(), double=1.0))
         attacker.close()
-    assert "it has 256 wildcard registrations already (at most 256)" in db.output()
+    assert db.output().count("it has 256 wildcard registrations already (at most 256)") == 1
 
 
 def test_huge_packets_before_the_handshake_are_refused_at_once(db):

@@ -222,6 +222,7 @@ class MOOSDB:
         self.clients: dict[str, Connection] = {}        # connection order
         self.held: dict[str, MailBox] = {}              # encoded mail per client name
         self.filters: dict[str, set[tuple[str, str, float]]] = {}
+        self.filters_full: set[str] = set()             # clients told they have too many filters
         self.latency: dict[str, Latency] = {}
         self.pending: set[Connection] = set()           # sockets not yet through the handshake
         self.refusing = False                           # pending is full: new sockets are closed
@@ -261,6 +262,7 @@ class MOOSDB:
         for var in self.vars.values():
             var.subscribers.pop(name, None)
         self.filters.pop(name, None)
+        self.filters_full.discard(name)
         self.held.pop(name, None)
         self.latency.pop(name, None)
         if not self.quiet:
@@ -422,8 +424,10 @@ class MOOSDB:
     def wildcard_register(self, source: str, app: str, pattern: str, period: float) -> None:
         filters = self.filters.setdefault(source, set())
         if len(filters) >= MAX_FILTERS_PER_CLIENT:
-            warn(f"ignored wildcard request from {source}: it has {len(filters)} wildcard "
-                 f"registrations already (at most {MAX_FILTERS_PER_CLIENT})")
+            if (app, pattern, period) not in filters and source not in self.filters_full:
+                self.filters_full.add(source)            # once per client, not once per request
+                warn(f"ignoring wildcard requests from {source}: it has {len(filters)} wildcard "
+                     f"registrations already (at most {MAX_FILTERS_PER_CLIENT})")
             return
         filters.add((app, pattern, period))
         for name in list(self.vars):
@@ -784,7 +788,13 @@ class Server:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="auvplume db", description=(
         "Run a MOOSDB that speaks MOOS V10 on the wire. Options given on the command line beat "
-        "the mission file's ServerPort, Community, MOOSTimeWarp, ClientTimeout and MaxPacketSize."))
+        "the mission file's ServerPort, Community, MOOSTimeWarp, ClientTimeout and MaxPacketSize."),
+        epilog=(f"No client can stall or exhaust the DB: a name packet is at most {HANDSHAKE_MAX_PACKET} bytes "
+                f"and at most {MAX_PENDING_CONNECTIONS} sockets may be in their handshake; mail waiting for a "
+                f"client that does not read is capped at {MAX_QUEUE_BYTES} bytes or {MAX_QUEUE_MESSAGES} "
+                f"messages (the oldest is dropped, reported on stderr and in DB_MAIL_DROPPED), and a client "
+                f"that reads nothing for {SEND_STALL_TIMEOUT:g} s is disconnected; wildcard patterns are at "
+                f"most {codec.MAX_PATTERN_LENGTH} characters, {MAX_FILTERS_PER_CLIENT} per client."))
     p.add_argument("mission", nargs="?", help="mission file (.moos) to read the globals from")
     p.add_argument("alias", nargs="?", help="MOOS name passed by a launcher (ignored)")
     p.add_argument("--port", "--moos_port", type=int, help=f"TCP port (default {DEFAULT_PORT}; 0 = any free port)")
@@ -793,7 +803,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--community", "--moos_community", help="community name (default #1)")
     p.add_argument("--warp", "--moos_time_warp", type=float, help="MOOS time warp, 0 < W <= 400")
     p.add_argument("--timeout", "--moos_timeout", type=float,
-                   help="drop a client after this many seconds of silence (default 5)")
+                   help="drop a client after this many seconds of silence, or when a packet it began "
+                        "has not arrived whole by then (default 5)")
     p.add_argument("--max-packet", type=int,
                    help=f"largest packet a client may send, bytes (default {DEFAULT_MAX_PACKET}, "
                         f"mission global MaxPacketSize); a client over it is dropped")

@@ -65,7 +65,7 @@ class ProbMapper(MOOSApp):
 
     SUBSCRIBES = [
         Var(PAH, "double", "PAH fluorescence, QSU: the map's input"),
-        Var(CDOM, "double", "CDOM fluorescence, QSU: mapped and exported, not used for the probability"),
+        Var(CDOM, "double", "CDOM fluorescence, QSU: recorded (quality-checked), not used: it is not specific to oil"),
         Var(PAH_FLAG, "double", "Bit-packed UviLux quality flags of the PAH sensor; a reading with "
             "a flag set is not used (and is counted)"),
         Var(CDOM_FLAG, "double", "Quality flags of the CDOM sensor, likewise"),
@@ -138,6 +138,9 @@ class ProbMapper(MOOSApp):
         self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
         self.sample_result = "waiting for SURVEY_COMPLETE"
         self.last_error = ""
+        # grouping the detections uses scikit-learn, which the survey planner loads only when it
+        # plans: load it now, while nothing waits (on a busy computer the import takes seconds)
+        import sklearn.cluster  # noqa: F401
 
     # -- mail ----------------------------------------------------------------------------------
 

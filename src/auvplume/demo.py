@@ -79,6 +79,7 @@ class Summary:
     survey_waypoints: list[tuple[float, float]] = field(default_factory=list)
     survey_source: str = ""
     sample_waypoint: tuple[float, float] | None = None
+    sample_uncertainty_m: float | None = None  # SAMPLE_WAYPOINT_UNCERTAINTY: the 90 % radius
     pah: list[tuple[float, float, float]] = field(default_factory=list)
     modes: list[str] = field(default_factory=list)
     return_requested_by: str = ""
@@ -128,6 +129,8 @@ def summarise(alog_path: Path, seep: tuple[float, float]) -> Summary:
         elif name == "SURVEY_UPDATES":
             summary.survey_waypoints = list(dict.fromkeys(_points(str(value))))
             summary.survey_source = entry.src
+        elif name == "SAMPLE_WAYPOINT_UNCERTAINTY" and isinstance(value, float):
+            summary.sample_uncertainty_m = value
         elif name == "FLUORESCENCE_WAYPOINTS":
             points = _points(str(value))
             summary.sample_waypoint = points[0] if points else None
@@ -168,7 +171,9 @@ def report(summary: Summary, preamble: list[str] = ()) -> str:
     lines.append(f"true seep:           {summary.seep[0]:.1f}, {summary.seep[1]:.1f}")
     if summary.sample_waypoint is not None:
         sx, sy = summary.sample_waypoint
-        lines.append(f"sample waypoint:     {sx:.1f}, {sy:.1f}")
+        radius = summary.sample_uncertainty_m
+        lines.append(f"sample waypoint:     {sx:.1f}, {sy:.1f}"
+                     + (f"  (90 % within {radius:.2f} m)" if radius is not None else ""))
         lines.append(f"sample waypoint error: {summary.sample_error_m:.2f} m")
     else:
         lines.append("sample waypoint:     none")
@@ -212,6 +217,9 @@ def draw(summary: Summary, path: Path, survey_width: float, survey_height: float
     cv2.drawMarker(image, px(*summary.seep), (0, 170, 255), cv2.MARKER_STAR, 22, 2)
     if summary.sample_waypoint is not None:
         cv2.drawMarker(image, px(*summary.sample_waypoint), (0, 160, 0), cv2.MARKER_TILTED_CROSS, 22, 3)
+        if summary.sample_uncertainty_m is not None:  # the 90 % circle
+            cv2.circle(image, px(*summary.sample_waypoint), max(3, int(summary.sample_uncertainty_m * scale)),
+                       (0, 160, 0), 1, cv2.LINE_AA)
     legend = [("track", (90, 90, 90)), ("sonar detections", (0, 0, 220)), ("survey areas", (200, 120, 0)),
               ("PAH readings (low..high)", (84, 140, 33)), ("sample waypoint", (0, 160, 0)),
               ("true seep", (0, 170, 255))]

@@ -191,6 +191,7 @@ def test_map_exports(tmp_path):
     assert len(rows) == estimate.map.log_likelihood.size
     assert sum(int(r["observations"]) for r in rows) == estimate.observations
     assert sum(float(r["posterior"]) for r in rows) == pytest.approx(1.0, abs=1e-6)
+    assert max(float(r["probability"]) for r in rows) == 1.0  # relative likelihood, 1 at the best cell
     best = max(rows, key=lambda r: float(r["posterior"]))
     assert math.dist((float(best["x_m"]), float(best["y_m"])), (estimate.x, estimate.y)) <= 2.0
     assert any(r["log_likelihood"] == "" for r in rows)  # far from any raised reading: not computed

@@ -10,7 +10,8 @@ import numpy as np
 
 from auvplume.probmap.source import SonarTarget, SourceEstimate
 
-CSV_COLUMNS = ("x_m", "y_m", "row", "col", "observations", "log_likelihood", "relative_likelihood", "posterior")
+# "probability" is the relative likelihood of a source in the cell (what the PNG and auvplume view draw)
+CSV_COLUMNS = ("x_m", "y_m", "row", "col", "observations", "log_likelihood", "probability", "posterior")
 HEADER_PX = 28
 
 

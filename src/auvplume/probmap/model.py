@@ -60,7 +60,7 @@ class MapConfig:
     max_effective_readings: float = 10.0
 
     def __post_init__(self) -> None:
-        checks = [
+        check_all([
             (self.cell_size_m > 0, "cell_size_m must be > 0"),
             (self.plume_shift_sigmas > 0, "plume_shift_sigmas must be > 0"),
             (0 < self.prior_probability < 1, "prior_probability must be in (0, 1)"),
@@ -69,10 +69,14 @@ class MapConfig:
             (self.min_noise > 0, "min_noise must be > 0"),
             (self.min_background_readings >= 1, "min_background_readings must be >= 1"),
             (self.max_effective_readings > 0, "max_effective_readings must be > 0"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
+        ])
+
+
+def check_all(checks: list[tuple[bool, str]]) -> None:
+    """ValueError with the message of the first check that fails (a config's field checks)."""
+    for ok, message in checks:
+        if not ok:
+            raise ValueError(message)
 
 
 @dataclass(frozen=True)

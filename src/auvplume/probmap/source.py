@@ -45,7 +45,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 from scipy.special import logsumexp
 
-from auvplume.probmap.model import estimate_background, logistic, logit
+from auvplume.probmap.model import check_all, estimate_background, logistic, logit
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.survey import group_detections
 
@@ -78,7 +78,7 @@ class SourceConfig:
     shape: PlumeShape = field(default_factory=PlumeShape)
 
     def __post_init__(self) -> None:
-        checks = [
+        check_all([
             (self.bin_m > 0, "bin_m must be > 0"),
             (self.grid_m > 0, "grid_m must be > 0"),
             (self.margin_m >= 0, "margin_m must be >= 0"),
@@ -90,10 +90,7 @@ class SourceConfig:
             (0 < self.sonar_miss <= 1, "sonar_miss must be in (0, 1]"),
             (self.sonar_group_m > 0, "sonar_group_m must be > 0"),
             (0 < self.confidence < 1, "confidence must be in (0, 1)"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
+        ])
 
 
 @dataclass(frozen=True)

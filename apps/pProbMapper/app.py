@@ -10,7 +10,9 @@ source, with its uncertainty, and saves the map (PNG and CSV).
 """
 from __future__ import annotations
 
+import importlib
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -139,8 +141,8 @@ class ProbMapper(MOOSApp):
         self.sample_result = "waiting for SURVEY_COMPLETE"
         self.last_error = ""
         # grouping the detections uses scikit-learn, which the survey planner loads only when it
-        # plans: load it now, while nothing waits (on a busy computer the import takes seconds)
-        import sklearn.cluster  # noqa: F401
+        # plans: load it now, in the background (on a busy computer the import takes seconds)
+        threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
 
     # -- mail ----------------------------------------------------------------------------------
 

@@ -16,11 +16,13 @@ HEADER_PX = 28
 
 
 def save_csv(estimate: SourceEstimate, path: str | Path) -> Path:
-    """One row per map cell (centre coordinates, local frame); empty fields where not computed."""
+    """One row per map cell (centre coordinates, local frame); empty fields where not computed.
+    Written beside and then renamed, so that a reader never sees half a table."""
     path = Path(path)
+    partial = path.with_name(path.name + ".part")
     m = estimate.map
     rows, cols = m.shape
-    with path.open("w", newline="") as stream:
+    with partial.open("w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow(CSV_COLUMNS)
         for row in range(rows):
@@ -31,6 +33,7 @@ def save_csv(estimate: SourceEstimate, path: str | Path) -> Path:
                     _number(m.log_likelihood[row, col]), _number(m.relative_likelihood[row, col]),
                     _number(m.posterior[row, col]),
                 ])
+    partial.replace(path)
     return path
 
 

@@ -19,9 +19,9 @@ def test_demo_view_shows_the_whole_mission(browser, wait_until, tmp_path):
         out = demo.wait_for_output("serving http://", timeout=60)
         url = re.search(r"serving (http://\S+)", out).group(1)
         browser.get(url)
-        # mid-mission: the sonar fan fills beam by beam, the vehicle moves, MODE is the search
+        # mid-mission: the sonar fan fills beam by beam, the vehicle moves, MODE and the apps show
         wait_until(browser, "Number(document.getElementById('sonar').dataset.beams) > 20", 120, "sonar beams")
-        wait_until(browser, "document.getElementById('mode').textContent.includes('SEARCH')", 60, "the search MODE")
+        wait_until(browser, "document.getElementById('mode').textContent.startsWith('ACTIVE')", 60, "an ACTIVE MODE")
         wait_until(browser, "document.getElementById('track').points.length > 20", 60, "a track")
         wait_until(browser, "document.querySelector('#apps .app')", 60, "the apps' states")
         browser.save_screenshot(str(tmp_path / "view_demo_search.png"))

@@ -254,8 +254,12 @@ function renderMap() {
   rebuild("layer-probmap", S.probmap, (layer) => {
     if (!S.probmap || !S.probmap.cells.length) return;
     const c = S.probmap.cell;
-    for (const [x, y, p] of S.probmap.cells)
-      layer.append(el("rect", { x: x - c / 2, y: -y - c / 2, width: c, height: c, fill: viridis(p), opacity: 0.15 + 0.45 * p, "data-p": p }));
+    // a likelihood relative to the best cell spans decades: its square root shows the slopes
+    const shade = S.probmap.value === "probability" ? (p) => p : Math.sqrt;
+    for (const [x, y, p] of S.probmap.cells) {
+      const f = shade(p);
+      layer.append(el("rect", { x: x - c / 2, y: -y - c / 2, width: c, height: c, fill: viridis(f), opacity: 0.15 + 0.5 * f, "data-p": p }));
+    }
   });
   const pahKey = `${S.pah.length}:${Math.floor(Date.now() / 1000)}`;
   rebuild("layer-pah", S.pah.length < 50 ? S.pah.length : pahKey, (layer) => {

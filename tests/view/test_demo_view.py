@@ -4,6 +4,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import time
 
 import pytest
 
@@ -25,13 +26,22 @@ def test_demo_view_shows_the_whole_mission(browser, wait_until, tmp_path):
         wait_until(browser, "document.getElementById('track').points.length > 20", 60, "a track")
         wait_until(browser, "document.querySelector('#apps .app')", 60, "the apps' states")
         browser.save_screenshot(str(tmp_path / "view_demo_search.png"))
-        # the end: detections, survey and sample waypoints, the map
-        demo.wait_for_output("sample waypoint error:", timeout=300)
-        wait_until(browser, "document.querySelector('#layer-probmap rect')", 30, "the probability map")
-        wait_until(browser, "document.querySelector('#layer-sample path')", 30, "the sample waypoint")
-        counts = browser.execute_script("""return {
+        # the end: what the demo's own summary says, the page shows
+        summary = demo.wait_for_output("sample waypoint error:", timeout=300)
+        listed = re.search(r"survey waypoints: +(.*?)  \(from", summary)
+        survey = [tuple(map(float, p.split(","))) for p in listed.group(1).split(" : ")] if listed else []
+        sample = re.search(r"sample waypoint: +(-?[\d.]+), (-?[\d.]+)", summary)
+        wait_until(browser, f"document.querySelectorAll('#layer-survey circle.survey-waypoint').length === {len(survey)}",
+                   30, "the survey waypoints")
+        if sample:  # the map is saved when the survey completes, just before the sample waypoint
+            wait_until(browser, "document.querySelector('#layer-sample path')", 30, "the sample waypoint")
+            wait_until(browser, "document.querySelector('#layer-probmap rect')", 30, "pProbMapper's map")
+        time.sleep(1.0)
+        shown = browser.execute_script("""return {
+            survey: [...document.querySelectorAll('#layer-survey circle.survey-waypoint')].map(
+                (c) => [Number(c.dataset.x), Number(c.dataset.y)]),
+            sample: [...document.querySelectorAll('#layer-sample path')].map((c) => [Number(c.dataset.x), Number(c.dataset.y)]),
             detections: document.querySelectorAll('#layer-detections circle').length,
-            survey: document.querySelectorAll('#layer-survey circle.survey-waypoint').length,
             pah: document.querySelectorAll('#layer-pah circle').length,
             cells: document.querySelectorAll('#layer-probmap rect').length,
             track: document.getElementById('track').points.length,
@@ -40,10 +50,17 @@ def test_demo_view_shows_the_whole_mission(browser, wait_until, tmp_path):
         browser.set_window_size(1400, 1900)  # the whole page, apps included
         wait_until(browser, "document.body.dataset.rendered", 5)
         browser.save_screenshot(str(tmp_path / "view_demo_end.png"))
-        print(f"counts: {counts}; screenshots in {tmp_path}")
-        assert counts["detections"] > 0 and counts["survey"] >= 1 and counts["pah"] > 50
-        assert counts["cells"] > 10 and counts["track"] > 100 and counts["flags"] > 10
-        assert counts["bad"] == 0
+        print(f"shown: {shown}; screenshots in {tmp_path}")
+        flat = lambda points: [v for point in points for v in point]  # noqa: E731
+        assert len(shown["survey"]) == len(survey) and flat(shown["survey"]) == pytest.approx(flat(survey), abs=0.06)
+        if sample:
+            assert flat(shown["sample"]) == pytest.approx([float(sample[1]), float(sample[2])], abs=0.06)
+            assert shown["cells"] > 10
+        else:
+            assert shown["sample"] == []
+            assert "sample waypoint: none yet" in browser.find_element("id", "map-legend").text
+        assert shown["detections"] > 0 and shown["pah"] > 50 and shown["track"] > 100 and shown["flags"] > 10
+        assert shown["bad"] == 0
         assert "RETURN" in browser.find_element("id", "mode").text or "INACTIVE" in browser.find_element("id", "mode").text
         demo.signal(signal.SIGINT)
         assert demo.wait(30) == 0

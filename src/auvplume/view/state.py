@@ -22,7 +22,7 @@ from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
 from auvplume.sim.waypoints import PointSpecError, parse_update_points
-from auvplume.survey.planner import CONFIRMED_FIELDS, parse_cluster_list
+from auvplume.survey.planner import CLUSTER_FIELDS, CONFIRMED_FIELDS, parse_cluster_list
 
 # Thesis Appendix C.4, in the order the mission raises them.
 FLAGS = (
@@ -37,6 +37,8 @@ FLAGS = (
 # The apps' own state/status variables (StateVars, iPing360Device's [PREFIX_]STATE...).
 APP_SUFFIXES = ("_STATE_STRING", "_STATUS_STRING", "_STATE", "_LAST_ERROR", "_LOG_STATUS")
 PING_SUFFIX = "PING_DATA"
+CIRCLE_LISTS = {"PLUME_DETECTOR_CLUSTER_CENTERS_LIST": ("clusters", CLUSTER_FIELDS),
+                "PLUME_DETECTOR_CONFIRMED_LIST": ("confirmed", CONFIRMED_FIELDS)}
 PROB_MAP_VARIABLE = "PROB_MAP_FILE"
 PROB_MAP_NAME = re.compile(r"prob_map_[0-9_]+\.csv")
 PROB_MAP_MAX_BYTES = 20_000_000
@@ -147,8 +149,7 @@ class MissionState:
         self._handlers = {
             "NAV_X": self._on_nav, "NAV_Y": self._on_nav, "NAV_HEADING": self._on_nav,
             "UVILUX_PAH_FLUORESCENCE": self._on_pah,
-            "PLUME_DETECTOR_CLUSTER_CENTERS_LIST": self._on_clusters,
-            "PLUME_DETECTOR_CONFIRMED_LIST": self._on_confirmed,
+            **{list_name: self._on_circles for list_name in CIRCLE_LISTS},
             "SURVEY_UPDATES": self._on_waypoints, "FLUORESCENCE_WAYPOINTS": self._on_waypoints,
             "APPCAST": self._on_appcast, PROB_MAP_VARIABLE: self._on_prob_map,
         }
@@ -222,26 +223,18 @@ class MissionState:
             return []
         return [{"k": "pah", "t": time, "x": pose[0], "y": pose[1], "v": _round(reading, 4)}]
 
-    def _on_clusters(self, name: str, value, time: float, source: str) -> list[dict]:
+    def _on_circles(self, name: str, value, time: float, source: str) -> list[dict]:
+        """A cluster list: the last sweep's clusters (with the nav they came with), or every
+        plume confirmed so far."""
+        kind, fields = CIRCLE_LISTS[name]
         if not isinstance(value, str):
-            raise ValueError(f"{name} should be a string 'x,y,r:x,y,r', got {shown(value)}")
-        detections, errors = parse_cluster_list(value)
-        events = [{"k": "clusters", "t": time, "src": source, "pose": self._pose(),
-                   "list": [[_round(d.x, 2), _round(d.y, 2), _round(d.radius, 2)] for d in detections]}]
-        if errors:
-            events.append(self._bad(name, value, time, source, "; ".join(errors)))
-        return events
-
-    def _on_confirmed(self, name: str, value, time: float, source: str) -> list[dict]:
-        """Every plume confirmed so far (the whole list each time)."""
-        if not isinstance(value, str):
-            raise ValueError(f"{name} should be a string 'x,y,r,sightings,sigma:...', got {shown(value)}")
-        plumes, errors = parse_cluster_list(value, CONFIRMED_FIELDS)
-        events = [{"k": "confirmed", "t": time, "src": source,
-                   "list": [[_round(p.x, 2), _round(p.y, 2), _round(p.radius, 2)] for p in plumes]}]
-        if errors:
-            events.append(self._bad(name, value, time, source, "; ".join(errors)))
-        return events
+            raise ValueError(f"{name} should be a string '{','.join(fields)}:...', got {shown(value)}")
+        circles, errors = parse_cluster_list(value, fields)
+        event = {"k": kind, "t": time, "src": source,
+                 "list": [[_round(c.x, 2), _round(c.y, 2), _round(c.radius, 2)] for c in circles]}
+        if kind == "clusters":
+            event["pose"] = self._pose()
+        return [event] + ([self._bad(name, value, time, source, "; ".join(errors))] if errors else [])
 
     def _on_waypoints(self, name: str, value, time: float, source: str) -> list[dict]:
         if not isinstance(value, str):

@@ -332,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"auvplume demo: mission in {out}, MOOSDB on 127.0.0.1:{moos_port}, warp {args.warp:g}")
     launch_log = open(out / "launch.log", "wb")
     started = time.monotonic()
-    launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission)], cwd=out,
+    launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission), "--exit-with-parent"], cwd=out,
                               stdout=launch_log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                               start_new_session=True)
     view = None

@@ -147,6 +147,23 @@ def test_a_child_that_dies_stops_the_launch_and_is_named(tmp_path):
         wait_dead([info["pid"] for info in found.values()])
 
 
+
+@pytest.mark.timeout(60)
+def test_exit_with_parent_stops_an_orphaned_launch(tmp_path):
+    """A demo or script killed outright must not leave its mission running unseen."""
+    make_programs(tmp_path, names=("pAlpha",))
+    port = free_port()
+    mission = write_mission(tmp_path, port, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false
+""")
+    starter = f"{' '.join(auvplume_command('launch', mission, '--exit-with-parent'))} & echo $! ; wait"
+    with run_process(["sh", "-c", starter], cwd=tmp_path) as proc:
+        found = wait_for_files(tmp_path / "out", 1, proc)
+        launch_pid = int(proc.output().split()[0])
+        os.kill(proc.pid, signal.SIGKILL)             # the starter alone: the launch is orphaned
+        wait_dead([launch_pid, found["pAlpha-pAlpha.json"]["pid"]], timeout=20)
+
 def test_dry_run_prints_commands_and_prefers_a_real_moosdb(tmp_path):
     bin_dir = make_programs(tmp_path, ("pAlpha", "MOOSDB"))
     mission = write_mission(tmp_path, 9000, """

@@ -259,8 +259,9 @@ def wait_for_db(host: str, port: int, child: Child, timeout: float = 15.0) -> bo
 
 class Launcher:
     def __init__(self, children: list[Child], between_launches: float, db_address: tuple[str, int],
-                 keep_going: bool = False, grace: float = 5.0):
+                 keep_going: bool = False, grace: float = 5.0, parent: int | None = None):
         self.children = children
+        self.parent = parent      # stop when this process is no longer our parent (it died)
         self.between = between_launches
         self.db_address = db_address
         self.keep_going = keep_going
@@ -270,6 +271,12 @@ class Launcher:
 
     def _on_signal(self, signum, _frame) -> None:
         self.stop_requested = signum
+
+    def _check_parent(self) -> None:
+        """An orphaned launch (its starter killed) stops its mission rather than run on unseen."""
+        if self.parent is not None and os.getppid() != self.parent and self.stop_requested is None:
+            say("the process that started this launch has gone")
+            self.stop_requested = signal.SIGHUP
 
     def run(self) -> int:
         previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
@@ -302,6 +309,7 @@ class Launcher:
             if self._check_children():
                 return 1
         while self.stop_requested is None:
+            self._check_parent()
             if self._check_children():
                 return 1
             if all(c.popen is None or c.popen.poll() is not None for c in self.children):
@@ -317,6 +325,7 @@ class Launcher:
     def _sleep(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while self.stop_requested is None and time.monotonic() < deadline:
+            self._check_parent()
             time.sleep(min(0.05, seconds))
 
     def _check_children(self) -> bool:
@@ -381,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep the other processes running when one dies (still exit 1 at the end)")
     p.add_argument("--grace", type=float, default=5.0, help="seconds between SIGTERM and SIGKILL (default 5)")
     p.add_argument("--quiet", "--terse", action="store_true", help="(accepted for pAntler compatibility)")
+    p.add_argument("--exit-with-parent", action="store_true",
+                   help="stop the mission when the process that started the launch dies (for scripts and tests)")
     return p
 
 
@@ -389,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
     overloads: list[tuple[str, str]] = []
     macros: dict[str, str] = {}
     rest: list[str] = []
-    known = {"--dry-run", "--keep-going", "--quiet", "--terse", "--help", "-h"}
+    known = {"--dry-run", "--keep-going", "--quiet", "--terse", "--exit-with-parent", "--help", "-h"}
     for arg in argv:
         if arg.startswith("--") and "=" in arg and not arg.startswith("--grace="):
             name, _, value = arg[2:].partition("=")
@@ -430,7 +441,8 @@ def main(argv: list[str] | None = None) -> int:
         for child in children:
             print(shlex.join(child.argv))
         return 0
-    return Launcher(children, between, db_address, args.keep_going, args.grace).run()
+    parent = os.getppid() if args.exit_with_parent else None
+    return Launcher(children, between, db_address, args.keep_going, args.grace, parent).run()
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ OUTPUTS = [
     "SURVEY_PLANNER_STATUS_STRING", "SURVEY_PLANNER_STATUS_NUM",
 ]
 TIMEOUT = 20.0
+STARTUP = 60.0  # s for the process to import and connect on a loaded machine
 
 
 def write_mission(path, port, width=None, plan_from=None):
@@ -68,7 +69,7 @@ def planner(tmp_path, request):
             cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
             with run_process(cmd, log_path=tmp_path / "pSurveyPlanner.log") as app:
                 p = Planner(db, watcher, app)
-                watcher.wait_for("SURVEY_PLANNER_STATE_STRING", lambda m: m.text == "STANDBY", timeout=TIMEOUT)
+                watcher.wait_for("SURVEY_PLANNER_STATE_STRING", lambda m: m.text == "STANDBY", timeout=STARTUP)
                 yield p
 
 

@@ -137,6 +137,11 @@ def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(f
     expected = [e.value for e in logged if e.time <= end]
     # each beam is georeferenced with the nav at its own ping time, so mail order does not matter
     assert replayed == expected
+    # and offline, the same pipeline over the log (`auvplume detect --alog`): offline == replay == live
+    from auvplume.apps.pPlumeDetector.app import centers_list
+
+    offline = [listed for listed in (centers_list(r.clusters) for _, r in pipeline_sweeps(entries(alog))[0]) if listed]
+    assert offline[:len(expected)] == expected
 
 
 # --------------------------------------------------------------------------------------------

@@ -2,9 +2,10 @@
 
 uPlayback posts one batch per 10 ms of wall time, the batch's entries newest first, each stamped
 when posted (issue 16). This feeds a mission log's pings and nav to pPlumeDetector's pipeline in
-that order at several warps, twice in this one process: as the pipeline takes them (its
-ArrivalOrder puts player batches back in order and retimes them) and, as the baseline, applied
-in arrival order with the stamps as delivered (what the detector did before). It prints the
+that order at several warps, in this one process: as the pipeline takes them (its ArrivalOrder
+puts player batches back in order and retimes them), the same with its steady-rate smoothing
+(4 neighbours each side) and, as the baseline, applied in arrival order with the stamps as
+delivered (what the detector did before). It prints the
 scans, the sweeps with clusters and the centre errors against the live run's
 PLUME_DETECTOR_CLUSTER_CENTERS_LIST.
 
@@ -41,9 +42,9 @@ def parse(listed: str) -> list[tuple[float, float]]:
     return [tuple(map(float, c.split(",")[:2])) for c in listed.split(":")] if listed else []
 
 
-def compare(entries, live: list[str], order_class) -> tuple[int, int, list[float]]:
+def compare(entries, live: list[str], make_order) -> tuple[int, int, list[float]]:
     pipeline = SweepPipeline()
-    pipeline.order = order_class(angle=lambda ping: ping.angle)
+    pipeline.order = make_order()
     results = [f.process() for f in run_log(pipeline, entries)]
     errors = []
     for result, listed in zip(results, live):
@@ -71,8 +72,10 @@ def main() -> int:
     print(f"{'warp':>5} {'order':<13} {'scans':>6} {'with clusters':>14} {'median err m':>13} {'max err m':>10}")
     for warp in args.warps:
         delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
-        for label, order_class in (("as delivered", AsDelivered), ("pipeline", ArrivalOrder)):
-            scans, found, errors = compare(delivered, live, order_class)
+        for label, order in (("as delivered", lambda: AsDelivered()),
+                             ("pipeline", lambda: ArrivalOrder(angle=lambda ping: ping.angle)),
+                             ("smoothing 4", lambda: ArrivalOrder(angle=lambda ping: ping.angle, smoothing=4))):
+            scans, found, errors = compare(delivered, live, order)
             same = scans in (len(live), len(live) + 1)
             median = f"{statistics.median(errors):.3f}" if errors and same else "-"
             worst = f"{max(errors):.3f}" if errors and same else "-"

@@ -46,7 +46,7 @@ from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_pi
 NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS name -> NavHistory field
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
-PLAYER_SMOOTHING = 4     # a player's entries are retimed on a line through this many neighbours each side
+PLAYER_SMOOTHING = 0     # see ArrivalOrder: 4 suits a log whose pings and nav came at steady rates
 BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
                   "TRANSMIT_ENABLE")
@@ -117,11 +117,12 @@ class ArrivalOrder:
     field twice, can only come from such a player (live, one sender's stamps increase): it is
     put in order by stamp, and among equal stamps newest first reversed unless the ping angles
     run more smoothly in arrival order, and its entries are spread evenly over the ``tick``
-    before its stamp (consecutive nav fields, posted together, share one place). Each stream
-    (pings, and each nav field) then comes at a steady rate, so an entry's time is finally read
-    off the line through its own and ``smoothing`` neighbours' times each side, kept within its
-    tick: this waits for the neighbours that follow it. Any other batch keeps its stamps, in
-    stamp order.
+    before its stamp (consecutive nav fields, posted together, share one place). With
+    ``smoothing`` above 0 an entry's time is then read off the line through its own and that
+    many neighbours' times each side in its stream (pings, each nav field), kept within its tick,
+    which waits for the neighbours that follow it: better when the log's pings and nav came at
+    steady rates, worse when they did not (a loaded machine), so it is off by default. Any other
+    batch keeps its stamps, in stamp order.
 
     >>> order = ArrivalOrder(smoothing=0)   # the spread alone
     >>> [(round(t, 4), kind, angle) for t, kind, angle in

@@ -20,10 +20,9 @@ from auvplume.testing import MoosDB, Watcher, run_process
 pytestmark = pytest.mark.slow
 
 SEEP = (70.0, 8.0)
-# the mission's own loiter timeout (240 s) leaves the planners time to answer on a busy machine
-# (one that answers after the loiter timeout sends the vehicle home)
 SHORT = ["--warp", "20", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
-         "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet", "--timeout", "240", "--helm", "standin"]
+         "--define", "LOITER_TIMEOUT=60", "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet",
+         "--timeout", "240", "--helm", "standin"]
 
 
 def run_demo(out: Path, *extra: str) -> tuple[str, Path]:

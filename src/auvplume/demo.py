@@ -248,13 +248,15 @@ def real_helm_available() -> bool:
     return all(shutil.which(program) for program in REAL_HELM)
 
 
-def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, deploy: bool = False) -> bool:
+def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, deploy: bool = False,
+           warp: float = 1.0) -> bool:
     """Follow MODE and the planners' outputs until MISSION = complete; True if it completed.
     With ``deploy``, post DEPLOY = true and MOOS_MANUAL_OVERRIDE = false once the helm is up."""
     from auvplume import moos as pymoos
 
     seen: dict[str, str] = {}
     done = False
+    pymoos.set_moos_timewarp(warp)   # stamps in the community's warped time, as its apps post them
     comms = pymoos.comms()
     comms.set_quiet(quiet)
 
@@ -341,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
 
         view = view_cli.spawn(mission, args.view_port)
     try:
-        completed = _watch(moos_port, launch, args.timeout, args.quiet, deploy=real_helm)
+        completed = _watch(moos_port, launch, args.timeout, args.quiet, deploy=real_helm, warp=args.warp)
     finally:
         if launch.poll() is None:
             launch.send_signal(signal.SIGINT)

@@ -10,9 +10,7 @@ source, with its uncertainty, and saves the map (PNG and CSV).
 """
 from __future__ import annotations
 
-import importlib
 import sys
-import threading
 import time
 import traceback
 from pathlib import Path
@@ -24,7 +22,7 @@ from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_fl
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
-from auvplume.survey import format_polygon, parse_cluster_list
+from auvplume.survey import format_polygon, parse_cluster_list, preload_grouping
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
 CDOM = "UVILUX_CDOM_FLUORESCENCE"
@@ -140,9 +138,7 @@ class ProbMapper(MOOSApp):
         self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
         self.sample_result = "waiting for SURVEY_COMPLETE"
         self.last_error = ""
-        # grouping the detections uses scikit-learn, which the survey planner loads only when it
-        # plans: load it now, in the background (on a busy computer the import takes seconds)
-        threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
+        preload_grouping()   # the sonar prior groups detections
 
     # -- mail ----------------------------------------------------------------------------------
 

@@ -10,14 +10,13 @@ With nothing recorded, pProbMapper is asked for a fluorescence-based survey wayp
 """
 from __future__ import annotations
 
-import importlib
 import sys
-import threading
 import traceback
 
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
-from auvplume.survey import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey
+from auvplume.survey import (CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey,
+                             preload_grouping)
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
@@ -78,10 +77,7 @@ class SurveyPlanner(MOOSApp):
         self.nav: dict[str, float] = {}
         self.waypoints: list[tuple[float, float]] = []
         self.result = "waiting for SEARCH_COMPLETE"
-        # scikit-learn (the grouping) takes seconds to import: load it beside the mail from the
-        # start, so that SEARCH_COMPLETE is answered at once (at a high time warp the helm would
-        # give up waiting first), without delaying the connection to the DB
-        threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
+        preload_grouping()   # so that SEARCH_COMPLETE is answered at once
 
     def on_connect(self) -> None:
         self.states.set_state("DB_CONNECTED")

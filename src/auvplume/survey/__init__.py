@@ -10,6 +10,7 @@ from auvplume.survey.planner import (
     group_detections,
     parse_cluster_list,
     plan_survey,
+    preload_grouping,
 )
 
 __all__ = [
@@ -23,4 +24,5 @@ __all__ = [
     "group_detections",
     "parse_cluster_list",
     "plan_survey",
+    "preload_grouping",
 ]

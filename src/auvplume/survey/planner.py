@@ -8,11 +8,22 @@ waypoint per group, visited nearest-first from the vehicle.
 """
 from __future__ import annotations
 
+import importlib
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 
+
+
+def preload_grouping() -> None:
+    """Import scikit-learn (used by ``group_detections``) in the background, now.
+
+    Reading cluster lists needs no scikit-learn, so it is imported only to group; an app that
+    will group calls this at start-up: on a busy computer the import takes seconds, which at a
+    high time warp would otherwise be spent while the helm waits for an answer."""
+    threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
 
 @dataclass(frozen=True)
 class Detection:

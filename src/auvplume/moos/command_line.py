@@ -40,6 +40,16 @@ _ACTIONS = {
 }
 
 
+# --NAME=value options: the _Options attribute each sets, and the block settings each overrides
+_VALUE_OPTIONS = {
+    "--alias": "alias", "--moos_app_name": "alias", "--moos_file": "mission", "--file": "mission",
+    "--moos_host": "host", "--moos_port": "port", "--moos_name": "moos_name", "--moos_time_warp": "warp",
+}
+_OVERRIDE_OPTIONS = {
+    "--moos_app_tick": "app_tick", "--moos_comms_tick": "comms_tick", "--moos_iterate_mode": "iterate_mode",
+}
+
+
 def parse_command_line(argv: list[str]) -> _Options:
     """MOOS-IvP command-line conventions (moos-ivp-formats.md §5.2); raises ValueError."""
     opts = _Options()
@@ -50,26 +60,10 @@ def parse_command_line(argv: list[str]) -> _Options:
             continue
         name, sep, value = arg.partition("=")
         if arg.startswith("--") and sep:
-            if name == "--alias":
-                opts.alias = value
-            elif name in ("--moos_file", "--file"):
-                opts.mission = value
-            elif name == "--moos_host":
-                opts.host = value
-            elif name == "--moos_port":
-                opts.port = value
-            elif name == "--moos_name":
-                opts.moos_name = value
-            elif name == "--moos_app_name":
-                opts.alias = value
-            elif name == "--moos_time_warp":
-                opts.warp = value
-            elif name == "--moos_app_tick":
-                opts.overrides["app_tick"] = value
-            elif name == "--moos_comms_tick":
-                opts.overrides["comms_tick"] = value
-            elif name == "--moos_iterate_mode":
-                opts.overrides["iterate_mode"] = value
+            if name in _VALUE_OPTIONS:
+                setattr(opts, _VALUE_OPTIONS[name], value)
+            elif name in _OVERRIDE_OPTIONS:
+                opts.overrides[_OVERRIDE_OPTIONS[name]] = value
             elif not name.startswith("--moos_"):
                 raise ValueError(f"unknown option {arg}")
         elif arg == "--moos_quiet":

@@ -405,18 +405,23 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
 
 
 def test_mail_keeps_flowing_while_a_sweep_is_clustered(tmp_path):
-    """A slow sweep (DBSCAN on a fine grid) must not hold up the pings of the next one."""
+    """A slow sweep (DBSCAN on a fine grid: seconds) must not hold up the pings of the next one.
+
+    The nav after the last ping lets the second sweep finish at once instead of after the nav
+    wait (1 s), which the first sweep's processing would otherwise race against."""
     scene = Scene(plumes=[Plume(x=0.0, y=13.0, radius=2.0, density=0.9)], seed=5)
     scan = SectorScan(190, 210, 1)
     angles = [next(scan) for _ in range(41)]  # two sweeps: 190 -> 210 -> 190
     pings = list(sim_pings(scene, [Pose(0.0, 0.0, 0.0, 20.0)] * len(angles), angles, sector=(190, 210)))
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
-            start(tmp_path, db, clustering_method="dbscan", image_width=1200, save_images="false") as app:
+            start(tmp_path, db, clustering_method="dbscan", image_width=2400, save_images="false") as app:
         client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
         configure(client, 190, 210, SIM_SAMPLES, SIM_RANGE)
         client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
         for pose, frame in pings:
             publish_ping(client, pose, frame)
+        for name in ("NAV_X", "NAV_Y", "NAV_HEADING"):
+            client.notify(name, 0.0)
         wait_for_scans(client, 2, timeout=120)
         assert app.alive()
     order = [(m.key, m.double) for m in client.mail

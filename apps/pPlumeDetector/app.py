@@ -212,7 +212,8 @@ class PlumeDetector(MOOSApp):
                                          window=self.param("confirm_window"), gate_m=self.param("confirm_gate"))
         except ValueError as exc:
             raise ConfigError(f"parameters confirm_hits/confirm_window: {exc} ({config.source})") from None
-        self.pipeline = SweepPipeline(self.detector_config, clock=pymoos.time, confirmation=confirmation)
+        # Its waits are for mail in transit, which a time warp does not speed up: wall seconds.
+        self.pipeline = SweepPipeline(self.detector_config, clock=time.monotonic, confirmation=confirmation)
         if mission is not None:  # the LatOrigin/LongOrigin globals, until LAT_ORIGIN/LONG_ORIGIN mail
             self.pipeline.set_origin(mission.lat_origin, mission.long_origin)
         self.num_samples: int | None = None

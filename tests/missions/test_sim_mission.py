@@ -143,13 +143,18 @@ def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(f
     end = first(entries(alog), "SEARCH_COMPLETE", "true").time
     replayed = [listed for listed in replay_into_detector(alog, tmp_path, "--warp", "20") if listed]
     expected = [e.value for e in logged if e.time <= end]
-    # each beam is georeferenced with the nav at its own ping time, so mail order does not matter
-    assert replayed == expected
+    # each beam is georeferenced with the nav at its own ping time, so mail order does not matter;
+    # both sides are rounded to 2 decimals, from values a log's 5 decimals apart
+    assert len(replayed) == len(expected)
+    for ours, theirs in zip(replayed, expected):
+        assert len(centres(ours)) == len(centres(theirs)), (ours, theirs)
+        for mine, live in zip(centres(ours), centres(theirs)):
+            assert mine == pytest.approx(live, abs=0.01 + LOGGED_DIGITS), (ours, theirs)
     # and offline, the same pipeline over the log (`auvplume detect --alog`): offline == replay == live
-    from auvplume.apps.pPlumeDetector.app import centers_list
-
-    offline = [listed for listed in (centers_list(r.clusters) for _, r in pipeline_sweeps(entries(alog))[0]) if listed]
-    assert offline[:len(expected)] == expected
+    offline = [result.clusters for _, result in pipeline_sweeps(entries(alog))[0] if result.clusters]
+    assert len(offline) >= len(expected)
+    for clusters, listed in zip(offline, expected):
+        assert_same_clusters(clusters, listed)
 
 
 # --------------------------------------------------------------------------------------------
@@ -161,6 +166,45 @@ def centre_lists(log) -> list[str]:
     return [e.value for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"]
 
 
+LOGGED_DIGITS = 1e-4  # pLogger writes 5 decimals: offline results may differ from live by this
+
+
+def centres(listed: str) -> list[tuple[float, float, float]]:
+    """A PLUME_DETECTOR_CLUSTER_CENTERS_LIST value as (x, y, radius) triples."""
+    return [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+
+
+def assert_same_clusters(clusters, listed: str, tolerance: float = 0.005 + LOGGED_DIGITS) -> None:
+    """Clusters computed from the log are the live ones posted (2 decimals) as ``listed``.
+
+    Not string equality: the log's 5-decimal values can put an offline centre a hair across a
+    rounding boundary (9.764999 offline, 9.765001 live)."""
+    theirs = centres(listed)
+    assert len(clusters) == len(theirs), listed
+    for cluster, (x, y, r) in zip(clusters, theirs):
+        assert (cluster.x_m, cluster.y_m, cluster.radius_m) == pytest.approx((x, y, r), abs=tolerance), listed
+
+
+def heard_whole(log, sweeps) -> tuple[list[str], list]:
+    """The live sweeps from the first the detector heard whole, and the pipeline's same sweeps
+    (``sweeps``: the pipeline's over the log in any delivery order, same scans by assumption).
+
+    The log holds the pings from the sonar's first, but the detector hears them only once it has
+    started and registered, which under load can be a sweep or two later; its first sweep may be
+    partial. So the live sweeps are matched to the pipeline's from the second on: live sweep k
+    (1-based) is the pipeline's k + d, d the number of sweeps the pipeline has before the
+    detector's first. PLUME_DETECTOR_NUM_SCANS is posted once a sweep's last beam is in, so each
+    live post comes after its sweep ended; a post that lags further only makes d look larger,
+    so d is the smallest offset any post shows (read off the pipeline over the log as logged).
+    """
+    live = centre_lists(log)
+    posted = [e.time for e in log if e.name == "PLUME_DETECTOR_NUM_SCANS"][:len(live)]
+    ended = [finished.time for finished, _ in pipeline_sweeps(log)[0]]
+    offset = min(sum(1 for t in ended if t <= post) - k for k, post in enumerate(posted, start=1))
+    assert offset >= 0, "a live sweep was posted before the pipeline's same sweep ended"
+    return live[1:], sweeps[offset + 1:offset + len(live)]
+
+
 def pipeline_sweeps(entries):
     """pPlumeDetector's pipeline over the entries as delivered: (finished sweep, result) pairs."""
     from auvplume.detection.pipeline import SweepPipeline, run_log
@@ -170,14 +214,13 @@ def pipeline_sweeps(entries):
 
 
 def test_detect_over_the_mission_log_gives_the_live_detections(full_run, tmp_path):
-    from auvplume.apps.pPlumeDetector.app import centers_list
-
     _, alog = full_run
     log = entries(alog)
-    live = centre_lists(log)
+    live, sweeps = heard_whole(log, pipeline_sweeps(log)[0])
+    assert len(live) - len(sweeps) <= 1  # same scans (the last may not have been published live)
     assert any(live)
-    offline = [centers_list(result.clusters) for _, result in pipeline_sweeps(log)[0]]
-    assert offline[:len(live)] == live and len(offline) - len(live) <= 1
+    for (_, result), listed in zip(sweeps, live):
+        assert_same_clusters(result.clusters, listed)
     # and the command line, with its CSV
     out = tmp_path / "detect"
     run = subprocess.run([sys.executable, "-m", "auvplume", "detect", "--alog", str(alog), "-o", str(out),
@@ -186,10 +229,10 @@ def test_detect_over_the_mission_log_gives_the_live_detections(full_run, tmp_pat
     import csv
 
     rows = list(csv.DictReader((out / "cluster_centers.csv").open()))
-    for scan, listed in enumerate(live, start=1):
-        ours = [r for r in rows if int(r["scan"]) == scan]
-        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
-        assert len(ours) == len(theirs), (scan, listed)
+    for (finished, _), listed in zip(sweeps, live):
+        ours = [r for r in rows if int(r["scan"]) == finished.scan]
+        theirs = centres(listed)
+        assert len(ours) == len(theirs), (finished.scan, listed)
         for row, (x, y, r) in zip(ours, theirs):
             assert (float(row["x_m"]), float(row["y_m"]), float(row["radius_m"])) == pytest.approx((x, y, r), abs=0.006)
 
@@ -202,15 +245,17 @@ def test_the_mission_in_uplaybacks_order_gives_the_live_detections(full_run, war
 
     _, alog = full_run
     log = entries(alog)
-    live = centre_lists(log)
     inputs = [e for e in log if e.name.startswith(("NAV_", "SONAR_"))]
     delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
     sweeps, pipeline = pipeline_sweeps(delivered)
-    assert len(sweeps) - len(live) in (0, 1)  # same scans (the last may not have been published live)
+    everything = len(sweeps)
+    live, sweeps = heard_whole(log, sweeps)
+    assert len(pipeline_sweeps(log)[0]) == everything  # same scans as the log in time order
+    assert len(live) - len(sweeps) <= 1  # (the last may not have been published live)
     nav = {name: [(e.time, e.value) for e in log if e.name == name] for name in ("NAV_X", "NAV_Y", "NAV_HEADING")}
     errors = []
     for (finished, result), listed in zip(sweeps, live):
-        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        theirs = centres(listed)
         assert len(result.clusters) == len(theirs), (finished.scan, listed)
         for cluster, (x, y, _) in zip(result.clusters, theirs):
             errors.append(math.hypot(cluster.x_m - x, cluster.y_m - y))
@@ -256,7 +301,7 @@ def test_replay_in_uplaybacks_order_into_the_detector(full_run, tmp_path):
     replayed = replay_into_detector(alog, tmp_path, "--warp", str(warp), "--order", "uplayback")
     assert len(replayed) in (len(expected) - 1, len(expected))
     for listed, clusters in zip(replayed, expected):
-        theirs = [tuple(map(float, c.split(","))) for c in listed.split(":")] if listed else []
+        theirs = centres(listed)
         assert len(theirs) == len(clusters)
         for (x, y, r), c in zip(theirs, clusters):
             assert (x, y, r) == pytest.approx((c.x_m, c.y_m, c.radius_m), abs=0.011)

@@ -47,6 +47,7 @@ NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS nam
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
 PLAYER_SMOOTHING = 0     # see ArrivalOrder: 4 suits a log whose pings and nav came at steady rates
+MAX_HEAD_STEP_GRADS = 50  # longer steps between consecutive pings are a slew, not a scan
 BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
                   "TRANSMIT_ENABLE")
@@ -205,12 +206,18 @@ class ArrivalOrder:
         return min(candidates, key=self._head_motion)  # the first (newest first reversed) on a tie
 
     def _head_motion(self, entries: list[_Entry]) -> tuple[int, int]:
-        """How unlike a scanning head the pings' angles move: (turns and standstills, travel)."""
+        """How unlike a scanning head the pings' angles move: (turns and standstills, travel).
+
+        A step longer than :data:`MAX_HEAD_STEP_GRADS` is the head slewing to a new sector (the
+        first pings of a run), not scanning: it says nothing about the order either way.
+        """
         angles = self._last_angles + [self._angle(e.item) for e in entries if e.kind == PING]
         half = FULL_TURN // 2
         steps = [(b - a + half) % FULL_TURN - half for a, b in zip(angles, angles[1:])]
-        turns = sum(s == 0 or (p > 0) != (s > 0) for p, s in zip(steps, steps[1:]) if p != 0) + steps.count(0)
-        return turns, sum(map(abs, steps))
+        steps = [s if abs(s) <= MAX_HEAD_STEP_GRADS else None for s in steps]
+        turns = sum(s == 0 or (p > 0) != (s > 0) for p, s in zip(steps, steps[1:])
+                    if p and s is not None) + steps.count(0)
+        return turns, sum(abs(s) for s in steps if s is not None)
 
     @staticmethod
     def _slots(ordered: list[_Entry]) -> list[int]:
@@ -245,8 +252,9 @@ class SweepPipeline:
     origin : (lat, lon), optional
         Mission origin, for cluster latitudes and longitudes (:meth:`set_origin` changes it).
     clock : callable, optional
-        Seconds now, on the stamps' clock (``pymoos.time`` in an app); without it the newest
-        stamp seen is "now", which makes a run over a log deterministic.
+        Seconds now on a steady clock (``time.monotonic`` in an app: the waits are for mail in
+        transit, which a MOOS time warp does not speed up); without it the newest stamp seen is
+        "now", which makes a run over a log deterministic.
     nav_wait : float
         Longest a finished sweep waits for the nav after its last beam, clock seconds.
     player_tick : float

@@ -182,6 +182,16 @@ def test_a_players_batch_is_put_in_order_and_spread_over_its_tick():
     assert order.player
 
 
+def test_a_head_slew_before_a_players_batch_does_not_decide_its_order():
+    """The sonar's first ping is where its head was (350); the batch after it starts the sector."""
+    order = ArrivalOrder(tick=0.01, smoothing=0)
+    released = order.add(0.5, "ping", 350)
+    for angle in (154, 152, 150):  # newest first, one stamp
+        released += order.add(1.0, "ping", angle)
+    released += order.release()
+    assert [item for _, _, item in released] == [350, 150, 152, 154]
+
+
 @pytest.mark.parametrize("period", [0.0031, 0.0047, 0.0083])
 def test_a_players_entries_are_retimed_on_their_steady_rate(period):
     """Pings at a steady rate delivered per 10 ms tick, newest first, stamped on delivery: read off

@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from auvplume.detection.pipeline import ArrivalOrder, SweepPipeline, run_log
+from auvplume.detection.pipeline import ArrivalOrder, SweepPipeline, live_offset, run_log
 from auvplume.moos.alog import LogEntry, read_alog
 from auvplume.moos.player import uplayback_order
 
@@ -42,12 +42,14 @@ def parse(listed: str) -> list[tuple[float, float]]:
     return [tuple(map(float, c.split(",")[:2])) for c in listed.split(":")] if listed else []
 
 
-def compare(entries, live: list[str], make_order) -> tuple[int, int, list[float]]:
+def compare(entries, live: list[str], offset: int, make_order) -> tuple[int, int, list[float]]:
+    """Scans, sweeps with clusters, and the centre errors from the live detector's second sweep
+    on (its first may be partial; ``offset``: see ``live_offset``)."""
     pipeline = SweepPipeline()
     pipeline.order = make_order()
     results = [f.process() for f in run_log(pipeline, entries)]
     errors = []
-    for result, listed in zip(results, live):
+    for result, listed in zip(results[offset + 1:], live[1:]):
         theirs = parse(listed)
         if len(theirs) == len(result.clusters):
             errors += [math.hypot(c.x_m - x, c.y_m - y) for c, (x, y) in zip(result.clusters, theirs)]
@@ -68,15 +70,19 @@ def main() -> int:
     log = read_alog(alog, report=False).sorted_entries()
     live = [e.value for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"]
     inputs = [e for e in log if e.name.startswith(("NAV_", "SONAR_"))]
-    print(f"{alog}: live run {len(live)} scans, {sum(map(bool, live))} with clusters")
+    in_time_order = list(run_log(SweepPipeline(), inputs))
+    posted = [e.time for e in log if e.name == "PLUME_DETECTOR_NUM_SCANS"][:len(live)]
+    offset = live_offset(posted, [finished.time for finished in in_time_order])
+    print(f"{alog}: live run {len(live)} scans, {sum(map(bool, live))} with clusters; the log in time "
+          f"order {len(in_time_order)} scans, {offset} before the live detector's first")
     print(f"{'warp':>5} {'order':<13} {'scans':>6} {'with clusters':>14} {'median err m':>13} {'max err m':>10}")
     for warp in args.warps:
         delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
         for label, order in (("as delivered", lambda: AsDelivered()),
                              ("pipeline", lambda: ArrivalOrder(angle=lambda ping: ping.angle)),
                              ("smoothing 4", lambda: ArrivalOrder(angle=lambda ping: ping.angle, smoothing=4))):
-            scans, found, errors = compare(delivered, live, order)
-            same = scans in (len(live), len(live) + 1)
+            scans, found, errors = compare(delivered, live, offset, order)
+            same = scans == len(in_time_order)
             median = f"{statistics.median(errors):.3f}" if errors and same else "-"
             worst = f"{max(errors):.3f}" if errors and same else "-"
             print(f"{warp:>5g} {label:<13} {scans:>6} {found:>14} {median:>13} {worst:>10}")

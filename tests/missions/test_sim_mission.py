@@ -186,22 +186,14 @@ def assert_same_clusters(clusters, listed: str, tolerance: float = 0.005 + LOGGE
 
 
 def heard_whole(log, sweeps) -> tuple[list[str], list]:
-    """The live sweeps from the first the detector heard whole, and the pipeline's same sweeps
-    (``sweeps``: the pipeline's over the log in any delivery order, same scans by assumption).
+    """The live sweeps from the second (its first may be partial), and the same of ``sweeps``
+    (the pipeline's over the log in some delivery order, the same scans by assumption), matched by
+    :func:`~auvplume.detection.pipeline.live_offset` on the pipeline over the log as logged."""
+    from auvplume.detection.pipeline import live_offset
 
-    The log holds the pings from the sonar's first, but the detector hears them only once it has
-    started and registered, which under load can be a sweep or two later; its first sweep may be
-    partial. So the live sweeps are matched to the pipeline's from the second on: live sweep k
-    (1-based) is the pipeline's k + d, d the number of sweeps the pipeline has before the
-    detector's first. PLUME_DETECTOR_NUM_SCANS is posted once a sweep's last beam is in, so each
-    live post comes after its sweep ended; a post that lags further only makes d look larger,
-    so d is the smallest offset any post shows (read off the pipeline over the log as logged).
-    """
     live = centre_lists(log)
     posted = [e.time for e in log if e.name == "PLUME_DETECTOR_NUM_SCANS"][:len(live)]
-    ended = [finished.time for finished, _ in pipeline_sweeps(log)[0]]
-    offset = min(sum(1 for t in ended if t <= post) - k for k, post in enumerate(posted, start=1))
-    assert offset >= 0, "a live sweep was posted before the pipeline's same sweep ended"
+    offset = live_offset(posted, [finished.time for finished, _ in pipeline_sweeps(log)[0]])
     return live[1:], sweeps[offset + 1:offset + len(live)]
 
 

@@ -479,3 +479,26 @@ def run_log(pipeline: SweepPipeline, entries: Iterable, sonar_prefix: str = "SON
                 on_bad_entry(entry, exc)
         yield from pipeline.poll()
     yield from pipeline.flush()
+
+
+def live_offset(posted: Iterable[float], ended: Iterable[float]) -> int:
+    """How many of the pipeline's sweeps over a whole mission log came before the live detector's
+    first: live sweep k is the pipeline's sweep k + offset.
+
+    A log holds the pings from the sonar's first, but pPlumeDetector hears them only once it has
+    started and registered, under load a sweep or two later. ``posted`` are the log times of its
+    ``PLUME_DETECTOR_NUM_SCANS`` posts, ``ended`` the last-beam times of the pipeline's sweeps (in
+    scan order). A post comes once its sweep's last beam is in, so it counts every sweep up to its
+    own; one that lags further only counts more: the offset is the smallest any post shows. The
+    live detector's first sweep may be partial: compare from its second.
+
+    >>> live_offset(posted=[26.0, 30.5, 36.2], ended=[21.5, 25.9, 30.4, 35.0, 39.6])
+    1
+    """
+    ended = sorted(ended)
+    offsets = [sum(1 for t in ended if t <= post) - k for k, post in enumerate(posted, start=1)]
+    if not offsets:
+        raise ValueError("the log holds no PLUME_DETECTOR_NUM_SCANS post")
+    if min(offsets) < 0:
+        raise ValueError("a live sweep was posted before the pipeline's same sweep ended: not the same log")
+    return min(offsets)

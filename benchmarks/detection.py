@@ -30,11 +30,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
+import resource
 import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -63,7 +66,9 @@ TUNINGS = {  # name -> segmentation / clustering settings (the rest is Table 4.1
 METHODS = ("block", "dbscan")
 # DBSCAN costs 10-100x the block kernel per sweep (benchmarks/clustering.py), so it runs at the
 # thesis settings only, to keep the whole benchmark within 3 minutes on two cores.
-CONFIG_NAMES = ("block thesis", "dbscan thesis", "block spill", "block fine")
+# "alg1" is the thesis' Algorithm 1 alone, without the extended-return rejection that follows
+# clustering by default (auvplume.detection.clutter): what that stage removes, and costs
+CONFIG_NAMES = ("block thesis", "dbscan thesis", "block thesis alg1", "block spill", "block fine")
 # N of M sweeps, association gate (m)
 CONFIRMATIONS = ((1, 1, 1.0), (2, 3, 0.5), (2, 3, 1.0), (2, 3, 2.0), (3, 4, 0.5), (3, 4, 1.0),
                  (3, 5, 1.0), (4, 5, 0.5), (4, 5, 1.0), (4, 6, 1.0))
@@ -233,8 +238,9 @@ class SweepOutcome:
 def configs() -> dict[str, DetectorConfig]:
     out = {}
     for name in CONFIG_NAMES:
-        method, tuning = name.split()
-        out[name] = DetectorConfig(clustering_method=method, **TUNINGS[tuning])
+        method, tuning, *alg1 = name.split()
+        out[name] = DetectorConfig(clustering_method=method, reject_extended=not alg1,
+                                   **TUNINGS[tuning])
     return out
 
 
@@ -364,6 +370,22 @@ def confirmations(scenario: Scenario, sweeps: list[SweepOutcome], n: int, m: int
     return false, True, hit.confirmed_scan, math.hypot(hit.x - plume.x, hit.y - plume.y)
 
 
+def evaluate(scenario: Scenario, detector_configs: dict):
+    """One scenario: every configuration's sweeps, and their confirmations at every N of M."""
+    outcomes = run_scenario(scenario, detector_configs)
+    confirmed = {name: {(n, m, gate): confirmations(scenario, sweeps, n, m, gate)
+                        for n, m, gate in CONFIRMATIONS} for name, sweeps in outcomes.items()}
+    return outcomes, confirmed
+
+
+def run_all(scenarios: list, detector_configs: dict, jobs: int) -> list:
+    """:func:`evaluate` for every scenario, in order, on ``jobs`` processes (1: in this one)."""
+    if jobs <= 1:
+        return [evaluate(s, detector_configs) for s in scenarios]
+    with multiprocessing.get_context("fork").Pool(jobs) as pool:
+        return pool.map(partial(evaluate, detector_configs=detector_configs), scenarios, chunksize=1)
+
+
 # -- the real recordings -------------------------------------------------------------------------
 
 REAL_LOGS = [  # (file, settings the detector README recommends, sector, what to look for)
@@ -427,6 +449,11 @@ def real_recordings(out) -> list[str]:
                     f"  pool target: found in 0 of {len(complete)} complete sweeps")
                 if found < len(complete):
                     misses.append(f"{relative} {method}: pool target in {found}/{len(complete)}")
+            rejected = [f"{c.sonar_range_m:.2f} m at {c.device_angle} grads ({why})"
+                        for r in results for c, why in r.rejected]
+            out(f"  rejected as extended returns: {len(rejected)}"
+                + (": " + "; ".join(rejected[:6]) + (" ..." if len(rejected) > 6 else "")
+                   if rejected else ""))
             confirmed = tracker.confirmed
             out(f"  confirmed ({tracker.config.confirm_hits} of {tracker.config.window}): "
                 + ("; ".join(f"({p.x:.2f}, {p.y:.2f}) r {p.radius:.2f} m, {p.sightings} sightings, "
@@ -455,6 +482,8 @@ def main(argv=None) -> int:
     p.add_argument("--clutter", type=int, default=12, help="scenarios per clutter kind (default %(default)s)")
     p.add_argument("--seed", type=int, default=13)
     p.add_argument("--quick", action="store_true", help="a quarter of the scenarios")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="processes to run the scenarios on (default: one per CPU, %(default)s)")
     args = p.parse_args(argv)
     if args.quick:
         args.scenarios, args.clutter = max(1, args.scenarios // 4), max(1, args.clutter // 4)
@@ -464,13 +493,19 @@ def main(argv=None) -> int:
     names = list(detector_configs)
     started = time.perf_counter()
 
+    # every scenario is drawn here, in order, then run on ``--jobs`` processes: the figures do
+    # not depend on how many (each scene carries its own seed), only the times do
+    plume_scenarios = [plume_scenario(rng) for _ in range(args.scenarios)]
+    clutter_scenarios = [(kind, clutter_scenario(rng, kind))
+                         for kind in CLUTTER_KINDS for _ in range(args.clutter)]
+    results = run_all(plume_scenarios + [s for _, s in clutter_scenarios], detector_configs,
+                      args.jobs)
+
     # group -> config -> Score
     plume_scores = defaultdict(lambda: defaultdict(Score))
     confirm = defaultdict(lambda: defaultdict(list))  # (config, N, M) -> key -> values
     not_in_view = 0
-    for _ in range(args.scenarios):
-        scenario = plume_scenario(rng)
-        outcomes = run_scenario(scenario, detector_configs)
+    for scenario, (outcomes, confirmed) in zip(plume_scenarios, results):
         for name, sweeps in outcomes.items():
             counted = 0
             for outcome in sweeps:
@@ -493,8 +528,7 @@ def main(argv=None) -> int:
                 for g in groups:
                     plume_scores[g][name].add(s)
             if counted >= 4:  # enough looks for every N of M below to be possible
-                for n, m, gate in CONFIRMATIONS:
-                    false, hit, at, err = confirmations(scenario, sweeps, n, m, gate)
+                for (n, m, gate), (false, hit, at, err) in confirmed[name].items():
                     key = confirm[(name, n, m, gate)]
                     key["plume false"].append(false)
                     key["plume sweeps"].append(len(sweeps))
@@ -502,47 +536,45 @@ def main(argv=None) -> int:
                     if hit:
                         key["at"].append(at)
                         key["err"].append(err)
-    plume_secs = time.perf_counter() - started
 
     clutter_scores = defaultdict(lambda: defaultdict(Score))
-    for kind in CLUTTER_KINDS:
-        for _ in range(args.clutter):
-            scenario = clutter_scenario(rng, kind)
-            outcomes = run_scenario(scenario, detector_configs)
-            for name, sweeps in outcomes.items():
-                for outcome in sweeps:
-                    s = Score(1, 0, [], len(outcome.clusters), [outcome.secs])
-                    mild = scenario.gain <= 1 and scenario.range_m <= 30
-                    for g in (kind, "all clutter", f"range setting {scenario.range_m:g} m",
-                              f"gain {scenario.gain}", "gain<=1 <=30m" if mild else "gain 2 or 50m",
-                              "still" if scenario.speed < 0.3 and not scenario.turn_rate else "moving"):
-                        clutter_scores[g][name].add(s)
-                for n, m, gate in CONFIRMATIONS:
-                    false, _, _, _ = confirmations(scenario, sweeps, n, m, gate)
-                    key = confirm[(name, n, m, gate)]
-                    key[f"clutter {kind}"].append(false)
-                    key["clutter"].append(false)
-                    key["clutter sweeps"].append(len(sweeps))
+    for (kind, scenario), (outcomes, confirmed) in zip(clutter_scenarios,
+                                                       results[len(plume_scenarios):]):
+        for name, sweeps in outcomes.items():
+            for outcome in sweeps:
+                s = Score(1, 0, [], len(outcome.clusters), [outcome.secs])
+                mild = scenario.gain <= 1 and scenario.range_m <= 30
+                for g in (kind, "all clutter", f"range setting {scenario.range_m:g} m",
+                          f"gain {scenario.gain}", "gain<=1 <=30m" if mild else "gain 2 or 50m",
+                          "still" if scenario.speed < 0.3 and not scenario.turn_rate else "moving"):
+                    clutter_scores[g][name].add(s)
+            for (n, m, gate), (false, _, _, _) in confirmed[name].items():
+                key = confirm[(name, n, m, gate)]
+                key[f"clutter {kind}"].append(false)
+                key["clutter"].append(false)
+                key["clutter sweeps"].append(len(sweeps))
     total_secs = time.perf_counter() - started
 
-    cpu = time.process_time()
+    cpu = time.process_time() + sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2])
     out(f"detection benchmark: {args.scenarios} plume scenarios x {PLUME_SWEEPS} sweeps, {args.clutter} "
         f"clutter scenarios x {CLUTTER_SWEEPS} sweeps per kind, seed {args.seed}; {total_secs:.0f} s "
-        f"({plume_secs:.0f} s plume scenes), {cpu:.0f} s of CPU; load average {os.getloadavg()[0]:.1f}")
+        f"wall on {args.jobs} process(es), {cpu:.0f} s of CPU in all; load average "
+        f"{os.getloadavg()[0]:.1f}")
     out("settings: " + "; ".join(f"{t}: threshold {v['segmentation_threshold_percent']:g} %, block "
                                   f"{v['block_width_m']:g} m, fill {v['min_fill_percent']:g} %"
                                   for t, v in TUNINGS.items()) + "; noise range 2 m, 400 px")
     out("found = sweeps with a cluster centre within max(1 m, radius) of the plume; med/p90 = centre "
         "error of those (m, local frame); false = clusters > radius + 1 m from it, per sweep; ms = "
         f"median Detector.process per sweep. Sweeps that never looked at the plume: {not_in_view}")
-    for chunk in (names[:2], names[2:]):
+    chunks = [names[i:i + 2] for i in range(0, len(names), 2)]
+    for chunk in chunks:
         rows = [(g, plume_scores[g]) for g in
                 ["all"] + [f"range {b}" for b in RANGE_BANDS] + ["range over 50"]
                 + [f"speed {b}" for b in SPEED_BANDS] + [f"radius {b}" for b in RADIUS_BANDS]
                 + ["straight", "turning", "gain 0", "gain 1", "gain 2",
                    "SEEP <=30m <=1.5", "SEEP echo>=0.4", "SEEP echo<0.4"]]
         table(out, "plume scenes", rows, chunk)
-    for chunk in (names[:2], names[2:]):
+    for chunk in chunks:
         rows = [(k, clutter_scores[k]) for k in CLUTTER_KINDS + ("all clutter",)
                 + tuple(f"range setting {r:g} m" for r in RANGE_SETTINGS)
                 + ("gain 0", "gain 1", "gain 2", "gain<=1 <=30m", "gain 2 or 50m", "still", "moving")]

@@ -117,6 +117,9 @@ class PlumeDetector(MOOSApp):
               lo=0, hi=100),
         Param("clustering_method", "string", "block", "block (the thesis' block clustering) or dbscan",
               choices=("block", "dbscan")),
+        Param("reject_extended", "bool", True, "Drop clusters that are extended returns (seabed, "
+              "surface, wall, ring-down: a line or arc across the beams, not a blob); false gives "
+              "the thesis' Algorithm 1 clusters"),
         Param("sonar_bow_angle", "double", 200.0, "Device angle (gradians) that points at the bow; "
               "200 when the head is mounted with 0 aft", lo=0, hi=399.999),
         Param("sonar_clockwise", "bool", True, "Device angles increase clockwise seen from above"),
@@ -191,6 +194,7 @@ class PlumeDetector(MOOSApp):
             instrument_offset_x_m=self.param("instrument_offset_x"),
             instrument_offset_y_m=self.param("instrument_offset_y"),
             clustering_method=self.param("clustering_method"),
+            reject_extended=self.param("reject_extended"),
             mount=SonarMount(bow_angle_grads=self.param("sonar_bow_angle"),
                              clockwise=self.param("sonar_clockwise")),
         )

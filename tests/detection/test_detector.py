@@ -228,10 +228,15 @@ def test_sweeps_clusters_sorted_largest_first_and_images():
 def test_the_noise_range_is_gated_and_dbscan_can_be_chosen():
     ringdown = [(0, 399, 0, 100)]  # 0.42 m of saturated samples on every beam
     for noise, expect in [(0.5, 0), (0.0, 1)]:
-        detector = Detector(config(noise_range_m=noise))
+        detector = Detector(config(noise_range_m=noise, reject_extended=False))
         detector.set_sector(150, 250)
         (result,) = run(detector, sweep_pings(range(150, 251), ringdown))
         assert len(result.clusters) == expect
+    # past the noise range, the ring-down band is an extended return: rejected by default
+    detector = Detector(config(noise_range_m=0.0))
+    detector.set_sector(150, 250)
+    (result,) = run(detector, sweep_pings(range(150, 251), ringdown))
+    assert result.clusters == [] and [why for _, why in result.rejected] == ["sector"]
     db = Detector(config(clustering_method="dbscan"))
     db.set_sector(150, 250)
     (result,) = run(db, sweep_pings(range(150, 251), [(190, 200, 560, 640)]))
@@ -359,7 +364,7 @@ def test_turning_beam_starts_the_next_sweep_without_limits():
                                  dict(image_width_px=4), dict(image_width_px=400.0),
                                  dict(range_m=0), dict(speed_of_sound=float("nan")),
                                  dict(clustering_method="kmeans"), dict(mount=200),
-                                 dict(instrument_offset_x_m=float("inf"))])
+                                 dict(instrument_offset_x_m=float("inf")), dict(reject_extended=1)])
 def test_config_validation(bad):
     with pytest.raises(ValueError, match="DetectorConfig." + next(iter(bad))):
         DetectorConfig(**bad)
@@ -371,3 +376,24 @@ def test_thesis_defaults():
             c.image_width_px, c.instrument_offset_x_m, c.range_m, c.clustering_method) == (
         30.0, 1.0, 30.0, 2.0, 400, 3.0, 15.0, "block")
     assert c.mount == SonarMount(200.0, True)
+
+
+def test_extended_returns_are_rejected_and_a_plume_beside_them_is_kept():
+    """A ring across the sector (the seabed, cut in three by speckle), a line across the beams
+    (a wall) and a blob (a plume): only the blob is a cluster; without the stage all are."""
+    ring = [(150, 168, 900, 960), (176, 219, 900, 960), (227, 250, 900, 960)]  # 3.75-4 m
+    wall = [(a, a, 300 + 12 * (a - 150), 330 + 12 * (a - 150)) for a in range(150, 186)]
+    plume = [(195, 205, 500, 620)]         # 2.1-2.6 m, 10 grads
+    pings = [FakePing(a, beam(a, ring + plume + wall)) for a in range(150, 251)]
+    kept = Detector(config())
+    kept.set_sector(150, 250)
+    (result,) = run(kept, pings)
+    assert len(result.clusters) == 1
+    assert abs(result.clusters[0].sonar_range_m - 2.35) < 0.1
+    assert abs(result.clusters[0].device_angle - 200) <= 1
+    reasons = {round(c.sonar_range_m): why for c, why in result.rejected}
+    assert len(result.rejected) == 4 and set(reasons.values()) <= {"continues", "thin"}
+    thesis = Detector(config(reject_extended=False))
+    thesis.set_sector(150, 250)
+    (result,) = run(thesis, pings)
+    assert len(result.clusters) == 5 and result.rejected == []

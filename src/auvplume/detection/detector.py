@@ -2,8 +2,10 @@
 
 Per ping (cheap, :meth:`Detector.add_ping`): range-gating (Eq. 3.1-3.2) and segmentation,
 stored by device angle with the navigation at that moment. Per sweep (heavy,
-:meth:`Detector.process`, thread-safe): grid conversion, clustering and georeferencing of a
-snapshot, so a MOOS app can process one sweep on a worker thread while pings keep arriving.
+:meth:`Detector.process`, thread-safe): grid conversion, clustering, the rejection of extended
+returns (seabed, surface, walls, ring-down: :mod:`auvplume.detection.clutter`, not in the thesis;
+``reject_extended=False`` leaves it out) and georeferencing of a snapshot, so a MOOS app can
+process one sweep on a worker thread while pings keep arriving.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auvplume.detection.clustering import METHODS, ClusterResult, cluster
+from auvplume.detection.clutter import extended_returns
 from auvplume.detection.geometry import (
     FULL_TURN,
     NavState,
@@ -52,6 +55,9 @@ class DetectorConfig:
         m/s, for a ping's range from its sample period (Eq. 3.2).
     clustering_method : {"block", "dbscan"}
     mount : SonarMount
+    reject_extended : bool
+        Drop clusters that are extended returns (seabed, surface, walls, ring-down), the stage
+        after clustering in :mod:`auvplume.detection.clutter`; False gives the thesis' clusters.
     """
 
     segmentation_threshold_percent: float = 30.0
@@ -65,6 +71,7 @@ class DetectorConfig:
     speed_of_sound: float = 1500.0
     clustering_method: str = "block"
     mount: SonarMount = SonarMount()
+    reject_extended: bool = True
 
     def __post_init__(self):
         def need(ok, name, what):
@@ -86,6 +93,7 @@ class DetectorConfig:
              and self.image_width_px >= 8, "image_width_px", "a whole number of pixels >= 8")
         need(self.clustering_method in METHODS, "clustering_method", f"one of {', '.join(METHODS)}")
         need(isinstance(self.mount, SonarMount), "mount", "a SonarMount")
+        need(isinstance(self.reject_extended, bool), "reject_extended", "True or False")
 
 
 @dataclass(frozen=True)
@@ -176,6 +184,9 @@ class SweepResult:
     scan_index : int
     clusters : list of Cluster
         Sorted by radius, largest first.
+    rejected : list of (Cluster, str)
+        Clusters dropped as extended returns, with the reason
+        (:func:`~auvplume.detection.clutter.extended_returns`); empty when that stage is off.
     cluster_result : ClusterResult
         The clustering images, on the grid.
     grid : ndarray of uint8
@@ -199,6 +210,7 @@ class SweepResult:
     total_secs: float
     range_m: float = math.nan
     complete: bool = True
+    rejected: list = field(default_factory=list)
     _intensity_grid: object = field(default=None, repr=False, compare=False)
 
     @property
@@ -430,7 +442,7 @@ class Detector:
         return source
 
     def process(self, sweep: Sweep) -> SweepResult:
-        """Grid, cluster and georeference a sweep (thesis steps 3-5)."""
+        """Grid, cluster, reject extended returns and georeference a sweep (thesis steps 3-5)."""
         started = time.perf_counter()
         config = self.config
         width = config.image_width_px
@@ -454,9 +466,16 @@ class Detector:
                          config.clustering_method)
         clustering_secs = time.perf_counter() - clustering_started
 
-        clusters = [self._georeference(sweep, source, row, col, radius)
-                    for (row, col), radius in zip(result.centers, result.radii)]
+        found = [self._georeference(sweep, source, row, col, radius)
+                 for (row, col), radius in zip(result.centers, result.radii)]
+        reasons = [None] * len(found)
+        if config.reject_extended:
+            reasons = extended_returns(sweep.segmented, sweep.present, source, result.clusters,
+                                       result.num_clusters, sweep.range_m, config.noise_range_m,
+                                       sweep.num_steps, config.mount)
+        clusters = [c for c, why in zip(found, reasons) if why is None]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)
+        rejected = [(c, why) for c, why in zip(found, reasons) if why is not None]
         return SweepResult(
             scan_index=sweep.scan_index,
             clusters=clusters,
@@ -467,6 +486,7 @@ class Detector:
             total_secs=time.perf_counter() - started,
             range_m=sweep.range_m,
             complete=sweep.complete,
+            rejected=rejected,
             _intensity_grid=intensity_grid,
         )
 

@@ -81,6 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                    default=defaults.speed_of_sound, help="m/s (default: %(default)s)")
     g.add_argument("--method", dest="clustering_method", choices=METHODS,
                    default=defaults.clustering_method, help="clustering method (default: %(default)s)")
+    g.add_argument("--keep-extended", action="store_true",
+                   help="keep clusters that are extended returns (seabed, surface, walls, "
+                        "ring-down), as the thesis' Algorithm 1 does")
     g.add_argument("--bow-angle", type=float, metavar="GRADS", default=defaults.mount.bow_angle_grads,
                    help="device angle pointing at the bow, gradians (default: %(default)s)")
     g.add_argument("--counterclockwise", action="store_true",
@@ -119,6 +122,7 @@ def _config_from(args) -> DetectorConfig:
         range_m=args.range_m,
         speed_of_sound=args.speed_of_sound,
         clustering_method=args.clustering_method,
+        reject_extended=not args.keep_extended,
         mount=SonarMount(args.bow_angle, clockwise=not args.counterclockwise),
     )
 

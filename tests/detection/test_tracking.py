@@ -88,6 +88,6 @@ def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
     ({"window": 2.5}, "window"),
 ])
 def test_bad_configuration_names_the_field(kwargs, word):
-    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (4, 5)  # benchmarks/detection.py
+    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (3, 4)  # benchmarks/detection.py
     with pytest.raises(ValueError, match=word):
         TrackerConfig(**kwargs)

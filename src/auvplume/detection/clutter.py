@@ -41,20 +41,78 @@ BEAM_WIDTH_GRADS = 2.2     # the Ping360's 2 degree horizontal beam
 GUARD_GRADS = 3            # beyond the beam's own spread, plus the step, before "beside it"
 BESIDE_GRADS = 8           # how far beside it to look
 SHIFT_PER_M = 0.3          # how far in range a wall may run across those beams, per metre of range
+CORE_EXTENT = 3.0          # a core's beams reach this many times deeper than the cluster's median
+
+
+class _Beams:
+    """The sweep's segmented beams as running counts, to measure any range window of any beam."""
+
+    def __init__(self, segmented, present, range_m, noise_range_m, num_steps):
+        self.n = n = segmented.shape[1]
+        self.received = np.flatnonzero(present)
+        self.counts = np.zeros((FULL_TURN, n + 1), np.int32)
+        self.counts[self.received, 1:] = np.cumsum(segmented[self.received], axis=1)
+        self.first_sample = min(n - 1, int(noise_range_m / range_m * n))
+        self.metres_per_sample = range_m / n
+        self.num_steps = num_steps
+
+    def verdict(self, beams: np.ndarray, samples: np.ndarray):
+        """Why the pixels (their beams and samples, sorted by beam then sample) are an extended
+        return, or None; and the median radial extent per beam, in samples."""
+        own, first = np.unique(beams, return_index=True)
+        last = np.r_[first[1:], len(beams)] - 1
+        extent = samples[last] - samples[first] + 1
+        thick = float(np.median(extent))
+        lo, hi = int(samples.min()), int(samples.max())
+        counts, n = self.counts, self.n
+        density = float(np.mean((counts[own, hi + 1] - counts[own, lo]) / (hi - lo + 1)))
+        if density <= 0:
+            return None, own, extent, thick
+        steps = self.num_steps
+        gaps = np.diff(np.r_[own, own[0] + FULL_TURN])
+        span = FULL_TURN - int(gaps.max()) + steps if len(own) > 1 else steps
+        mean_range = float(np.mean(samples)) * self.metres_per_sample
+        arc = max(0.0, span - steps - BEAM_WIDTH_GRADS) / GRADS_PER_RAD * mean_range
+        ratio = arc / (thick * self.metres_per_sample)
+        received = self.received
+        distance = np.abs((received[:, None] - own[None, :] + FULL_TURN // 2) % FULL_TURN
+                          - FULL_TURN // 2).min(axis=1)
+        guard = steps + GUARD_GRADS
+        beside = received[(distance > guard) & (distance <= guard + BESIDE_GRADS)]
+        window = max(2, int(round(thick)))
+        shift = int(SHIFT_PER_M * mean_range / self.metres_per_sample) + (hi - lo)
+        a, z = max(self.first_sample, lo - shift), min(n - window, hi + shift)
+        if len(beside) and z >= a:
+            positions = np.arange(a, z + 1)
+            windows = counts[beside][:, positions + window] - counts[beside][:, positions]
+            if float(np.median(windows.max(axis=1))) / window >= CONTINUATION * density:
+                return "continues", own, extent, thick
+        if len(own) >= SECTOR_SHARE * len(received) and ratio >= SECTOR_RATIO:
+            return "sector", own, extent, thick
+        if ratio >= THIN_RATIO:
+            return "thin", own, extent, thick
+        return None, own, extent, thick
 
 
 def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndarray,
                      clusters: np.ndarray, num_clusters: int, range_m: float, noise_range_m: float,
-                     num_steps: int, mount) -> list:
+                     num_steps: int, mount) -> tuple[list, dict]:
     """For each cluster (label 1..num_clusters of the grid image ``clusters``), the reason it is
-    an extended return (``"continues"``, ``"thin"``, ``"sector"``), or None for a plume-like one.
+    an extended return (``"continues"``, ``"thin"``, ``"sector"``), or None for a plume-like
+    one; and for the rejected clusters that hold a plume-like core, the core's centre (row,
+    column) and radius in pixels, by cluster index.
+
+    A plume that touches a boundary (a seep rising through the seabed ring, one just beyond the
+    ring-down) is clustered with it. Its beams are then much deeper in range than the boundary's:
+    the *core* is the cluster's pixels in the beams at least ``CORE_EXTENT`` times its median
+    radial extent, kept when it passes the same tests on its own.
 
     ``segmented`` (400, n) and ``present`` are the sweep's beams, ``source`` the beam standing
     for each device angle (-1: none), as :meth:`Detector.process` grids them.
     """
-    reasons = [None] * num_clusters
+    reasons, cores = [None] * num_clusters, {}
     if num_clusters == 0:
-        return reasons
+        return reasons, cores
     n = segmented.shape[1]
     width = clusters.shape[1]
     rows, cols = np.nonzero(clusters)
@@ -65,49 +123,24 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
     bearing = np.round(np.arctan2(starboard, forward) * GRADS_PER_RAD).astype(np.int64) % FULL_TURN
     beams = source[mount.device_angle(bearing) % FULL_TURN]
     keep = beams >= 0
-    labels, samples, beams = labels[keep], samples[keep], beams[keep]
-
-    received = np.flatnonzero(present)
-    counts = np.zeros((FULL_TURN, n + 1), np.int32)
-    counts[received, 1:] = np.cumsum(segmented[received], axis=1)
-    s_noise = min(n - 1, int(noise_range_m / range_m * n))
-    metres_per_sample = range_m / n
-
-    order = np.lexsort((samples, beams, labels))
-    labels, beams, samples = labels[order], beams[order], samples[order]
+    order = np.lexsort((samples[keep], beams[keep], labels[keep]))
+    rows, cols, labels, samples, beams = (v[keep][order] for v in (rows, cols, labels, samples, beams))
+    sweep = _Beams(segmented, present, range_m, noise_range_m, num_steps)
     starts = np.searchsorted(labels, np.arange(num_clusters + 1))
     for i in range(num_clusters):
-        b, s = beams[starts[i]:starts[i + 1]], samples[starts[i]:starts[i + 1]]
-        if len(b) == 0:
+        part = slice(starts[i], starts[i + 1])
+        if part.start == part.stop:
             continue
-        own, first = np.unique(b, return_index=True)
-        last = np.r_[first[1:], len(b)] - 1
-        thick = float(np.median(s[last] - s[first] + 1))  # samples sorted within each beam
-        lo, hi = int(s.min()), int(s.max())
-        density = float(np.mean((counts[own, hi + 1] - counts[own, lo]) / (hi - lo + 1)))
-        if density <= 0:
+        reason, own, extent, thick = sweep.verdict(beams[part], samples[part])
+        reasons[i] = reason
+        if reason is None:
             continue
-        # angular span of its beams, around the circle, and its length along the arc
-        gaps = np.diff(np.r_[own, own[0] + FULL_TURN])
-        span = FULL_TURN - int(gaps.max()) + num_steps if len(own) > 1 else num_steps
-        mean_range = float(np.mean(s)) * metres_per_sample
-        arc = max(0.0, span - num_steps - BEAM_WIDTH_GRADS) / GRADS_PER_RAD * mean_range
-        ratio = arc / (thick * metres_per_sample)
-        distance = np.abs((received[:, None] - own[None, :] + FULL_TURN // 2) % FULL_TURN
-                          - FULL_TURN // 2).min(axis=1)
-        guard = num_steps + GUARD_GRADS
-        beside = received[(distance > guard) & (distance <= guard + BESIDE_GRADS)]
-        window = max(2, int(round(thick)))
-        shift = int(SHIFT_PER_M * mean_range / metres_per_sample) + (hi - lo)
-        a, z = max(s_noise, lo - shift), min(n - window, hi + shift)
-        if len(beside) and z >= a:
-            positions = np.arange(a, z + 1)
-            windows = counts[beside][:, positions + window] - counts[beside][:, positions]
-            if float(np.median(windows.max(axis=1))) / window >= CONTINUATION * density:
-                reasons[i] = "continues"
-                continue
-        if len(own) >= SECTOR_SHARE * len(received) and ratio >= SECTOR_RATIO:
-            reasons[i] = "sector"
-        elif ratio >= THIN_RATIO:
-            reasons[i] = "thin"
-    return reasons
+        deep = own[extent >= CORE_EXTENT * thick]
+        if not 2 <= len(deep) <= len(own) // 2:
+            continue
+        inside = np.isin(beams[part], deep)
+        if sweep.verdict(beams[part][inside], samples[part][inside])[0] is None:
+            r, k = rows[part][inside].astype(float), cols[part][inside].astype(float)
+            centre = (r.mean(), k.mean())
+            cores[i] = (*centre, float(np.sqrt(((r - centre[0]) ** 2 + (k - centre[1]) ** 2).max())))
+    return reasons, cores

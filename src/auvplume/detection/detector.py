@@ -186,7 +186,8 @@ class SweepResult:
         Sorted by radius, largest first.
     rejected : list of (Cluster, str)
         Clusters dropped as extended returns, with the reason
-        (:func:`~auvplume.detection.clutter.extended_returns`); empty when that stage is off.
+        (:func:`~auvplume.detection.clutter.extended_returns`; "... (core kept)" when the
+        plume-like core of one is in ``clusters`` instead); empty when that stage is off.
     cluster_result : ClusterResult
         The clustering images, on the grid.
     grid : ndarray of uint8
@@ -468,14 +469,16 @@ class Detector:
 
         found = [self._georeference(sweep, source, row, col, radius)
                  for (row, col), radius in zip(result.centers, result.radii)]
-        reasons = [None] * len(found)
+        reasons, cores = [None] * len(found), {}
         if config.reject_extended:
-            reasons = extended_returns(sweep.segmented, sweep.present, source, result.clusters,
-                                       result.num_clusters, sweep.range_m, config.noise_range_m,
-                                       sweep.num_steps, config.mount)
+            reasons, cores = extended_returns(
+                sweep.segmented, sweep.present, source, result.clusters, result.num_clusters,
+                sweep.range_m, config.noise_range_m, sweep.num_steps, config.mount)
         clusters = [c for c, why in zip(found, reasons) if why is None]
+        clusters += [self._georeference(sweep, source, *core) for core in cores.values()]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)
-        rejected = [(c, why) for c, why in zip(found, reasons) if why is not None]
+        rejected = [(c, why + (" (core kept)" if i in cores else "")) for i, (c, why)
+                    in enumerate(zip(found, reasons)) if why is not None]
         return SweepResult(
             scan_index=sweep.scan_index,
             clusters=clusters,

@@ -36,10 +36,12 @@ import numpy as np
 class TrackerConfig:
     """How sightings become confirmed plumes.
 
-    The defaults are ``benchmarks/detection.py``'s: at the thesis' settings (block clustering),
-    4 of 5 sweeps within 1 m confirm 83 % of the plumes seen in 4 or more sweeps (centre error
-    median 0.09 m, p90 0.29 m) while clutter-only scenes give 0.006 confirmed false plumes per
-    sweep; 2 of 3 confirms 89 % but 0.30 false per sweep, 3 of 4 85 % and 0.037.
+    The defaults are ``benchmarks/detection.py``'s: at the thesis' settings (block clustering,
+    extended returns rejected), 3 of 4 sweeps within 1 m confirm 81-86 % of the plumes seen in 4
+    or more sweeps (refined centre error median 0.07-0.09 m, p90 0.25-0.26 m; seeds 13 and 7)
+    while clutter-only scenes give 0.000-0.002 confirmed false plumes per sweep; 4 of 5 confirms
+    77-81 %, one sweep later, for 0.000; 2 of 3 86-91 % but 0.005-0.007 false per sweep. A 0.5 m
+    gate confirms fewer plumes (81-84 % at 3 of 4) and no fewer false ones.
 
     Attributes
     ----------
@@ -53,8 +55,8 @@ class TrackerConfig:
         Tracks kept at most; the least recently seen go first.
     """
 
-    confirm_hits: int = 4
-    window: int = 5
+    confirm_hits: int = 3
+    window: int = 4
     gate_m: float = 1.0
     min_sigma_m: float = 0.3
     max_tracks: int = 200

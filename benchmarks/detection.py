@@ -15,14 +15,18 @@ scenarios, and measures what the thesis could not (ch. 4.3, 5):
   cluster there is false.
 
 Every ping of a scenario is fed to each detector configuration (both clustering methods at the
-thesis' Table 4.1 settings, block clustering at two other tunings), each beam with the vehicle's pose at its own
+thesis' Table 4.1 settings, block clustering at two other tunings and, as ``alg1``, at the
+thesis' settings without the extended-return rejection), each beam with the vehicle's pose at its own
 ping time (the pose pPlumeDetector interpolates), and every configuration's clusters go through
 the cross-sweep confirmation (``auvplume.detection.tracking``) at several N-of-M settings.
 Ping timing is the device's (``auvplume.ping360.sim.Timing``: motor step, listening time, 30 ms).
 Then the real recordings under ``../shared/data/ping360`` with the settings the detector README
 recommends for them.
 
-    python benchmarks/detection.py [--scenarios N] [--clutter N] [--seed S] [--quick]
+    python benchmarks/detection.py [--scenarios N] [--clutter N] [--seed S] [--quick] [--jobs N]
+
+The scenarios are drawn in order and then run on ``--jobs`` processes (default: one per CPU);
+every scene has its own seed, so the figures do not depend on the number of processes.
 
 It exits 1 when a done-when figure of issue 13 is missed (the table says which).
 """

@@ -66,12 +66,27 @@ def _tail(path: Path, lines: int = 40) -> str:
         return "(no log)"
 
 
-class Process:
-    """A subprocess started by ``run_process``: its Popen, log file and output so far."""
+def _remove_log(path: Path) -> str:
+    """Remove a temporary log; what it held."""
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        text = ""
+    with contextlib.suppress(OSError):
+        path.unlink()
+    return text
 
-    def __init__(self, cmd, log_path: Path, env=None, cwd=None):
+
+class Process:
+    """A subprocess started by ``run_process``: its Popen, log file and output so far.
+
+    A ``temporary`` log is removed when the process is stopped; its output stays readable."""
+
+    def __init__(self, cmd, log_path: Path, env=None, cwd=None, temporary: bool = False):
         self.cmd = [str(c) for c in cmd]
         self.log_path = Path(log_path)
+        self.temporary = temporary
+        self._final_output: str | None = None
         self._log = open(self.log_path, "ab")
         self.popen = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, env=env, cwd=cwd, start_new_session=True)
@@ -84,6 +99,8 @@ class Process:
         return self.popen.poll() is None
 
     def output(self) -> str:
+        if self._final_output is not None:
+            return self._final_output
         self._log.flush()
         return self.log_path.read_text(errors="replace")
 
@@ -124,6 +141,8 @@ class Process:
         with contextlib.suppress(ProcessLookupError, PermissionError):
             os.killpg(self.popen.pid, signal.SIGKILL)
         self._log.close()
+        if self.temporary and self._final_output is None:
+            self._final_output = _remove_log(self.log_path)
         return self.popen.returncode
 
     def kill(self) -> None:
@@ -135,10 +154,11 @@ class Process:
 @contextlib.contextmanager
 def run_process(cmd: Iterable, *, log_path=None, env=None, cwd=None, grace: float = 3.0):
     """Run ``cmd`` for the duration of the ``with`` block; output goes to ``log_path``."""
-    if log_path is None:
+    temporary = log_path is None
+    if temporary:
         fd, log_path = tempfile.mkstemp(prefix="auvplume-", suffix=".log")
         os.close(fd)
-    proc = Process(list(cmd), Path(log_path), env=env, cwd=cwd)
+    proc = Process(list(cmd), Path(log_path), env=env, cwd=cwd, temporary=temporary)
     try:
         yield proc
     finally:
@@ -174,11 +194,13 @@ class MoosDB:
         self.args = [str(a) for a in args]
         self.lifetime = lifetime
         self.startup_timeout = startup_timeout
-        if log_path is None:
+        self._temporary_log = log_path is None  # removed on leaving the ``with`` block
+        if self._temporary_log:
             fd, log_path = tempfile.mkstemp(prefix=f"moosdb-{self.port}-", suffix=".log")
             os.close(fd)
         self.log_path = Path(log_path)
         self.process: Process | None = None
+        self._final_output: str | None = None
 
     def command(self) -> list[str]:
         real = os.environ.get("AUVPLUME_MOOSDB")
@@ -219,6 +241,8 @@ class MoosDB:
             self.process.stop()
 
     def output(self) -> str:
+        if self._final_output is not None:
+            return self._final_output
         return self.process.output() if self.process else ""
 
     def __enter__(self) -> "MoosDB":
@@ -226,6 +250,8 @@ class MoosDB:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+        if self._temporary_log:
+            self._final_output = _remove_log(self.log_path)
 
 
 class Watcher:

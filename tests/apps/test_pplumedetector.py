@@ -567,7 +567,7 @@ def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
     scan = SectorScan(150, 250, 1)
     angles = [next(scan) for _ in range(201)]
     pings = list(sim_pings(scene, vehicle_poses(len(angles)), angles))
-    db = MoosDB().start()
+    db = MoosDB(log_path=tmp_path / "db.log").start()
     try:
         with start(tmp_path, db, save_images="false") as app:
             with Watcher(db.port, subscribe=OUTPUTS) as client:

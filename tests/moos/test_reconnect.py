@@ -77,7 +77,7 @@ class Subscriber:
 def test_db_killed_and_restarted(tmp_path):
     script = tmp_path / "relay.py"
     script.write_text(RELAY_APP)
-    db = MoosDB()
+    db = MoosDB(log_path=tmp_path / "db.log")
     db.start()
     mission = tmp_path / "relay.moos"
     mission.write_text(f"ServerHost = 127.0.0.1\nServerPort = {db.port}\nCommunity = rc\n"

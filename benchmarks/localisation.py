@@ -23,7 +23,10 @@ of the (stronger) seep, or no waypoint where there is no PAH source.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import multiprocessing
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -185,37 +188,53 @@ def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig):
     return (estimate.x, estimate.y), estimate
 
 
+def evaluate(scenario: Scenario, config: SourceConfig = SourceConfig()):
+    """The waypoint, the seconds taken per method, and whether the fused 90 % radius holds the seep
+    (None: no fused waypoint for a seep)."""
+    waypoints, seconds, covered = [], [], None
+    for method in METHODS:
+        t = time.perf_counter()
+        if method == METHODS[0]:
+            waypoint = baseline(scenario)
+        else:
+            waypoint, estimate = source_estimate(scenario, method == METHODS[2], config)
+            if method == METHODS[2] and waypoint is not None and scenario.seep is not None:
+                covered = math.dist(waypoint, scenario.seep) <= estimate.radius_m
+        seconds.append(time.perf_counter() - t)
+        waypoints.append(waypoint)
+    return waypoints, seconds, covered
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", type=int, default=240)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="worker processes (the figures are the same for any number)")
     parser.add_argument("--verbose", action="store_true", help="one line per scenario")
     args = parser.parse_args(argv)
-    config = SourceConfig()
     rng = np.random.default_rng(args.seed)
     scenarios = [make_scenario(rng) for _ in range(args.scenarios)]
-    results = {m: [] for m in METHODS}  # (scenario, waypoint)
+    results = {m: [] for m in METHODS}  # waypoint per scenario
     seconds = dict.fromkeys(METHODS, 0.0)
     covered = []
     started = time.perf_counter()
-    for index, scenario in enumerate(scenarios):
-        for method in METHODS:
-            t = time.perf_counter()
-            if method == METHODS[0]:
-                waypoint = baseline(scenario)
-            else:
-                waypoint, estimate = source_estimate(scenario, method == METHODS[2], config)
-                if method == METHODS[2] and waypoint is not None and scenario.seep is not None:
-                    covered.append(math.dist(waypoint, scenario.seep) <= estimate.radius_m)
-            seconds[method] += time.perf_counter() - t
-            results[method].append(waypoint)
-        if args.verbose:
-            line = " ".join(_describe(scenario, w) for w in (results[m][-1] for m in METHODS))
-            print(f"{index:3d} {scenario.kind:12s} {scenario.strength_sigmas:5.1f}x "
-                  f"{'no-sonar' if scenario.sonar_missed else '        '} {line}", flush=True)
+    with multiprocessing.Pool(args.jobs) if args.jobs > 1 else contextlib.nullcontext() as pool:
+        outcomes = pool.imap(evaluate, scenarios) if pool else map(evaluate, scenarios)
+        for index, (scenario, (waypoints, times, holds)) in enumerate(zip(scenarios, outcomes)):
+            for method, waypoint, t in zip(METHODS, waypoints, times):
+                results[method].append(waypoint)
+                seconds[method] += t
+            if holds is not None:
+                covered.append(holds)
+            if args.verbose:
+                line = " ".join(_describe(scenario, w) for w in waypoints)
+                print(f"{index:3d} {scenario.kind:12s} {scenario.strength_sigmas:5.1f}x "
+                      f"{'no-sonar' if scenario.sonar_missed else '        '} {line}", flush=True)
     total = time.perf_counter() - started
     print(f"\n{len(scenarios)} scenarios ({', '.join(f'{k} {sum(s.kind == k for s in scenarios)}' for k in KINDS)}; "
-          f"sonar missed the seep in {sum(s.sonar_missed for s in scenarios)}), {total:.1f} s\n")
+          f"sonar missed the seep in {sum(s.sonar_missed for s in scenarios)}), {total:.1f} s wall time, "
+          f"{sum(seconds.values()):.1f} s of estimation in {args.jobs} process{'es' if args.jobs > 1 else ''}\n")
     print(f"{'method':24s} {'median':>8s} {'p90':>8s} {'max':>8s} {'no wpt':>7s} {'success':>8s} {'s/scen':>7s}")
     for method in METHODS:
         errors, missing, success = [], 0, 0

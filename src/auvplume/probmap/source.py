@@ -49,15 +49,17 @@ from auvplume.probmap.model import check_all, estimate_background, logistic, log
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.survey import group_detections
 
-NUM_PARAMETERS = 8  # source x, y, current, width, upstream, decay, spread, strength (background in both)
+NUM_PARAMETERS = 9  # source x, y, current, width, upstream, decay, spread, strength, patchiness
+# (background and sigma in both the plume and the flat field)
 SHAPE_BOUNDS = ((0.5, 40.0), (0.3, 40.0), (3.0, 500.0), (0.0, 1.0))  # width, upstream, decay, spread
 # Weak priors on the shape (log-normal on the lengths, normal on the spread): a plume is metres
 # wide and does not reach far upstream; they keep a single puff of a patchy plume from passing
 # for a source with an implausibly sharp edge.
 SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 3.0), (0.15, 0.3))
-# Residuals beyond about this many sigmas count less than quadratically (Cauchy) when fits are
-# compared: a patchy plume's puffs are not evidence of a second source.
-ROBUST_SCALE = 2.0
+SHAPE_LOG_NORMALISER = sum(math.log(math.sqrt(2 * math.pi) * sd) for _, sd in SHAPE_PRIOR)
+MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relative to the excess
+VUONG_Z = 2.5  # standard errors by which the PAH must prefer another place to override an acoustic target
+TAIL_DOF = 4.0  # Student-t errors: a puff or a spike several sigmas out costs logarithmically, not quadratically
 MAX_CELLS = 400_000  # candidates x observations per vectorised block
 
 
@@ -167,6 +169,19 @@ def decluster(xy, values, bin_m: float) -> Observations:
     return Observations(sums / counts[:, None], np.bincount(inverse, values) / counts, counts)
 
 
+@dataclass(frozen=True)
+class NoiseModel:
+    """The spread of one observation about the forward model: variance ``sigma^2 + (patchiness *
+    excess)^2``, the sensor's and the background's noise plus a part that grows with the modelled
+    excess (a patchy or meandering plume is uncertain in proportion to its strength, so its puffs
+    are not taken for sources). The log likelihood is divided by ``inflation``: neighbouring
+    observations' errors are correlated, so there are fewer independent ones than bins."""
+
+    sigma: float
+    patchiness: float = 0.0
+    inflation: float = 1.0
+
+
 @dataclass
 class PlumeFit:
     x: float
@@ -175,11 +190,25 @@ class PlumeFit:
     shape: PlumeShape
     strength: float
     background: float
-    rss: float  # residual sum of squares over the observations
+    noise: NoiseModel  # fitted sigma and patchiness; the inflation the fit was weighted by
+    nll: float  # negative log likelihood, untempered (sum of (r^2 / v + ln v) / 2)
     shape_cost: float  # minus the log prior of the shape
-    position_sd_m: float  # Laplace approximation of the position's standard deviation
-    fit_noise: float  # the sigma the residuals were scaled by in the fit
     residual: np.ndarray  # model - observation, per observation
+    variance: np.ndarray  # of each observation under the fitted noise model
+    jac_data: np.ndarray  # Jacobian of the (tempered) data residuals at the fit, per parameter
+    jac_prior: np.ndarray  # Jacobian of the prior residuals (shape, sonar target)
+    strength_information: float  # Fisher information of the strength (untempered)
+
+    def covariance(self, inflation: float, free: list[int]) -> np.ndarray:
+        """Posterior covariance (Gauss-Newton) of the ``free`` parameters (indices into x, y, current,
+        width, upstream, decay, spread, sigma, patchiness) with the likelihood tempered by ``inflation``."""
+        data, prior = self.jac_data[:, free], self.jac_prior[:, free]
+        return np.linalg.pinv(data.T @ data * (self.noise.inflation / inflation) + prior.T @ prior)
+
+    def position_sd_m(self, inflation: float, current_known: bool) -> float:
+        """Laplace approximation of the position's standard deviation."""
+        free = [0, 1, 3, 4, 5, 6, 7, 8] if current_known else list(range(9))
+        return math.sqrt(max(float(np.trace(self.covariance(inflation, free)[:2, :2])) / 2.0, 0.0))
 
 
 @dataclass
@@ -211,16 +240,48 @@ class SourceEstimate:
     probability: float  # P(a source in the surveyed area) from the PAH
     detected: bool  # probability >= min_probability: worth a sample
     fit: PlumeFit
-    noise: float  # sigma of one observation (residual error of the fit)
+    noise: NoiseModel  # of the estimate's fit, with the inflation the posterior uses
     observations: int
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
     map: SourceMap
 
 
-def _gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, shape: PlumeShape) -> np.ndarray:
-    """RSS reduction over a flat field, (directions, candidates), of a plume from each candidate
-    (background and strength >= 0 fitted by least squares)."""
-    y = (obs.values - obs.values.mean()).astype(np.float32)
+def _profile(f: np.ndarray, y: np.ndarray, noise: NoiseModel):
+    """Per row of ``f`` (rows, observations: a plume's unit shape from each candidate) the
+    background ``b``, the strength ``a >= 0``, the observations' variances and the log likelihood
+    ratio against a flat field of noise ``sigma``. ``a`` is first fitted by ordinary least
+    squares; with a patchy plume the variances it implies then weight a second fit of ``(b, a)``."""
+    y = np.asarray(y, dtype=float)
+    mean = float(y.mean())
+    yc = (y - mean).astype(f.dtype)
+    n = f.shape[1]
+    s2 = noise.sigma**2
+    fsum = f.sum(axis=1, dtype=float)
+    sfy = (f @ yc).astype(float)
+    sff = np.einsum("ij,ij->i", f, f).astype(float) - fsum**2 / n
+    a = np.where(sfy > 0, sfy / np.maximum(sff, 1e-12), 0.0)
+    if noise.patchiness == 0.0:
+        return mean - a * fsum / n, a, s2, 0.5 * a * sfy / s2 / noise.inflation
+    variance = s2 + (noise.patchiness * a[:, None].astype(f.dtype) * f) ** 2
+    w = 1.0 / variance
+    wf = w * f
+    sw, swf = w.sum(axis=1, dtype=float), wf.sum(axis=1, dtype=float)
+    swff = np.einsum("ij,ij->i", wf, f).astype(float)
+    swy, swfy = (w @ yc).astype(float), (wf @ yc).astype(float)
+    swyy = (w @ (yc * yc)).astype(float)
+    det = np.maximum(sw * swff - swf**2, 1e-300)
+    a = np.maximum((sw * swfy - swf * swy) / det, 0.0)
+    b = (swy - a * swf) / sw
+    chi2 = swyy - 2 * b * swy - 2 * a * swfy + b * b * sw + 2 * a * b * swf + a * a * swff
+    log_det = np.log(variance * (1.0 / s2)).sum(axis=1, dtype=float)
+    flat = float(np.dot(yc, yc)) / s2
+    return mean + b, a, variance, 0.5 * (flat - chi2 - log_det) / noise.inflation
+
+
+def _gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, shape: PlumeShape,
+           noise: NoiseModel) -> np.ndarray:
+    """log likelihood ratio over a flat field, (directions, candidates), of a plume from each
+    candidate (background and strength >= 0 profiled)."""
     n = len(obs)
     xy = obs.xy.astype(np.float32)
     out = np.zeros((len(directions), len(candidates)))
@@ -230,68 +291,88 @@ def _gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sh
         dx = xy[None, :, 0] - cand[:, None, 0]
         dy = xy[None, :, 1] - cand[:, None, 1]
         for i, towards in enumerate(directions):
-            f = plume_shape(dx, dy, towards, shape)
-            sfy = (f @ y).astype(float)
-            sff = np.einsum("ij,ij->i", f, f).astype(float) - f.sum(axis=1, dtype=float) ** 2 / n
-            out[i, start:start + block] = np.where(sfy > 0, sfy**2 / np.maximum(sff, 1e-12), 0.0)
+            out[i, start:start + block] = _profile(plume_shape(dx, dy, towards, shape), obs.values, noise)[3]
     return out
-
-
-def _linear_fit(f: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """(background, strength >= 0) minimising sum (b + A f - y)^2."""
-    fc, yc = f - f.mean(), y - y.mean()
-    sff = float(fc @ fc)
-    strength = max(float(fc @ yc) / sff, 0.0) if sff > 1e-12 else 0.0
-    return float(y.mean() - strength * f.mean()), strength
 
 
 def _unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
     return p[0], p[1], math.degrees(p[2]) % 360.0, PlumeShape(*np.exp(p[3:6]), p[6])
 
 
-def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, sigma: float,
-         box: tuple[float, float, float, float], current_known: bool, target: SonarTarget | None = None) -> PlumeFit:
-    """Non-linear least squares of the source (within ``box`` = x_lo, y_lo, x_hi, y_hi), the
-    current and the shape (background and strength solved linearly inside). With an acoustic
-    ``target``: its Gaussian as two more residuals, and a Cauchy loss on the readings so that a
-    patchy plume's puffs do not drag the source off it."""
+def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, noise: NoiseModel,
+         box: tuple[float, float, float, float], current_known: bool, min_noise: float,
+         target: SonarTarget | None = None) -> PlumeFit:
+    """Maximum a posteriori source (within ``box`` = x_lo, y_lo, x_hi, y_hi), current, shape and
+    noise (sigma, patchiness), background and strength profiled inside; the log likelihood is
+    tempered by ``noise.inflation``. With an acoustic ``target``: its Gaussian as two more
+    residuals."""
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
-                   math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m])
-    lo = [box[0], box[1], -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
-    hi = [box[2], box[3], np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
+                   math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
+                   math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
+    lo = [box[0], box[1], -np.inf] + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0],
+                                                                                 math.log(min_noise), 0.0]
+    hi = [box[2], box[3], np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1],
+                                                                                 np.inf, MAX_PATCHINESS]
     if current_known:  # the direction is held (a tiny box: least_squares needs lo < hi)
         lo[2], hi[2] = x0[2] - 1e-6, x0[2] + 1e-6
     x0 = np.clip(x0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
+    log_floor = 2 * math.log(0.5 * min_noise)  # ln v - log_floor > 0: a residual's square root
+    temper = 1.0 / math.sqrt(noise.inflation)
 
-    def residuals(p):
+    def model(p):
         sx, sy, towards, s = _unpack(p)
         f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
-        b, a = _linear_fit(f, obs.values)
-        z = (b + a * f - obs.values) / sigma
+        b, a, variance, _ = _profile(f[None, :], obs.values, NoiseModel(math.exp(p[7]), p[8]))
+        variance = np.broadcast_to(variance, (1, len(obs)))[0]
+        return b[0] + a[0] * f - obs.values, variance, a[0], b[0]
+
+    def residuals(p):
+        residual, variance, _, _ = model(p)
+        data = _data_residuals(residual, variance, log_floor) * temper
         if target is None:
-            return np.concatenate([z, _shape_residuals(p)])
-        return np.concatenate([_robust(z), _shape_residuals(p),
-                               [(sx - target.x) / target.sd_m, (sy - target.y) / target.sd_m]])
+            return np.concatenate([data, _shape_residuals(p)])
+        return np.concatenate([data, _shape_residuals(p),
+                               [(p[0] - target.x) / target.sd_m, (p[1] - target.y) / target.sd_m]])
 
     solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100)
     sx, sy, towards, s = _unpack(solution.x)
-    f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
-    b, a = _linear_fit(f, obs.values)
-    residual = b + a * f - obs.values
-    rss = float(residual @ residual)
-    jac = solution.jac
-    try:
-        cov = np.linalg.pinv(jac.T @ jac)[:2, :2]
-        sd = math.sqrt(max(float(np.trace(cov)) / 2.0, 0.0))
-    except np.linalg.LinAlgError:
-        sd = math.inf
+    residual, variance, a, b = model(solution.x)
+    nll = float(np.sum(_nll_terms(residual, variance)))
     shape_cost = 0.5 * float(np.sum(_shape_residuals(solution.x) ** 2))
-    return PlumeFit(float(sx), float(sy), towards, s, a, b, rss, shape_cost, sd, sigma, residual)
+    fitted = NoiseModel(math.exp(solution.x[7]), float(solution.x[8]), noise.inflation)
+    f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
+    weights = 1.0 / variance
+    centred = f - float(weights @ f) / float(weights.sum())
+    rows = 2 * len(obs)
+    return PlumeFit(float(sx), float(sy), towards, s, float(a), float(b), fitted, nll, shape_cost,
+                    residual, np.array(variance), solution.jac[:rows], solution.jac[rows:],
+                    float(weights @ centred**2))
 
 
-def _robust(z: np.ndarray) -> np.ndarray:
-    """Residuals whose half squares are the Cauchy cost ``c^2/2 log(1 + (z/c)^2)``, c = ROBUST_SCALE."""
-    return np.sign(z) * ROBUST_SCALE * np.sqrt(np.log1p((z / ROBUST_SCALE) ** 2))
+def _data_residuals(residual: np.ndarray, variance: np.ndarray, log_floor: float) -> np.ndarray:
+    """Residuals whose half squares sum to the Student-t negative log likelihood of the errors
+    (TAIL_DOF degrees of freedom, scale sqrt(variance)) plus half the number of observations times
+    ``-log_floor`` (which keeps the square roots real: ``log_floor`` below every ``ln variance``)."""
+    z2 = residual**2 / variance
+    return np.concatenate([np.sign(residual) * np.sqrt((TAIL_DOF + 1) * np.log1p(z2 / TAIL_DOF)),
+                           np.sqrt(np.log(variance) - log_floor)])
+
+
+def _flat_nll(values: np.ndarray, min_noise: float) -> float:
+    """Negative log likelihood of a flat field (background and sigma fitted) in the fits' terms."""
+    log_floor = 2 * math.log(0.5 * min_noise)
+    level, spread = float(np.median(values)), max(float(np.std(values)), min_noise)
+
+    def residuals(p):
+        return _data_residuals(values - p[0], np.full(len(values), math.exp(2 * p[1])), log_floor)
+
+    solution = least_squares(residuals, [level, math.log(spread)], bounds=([-np.inf, math.log(min_noise)], np.inf))
+    return float(np.sum(_nll_terms(values - solution.x[0], np.full(len(values), math.exp(2 * solution.x[1])))))
+
+
+def _nll_terms(residual: np.ndarray, variance: np.ndarray) -> np.ndarray:
+    """Per observation, the Student-t negative log likelihood (without its constant)."""
+    return 0.5 * (TAIL_DOF + 1) * np.log1p(residual**2 / variance / TAIL_DOF) + 0.5 * np.log(variance)
 
 
 def _shape_residuals(p: np.ndarray) -> np.ndarray:
@@ -311,9 +392,9 @@ def _modes(scores: np.ndarray, points: np.ndarray, count: int, separation: float
     return chosen
 
 
-def _marginal(gains: np.ndarray, sigma: float, span_deg: float) -> np.ndarray:
+def _marginal(log_ratio: np.ndarray, span_deg: float) -> np.ndarray:
     """log of the direction-averaged likelihood ratio; the directions cover ``span_deg`` of 360."""
-    return logsumexp(gains / (2 * sigma**2), axis=0) - math.log(gains.shape[0]) + math.log(span_deg / 360.0)
+    return logsumexp(log_ratio, axis=0) - math.log(log_ratio.shape[0]) + math.log(span_deg / 360.0)
 
 
 def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPrior = NO_SONAR,
@@ -356,57 +437,96 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
 
     # 1. the best candidates (every other grid node) under the default shape, with and without
     #    the sonar prior
-    gains = _gains(coarse, obs, directions, cfg.shape)
-    pah_score = _marginal(gains, sigma0, span)
+    gains = _gains(coarse, obs, directions, cfg.shape, NoiseModel(sigma0))
+    pah_score = _marginal(gains, span)
     separation = 3 * cfg.shape.width_m
     starts = set(_modes(pah_score, coarse, 2, separation))
     starts |= set(_modes(pah_score + sonar.log_density(coarse, area), coarse, 1, separation))
 
-    # 2. fit source, current and shape from each; sigma = residual error of the best fit,
-    #    inflated by the correlation of neighbouring residuals (model error is not white)
+    # 2. fit source, current, shape and noise from each (the source near raised readings); the
+    #    likelihood is tempered by the correlation of the best fit's neighbouring standardised
+    #    residuals (model error is not white)
     fits = []
-    survey_box = (*(low * step).astype(float), *(high * step).astype(float))
+    pah_box = (*(candidates.min(axis=0) - step), *(candidates.max(axis=0) + step))
     for i in sorted(starts):
         towards = float(directions[int(np.argmax(gains[:, i]))])
-        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, sigma0, survey_box, known))
-    pah_fit = min(fits, key=lambda f: f.rss / (2 * sigma0**2) + f.shape_cost)
-    inflation = _correlation_inflation(obs, pah_fit.residual, 1.5 * cfg.bin_m)
+        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, NoiseModel(sigma0), pah_box, known, cfg.min_noise))
+    pah_fit = min(fits, key=lambda f: f.nll + f.shape_cost)
+    # where the PAH is: the model's excess above sigma, or a reading 2 sigma above the background
+    in_plume = np.maximum(pah_fit.residual + obs.values, 0.5 * (obs.values + pah_fit.background)) - pah_fit.background \
+        > pah_fit.noise.sigma
+    inflation = _correlation_inflation(obs, pah_fit.residual / np.sqrt(pah_fit.variance), 1.5 * cfg.bin_m, in_plume)
     n_eff = n / inflation
-    sigma = max(math.sqrt(pah_fit.rss / max(n - NUM_PARAMETERS - 1, 1) * inflation), cfg.min_noise)
     for target in sonar.targets:
+        # from the nearest fit's current, and from the current that best explains a plume from the
+        # target (a patchy plume can make the fits' current point the wrong way)
         nearest = min(fits, key=lambda f: math.hypot(f.x - target.x, f.y - target.y))
         reach_m = 3 * target.sd_m  # the source stays where the target's Gaussian holds it
         box = (target.x - reach_m, target.y - reach_m, target.x + reach_m, target.y + reach_m)
-        fits.append(_fit(obs, (target.x, target.y, nearest.towards_deg), nearest.shape, sigma, box, known, target))
-    flat_rss = float(np.sum((obs.values - obs.values.mean()) ** 2))
+        start_noise = NoiseModel(nearest.noise.sigma, nearest.noise.patchiness, inflation)
+        currents = [nearest.towards_deg]
+        at_target = _gains(np.array([[target.x, target.y]]), obs, directions, cfg.shape, NoiseModel(sigma0))[:, 0]
+        own = float(directions[int(np.argmax(at_target))])
+        if abs((own - nearest.towards_deg + 180) % 360 - 180) > 45:
+            currents.append(own)
+        for towards in currents:
+            fits.append(_fit(obs, (target.x, target.y, towards), nearest.shape, start_noise, box, known,
+                             cfg.min_noise, target))
+    flat_nll = _flat_nll(obs.values, cfg.min_noise)
 
     def log_posterior(f: PlumeFit) -> float:
-        robust_cost = 0.5 * float(np.sum(_robust(f.residual / sigma) ** 2))
-        return -robust_cost - f.shape_cost + float(sonar.log_density(np.array([f.x, f.y]), area))
+        return -f.nll / inflation - f.shape_cost + float(sonar.log_density(np.array([f.x, f.y]), area))
 
-    best = max(fits, key=log_posterior)
-    penalty = 0.5 * NUM_PARAMETERS * math.log(max(n_eff, 2.0)) - logit(cfg.prior_probability)
+    def acoustic_score(f: PlumeFit) -> float:
+        """A fit held at an acoustic target against the best PAH fit: the PAH overrides the target
+        only where its preference is beyond VUONG_Z standard errors of the per-observation log
+        likelihood differences (Vuong's test: a patchy plume is not the model, and one puff
+        downstream must not outweigh the sonar)."""
+        differences = _nll_terms(f.residual, f.variance) - _nll_terms(pah_fit.residual, pah_fit.variance)
+        return log_posterior(f) + VUONG_Z * math.sqrt(n * float(np.var(differences)) / inflation)
+
+    scores = [log_posterior(f) for f in fits[:len(starts)]] + [acoustic_score(f) for f in fits[len(starts):]]
+    best = fits[int(np.argmax(scores))]
+    free = [0, 1, 3, 4, 5, 6] if known else [0, 1, 2, 3, 4, 5, 6]  # position, current, shape
+    strength_range = max(float(np.ptp(obs.values)), cfg.min_noise)
+
+    # whether there is a plume: the correlation of the residuals over the whole survey (where it is,
+    # above: the correlation inside the plume, where a patchy plume's misfit is)
+    whole_inflation = _correlation_inflation(obs, pah_fit.residual / np.sqrt(pah_fit.variance), 1.5 * cfg.bin_m)
+
+    def log_evidence(f: PlumeFit) -> float:
+        """log Bayes factor of a plume against a flat field, the source, current, shape and strength
+        integrated over their priors (Laplace approximation; uniform priors on the current and on the
+        strength up to the range of the readings; the Occam factor at most 1), the patchiness by BIC."""
+        log_prior = (float(sonar.log_density(np.array([f.x, f.y]), area)) - f.shape_cost - SHAPE_LOG_NORMALISER
+                     - (0.0 if known else math.log(2 * math.pi)) - math.log(strength_range))
+        sign, log_det = np.linalg.slogdet(2 * math.pi * f.covariance(whole_inflation, free + [7, 8])[:len(free), :len(free)])
+        strength_sd = math.sqrt(whole_inflation / max(f.strength_information, 1e-300))
+        occam = log_prior + 0.5 * log_det + math.log(math.sqrt(2 * math.pi) * strength_sd) if sign > 0 else -math.inf
+        return (flat_nll - f.nll) / whole_inflation + min(occam, 0.0) - 0.5 * math.log(max(n / whole_inflation, 2.0))
 
     def probability(f: PlumeFit) -> float:
-        return float(logistic((flat_rss - f.rss) / (2 * sigma**2) - penalty))
+        return float(logistic(logit(cfg.prior_probability) + log_evidence(f)))
 
     if probability(best) < cfg.min_probability <= probability(pah_fit):
         best = pah_fit  # the sonar target has no PAH worth sampling: follow the PAH alone
+    noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, inflation)
 
-    # 3. the posterior over the map with the fitted shape, and around the estimate in detail
-    #    (the current is one for the whole area: near the fitted direction)
+    # 3. the posterior over the map with the fitted shape and noise, and around the estimate in
+    #    detail (the current is one for the whole area: near the fitted direction)
     if not known:
         directions, span = best.towards_deg + np.arange(-15.0, 15.1, 7.5), 30.0 + 7.5
-    log_like = _marginal(_gains(candidates, obs, directions, best.shape), sigma, span)
+    log_like = _marginal(_gains(candidates, obs, directions, best.shape, noise_model), span)
     log_post = log_like + sonar.log_density(candidates, area)
-    points, mass = _posterior_mass(obs, best, sigma, sonar, area, candidates, log_post, step, cfg, known)
+    points, mass = _posterior_mass(obs, best, noise_model, sonar, area, candidates, log_post, step, cfg, known)
     radius = _credible_radius(points, mass, (best.x, best.y), cfg.confidence)
 
     full = np.full(rows * cols, -np.inf)
     full[reach] = log_like
     relative = np.exp(full - log_like.max())
     second, gain = _second_source(obs, best, candidates, directions, span, cfg)
-    if gain > penalty:  # a further seep is worth a source of its own: show it beside the first
+    penalty = 0.5 * NUM_PARAMETERS * math.log(max(n_eff, 2.0)) - logit(cfg.prior_probability)
+    if gain > penalty:  # a further seep is worth a source of its own (BIC): show it beside the first
         relative[reach] = np.maximum(relative[reach], np.exp(second - second.max()))
     def cell_index(xy: np.ndarray) -> np.ndarray:
         cell = np.clip(np.round((xy - low * step) / step).astype(int), 0, [cols - 1, rows - 1])
@@ -425,14 +545,18 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     target = sonar.nearest(best.x, best.y)
     if target is not None and math.hypot(target.x - best.x, target.y - best.y) > 3 * target.sd_m:
         target = None
-    return SourceEstimate(best.x, best.y, radius, p, p >= cfg.min_probability, best, sigma, n, target,
+    return SourceEstimate(best.x, best.y, radius, p, p >= cfg.min_probability, best, noise_model, n, target,
                           source_map)
 
 
-def _correlation_inflation(obs: Observations, residual: np.ndarray, distance: float) -> float:
+def _correlation_inflation(obs: Observations, residual: np.ndarray, distance: float,
+                           where: np.ndarray | None = None) -> float:
     """Variance inflation (1 + rho) / (1 - rho) from the correlation rho of a fit's residuals at
-    neighbouring observations: white noise gives 1, a smooth misfit up to 20."""
+    neighbouring observations (pairs with one of them ``where``, if given): white noise gives 1,
+    a smooth misfit up to 20."""
     pairs = cKDTree(obs.xy).query_pairs(distance, output_type="ndarray")
+    if where is not None:
+        pairs = pairs[where[pairs[:, 0]] | where[pairs[:, 1]]]
     if len(pairs) < 10:
         return 1.0
     a, b = residual[pairs[:, 0]], residual[pairs[:, 1]]
@@ -446,7 +570,8 @@ def _second_source(obs: Observations, best: PlumeFit, candidates, directions, sp
     together (one current, one shape), with the pair's own residual error. A weaker seep shows
     on the map."""
     rest = Observations(obs.xy, -best.residual, obs.counts)
-    first = int(np.argmax(_gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape)))
+    white = NoiseModel(best.noise.sigma)
+    first = int(np.argmax(_gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape, white)))
 
     def model(p):
         _, _, towards, shape = _unpack(np.concatenate([p[:2], p[4:]]))
@@ -457,7 +582,7 @@ def _second_source(obs: Observations, best: PlumeFit, candidates, directions, sp
 
     def residuals(p):
         design, coefficients = model(p)
-        return np.concatenate([(design @ coefficients - obs.values) / best.fit_noise,
+        return np.concatenate([(design @ coefficients - obs.values) / white.sigma,
                                _shape_residuals(np.concatenate([p[:2], p[4:]]))])
 
     start = [best.x, best.y, *candidates[first], math.radians(best.towards_deg), math.log(best.shape.width_m),
@@ -473,16 +598,17 @@ def _second_source(obs: Observations, best: PlumeFit, candidates, directions, sp
     sigma = max(math.sqrt(float(residual @ residual) / dof * inflation), cfg.min_noise)
     if min(a1, a2) <= 0:
         return np.full(len(candidates), -np.inf), -np.inf
-    gain = (best.rss - float(residual @ residual)) / (2 * sigma**2)
+    gain = float(best.residual @ best.residual - residual @ residual) / (2 * sigma**2)
     others = Observations(obs.xy, obs.values - b - a1 * design[:, 1], obs.counts)
     _, _, towards, shape = _unpack(np.concatenate([pair[:2], pair[4:]]))
-    return _marginal(_gains(candidates, others, towards + directions - best.towards_deg, shape), sigma, span), gain
+    return _marginal(_gains(candidates, others, towards + directions - best.towards_deg, shape, NoiseModel(sigma)),
+                     span), gain
 
 
-def _posterior_mass(obs, best: PlumeFit, sigma, sonar, area, candidates, log_post, step, cfg, known):
+def _posterior_mass(obs, best: PlumeFit, noise: NoiseModel, sonar, area, candidates, log_post, step, cfg, known):
     """The posterior as points (k, 2) and masses (k,) summing to 1: a fine grid near the
     estimate (a sharp posterior falls between the map's nodes), the map's nodes beyond it."""
-    laplace_sd = best.position_sd_m * sigma / best.fit_noise
+    laplace_sd = best.position_sd_m(noise.inflation, known)
     half = min(max(4.0 * laplace_sd, step / 2.0), 2.0 * step) if math.isfinite(laplace_sd) else 2.0 * step
     fine_step = half / 12.0
     offsets = np.arange(-half, half + 1e-9, fine_step)
@@ -493,7 +619,7 @@ def _posterior_mass(obs, best: PlumeFit, sigma, sonar, area, candidates, log_pos
     else:
         directions = best.towards_deg + np.arange(-15.0, 15.1, 7.5)
         span = 30.0 + 7.5
-    fine_post = _marginal(_gains(fine, obs, directions, best.shape), sigma, span) + sonar.log_density(fine, area)
+    fine_post = _marginal(_gains(fine, obs, directions, best.shape, noise), span) + sonar.log_density(fine, area)
     outside = np.max(np.abs(candidates - [best.x, best.y]), axis=1) > half + step / 2
     log_mass = np.concatenate([fine_post + 2 * math.log(fine_step), log_post[outside] + 2 * math.log(step)])
     return np.vstack([fine, candidates[outside]]), np.exp(log_mass - logsumexp(log_mass))

@@ -29,8 +29,10 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
+from auvplume.detection.clustering import ClusterResult
 from auvplume.detection.geometry import FULL_TURN, GRADS_PER_RAD, grid_center
 
 CONTINUATION = 0.7
@@ -47,11 +49,15 @@ CORE_EXTENT = 3.0          # a core's beams reach this many times deeper than th
 class _Beams:
     """The sweep's segmented beams as running counts, to measure any range window of any beam."""
 
-    def __init__(self, segmented, present, range_m, noise_range_m, num_steps):
+    def __init__(self, segmented, present, range_m, noise_range_m, num_steps, near):
+        """``near``: the beams that will be measured (counted only there, for speed)."""
         self.n = n = segmented.shape[1]
         self.received = np.flatnonzero(present)
-        self.counts = np.zeros((FULL_TURN, n + 1), np.int32)
-        self.counts[self.received, 1:] = np.cumsum(segmented[self.received], axis=1)
+        counted = np.flatnonzero(present & near)
+        self.counts = np.empty((FULL_TURN, n + 1), np.int32)  # rows not counted are never read
+        # running counts along each beam: the rows of OpenCV's integral image, differenced
+        # (a tenth of the time of numpy's cumsum along the rows)
+        self.counts[counted] = np.diff(cv2.integral(segmented[counted]), axis=0)
         self.first_sample = min(n - 1, int(noise_range_m / range_m * n))
         self.metres_per_sample = range_m / n
         self.num_steps = num_steps
@@ -95,9 +101,9 @@ class _Beams:
 
 
 def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndarray,
-                     clusters: np.ndarray, num_clusters: int, range_m: float, noise_range_m: float,
+                     clustering: ClusterResult, range_m: float, noise_range_m: float,
                      num_steps: int, mount) -> tuple[list, dict]:
-    """For each cluster (label 1..num_clusters of the grid image ``clusters``), the reason it is
+    """For each cluster of ``clustering`` (index i: label i + 1), the reason it is
     an extended return (``"continues"``, ``"thin"``, ``"sector"``), or None for a plume-like
     one; and for the rejected clusters that hold a plume-like core, the core's centre (row,
     column) and radius in pixels, by cluster index.
@@ -110,12 +116,20 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
     ``segmented`` (400, n) and ``present`` are the sweep's beams, ``source`` the beam standing
     for each device angle (-1: none), as :meth:`Detector.process` grids them.
     """
+    num_clusters = clustering.num_clusters
     reasons, cores = [None] * num_clusters, {}
     if num_clusters == 0:
         return reasons, cores
     n = segmented.shape[1]
+    clusters = clustering.clusters
     width = clusters.shape[1]
-    rows, cols = np.nonzero(clusters)
+    # every cluster pixel lies within its radius of its centre: search only that box
+    centres, radii = clustering.centers, clustering.radii
+    top, left = (max(0, int(v)) for v in np.floor((centres - radii[:, None]).min(axis=0)))
+    bottom, right = (int(v) + 2 for v in np.ceil((centres + radii[:, None]).max(axis=0)))
+    rows, cols = np.nonzero(clusters[top:bottom, left:right])
+    rows += top
+    cols += left
     labels = clusters[rows, cols] - 1
     c = grid_center(width)
     forward, starboard = (c - rows), (cols - c)
@@ -125,7 +139,12 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
     keep = beams >= 0
     order = np.lexsort((samples[keep], beams[keep], labels[keep]))
     rows, cols, labels, samples, beams = (v[keep][order] for v in (rows, cols, labels, samples, beams))
-    sweep = _Beams(segmented, present, range_m, noise_range_m, num_steps)
+    near = np.zeros(FULL_TURN, bool)
+    near[beams] = True
+    reach = num_steps + GUARD_GRADS + BESIDE_GRADS  # the farthest beam a verdict looks at
+    near = np.convolve(np.r_[near[-reach:], near, near[:reach]], np.ones(2 * reach + 1),
+                       "valid") > 0
+    sweep = _Beams(segmented, present, range_m, noise_range_m, num_steps, near)
     starts = np.searchsorted(labels, np.arange(num_clusters + 1))
     for i in range(num_clusters):
         part = slice(starts[i], starts[i + 1])

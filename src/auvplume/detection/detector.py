@@ -471,9 +471,9 @@ class Detector:
                  for (row, col), radius in zip(result.centers, result.radii)]
         reasons, cores = [None] * len(found), {}
         if config.reject_extended:
-            reasons, cores = extended_returns(
-                sweep.segmented, sweep.present, source, result.clusters, result.num_clusters,
-                sweep.range_m, config.noise_range_m, sweep.num_steps, config.mount)
+            reasons, cores = extended_returns(sweep.segmented, sweep.present, source, result,
+                                              sweep.range_m, config.noise_range_m,
+                                              sweep.num_steps, config.mount)
         clusters = [c for c, why in zip(found, reasons) if why is None]
         clusters += [self._georeference(sweep, source, *core) for core in cores.values()]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)

@@ -53,9 +53,10 @@ NUM_PARAMETERS = 9  # source x, y, current, width, upstream, decay, spread, stre
 # (background and sigma in both the plume and the flat field)
 SHAPE_BOUNDS = ((0.5, 40.0), (0.3, 40.0), (3.0, 500.0), (0.0, 1.0))  # width, upstream, decay, spread
 # Weak priors on the shape (log-normal on the lengths, normal on the spread): a plume is metres
-# wide and does not reach far upstream; they keep a single puff of a patchy plume from passing
-# for a source with an implausibly sharp edge.
-SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 3.0), (0.15, 0.3))
+# wide, does not reach far upstream, and dissolved hydrocarbons decay over tens of metres (20-160 m
+# within one standard deviation); they keep a single puff of a patchy plume from passing for a
+# source with an implausibly sharp edge.
+SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 1.0), (0.15, 0.3))
 SHAPE_LOG_NORMALISER = sum(math.log(math.sqrt(2 * math.pi) * sd) for _, sd in SHAPE_PRIOR)
 MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relative to the excess
 VUONG_Z = 2.5  # standard errors by which the PAH must prefer another place to override an acoustic target
@@ -195,7 +196,8 @@ class PlumeFit:
     shape_cost: float  # minus the log prior of the shape
     residual: np.ndarray  # model - observation, per observation
     variance: np.ndarray  # of each observation under the fitted noise model
-    jac_data: np.ndarray  # Jacobian of the (tempered) data residuals at the fit, per parameter
+    data_residuals: np.ndarray  # the (tempered) least-squares residuals of the readings at the fit
+    jac_data: np.ndarray  # their Jacobian, per parameter
     jac_prior: np.ndarray  # Jacobian of the prior residuals (shape, sonar target)
     strength_information: float  # Fisher information of the strength (untempered)
 
@@ -206,9 +208,27 @@ class PlumeFit:
         return np.linalg.pinv(data.T @ data * (self.noise.inflation / inflation) + prior.T @ prior)
 
     def position_sd_m(self, inflation: float, current_known: bool) -> float:
-        """Laplace approximation of the position's standard deviation."""
+        """The position's standard deviation, the other parameters marginalised (Laplace), from the
+        sandwich covariance ``H^-1 (B + P) H^-1`` (H: the curvature of the log posterior, B: the
+        spread of the observations' scores, neighbours correlated by ``inflation``, P: the prior's
+        curvature): a field the model does not describe (a patchy plume) widens it; one it does
+        gives ``H^-1``."""
         free = [0, 1, 3, 4, 5, 6, 7, 8] if current_known else list(range(9))
-        return math.sqrt(max(float(np.trace(self.covariance(inflation, free)[:2, :2])) / 2.0, 0.0))
+        scale = math.sqrt(self.noise.inflation / inflation)
+        data, residuals, prior = self.jac_data[:, free] * scale, self.data_residuals * scale, self.jac_prior[:, free]
+        n = len(self.residual)
+        scores = residuals[:n, None] * data[:n] + residuals[n:, None] * data[n:]
+        prior_curvature = prior.T @ prior
+        inverse = np.linalg.pinv(data.T @ data + prior_curvature)
+        covariance = inverse @ (inflation * scores.T @ scores + prior_curvature) @ inverse
+        return math.sqrt(max(float(np.trace(covariance[:2, :2])) / 2.0, 0.0))
+
+    def shape_spread_m(self, inflation: float, current_known: bool) -> float:
+        """The part of the position's standard deviation that the uncertain current, shape and
+        noise add to that with them held (the law of total variance, Laplace)."""
+        free = [0, 1, 3, 4, 5, 6, 7, 8] if current_known else list(range(9))
+        held = self.covariance(inflation, [0, 1])
+        return math.sqrt(max(self.position_sd_m(inflation, current_known) ** 2 - float(np.trace(held)) / 2.0, 0.0))
 
 
 @dataclass
@@ -345,7 +365,7 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
     centred = f - float(weights @ f) / float(weights.sum())
     rows = 2 * len(obs)
     return PlumeFit(float(sx), float(sy), towards, s, float(a), float(b), fitted, nll, shape_cost,
-                    residual, np.array(variance), solution.jac[:rows], solution.jac[rows:],
+                    residual, np.array(variance), solution.fun[:rows], solution.jac[:rows], solution.jac[rows:],
                     float(weights @ centred**2))
 
 
@@ -519,7 +539,10 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     log_like = _marginal(_gains(candidates, obs, directions, best.shape, noise_model), span)
     log_post = log_like + sonar.log_density(candidates, area)
     points, mass = _posterior_mass(obs, best, noise_model, sonar, area, candidates, log_post, step, cfg, known)
-    radius = _credible_radius(points, mass, (best.x, best.y), cfg.confidence)
+    # the map's posterior holds the shape and noise at the fit's; the spread their uncertainty adds
+    # is a Gaussian's (its confidence radius is sqrt(-2 ln(1 - confidence)) standard deviations)
+    radius = math.hypot(_credible_radius(points, mass, (best.x, best.y), cfg.confidence),
+                        math.sqrt(-2 * math.log(1 - cfg.confidence)) * best.shape_spread_m(inflation, known))
 
     full = np.full(rows * cols, -np.inf)
     full[reach] = log_like

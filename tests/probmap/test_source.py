@@ -169,6 +169,45 @@ def test_the_sonar_target_pins_the_source_and_a_false_target_does_not():
     assert math.dist((misled.x, misled.y), (pah_only.x, pah_only.y)) < 0.5
 
 
+def patchy_readings(xy, seep, towards, rng, peak=6.0):
+    """A plume whose water at the seep happens to be dim (x0.4) and a bright puff (x3) 15 m
+    downstream: the brightest place is not the source."""
+    along = np.cos(math.radians(towards)) * (xy[:, 1] - seep[1]) + np.sin(math.radians(towards)) * (xy[:, 0] - seep[0])
+    across = np.cos(math.radians(towards)) * (xy[:, 0] - seep[0]) - np.sin(math.radians(towards)) * (xy[:, 1] - seep[1])
+    dim = 1.0 - 0.6 * np.exp(-(along**2 + across**2) / (2 * 4.0**2))
+    puff = 1.0 + 2.0 * np.exp(-((along - 15.0) ** 2 + across**2) / (2 * 4.0**2))
+    excess = peak * plume_shape(xy[:, 0] - seep[0], xy[:, 1] - seep[1], towards, PlumeShape()) * dim * puff
+    return BACKGROUND + excess + rng.normal(0, NOISE, len(xy))
+
+
+def test_a_bright_puff_downstream_does_not_outvote_the_sonar():
+    rng = np.random.default_rng(12)
+    seep, towards = (70.0, 8.0), 90.0
+    xy = mission((70.0, 8.0))
+    values = patchy_readings(xy, seep, towards, rng)
+    config = SourceConfig()
+    pah_only = locate_source(xy, values, config)
+    assert pah_only.detected and math.dist((pah_only.x, pah_only.y), seep) > 5.0  # the puff misleads the PAH
+    assert pah_only.noise.patchiness > 0.1  # and the fit knows the plume is patchy
+    target = SonarPrior.from_detections([(seep[0] + rng.normal(0, 0.5), seep[1] + rng.normal(0, 0.5), 1.0)
+                                         for _ in range(15)], config)
+    fused = locate_source(xy, values, config, target)
+    assert fused.detected and fused.sonar_target is not None
+    assert math.dist((fused.x, fused.y), seep) < 2.0  # where the sonar saw it, +- its 1 m
+
+
+def test_a_spike_far_from_the_plume_does_not_move_the_source():
+    rng = np.random.default_rng(13)
+    seep, towards = (70.0, 8.0), 45.0
+    xy = mission((70.0, 8.0))
+    values = plume_readings(xy, seep, towards, rng)
+    clean = locate_source(xy, values)
+    values[np.argmin(np.hypot(xy[:, 0] - 40.0, xy[:, 1] + 4.0))] += 30.0  # one reading, 60 sigmas: a spike
+    spiked = locate_source(xy, values)
+    assert spiked.detected and math.dist((spiked.x, spiked.y), (clean.x, clean.y)) < 0.3
+    assert math.dist((spiked.x, spiked.y), seep) < 0.6
+
+
 def test_detections_are_grouped_into_targets_with_their_scatter():
     config = SourceConfig(sonar_sd_m=0.5, sonar_group_m=5.0)
     prior = SonarPrior.from_detections([(0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1), (30, 30, 2)], config)
@@ -204,3 +243,19 @@ def test_map_exports(tmp_path):
 def test_config_is_checked(field, value):
     with pytest.raises(ValueError, match=field):
         SourceConfig(**{field: value})
+
+
+def test_the_90_percent_radius_holds_the_seep_about_nine_times_in_ten():
+    """On the model's own fields (random seep, current, shape and strength) the published radius
+    is honest: neither a point nor the whole map."""
+    rng = np.random.default_rng(14)
+    held, radii = 0, []
+    for _ in range(20):
+        seep = (70.0 + rng.uniform(-4, 4), 8.0 + rng.uniform(-4, 4))
+        shape = PlumeShape(rng.uniform(3, 9), rng.uniform(3, 9), rng.uniform(30, 100), rng.uniform(0.05, 0.3))
+        xy = mission((70.0, 8.0))
+        values = plume_readings(xy, seep, rng.uniform(0, 360), rng, peak=rng.uniform(0.5, 3.0), shape=shape)
+        estimate = locate_source(xy, values)
+        held += math.dist((estimate.x, estimate.y), seep) <= estimate.radius_m
+        radii.append(estimate.radius_m)
+    assert 15 <= held <= 20 and np.median(radii) < 3.0

@@ -10,29 +10,36 @@ Model (documented for users in apps/pProbMapper/README.md):
   plume's patchiness). Each bin is one observation whatever the number of readings in it, so
   a place crossed five times weighs as much as one crossed once, and the same field sampled
   twice as densely gives the same answer.
-* **Nuisance parameters.** ``b`` and ``A`` are profiled (least squares, ``A >= 0``) at every
-  candidate source. The current direction is marginalised over ``directions`` directions when
-  no current is given (the plume's own asymmetry tells where the water went). The shape
-  (width, upstream length, decay, spread) and ``sigma`` are estimated by a non-linear least
-  squares fit started from the best candidates; ``sigma`` is the fit's residual error, so a
-  field the model does not describe well gets a wider posterior.
-* **Likelihood** of a source at ``s``: ``exp(gain(s) / (2 sigma^2))`` relative to a field with
-  no source, ``gain`` being how much a plume from ``s`` reduces the residual sum of squares.
+* **Nuisance parameters.** ``b`` and ``A`` are profiled (least squares, ``A >= 0``, weighted by
+  the variances below) at every candidate source. The current direction is marginalised over
+  ``directions`` directions when no current is given (the plume's own asymmetry tells where the
+  water went). The shape (width, upstream length, decay, spread) and the noise (``sigma``,
+  patchiness) are estimated by a non-linear fit started from the best candidates, the source
+  within ``margin_m`` of a raised reading, under the weak priors of ``SHAPE_PRIOR``.
+* **Likelihood** (``NoiseModel``): an observation's error is Student-t (``TAIL_DOF``) with
+  variance ``sigma^2 + (patchiness * A * shape)^2``: a patchy plume is uncertain in proportion to
+  its strength and its puffs are not taken for sources. The log likelihood is divided by the
+  variance inflation of the correlation of neighbouring standardised residuals where the PAH is
+  (``_correlation_inflation``): a field the model does not describe gets a wider posterior.
 * **Sonar prior** (``SonarPrior``): a mixture of a Gaussian at each acoustic target (the mean of
   the detections grouped within ``sonar_group_m``, with standard deviation ``sonar_sd_m``
   combined with their scatter) and, with weight ``sonar_miss``, a uniform floor over the map for
   a seep the sonar missed; a false target (fish, seabed) has no PAH, so the likelihood there is
-  flat and the floor lets the PAH win. No target: the uniform prior alone.
+  flat and the floor lets the PAH win. No target: the uniform prior alone. A fit held at a
+  target loses to the PAH's own only beyond ``VUONG_Z`` standard errors of the per-observation
+  log likelihood differences (Vuong's test for misspecified models).
 * **Posterior** ``p(s | readings, sonar) ~ prior(s) * likelihood(s)``; the estimate is its mode
   (sub-cell, from the fit), the uncertainty the radius of the circle around it that holds
-  ``confidence`` (90 %) of the posterior mass.
-* **Is there a source at all?** ``P = logistic(logit(prior_probability) + gain / (2 sigma^2) -
-  (k / 2) ln n)`` with ``k = 8`` model parameters and ``n`` bins (the BIC approximation of the
-  evidence for a plume against a flat field, which accounts for a fit to noise). Only the PAH
-  decides: a sonar target without PAH never gives a sample. A sample waypoint needs
+  ``confidence`` (90 %) of the posterior mass with the shape held, combined in quadrature with
+  the spread the shape's and current's uncertainty adds (law of total variance, Laplace).
+* **Is there a source at all?** ``P = logistic(logit(prior_probability) + log B)``, ``B`` the
+  Laplace approximation of the Bayes factor of a plume against a flat field (the source,
+  current, shape and strength integrated over their priors, the sonar prior among them; the
+  patchiness by BIC). A sonar target without PAH never gives a sample: its odds are a few
+  hundred, the Occam factor of a plume fitted to noise far more. A sample waypoint needs
   ``P >= min_probability``.
 * **Map**: per cell, the likelihood of the source there relative to the best cell and, when
-  what the best fit leaves unexplained is worth a second source by the same test, that second
+  what the best fit leaves unexplained is worth a second source by the BIC, that second
   source's relative likelihood: two seeps both show, the estimate is the stronger.
 """
 from __future__ import annotations
@@ -520,7 +527,8 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         strength up to the range of the readings; the Occam factor at most 1), the patchiness by BIC."""
         log_prior = (float(sonar.log_density(np.array([f.x, f.y]), area)) - f.shape_cost - SHAPE_LOG_NORMALISER
                      - (0.0 if known else math.log(2 * math.pi)) - math.log(strength_range))
-        sign, log_det = np.linalg.slogdet(2 * math.pi * f.covariance(whole_inflation, free + [7, 8])[:len(free), :len(free)])
+        covariance = f.covariance(whole_inflation, free + [7, 8])[:len(free), :len(free)]
+        sign, log_det = np.linalg.slogdet(2 * math.pi * covariance)
         strength_sd = math.sqrt(whole_inflation / max(f.strength_information, 1e-300))
         occam = log_prior + 0.5 * log_det + math.log(math.sqrt(2 * math.pi) * strength_sd) if sign > 0 else -math.inf
         return (flat_nll - f.nll) / whole_inflation + min(occam, 0.0) - 0.5 * math.log(max(n / whole_inflation, 2.0))

@@ -18,7 +18,7 @@ reading). The field is one of:
 In 20 % of the scenarios with a seep the sonar saw nothing. Success is a waypoint within 5 m
 of the (stronger) seep, or no waypoint where there is no PAH source.
 
-    python benchmarks/localisation.py [--scenarios 240] [--seed 0]
+    python benchmarks/localisation.py [--scenarios 240] [--seed 0] [--jobs 2]
 """
 from __future__ import annotations
 

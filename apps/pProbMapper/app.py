@@ -44,6 +44,8 @@ class ProbMapper(MOOSApp):
               "default: unknown, estimated from the plume (marginalised over all directions)", lo=0.0, hi=360.0),
         Param("prior_probability", "double", 0.01, "Prior probability of a seep in the surveyed area",
               lo=1e-9, hi=1 - 1e-9),
+        Param("target_probability", "double", 0.8, "Prior probability of a seep in the surveyed area when "
+              "the sonar saw a target (bubbles, or a fish or the seabed)", lo=1e-9, hi=1 - 1e-9),
         Param("min_probability", "double", 0.9, "A sample waypoint needs the PAH to make a seep at least "
               "this probable", lo=1e-9, hi=1 - 1e-9),
         Param("sonar_position_sd", "double", 1.0, "Standard deviation of an acoustic target's position "
@@ -105,6 +107,7 @@ class ProbMapper(MOOSApp):
             grid_m=self.param("cell_size"),
             current_towards_deg=self.param("current_towards"),
             prior_probability=self.param("prior_probability"),
+            target_probability=self.param("target_probability"),
             min_probability=self.param("min_probability"),
             min_noise=self.param("min_noise"),
             sonar_sd_m=self.param("sonar_position_sd"),

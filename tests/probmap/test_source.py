@@ -103,7 +103,7 @@ def test_a_flat_field_gives_no_waypoint(seed):
     assert not estimate.detected and estimate.probability < 0.5
     # a sonar target there changes nothing: PAH alone decides whether to sample
     sonar = SonarPrior.from_detections([(5.0, 5.0, 1.0)] * 20, SourceConfig())
-    assert not locate_source(xy, values, sonar=sonar).detected
+    assert locate_source(xy, values, sonar=sonar).probability < 0.5
 
 
 def test_constant_readings_and_too_few_readings():
@@ -196,6 +196,19 @@ def test_a_bright_puff_downstream_does_not_outvote_the_sonar():
     assert math.dist((fused.x, fused.y), seep) < 2.0  # where the sonar saw it, +- its 1 m
 
 
+def test_a_weak_plume_at_a_sonar_target_is_sampled_and_without_it_is_not():
+    rng = np.random.default_rng(21)
+    seep, towards = (70.0, 8.0), 90.0
+    xy = mission(seep)
+    values = plume_readings(xy, seep, towards, rng, peak=0.25)  # under 2 noise levels
+    config = SourceConfig()
+    assert not locate_source(xy, values, config).detected  # the PAH alone: too weak to be sure
+    target = SonarPrior.from_detections([(seep[0] + rng.normal(0, 0.5), seep[1] + rng.normal(0, 0.5), 1.0)
+                                         for _ in range(15)], config)
+    fused = locate_source(xy, values, config, target)  # bubbles there make a seep likely a priori
+    assert fused.detected and math.dist((fused.x, fused.y), seep) < 1.0
+
+
 def test_a_spike_far_from_the_plume_does_not_move_the_source():
     rng = np.random.default_rng(13)
     seep, towards = (70.0, 8.0), 45.0
@@ -238,7 +251,8 @@ def test_map_exports(tmp_path):
     assert png is not None and png.shape[1] >= estimate.map.shape[1]
 
 
-@pytest.mark.parametrize("field, value", [("bin_m", 0), ("prior_probability", 1.0), ("sonar_miss", 0.0),
+@pytest.mark.parametrize("field, value", [("bin_m", 0), ("prior_probability", 1.0), ("target_probability", 0.0),
+                                          ("sonar_miss", 0.0),
                                           ("confidence", 1.0), ("directions", 0)])
 def test_config_is_checked(field, value):
     with pytest.raises(ValueError, match=field):

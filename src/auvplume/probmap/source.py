@@ -32,11 +32,14 @@ Model (documented for users in apps/pProbMapper/README.md):
   (sub-cell, from the fit), the uncertainty the radius of the circle around it that holds
   ``confidence`` (90 %) of the posterior mass with the shape held, combined in quadrature with
   the spread the shape's and current's uncertainty adds (law of total variance, Laplace).
-* **Is there a source at all?** ``P = logistic(logit(prior_probability) + log B)``, ``B`` the
+* **Is there a source at all?** ``P = logistic(logit(prior) + log B)``, ``prior`` the
+  ``prior_probability`` of a seep in the area, or ``target_probability`` when the sonar saw a
+  target (the detector reports bubble columns; few are fish or seabed), ``B`` the
   Laplace approximation of the Bayes factor of a plume against a flat field (the source,
   current, shape and strength integrated over their priors, the sonar prior among them; the
   patchiness by BIC). A sonar target without PAH never gives a sample: its odds are a few
-  hundred, the Occam factor of a plume fitted to noise far more. A sample waypoint needs
+  hundred and its prior four to one, the Occam factor of a plume fitted to noise far more
+  (``log B`` of -4 to -9), while a weak plume at a target (1-2 noise levels) is sampled. A sample waypoint needs
   ``P >= min_probability``.
 * **Map**: per cell, the likelihood of the source there relative to the best cell and, when
   what the best fit leaves unexplained is worth a second source by the BIC, that second
@@ -79,6 +82,7 @@ class SourceConfig:
     directions: int = 12
     current_towards_deg: float | None = None
     prior_probability: float = 0.01
+    target_probability: float = 0.8
     min_probability: float = 0.9
     min_noise: float = 0.01
     sonar_sd_m: float = 1.0
@@ -94,6 +98,7 @@ class SourceConfig:
             (self.margin_m >= 0, "margin_m must be >= 0"),
             (self.directions >= 1, "directions must be >= 1"),
             (0 < self.prior_probability < 1, "prior_probability must be in (0, 1)"),
+            (0 < self.target_probability < 1, "target_probability must be in (0, 1)"),
             (0 < self.min_probability < 1, "min_probability must be in (0, 1)"),
             (self.min_noise > 0, "min_noise must be > 0"),
             (self.sonar_sd_m > 0, "sonar_sd_m must be > 0"),
@@ -533,11 +538,15 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         occam = log_prior + 0.5 * log_det + math.log(math.sqrt(2 * math.pi) * strength_sd) if sign > 0 else -math.inf
         return (flat_nll - f.nll) / whole_inflation + min(occam, 0.0) - 0.5 * math.log(max(n / whole_inflation, 2.0))
 
-    def probability(f: PlumeFit) -> float:
-        return float(logistic(logit(cfg.prior_probability) + log_evidence(f)))
+    def probability(f: PlumeFit, prior: float = cfg.prior_probability) -> float:
+        return float(logistic(logit(prior) + log_evidence(f)))
 
     if probability(best) < cfg.min_probability <= probability(pah_fit):
         best = pah_fit  # the sonar target has no PAH worth sampling: follow the PAH alone
+    # an acoustic target (bubbles, or a fish or the seabed) makes a seep in the area more probable:
+    # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
+    # there does not make probable at the plain prior loses to a plume the PAH is sure of)
+    prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
     noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, inflation)
 
     # 3. the posterior over the map with the fitted shape and noise, and around the estimate in
@@ -572,7 +581,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         log_likelihood=full.reshape(rows, cols),
         relative_likelihood=relative.reshape(rows, cols),
         posterior=post.reshape(rows, cols), observations=counts.reshape(rows, cols))
-    p = probability(best)
+    p = probability(best, prior)
     target = sonar.nearest(best.x, best.y)
     if target is not None and math.hypot(target.x - best.x, target.y - best.y) > 3 * target.sd_m:
         target = None

@@ -58,6 +58,12 @@ def full_run(tmp_path_factory):
     return run_demo(out)
 
 
+@pytest.fixture(scope="module")
+def logged_sweeps(full_run):
+    """pPlumeDetector's pipeline over the mission's log in time order, computed once."""
+    return pipeline_sweeps(entries(full_run[1]))[0]
+
+
 def test_search_survey_sample_finds_the_seep(full_run):
     stdout, alog = full_run
     assert stdout.rstrip().splitlines()[-1].startswith("sample waypoint error: ")
@@ -136,7 +142,7 @@ def replay_into_detector(alog: Path, tmp_path: Path, *replay_options: str) -> li
     return [m.payload.decode() for m in watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")]
 
 
-def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(full_run, tmp_path):
+def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(full_run, logged_sweeps, tmp_path):
     """Item 5 of the missions issue: `auvplume replay` of the mission's .alog into pPlumeDetector alone."""
     _, alog = full_run
     logged = [e for e in entries(alog) if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value]
@@ -151,7 +157,7 @@ def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(f
         for mine, live in zip(centres(ours), centres(theirs)):
             assert mine == pytest.approx(live, abs=0.01 + LOGGED_DIGITS), (ours, theirs)
     # and offline, the same pipeline over the log (`auvplume detect --alog`): offline == replay == live
-    offline = [result.clusters for _, result in pipeline_sweeps(entries(alog))[0] if result.clusters]
+    offline = [result.clusters for _, result in logged_sweeps if result.clusters]
     assert len(offline) >= len(expected)
     for clusters, listed in zip(offline, expected):
         assert_same_clusters(clusters, listed)
@@ -185,15 +191,16 @@ def assert_same_clusters(clusters, listed: str, tolerance: float = 0.005 + LOGGE
         assert (cluster.x_m, cluster.y_m, cluster.radius_m) == pytest.approx((x, y, r), abs=tolerance), listed
 
 
-def heard_whole(log, sweeps) -> tuple[list[str], list]:
+def heard_whole(log, logged_sweeps, sweeps) -> tuple[list[str], list]:
     """The live sweeps from the second (its first may be partial), and the same of ``sweeps``
     (the pipeline's over the log in some delivery order, the same scans by assumption), matched by
-    :func:`~auvplume.detection.pipeline.live_offset` on the pipeline over the log as logged."""
+    :func:`~auvplume.detection.pipeline.live_offset` on ``logged_sweeps``, the pipeline's over the
+    log as logged."""
     from auvplume.detection.pipeline import live_offset
 
     live = centre_lists(log)
     posted = [e.time for e in log if e.name == "PLUME_DETECTOR_NUM_SCANS"][:len(live)]
-    offset = live_offset(posted, [finished.time for finished, _ in pipeline_sweeps(log)[0]])
+    offset = live_offset(posted, [finished.time for finished, _ in logged_sweeps])
     return live[1:], sweeps[offset + 1:offset + len(live)]
 
 
@@ -205,10 +212,10 @@ def pipeline_sweeps(entries):
     return [(finished, finished.process()) for finished in run_log(pipeline, entries)], pipeline
 
 
-def test_detect_over_the_mission_log_gives_the_live_detections(full_run, tmp_path):
+def test_detect_over_the_mission_log_gives_the_live_detections(full_run, logged_sweeps, tmp_path):
     _, alog = full_run
     log = entries(alog)
-    live, sweeps = heard_whole(log, pipeline_sweeps(log)[0])
+    live, sweeps = heard_whole(log, logged_sweeps, logged_sweeps)
     assert len(live) - len(sweeps) <= 1  # same scans (the last may not have been published live)
     assert any(live)
     for (_, result), listed in zip(sweeps, live):
@@ -230,7 +237,7 @@ def test_detect_over_the_mission_log_gives_the_live_detections(full_run, tmp_pat
 
 
 @pytest.mark.parametrize("warp", [1, 10, 50])
-def test_the_mission_in_uplaybacks_order_gives_the_live_detections(full_run, warp):
+def test_the_mission_in_uplaybacks_order_gives_the_live_detections(full_run, logged_sweeps, warp):
     """Per 10 ms at warp W the tick's entries newest first, restamped on delivery (issue 16)."""
     from auvplume.moos.alog import LogEntry
     from auvplume.moos.player import uplayback_order
@@ -240,9 +247,8 @@ def test_the_mission_in_uplaybacks_order_gives_the_live_detections(full_run, war
     inputs = [e for e in log if e.name.startswith(("NAV_", "SONAR_"))]
     delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
     sweeps, pipeline = pipeline_sweeps(delivered)
-    everything = len(sweeps)
-    live, sweeps = heard_whole(log, sweeps)
-    assert len(pipeline_sweeps(log)[0]) == everything  # same scans as the log in time order
+    assert len(sweeps) == len(logged_sweeps)  # same scans as the log in time order
+    live, sweeps = heard_whole(log, logged_sweeps, sweeps)
     assert len(live) - len(sweeps) <= 1  # (the last may not have been published live)
     nav = {name: [(e.time, e.value) for e in log if e.name == name] for name in ("NAV_X", "NAV_Y", "NAV_HEADING")}
     errors = []

@@ -66,6 +66,13 @@ def _tail(path: Path, lines: int = 40) -> str:
         return "(no log)"
 
 
+def _temporary_log(prefix: str) -> Path:
+    """A new empty log file in the temporary directory (remove it with :func:`_remove_log`)."""
+    fd, path = tempfile.mkstemp(prefix=prefix, suffix=".log")
+    os.close(fd)
+    return Path(path)
+
+
 def _remove_log(path: Path) -> str:
     """Remove a temporary log; what it held."""
     try:
@@ -156,8 +163,7 @@ def run_process(cmd: Iterable, *, log_path=None, env=None, cwd=None, grace: floa
     """Run ``cmd`` for the duration of the ``with`` block; output goes to ``log_path``."""
     temporary = log_path is None
     if temporary:
-        fd, log_path = tempfile.mkstemp(prefix="auvplume-", suffix=".log")
-        os.close(fd)
+        log_path = _temporary_log("auvplume-")
     proc = Process(list(cmd), Path(log_path), env=env, cwd=cwd, temporary=temporary)
     try:
         yield proc
@@ -195,10 +201,7 @@ class MoosDB:
         self.lifetime = lifetime
         self.startup_timeout = startup_timeout
         self._temporary_log = log_path is None  # removed on leaving the ``with`` block
-        if self._temporary_log:
-            fd, log_path = tempfile.mkstemp(prefix=f"moosdb-{self.port}-", suffix=".log")
-            os.close(fd)
-        self.log_path = Path(log_path)
+        self.log_path = _temporary_log(f"moosdb-{self.port}-") if self._temporary_log else Path(log_path)
         self.process: Process | None = None
         self._final_output: str | None = None
 

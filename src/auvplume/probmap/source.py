@@ -225,7 +225,7 @@ class PlumeFit:
         spread of the observations' scores, neighbours correlated by ``inflation``, P: the prior's
         curvature): a field the model does not describe (a patchy plume) widens it; one it does
         gives ``H^-1``."""
-        free = [0, 1, 3, 4, 5, 6, 7, 8] if current_known else list(range(9))
+        free = _free_parameters(current_known)
         scale = math.sqrt(self.noise.inflation / inflation)
         data, residuals, prior = self.jac_data[:, free] * scale, self.data_residuals * scale, self.jac_prior[:, free]
         n = len(self.residual)
@@ -238,7 +238,6 @@ class PlumeFit:
     def shape_spread_m(self, inflation: float, current_known: bool) -> float:
         """The part of the position's standard deviation that the uncertain current, shape and
         noise add to that with them held (the law of total variance, Laplace)."""
-        free = [0, 1, 3, 4, 5, 6, 7, 8] if current_known else list(range(9))
         held = self.covariance(inflation, [0, 1])
         return math.sqrt(max(self.position_sd_m(inflation, current_known) ** 2 - float(np.trace(held)) / 2.0, 0.0))
 
@@ -381,6 +380,13 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
                     float(weights @ centred**2))
 
 
+def _free_parameters(current_known: bool, noise: bool = True) -> list[int]:
+    """Indices into a fit's parameters (x, y, current, width, upstream, decay, spread, sigma,
+    patchiness) of those free in it: all but the current when it is known, and sigma and
+    patchiness (last) only with ``noise``."""
+    return [i for i in range(9 if noise else 7) if not (current_known and i == 2)]
+
+
 def _data_residuals(residual: np.ndarray, variance: np.ndarray, log_floor: float) -> np.ndarray:
     """Residuals whose half squares sum to the Student-t negative log likelihood of the errors
     (TAIL_DOF degrees of freedom, scale sqrt(variance)) plus half the number of observations times
@@ -519,7 +525,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
 
     scores = [log_posterior(f) for f in fits[:len(starts)]] + [acoustic_score(f) for f in fits[len(starts):]]
     best = fits[int(np.argmax(scores))]
-    free = [0, 1, 3, 4, 5, 6] if known else [0, 1, 2, 3, 4, 5, 6]  # position, current, shape
+    free = _free_parameters(known, noise=False)  # position, current, shape
     strength_range = max(float(np.ptp(obs.values)), cfg.min_noise)
 
     # whether there is a plume: the correlation of the residuals over the whole survey (where it is,
@@ -532,7 +538,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         strength up to the range of the readings; the Occam factor at most 1), the patchiness by BIC."""
         log_prior = (float(sonar.log_density(np.array([f.x, f.y]), area)) - f.shape_cost - SHAPE_LOG_NORMALISER
                      - (0.0 if known else math.log(2 * math.pi)) - math.log(strength_range))
-        covariance = f.covariance(whole_inflation, free + [7, 8])[:len(free), :len(free)]
+        covariance = f.covariance(whole_inflation, _free_parameters(known))[:len(free), :len(free)]
         sign, log_det = np.linalg.slogdet(2 * math.pi * covariance)
         strength_sd = math.sqrt(whole_inflation / max(f.strength_information, 1e-300))
         occam = log_prior + 0.5 * log_det + math.log(math.sqrt(2 * math.pi) * strength_sd) if sign > 0 else -math.inf

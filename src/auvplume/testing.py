@@ -66,6 +66,10 @@ def _tail(path: Path, lines: int = 40) -> str:
         return "(no log)"
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _temporary_log(prefix: str) -> Path:
     """A new empty log file in the temporary directory (remove it with :func:`_remove_log`)."""
     fd, path = tempfile.mkstemp(prefix=prefix, suffix=".log")
@@ -95,8 +99,11 @@ class Process:
         self.temporary = temporary
         self._final_output: str | None = None
         self._log = open(self.log_path, "ab")
+        # SIGINT as a terminal gives it: a test run from a background job would otherwise pass
+        # on that job's ignored SIGINT, and a child's Ctrl-C handling could not be tested
         self.popen = subprocess.Popen(self.cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, env=env, cwd=cwd, start_new_session=True)
+                                      stdin=subprocess.DEVNULL, env=env, cwd=cwd, start_new_session=True,
+                                      preexec_fn=_default_sigint)
 
     @property
     def pid(self) -> int:

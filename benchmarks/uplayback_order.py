@@ -3,9 +3,8 @@
 uPlayback posts one batch per 10 ms of wall time, the batch's entries newest first, each stamped
 when posted (issue 16). This feeds a mission log's pings and nav to pPlumeDetector's pipeline in
 that order at several warps, in this one process: as the pipeline takes them (its ArrivalOrder
-puts player batches back in order and retimes them), the same with its steady-rate smoothing
-(4 neighbours each side) and, as the baseline, applied in arrival order with the stamps as
-delivered (what the detector did before). It prints the
+puts player batches back in order and spreads each over its tick) and, as the baseline, applied
+in arrival order with the stamps as delivered (what the detector did before). It prints the
 scans, the sweeps with clusters and the centre errors against the live run's
 PLUME_DETECTOR_CLUSTER_CENTERS_LIST.
 
@@ -79,8 +78,7 @@ def main() -> int:
     for warp in args.warps:
         delivered = [LogEntry(delay, e.name, e.source, e.value) for delay, e in uplayback_order(inputs, warp)]
         for label, order in (("as delivered", lambda: AsDelivered()),
-                             ("pipeline", lambda: ArrivalOrder(angle=lambda ping: ping.angle)),
-                             ("smoothing 4", lambda: ArrivalOrder(angle=lambda ping: ping.angle, smoothing=4))):
+                             ("pipeline", lambda: ArrivalOrder(angle=lambda ping: ping.angle))):
             scans, found, errors = compare(delivered, live, offset, order)
             same = scans == len(in_time_order)
             median = f"{statistics.median(errors):.3f}" if errors and same else "-"

@@ -118,6 +118,43 @@ def test_uplayback_order_and_stamps_give_the_same_detections(entries, in_time_or
     assert errors and np.median(errors) < 0.05 and max(errors) < (0.05 if warp == 1 else 0.1), errors
 
 
+def write_regular_log(path, nav_phase):
+    """A 10 Hz sonar and 10 Hz nav: a ping 5 ms into every 100 ms, the nav ``nav_phase`` into it
+    (the pose at the middle of the 100 ms, whenever it was stamped)."""
+    scene = Scene(plumes=[PLUME], seed=5)
+    samples, period = samples_and_period(RANGE_M, SAMPLES)
+    scan = SectorScan(150, 250, 2)
+    settings = [("NUMBER_OF_SAMPLES", SAMPLES), ("NUM_STEPS", 2), ("RANGE", RANGE_M), ("SPEED_OF_SOUND", 1500.0),
+                ("START_ANGLE_GRADS", 150.0), ("STOP_ANGLE_GRADS", 250.0), ("TRANSMIT_ENABLE", 1.0)]
+    with ALogWriter(path, logstart=1000.0) as log:
+        for name, value in settings:
+            log.write(1000.0, f"SONAR_{name}", "uSim", value)
+        for k in range(1, 300):
+            angle = next(scan)
+            data = scene.beam(pose_at(0.1 * k + 0.005), angle, samples, period)
+            log.write(1000.0 + 0.1 * k + 0.005, "SONAR_PING_DATA", "uSim",
+                      encode_ping(Ping(DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data)))
+            pose = pose_at(0.1 * k + 0.05)
+            for name, value in (("NAV_X", pose.x), ("NAV_Y", pose.y), ("NAV_HEADING", pose.heading)):
+                log.write(1000.0 + 0.1 * k + nav_phase, name, "uSim", value)
+    return read_alog(path).sorted_entries()
+
+
+def test_uplayback_cannot_tell_apart_logs_whose_live_centres_differ(tmp_path):
+    """Why the uPlayback-order test allows more than 0.05 m above warp 1: two logs whose nav comes
+    15 ms or 95 ms after each ping reach the listener identically at warps 10 and 50 (same
+    batches, same order, same stamps), yet live their centres are more than 0.1 m apart, so any
+    replayer is more than 0.05 m off for one of them."""
+    early, late = (write_regular_log(tmp_path / f"{phase}.alog", phase) for phase in (0.015, 0.095))
+    for warp in (10, 50):
+        delivered = [[(delay, e.name, e.value) for delay, e in uplayback_order(log, warp)] for log in (early, late)]
+        assert delivered[0] == delivered[1]
+    live = [clusters_of(run_log(SweepPipeline(), log)) for log in (early, late)]
+    assert [len(s) for s in live[0]] == [len(s) for s in live[1]] and sum(map(len, live[0])) >= 2
+    gaps = [math.hypot(a[0] - b[0], a[1] - b[1]) for s, t in zip(*live) for a, b in zip(s, t)]
+    assert min(gaps) > 0.1, gaps
+
+
 @pytest.mark.slow  # runs `auvplume detect` as a process
 def test_detect_alog_writes_the_same_clusters(mission_log, in_time_order, tmp_path):
     out = tmp_path / "out"
@@ -170,7 +207,7 @@ def test_live_stamps_are_kept_even_out_of_order():
 
 
 def test_a_players_batch_is_put_in_order_and_spread_over_its_tick():
-    order = ArrivalOrder(tick=0.01, smoothing=0)
+    order = ArrivalOrder(tick=0.01)
     released = order.add(0.99, "ping", 244)
     # uPlayback's tick: 246, 248, 250, 248 and nav, delivered newest first with one stamp
     for kind, item in [("ping", 248), ("x", 2.0), ("ping", 250), ("ping", 248), ("x", 1.0), ("ping", 246)]:
@@ -184,33 +221,12 @@ def test_a_players_batch_is_put_in_order_and_spread_over_its_tick():
 
 def test_a_head_slew_before_a_players_batch_does_not_decide_its_order():
     """The sonar's first ping is where its head was (350); the batch after it starts the sector."""
-    order = ArrivalOrder(tick=0.01, smoothing=0)
+    order = ArrivalOrder(tick=0.01)
     released = order.add(0.5, "ping", 350)
     for angle in (154, 152, 150):  # newest first, one stamp
         released += order.add(1.0, "ping", angle)
     released += order.release()
     assert [item for _, _, item in released] == [350, 150, 152, 154]
-
-
-@pytest.mark.parametrize("period", [0.0031, 0.0047, 0.0083])
-def test_a_players_entries_are_retimed_on_their_steady_rate(period):
-    """Pings at a steady rate delivered per 10 ms tick, newest first, stamped on delivery: read off
-    the line through their neighbours, their times are nearer the truth than spread in their tick."""
-    true_times = [0.0005 + period * i for i in range(400)]
-    errors = {}
-    for smoothing in (0, 4):
-        order = ArrivalOrder(tick=0.01, smoothing=smoothing)
-        released = []
-        for tick in range(int(true_times[-1] / 0.01) + 1):
-            batch = [(t, i) for i, t in enumerate(true_times) if tick * 0.01 <= t < (tick + 1) * 0.01]
-            for _, i in reversed(batch):
-                released += order.add((tick + 1) * 0.01, "ping", 150 + i % 100)
-        released += order.release(final=True)
-        assert len(released) == len(true_times)
-        offsets = np.array([t for t, _, _ in released]) - true_times
-        errors[smoothing] = np.abs(offsets - offsets.mean())  # a constant delay does not matter
-    assert errors[4].mean() < 0.6 * errors[0].mean(), errors
-    assert errors[4][10:-10].max() < errors[0][10:-10].max()  # away from the ends, both sides known
 
 
 def test_a_sweep_waits_for_the_nav_after_its_last_beam():

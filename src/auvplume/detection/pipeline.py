@@ -46,7 +46,6 @@ from auvplume.ping360.messages import AUTO_DEVICE_DATA, MalformedPing, decode_pi
 NAV_FIELDS = {"NAV_X": "x", "NAV_Y": "y", "NAV_HEADING": "heading"}   # MOOS name -> NavHistory field
 NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav after its last beam
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
-PLAYER_SMOOTHING = 0     # see ArrivalOrder: 4 suits a log whose pings and nav came at steady rates
 MAX_HEAD_STEP_GRADS = 50  # longer steps between consecutive pings are a slew, not a scan
 BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
@@ -86,28 +85,6 @@ class _Entry:
     item: object   # the ping, or the nav value
 
 
-@dataclass
-class _Held:
-    """A player's entry, retimed within its tick, until its neighbours have come to smooth it."""
-    kind: str
-    item: object
-    estimate: float
-    earliest: float        # the tick it was delivered in
-    latest: float
-    time: float | None = None
-
-
-def _line_at(values: list[float], at: int) -> float:
-    """The least-squares line through ``values`` (at 0, 1, 2...), evaluated at index ``at``."""
-    n = len(values)
-    if n < 2:
-        return values[0]
-    mean_i = (n - 1) / 2.0
-    mean_v = sum(values) / n
-    slope = sum((i - mean_i) * (v - mean_v) for i, v in enumerate(values)) / sum((i - mean_i) ** 2 for i in range(n))
-    return mean_v + slope * (at - mean_i)
-
-
 class ArrivalOrder:
     """Puts entries back in time order and gives each a usable time, whatever played them.
 
@@ -118,28 +95,24 @@ class ArrivalOrder:
     field twice, can only come from such a player (live, one sender's stamps increase): it is
     put in order by stamp, and among equal stamps newest first reversed unless the ping angles
     run more smoothly in arrival order, and its entries are spread evenly over the ``tick``
-    before its stamp (consecutive nav fields, posted together, share one place). With
-    ``smoothing`` above 0 an entry's time is then read off the line through its own and that
-    many neighbours' times each side in its stream (pings, each nav field), kept within its tick,
-    which waits for the neighbours that follow it: better when the log's pings and nav came at
-    steady rates, worse when they did not (a loaded machine), so it is off by default. Any other
-    batch keeps its stamps, in stamp order.
+    before its stamp (consecutive nav fields, posted together, share one place). Any other batch
+    keeps its stamps, in stamp order.
 
-    >>> order = ArrivalOrder(smoothing=0)   # the spread alone
+    Within a tick only the order survives: nothing a player delivers tells a ping 1 ms after a
+    nav from one 90 ms after it, so above warp 1 a beam's time is an estimate (see
+    ``test_uplayback_cannot_tell_apart_logs_whose_live_centres_differ``).
+
+    >>> order = ArrivalOrder()
     >>> [(round(t, 4), kind, angle) for t, kind, angle in
     ...  order.add(1.0, "ping", 12) + order.add(1.0, "ping", 11) + order.add(1.0, "ping", 10)
     ...  + order.add(1.01, "ping", 13)]
     [(0.9917, 'ping', 10), (0.995, 'ping', 11), (0.9983, 'ping', 12)]
     """
 
-    def __init__(self, tick: float = PLAYER_TICK_SECS, angle: Callable[[object], int] = lambda item: item,
-                 smoothing: int = PLAYER_SMOOTHING):
+    def __init__(self, tick: float = PLAYER_TICK_SECS, angle: Callable[[object], int] = lambda item: item):
         self.tick = tick
-        self.smoothing = smoothing
         self._angle = angle
         self._batch: list[_Entry] = []
-        self._held: deque[_Held] = deque()        # a player's entries not yet released, in order
-        self._streams: dict[str, list[_Held]] = {}  # the latest of each stream, for the lines
         self._last_time = -math.inf
         self._last_angles: list[int] = []  # of the last two pings released
         self.player = False         # the input has shown it comes from a player
@@ -147,7 +120,7 @@ class ArrivalOrder:
 
     def __len__(self) -> int:
         """Entries queued and not yet released."""
-        return len(self._batch) + len(self._held)
+        return len(self._batch)
 
     def add(self, stamp: float, kind: str, item) -> list[tuple[float, str, object]]:
         """Queue one entry; the entries of the batch it closes, as (time, kind, item) in order."""
@@ -155,12 +128,11 @@ class ArrivalOrder:
         self._batch.append(_Entry(float(stamp), kind, item))
         return released
 
-    def release(self, final: bool = False) -> list[tuple[float, str, object]]:
-        """The queued batch, as if it were complete (nothing more will join it), as far as its
-        entries are ready; with ``final`` everything queued (nothing more will come)."""
+    def release(self) -> list[tuple[float, str, object]]:
+        """The queued batch, as if it were complete (nothing more will join it)."""
         batch, self._batch = self._batch, []
         if not batch:
-            return self._smoothed(final) if self._held else []
+            return []
         fields = [e.kind for e in batch if e.kind != PING]
         if len(batch) - len(fields) >= 2 or len(fields) != len(set(fields)):
             self.player = True
@@ -175,31 +147,7 @@ class ArrivalOrder:
             times = [e.stamp for e in ordered]
         self._last_time = max(self._last_time, max(times))
         self._last_angles = (self._last_angles + [self._angle(e.item) for e in ordered if e.kind == PING])[-2:]
-        if not self.player or not self.smoothing:
-            return [(t, e.kind, e.item) for t, e in zip(times, ordered)]
-        for time, entry in zip(times, ordered):
-            held = _Held(entry.kind, entry.item, time, newest - span, newest)
-            self._held.append(held)
-            self._streams.setdefault(entry.kind, []).append(held)
-        return self._smoothed(final)
-
-    def _smoothed(self, final: bool) -> list[tuple[float, str, object]]:
-        """Time the held entries whose neighbours are in (all of them when ``final``); release
-        them from the oldest while they are timed."""
-        k = self.smoothing
-        for stream in self._streams.values():
-            for j, held in enumerate(stream):
-                if held.time is None and (final or len(stream) - 1 - j >= k):
-                    first = max(0, j - k)
-                    line = _line_at([h.estimate for h in stream[first:j + k + 1]], j - first)
-                    held.time = min(max(line, held.earliest), held.latest)
-            untimed = next((j for j, h in enumerate(stream) if h.time is None), len(stream))
-            del stream[:max(0, untimed - k)]  # the neighbours the untimed ones still need stay
-        released = []
-        while self._held and self._held[0].time is not None:
-            held = self._held.popleft()
-            released.append((held.time, held.kind, held.item))
-        return released
+        return [(t, e.kind, e.item) for t, e in zip(times, ordered)]
 
     def _order(self, batch: list[_Entry]) -> list[_Entry]:
         candidates = [sorted(reversed(batch), key=lambda e: e.stamp), sorted(batch, key=lambda e: e.stamp)]
@@ -414,12 +362,12 @@ class SweepPipeline:
         # sweep waits for its nav.
         hold = max(BATCH_HOLD_SECS, self.nav_wait) if self.order.player else BATCH_HOLD_SECS
         if len(self.order) and now - self._last_arrival > hold:
-            self._apply(self.order.release(final=True))
+            self._apply(self.order.release())
         return self._release(now, force=False)
 
     def flush(self, partial: bool = False) -> list[FinishedSweep]:
         """End of input: every finished sweep, and with ``partial`` the one in progress (incomplete)."""
-        self._apply(self.order.release(final=True))
+        self._apply(self.order.release())
         finished = self._release(self._now(), force=True)
         if partial and self.detector is not None:
             sweep = self.detector.flush()

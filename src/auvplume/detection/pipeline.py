@@ -137,12 +137,9 @@ class ArrivalOrder:
         if len(batch) - len(fields) >= 2 or len(fields) != len(set(fields)):
             self.player = True
         ordered = self._order(batch) if self.player else sorted(batch, key=lambda e: e.stamp)
-        slots = self._slots(ordered)
-        newest = max(e.stamp for e in ordered)
-        span = max(0.0, min(self.tick, newest - self._last_time))
         if self.player:
             self.reordered_batches += 1
-            times = self._spread(ordered, slots, newest, span)
+            times = self._spread(ordered)
         else:
             times = [e.stamp for e in ordered]
         self._last_time = max(self._last_time, max(times))
@@ -180,8 +177,12 @@ class ArrivalOrder:
             slots[-1] += 1
         return slots
 
-    @staticmethod
-    def _spread(ordered: list[_Entry], slots: list[int], newest: float, span: float) -> list[float]:
+    def _spread(self, ordered: list[_Entry]) -> list[float]:
+        """Times spread evenly over the tick before the batch's stamp (not before the last time
+        released), one place per slot."""
+        slots = self._slots(ordered)
+        newest = max(e.stamp for e in ordered)
+        span = max(0.0, min(self.tick, newest - self._last_time))
         n = len(slots)
         times = []
         for k, size in enumerate(slots):

@@ -37,13 +37,21 @@ def pose_at(t: float) -> Pose:
     return Pose(1.5 / rate * (math.cos(h0) - math.cos(h)), 1.5 / rate * (math.sin(h) - math.sin(h0)), heading % 360)
 
 
+SONAR_SETTINGS = [("NUMBER_OF_SAMPLES", SAMPLES), ("NUM_STEPS", 2), ("RANGE", RANGE_M), ("SPEED_OF_SOUND", 1500.0),
+                  ("START_ANGLE_GRADS", 150.0), ("STOP_ANGLE_GRADS", 250.0), ("TRANSMIT_ENABLE", 1.0)]
+
+
+def encoded_beam(scene, t, angle):
+    """The sonar simulator's ping at ``angle`` from the vehicle's pose at ``t``, as logged."""
+    samples, period = samples_and_period(RANGE_M, SAMPLES)
+    data = scene.beam(pose_at(t), angle, samples, period)
+    return encode_ping(Ping(DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data))
+
+
 def write_mission_log(path, prefix="SONAR_", duration=30.0):
     scene = Scene(plumes=[PLUME], seed=5)
-    samples, period = samples_and_period(RANGE_M, SAMPLES)
     scan = SectorScan(150, 250, 2)
-    events = [(0.5, f"{prefix}{name}", value) for name, value in
-              [("NUMBER_OF_SAMPLES", SAMPLES), ("NUM_STEPS", 2), ("RANGE", RANGE_M), ("SPEED_OF_SOUND", 1500.0),
-               ("START_ANGLE_GRADS", 150.0), ("STOP_ANGLE_GRADS", 250.0), ("TRANSMIT_ENABLE", 1.0)]]
+    events = [(0.5, f"{prefix}{name}", value) for name, value in SONAR_SETTINGS]
     t = 0.0
     while t < duration:
         pose = pose_at(t)
@@ -51,10 +59,7 @@ def write_mission_log(path, prefix="SONAR_", duration=30.0):
         t += NAV_PERIOD
     t = 1.0
     while t < duration:
-        angle = next(scan)
-        data = scene.beam(pose_at(t), angle, samples, period)
-        ping = Ping(DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data)
-        events.append((t, f"{prefix}PING_DATA", encode_ping(ping)))
+        events.append((t, f"{prefix}PING_DATA", encoded_beam(scene, t, next(scan))))
         t += PING_PERIOD * (1.0 + 0.2 * math.sin(7.0 * t))  # not quite regular, as a real sonar
     with ALogWriter(path, logstart=1000.0) as log:
         for t, name, value in sorted(events, key=lambda e: e[0]):
@@ -122,18 +127,13 @@ def write_regular_log(path, nav_phase):
     """A 10 Hz sonar and 10 Hz nav: a ping 5 ms into every 100 ms, the nav ``nav_phase`` into it
     (the pose at the middle of the 100 ms, whenever it was stamped)."""
     scene = Scene(plumes=[PLUME], seed=5)
-    samples, period = samples_and_period(RANGE_M, SAMPLES)
     scan = SectorScan(150, 250, 2)
-    settings = [("NUMBER_OF_SAMPLES", SAMPLES), ("NUM_STEPS", 2), ("RANGE", RANGE_M), ("SPEED_OF_SOUND", 1500.0),
-                ("START_ANGLE_GRADS", 150.0), ("STOP_ANGLE_GRADS", 250.0), ("TRANSMIT_ENABLE", 1.0)]
     with ALogWriter(path, logstart=1000.0) as log:
-        for name, value in settings:
+        for name, value in SONAR_SETTINGS:
             log.write(1000.0, f"SONAR_{name}", "uSim", value)
         for k in range(1, 300):
-            angle = next(scan)
-            data = scene.beam(pose_at(0.1 * k + 0.005), angle, samples, period)
-            log.write(1000.0 + 0.1 * k + 0.005, "SONAR_PING_DATA", "uSim",
-                      encode_ping(Ping(DEVICE_DATA, 1, 1, angle, 20, period, 750, samples, data)))
+            ping_time = 0.1 * k + 0.005
+            log.write(1000.0 + ping_time, "SONAR_PING_DATA", "uSim", encoded_beam(scene, ping_time, next(scan)))
             pose = pose_at(0.1 * k + 0.05)
             for name, value in (("NAV_X", pose.x), ("NAV_Y", pose.y), ("NAV_HEADING", pose.heading)):
                 log.write(1000.0 + 0.1 * k + nav_phase, name, "uSim", value)

@@ -131,7 +131,9 @@ def test_launch_runs_db_and_apps_and_stops_them_all(tmp_path, sig):
 
 
 @pytest.mark.timeout(60)
-def test_a_child_that_dies_stops_the_launch_and_is_named(tmp_path):
+def test_a_child_that_dies_is_reported_posted_and_the_others_keep_running(tmp_path):
+    """As pAntler: the dead child is named ('has quit') and posted as ANTLER_STATUS; the DB and
+    the other apps run on until the launch is stopped, which then exits 1 naming it."""
     make_programs(tmp_path)
     port = free_port()
     mission = write_mission(tmp_path, port, """
@@ -141,11 +143,65 @@ def test_a_child_that_dies_stops_the_launch_and_is_named(tmp_path):
 """)
     with run_process(auvplume_command("launch", mission), cwd=tmp_path) as proc:
         found = wait_for_files(tmp_path / "out", 2, proc)
+        with Watcher(port, ["ANTLER_STATUS"], name="probe") as watcher:
+            proc.wait_for_output("crasher ~ pCrash has quit: it died, it exited with code 3", timeout=20)
+            quit_notice = watcher.wait_for("ANTLER_STATUS", lambda m: "Action=Quit" in m.text, timeout=10)
+            assert quit_notice.text == "Action=Quit,Process=pCrash,AntlerID=pAntler"
+            time.sleep(1.5)  # well past the death: nothing else stops
+            assert alive(found["pAlpha-pAlpha.json"]["pid"]) and proc.alive()
+            watcher.notify("LAUNCH_TEST", 1.0)  # the DB still serves
+        proc.signal(signal.SIGTERM)
         assert proc.wait(20) == 1
-        out = proc.output()
-        assert "crasher ~ pCrash died: it exited with code 3" in out
+        assert "finished" not in proc.output() and "restarting" not in proc.output()
         wait_dead([info["pid"] for info in found.values()])
 
+
+@pytest.mark.timeout(60)
+def test_restart_is_a_per_app_choice_with_a_limit(tmp_path):
+    make_programs(tmp_path)
+    port = free_port()
+    mission = write_mission(tmp_path, port, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false
+  Run = crasher @ NewConsole = false, Restart = 2 ~ pCrash
+""")
+    with run_process(auvplume_command("launch", mission), cwd=tmp_path) as proc:
+        found = wait_for_files(tmp_path / "out", 2, proc)
+        with Watcher(port, ["ANTLER_STATUS"], name="probe") as watcher:
+            proc.wait_for_output("the others keep running without pCrash", timeout=30)
+            notices = [m.text for m in watcher.messages("ANTLER_STATUS")]
+        out = proc.output()
+        assert out.count("crasher ~ pCrash has quit: it died") == 3
+        assert "restarting crasher ~ pCrash (restart 2)" in out and "(restart 3)" not in out
+        # the two restarts at least (the first launch too when the probe came in time), each quit
+        assert notices.count("Action=Launched,Process=pCrash,AntlerID=pAntler") >= 2
+        assert notices.count("Action=Quit,Process=pCrash,AntlerID=pAntler") >= 2
+        assert notices[-1] == "Action=Quit,Process=pCrash,AntlerID=pAntler"
+        assert alive(found["pAlpha-pAlpha.json"]["pid"])
+        proc.signal(signal.SIGINT)
+        assert proc.wait(20) == 1
+    bad = write_mission(tmp_path, port, "  Run = pAlpha @ Restart = often\n")
+    result = subprocess.run(auvplume_command("launch", bad, "--dry-run"), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2 and "Restart = 'often'" in result.stderr and "m.moos:" in result.stderr
+
+
+@pytest.mark.timeout(60)
+def test_stop_on_death_stops_the_others(tmp_path):
+    """The old behaviour, on request: the first death stops the launch, which names it."""
+    make_programs(tmp_path)
+    port = free_port()
+    mission = write_mission(tmp_path, port, """
+  Run = MOOSDB @ NewConsole = false
+  Run = pAlpha @ NewConsole = false
+  Run = crasher @ NewConsole = false, Restart = true ~ pCrash
+""")
+    with run_process(auvplume_command("launch", mission, "--stop-on-death"), cwd=tmp_path) as proc:
+        found = wait_for_files(tmp_path / "out", 2, proc)
+        assert proc.wait(20) == 1
+        out = proc.output()
+        assert "crasher ~ pCrash has quit: it died, it exited with code 3" in out
+        assert "stopping the others because pCrash died" in out and "restarting" not in out
+        wait_dead([info["pid"] for info in found.values()])
 
 
 @pytest.mark.timeout(60)

@@ -6,7 +6,8 @@ Reads ``ProcessConfig = ANTLER`` the way pAntler does (moos-ivp-formats.md §3.3
 ``MSBetweenLaunches`` (default 1000 ms), ``ExecutablePath`` (default ``SYSTEMPATH``). Each child
 gets ``PROGRAM mission ALIAS [extra...]`` in its own process group. ``Run = MOOSDB`` starts
 ``python -m auvplume db mission ALIAS`` unless a real ``MOOSDB`` is found where the program would
-be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log``, and any of
+be looked up; likewise ``Run = pLogger`` falls back to ``python -m auvplume log`` and ``Run = pShare``
+to ``python -m auvplume share``, and any of
 auvplume's own programs (iPing360Device, pPlumeDetector, ..., the uSim* simulators) that is not on
 PATH runs from this Python installation.
 ``NAME=value`` arguments make the mission an nsplug template expanded into ``./targ_<mission>``
@@ -18,9 +19,17 @@ Differences from pAntler, on purpose:
 * after starting the DB the launcher waits until it accepts connections instead of only
   sleeping, so apps do not start against a DB that is not listening yet;
 * ``Run = X ~ ALIAS`` without ``@`` is accepted (pAntler would run a program named ``X~ALIAS``);
-* a child that dies (non-zero exit or a signal) stops the others and the launcher exits 1 naming
-  it (``--keep-going`` keeps the others running and still exits 1 at the end); a child that
-  exits 0 is reported and the rest keep running;
+* ``Run = MOOSDB`` falls back to ``auvplume db``, ``Run = pLogger`` to ``auvplume log`` and
+  ``Run = uProcessWatch`` to auvplume's stand-in (``apps/uProcessWatch``) when the real program
+  is not found;
+* a child that quits is reported as pAntler reports it (``[pid] Process: NAME ~ ALIAS has quit``,
+  with how it died) and posted to the DB as pAntler's headless process-quit notice
+  (``ANTLER_STATUS = Action=Quit,Process=ALIAS,AntlerID=LAUNCHER``); the others keep running, and
+  the launcher exits 1 at the end if any child died. ``Restart = true`` (or ``Restart = N``, at
+  most N times) among a Run line's options starts a child that died again after
+  ``RESTART_DELAY`` seconds, posting ``Action=Launched``; pAntler ignores an option it does not
+  know, so the line still runs there, without restarts. ``--stop-on-death`` gives the old
+  behaviour: the first child that dies stops the others;
 * ``NewConsole = true`` opens an xterm only when one is available and $DISPLAY is set.
 """
 
@@ -43,6 +52,8 @@ from auvplume.moos import console
 from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig, preprocess
 
 PROG = "auvplume launch"
+RESTART_DELAY = 1.0        # s between a child's death and its restart (Restart = true)
+STATUS_VAR = "ANTLER_STATUS"   # pAntler's process launch/quit notices
 
 
 say = partial(console.say, prog=PROG)
@@ -71,6 +82,18 @@ class RunSpec:
     def flag(self, name: str) -> bool:
         value = (self.option(name) or "").lower()
         return value == "true" or (value.replace(".", "", 1).isdigit() and float(value) > 0)
+
+    def restart_limit(self) -> float:
+        """How many times a child that dies is started again: ``Restart = true`` (no limit),
+        ``Restart = N`` or, by default as in pAntler, never."""
+        value = (self.option("Restart") or "false").lower()
+        if value == "true":
+            return float("inf")
+        if value == "false":
+            return 0
+        if not value.isdigit():
+            raise ConfigError(f"Restart = {value!r} in 'Run = {self.line}': use true, false or a count")
+        return int(value)
 
 
 def parse_run_line(value: str) -> RunSpec:
@@ -104,6 +127,8 @@ class Child:
     popen: subprocess.Popen | None = None
     is_db: bool = False
     reported: bool = False
+    restarts: int = 0
+    restart_at: float | None = None    # monotonic time of a pending restart
 
     @property
     def label(self) -> str:
@@ -136,6 +161,7 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
     for value, line in block.entries("Run"):
         try:
             spec = parse_run_line(value)
+            spec.restart_limit()
         except ConfigError as err:
             raise ConfigError(f"{err} ({line.where()})") from None
         if "@" not in value and "~" in value:
@@ -163,6 +189,10 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
             is_db = True
         elif spec.program == "pLogger" and found is None:
             argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]
+        elif spec.program == "pShare" and found is None:
+            argv = [sys.executable, "-m", "auvplume", "share", *moos_params, *extra]
+        elif spec.program == "uProcessWatch" and found is None:
+            argv = [sys.executable, "-m", "auvplume.apps.uProcessWatch.app", *moos_params, *extra]
         elif found is None and spec.program in _own_programs():
             argv = [sys.executable, "-c", _own_programs()[spec.program], *moos_params, *extra]
         elif found is None:
@@ -257,17 +287,47 @@ def wait_for_db(host: str, port: int, child: Child, timeout: float = 15.0) -> bo
     return False
 
 
+class StatusPoster:
+    """The launcher's own MOOS client, posting pAntler's ``ANTLER_STATUS`` notices. It connects
+    once the DB is up and reconnects by itself (a restarted DB); a notice for a DB that is not
+    there is dropped, never waited for."""
+
+    NAME = "pAntler"
+
+    def __init__(self, db_address: tuple[str, int]):
+        self.db_address = db_address
+        self.comms = None
+
+    def start(self) -> None:
+        from auvplume import moos
+
+        self.comms = moos.comms()
+        self.comms.set_quiet(True)
+        host = "127.0.0.1" if self.db_address[0].lower() == "localhost" else self.db_address[0]
+        self.comms.run(host, self.db_address[1], self.NAME)
+
+    def post(self, action: str, alias: str) -> None:
+        if self.comms is not None and self.comms.is_connected():
+            self.comms.notify(STATUS_VAR, f"Action={action},Process={alias},AntlerID={self.NAME}")
+
+    def close(self) -> None:
+        if self.comms is not None:
+            self.comms.close(True)
+            self.comms = None
+
+
 class Launcher:
     def __init__(self, children: list[Child], between_launches: float, db_address: tuple[str, int],
-                 keep_going: bool = False, grace: float = 5.0, parent: int | None = None):
+                 stop_on_death: bool = False, grace: float = 5.0, parent: int | None = None):
         self.children = children
         self.parent = parent      # stop when this process is no longer our parent (it died)
         self.between = between_launches
         self.db_address = db_address
-        self.keep_going = keep_going
+        self.stop_on_death = stop_on_death
         self.grace = grace
         self.stop_requested: int | None = None
         self.failed: list[str] = []
+        self.status = StatusPoster(db_address)
 
     def _on_signal(self, signum, _frame) -> None:
         self.stop_requested = signum
@@ -284,6 +344,7 @@ class Launcher:
             return self._run()
         finally:
             self.stop_all()
+            self.status.close()
             for s, handler in previous.items():
                 signal.signal(s, handler)
 
@@ -293,26 +354,19 @@ class Launcher:
                 break
             if index and self.between > 0:
                 self._sleep(self.between)
-            try:
-                child.popen = subprocess.Popen(child.argv, start_new_session=True)
-            except OSError as err:
-                say(f"cannot start {child.label}: {err}")
-                self.failed.append(child.spec.alias)
+            if not self._start(child):
                 return 1
-            say(f"[{child.popen.pid}] Process: {child.label} launched")
-            if child.is_db and not wait_for_db(*self.db_address, child):
-                code = child.popen.poll()
-                say(f"MOOSDB ~ {child.spec.alias} is not accepting connections on "
-                    f"{self.db_address[0]}:{self.db_address[1]}" + (f" (exited with {code})" if code is not None else ""))
-                self.failed.append(child.spec.alias)
-                return 1
+            if child.is_db and self.status.comms is None:
+                self.status.start()
             if self._check_children():
                 return 1
         while self.stop_requested is None:
             self._check_parent()
             if self._check_children():
                 return 1
-            if all(c.popen is None or c.popen.poll() is not None for c in self.children):
+            self._restart_due()
+            if all(c.popen is None or (c.popen.poll() is not None and c.restart_at is None)
+                   for c in self.children):
                 if self.failed:
                     say(f"finished; these died: {', '.join(self.failed)}")
                     return 1
@@ -322,6 +376,33 @@ class Launcher:
         say(f"stopping every process ({signal.Signals(self.stop_requested).name})")
         return 1 if self.failed else 0
 
+    def _start(self, child: Child) -> bool:
+        """Start (or restart) one child; False when it cannot run (the launch stops)."""
+        try:
+            child.popen = subprocess.Popen(child.argv, start_new_session=True)
+        except OSError as err:
+            say(f"cannot start {child.label}: {err}")
+            self.failed.append(child.spec.alias)
+            return False
+        child.reported = False
+        say(f"[{child.popen.pid}] Process: {child.label} launched")
+        if child.is_db and not wait_for_db(*self.db_address, child):
+            code = child.popen.poll()
+            say(f"MOOSDB ~ {child.spec.alias} is not accepting connections on "
+                f"{self.db_address[0]}:{self.db_address[1]}" + (f" (exited with {code})" if code is not None else ""))
+            self.failed.append(child.spec.alias)
+            return False
+        self.status.post("Launched", child.spec.alias)
+        return True
+
+    def _restart_due(self) -> None:
+        for child in self.children:
+            if child.restart_at is not None and time.monotonic() >= child.restart_at:
+                child.restart_at = None
+                child.restarts += 1
+                say(f"restarting {child.label} (restart {child.restarts})")
+                self._start(child)
+
     def _sleep(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while self.stop_requested is None and time.monotonic() < deadline:
@@ -329,7 +410,8 @@ class Launcher:
             time.sleep(min(0.05, seconds))
 
     def _check_children(self) -> bool:
-        """Report children that quit; True when the launch must stop (a child died)."""
+        """Report children that quit and schedule their restarts; True when the launch must stop
+        (a child died and ``stop_on_death``)."""
         for child in self.children:
             if child.popen is None or child.reported:
                 continue
@@ -337,19 +419,26 @@ class Launcher:
             if code is None:
                 continue
             child.reported = True
+            self.status.post("Quit", child.spec.alias)
             if code == 0:
                 say(f"[{child.popen.pid}] Process: {child.label} has quit")
                 continue
             how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with code {code}"
-            say(f"[{child.popen.pid}] Process: {child.label} died: it {how}")
+            say(f"[{child.popen.pid}] Process: {child.label} has quit: it died, it {how}")
             self.failed.append(child.spec.alias)
-            if not self.keep_going:
+            if self.stop_on_death:
                 say(f"stopping the others because {child.spec.alias} died")
                 return True
+            if child.restarts < child.spec.restart_limit():
+                child.restart_at = time.monotonic() + RESTART_DELAY
+            else:
+                say(f"the others keep running without {child.spec.alias}")
         return False
 
     def stop_all(self) -> None:
         """SIGTERM every running child's process group (the DB last), SIGKILL after the grace."""
+        for child in self.children:
+            child.restart_at = None
         apps = [c for c in self.children if not c.is_db]
         dbs = [c for c in self.children if c.is_db]
         for group in (apps, dbs):
@@ -387,7 +476,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("only", nargs="?", help="launch only these MOOS names (blank or comma separated)")
     p.add_argument("--dry-run", action="store_true", help="print the commands and exit")
     p.add_argument("--keep-going", action="store_true",
-                   help="keep the other processes running when one dies (still exit 1 at the end)")
+                   help="keep the other processes running when one dies (the default, as pAntler; "
+                        "still exit 1 at the end)")
+    p.add_argument("--stop-on-death", action="store_true",
+                   help="stop every process when one dies (no restarts)")
     p.add_argument("--grace", type=float, default=5.0, help="seconds between SIGTERM and SIGKILL (default 5)")
     p.add_argument("--quiet", "--terse", action="store_true", help="(accepted for pAntler compatibility)")
     p.add_argument("--exit-with-parent", action="store_true",
@@ -400,7 +492,7 @@ def main(argv: list[str] | None = None) -> int:
     overloads: list[tuple[str, str]] = []
     macros: dict[str, str] = {}
     rest: list[str] = []
-    known = {"--dry-run", "--keep-going", "--quiet", "--terse", "--exit-with-parent", "--help", "-h"}
+    known = {"--dry-run", "--keep-going", "--stop-on-death", "--quiet", "--terse", "--exit-with-parent", "--help", "-h"}
     for arg in argv:
         if arg.startswith("--") and "=" in arg and not arg.startswith("--grace="):
             name, _, value = arg[2:].partition("=")
@@ -442,7 +534,7 @@ def main(argv: list[str] | None = None) -> int:
             print(shlex.join(child.argv))
         return 0
     parent = os.getppid() if args.exit_with_parent else None
-    return Launcher(children, between, db_address, args.keep_going, args.grace, parent).run()
+    return Launcher(children, between, db_address, args.stop_on_death, args.grace, parent).run()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     "launch": ("auvplume.moos.launcher", "launch a mission's Antler block (pAntler)"),
     "nsplug": ("auvplume.moos.nsplug", "expand a mission template: nsplug in.moos out.moos -f KEY=VAL ..."),
     "log": ("auvplume.moos.logger", "log a community to .alog/.blog (pLogger)"),
+    "share": ("auvplume.moos.share", "share variables between MOOS communities over UDP (pShare)"),
     "replay": ("auvplume.moos.player", "publish an .alog back into a MOOSDB (uPlayback, headless)"),
     "detect": ("auvplume.detection.offline", "run the plume detector over a Ping360 log or a mission .alog"),
     "ping360": ("auvplume.ping360.cli", "Ping360 tools: read a log, simulate a device"),

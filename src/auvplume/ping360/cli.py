@@ -150,8 +150,9 @@ def read_main(argv: list[str]) -> int:
 USAGE = """usage: auvplume ping360 <command> [options]
 
 commands:
-  read  summarise Ping360 logs (pings, angles, settings, range, duration, bad frames)
-  sim   run the Ping360 simulator over UDP or a pseudo-terminal"""
+  read    summarise Ping360 logs (pings, angles, settings, range, duration, bad frames)
+  export  write a .bin log's or an .alog's pings as CSV, .npz or netCDF (with the nav from an .alog)
+  sim     run the Ping360 simulator over UDP or a pseudo-terminal"""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -162,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     command, rest = argv[0], argv[1:]
     if command == "read":
         return read_main(rest)
+    if command == "export":
+        from . import export
+
+        return export.main(rest)
     if command == "sim":
         from . import sim
 

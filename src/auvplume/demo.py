@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from auvplume.formats import parse_cluster_list
 from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.launcher import free_port
 from auvplume.moos.mission import preprocess
@@ -93,10 +94,10 @@ class Summary:
 
 
 def _points(polygon: str) -> list[tuple[float, float]]:
-    from auvplume.sim.waypoints import PointSpecError, parse_update_points
+    from auvplume.formats import PointSpecError, parse_waypoint_update
 
     try:
-        return parse_update_points(polygon)
+        return parse_waypoint_update(polygon)
     except PointSpecError:
         return []
 
@@ -120,12 +121,8 @@ def summarise(alog_path: Path, seep: tuple[float, float]) -> Summary:
         elif name == "SEARCH_ACTIVE":
             search_active = value == "true"
         elif name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and value and search_active:
-            for item in str(value).split(":"):
-                try:
-                    cx, cy, r = (float(v) for v in item.split(","))
-                except ValueError:
-                    continue
-                summary.detections.append((cx, cy, r))
+            detections, _ = parse_cluster_list(str(value))
+            summary.detections += [(d.x, d.y, d.radius) for d in detections]
         elif name == "SURVEY_UPDATES":
             summary.survey_waypoints = list(dict.fromkeys(_points(str(value))))
             summary.survey_source = entry.src

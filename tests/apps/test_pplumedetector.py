@@ -26,7 +26,8 @@ from auvplume.ping360.settings import SectorScan, samples_and_period
 from auvplume.ping360.sim import Ping360Simulator
 from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 
-from auvplume.apps.pPlumeDetector.app import PlumeDetector, centers_list, main
+from auvplume.apps.pPlumeDetector.app import PlumeDetector, main
+from auvplume.formats import format_cluster_list
 
 APP = [sys.executable, "-m", "auvplume.apps.pPlumeDetector.app"]
 OUTPUTS = ["PLUME_DETECTOR_*", "VIEW_CIRCLE"]
@@ -66,6 +67,11 @@ def configure(client: Watcher, start_grads: int, stop_grads: int, samples: int, 
 
 def text(message) -> str:
     return message.payload.decode()
+
+
+def centers_list(clusters) -> str:
+    """The library's CLUSTER_CENTERS_LIST of these clusters: what the app must publish."""
+    return format_cluster_list((c.x_m, c.y_m, c.radius_m) for c in clusters)
 
 
 def wait_for_scans(client: Watcher, count: int, timeout: float = 60.0) -> list[str]:

@@ -1,18 +1,15 @@
 """MOOS-IvP point specifications: ``x,y : x,y``, lawnmower, bowtie and radial patterns.
 
 These are the strings behaviours take in ``points =`` / ``polygon =`` and in updates such as
-``SURVEY_UPDATES = polygon = 50,150 : 60,160``. Layouts follow MOOS-IvP's conventions
-(moos-ivp-formats.md §4); the bowtie is a symmetric figure-eight of the given widths.
+``SURVEY_UPDATES = polygon = 50,150 : 60,160`` (the plain point list is read by
+``auvplume.formats``). Layouts follow MOOS-IvP's conventions (moos-ivp-formats.md §4); the bowtie
+is a symmetric figure-eight of the given widths.
 """
 from __future__ import annotations
 
 import math
 
-Point = tuple[float, float]
-
-
-class PointSpecError(ValueError):
-    """A point specification that cannot be read."""
+from auvplume.formats import Point, PointSpecError, parse_point_list, waypoint_update_points
 
 
 def _fields(spec: str) -> dict[str, str]:
@@ -51,20 +48,7 @@ def parse_points(spec: str) -> list[Point]:
         return bowtie(_fields(text))
     if lower.startswith("radial::"):
         return radial(_fields(text[len("radial::"):]))
-    if lower.startswith("pts="):
-        text = text[4:].split("}", 1)[0].lstrip("{")
-    points = []
-    for item in text.split(":"):
-        if not item.strip():
-            continue
-        coords = [c.strip() for c in item.split(",")]
-        try:
-            points.append((float(coords[0]), float(coords[1])))
-        except (ValueError, IndexError):
-            raise PointSpecError(f"bad point {item.strip()!r} in {spec!r}") from None
-    if not points:
-        raise PointSpecError(f"no points in {spec!r}")
-    return points
+    return parse_point_list(spec)
 
 
 def parse_update_points(update: str) -> list[Point]:
@@ -73,10 +57,7 @@ def parse_update_points(update: str) -> list[Point]:
     >>> parse_update_points("points = 1,2 : 3,4")
     [(1.0, 2.0), (3.0, 4.0)]
     """
-    key, eq, rest = update.partition("=")
-    if eq and key.strip().lower() in ("polygon", "points", "point"):
-        return parse_points(rest)
-    return parse_points(update)
+    return parse_points(waypoint_update_points(update))
 
 
 def lawnmower(fields: dict[str, str]) -> list[Point]:

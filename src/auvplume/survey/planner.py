@@ -11,10 +11,11 @@ from __future__ import annotations
 import importlib
 import math
 import threading
-from dataclasses import dataclass
 
 import numpy as np
 
+from auvplume.formats import (  # noqa: F401  (re-exported: the survey's formats)
+    CLUSTER_FIELDS, CONFIRMED_FIELDS, Detection, format_coordinate, format_polygon, parse_cluster_list)
 
 
 def preload_grouping() -> None:
@@ -24,58 +25,6 @@ def preload_grouping() -> None:
     will group calls this at start-up: on a busy computer the import takes seconds, which at a
     high time warp would otherwise be spent while the helm waits for an answer."""
     threading.Thread(target=importlib.import_module, args=("sklearn.cluster",), daemon=True).start()
-
-@dataclass(frozen=True)
-class Detection:
-    """One cluster reported by the plume detector, in the local frame (metres east, north)."""
-
-    x: float
-    y: float
-    radius: float
-
-
-CLUSTER_FIELDS = ("x", "y", "radius")
-CONFIRMED_FIELDS = ("x", "y", "radius", "sightings", "uncertainty")  # PLUME_DETECTOR_CONFIRMED_LIST
-
-
-def parse_cluster_list(text: str, fields: tuple[str, ...] = CLUSTER_FIELDS
-                       ) -> tuple[list[Detection], list[str]]:
-    """Parse a PLUME_DETECTOR_CLUSTER_CENTERS_LIST value ``"x,y,r:x,y,r"`` (or, with
-    ``fields=CONFIRMED_FIELDS``, a PLUME_DETECTOR_CONFIRMED_LIST ``"x,y,r,sightings,sigma:..."``,
-    whose first three fields are the same).
-
-    Returns the detections and one message per malformed entry (which is skipped, so one bad
-    entry does not lose the others). An empty string means no cluster; empty pieces between
-    colons are ignored.
-
-    >>> parse_cluster_list("10,20,1.5:-3,4,0.5")
-    ([Detection(x=10.0, y=20.0, radius=1.5), Detection(x=-3.0, y=4.0, radius=0.5)], [])
-    >>> parse_cluster_list("1,2")[1]
-    ["entry 1 '1,2': expected x,y,radius"]
-    >>> parse_cluster_list("10,20,1.5,3,0.25", CONFIRMED_FIELDS)[0]
-    [Detection(x=10.0, y=20.0, radius=1.5)]
-    """
-    detections: list[Detection] = []
-    errors: list[str] = []
-    for number, entry in enumerate(text.split(":"), start=1):
-        entry = entry.strip()
-        if not entry:
-            continue
-        values = [value.strip() for value in entry.split(",")]
-        if len(values) != len(fields):
-            errors.append(f"entry {number} '{entry}': expected {','.join(fields)}")
-            continue
-        try:
-            numbers = [float(value) for value in values]
-        except ValueError:
-            errors.append(f"entry {number} '{entry}': not a number")
-            continue
-        x, y, radius = numbers[:3]
-        if not all(math.isfinite(v) for v in numbers) or radius < 0:
-            errors.append(f"entry {number} '{entry}': values must be finite, radius >= 0")
-            continue
-        detections.append(Detection(x, y, radius))
-    return detections, errors
 
 
 def group_detections(points: np.ndarray, survey_width: float) -> np.ndarray:
@@ -162,35 +111,3 @@ def plan_survey(
     labels = group_detections(points, survey_width)
     centres = group_centres(points, labels)
     return centres[greedy_order(centres, start)]
-
-
-def format_coordinate(value: float, decimals: int = 2) -> str:
-    """A coordinate for a waypoint string: rounded, trailing zeros dropped, never "-0".
-
-    >>> format_coordinate(50.0), format_coordinate(-12.345), format_coordinate(-0.001)
-    ('50', '-12.35', '0')
-    """
-    text = f"{value:.{decimals}f}"
-    if "." in text:
-        text = text.rstrip("0").rstrip(".")
-    return "0" if text in ("-0", "") else text
-
-
-def format_polygon(points: np.ndarray, decimals: int = 2) -> str:
-    """A waypoint-behaviour update ``"polygon = X1,Y1 : X2,Y2"`` (thesis C.5.5-C.5.7).
-
-    A single waypoint is written twice: the waypoint behaviour does not update its flags
-    correctly when its list holds only one point.
-
-    >>> format_polygon([(50, 150), (60.5, 160)])
-    'polygon = 50,150 : 60.5,160'
-    >>> format_polygon([(3, -4)])
-    'polygon = 3,-4 : 3,-4'
-    """
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    if len(points) == 0:
-        raise ValueError("a waypoint update needs at least one point")
-    if len(points) == 1:
-        points = np.vstack([points, points])
-    pairs = (f"{format_coordinate(x, decimals)},{format_coordinate(y, decimals)}" for x, y in points)
-    return "polygon = " + " : ".join(pairs)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from auvplume.formats import format_cluster_list, format_confirmed_list, format_polygon
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, Ping, encode_ping
 from auvplume.testing import Watcher
 
@@ -81,17 +82,17 @@ class ScriptedMission:
         w.notify(f"{SONAR_PREFIX}_STATE", "Transmitting")
         self.navigation()
         self.sonar_sweep()
-        w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", ",".join(f"{v:.2f}" for v in DETECTION))
-        w.notify("PLUME_DETECTOR_CONFIRMED_LIST", ",".join(f"{v:.2f}" for v in DETECTION) + ",4,0.25")
+        w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", format_cluster_list([DETECTION]))
+        w.notify("PLUME_DETECTOR_CONFIRMED_LIST", format_confirmed_list([(*DETECTION, 4, 0.25)]))
         for i in range(20):
             w.notify("UVILUX_PAH_FLUORESCENCE", 1.0 + 0.1 * i)
         w.notify("SEARCH_ACTIVE", "false")
         w.notify("SEARCH_COMPLETE", "true")
-        w.notify("SURVEY_UPDATES", "polygon = " + " : ".join(f"{x:g},{y:g}" for x, y in SURVEY))
+        w.notify("SURVEY_UPDATES", format_polygon(SURVEY))
         w.notify("SURVEY_REQ", "true")
         w.notify("MODE", MODE)
         w.notify("APPCAST", appcast("pProbMapper", "bad PAH value 'x'"))
-        w.notify("FLUORESCENCE_WAYPOINTS", f"polygon = {SAMPLE[0]:g},{SAMPLE[1]:g} : {SAMPLE[0]:g},{SAMPLE[1]:g}")
+        w.notify("FLUORESCENCE_WAYPOINTS", format_polygon([SAMPLE]))
         w.notify("PROB_MAP_FILE", str(write_prob_map(self.folder)))
 
 

@@ -21,8 +21,8 @@ import numpy as np
 from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
-from auvplume.sim.waypoints import PointSpecError, parse_update_points
-from auvplume.survey.planner import CLUSTER_FIELDS, CONFIRMED_FIELDS, parse_cluster_list
+from auvplume.formats import (CLUSTER_FIELDS, CONFIRMED_FIELDS, PointSpecError, parse_cluster_list,
+                              parse_waypoint_update)
 
 # Thesis Appendix C.4, in the order the mission raises them.
 FLAGS = (
@@ -240,7 +240,7 @@ class MissionState:
         if not isinstance(value, str):
             raise ValueError(f"{name} should be a string 'polygon = x,y : x,y', got {shown(value)}")
         try:
-            points = parse_update_points(value)
+            points = parse_waypoint_update(value)
         except PointSpecError as exc:
             raise ValueError(str(exc)) from None
         if not all(math.isfinite(c) for p in points for c in p):

@@ -31,6 +31,8 @@ from typing import Iterable
 
 import numpy as np
 
+from auvplume.formats import format_confirmed_list
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -205,13 +207,12 @@ class PlumeTracker:
 
 
 def confirmed_list(plumes: Iterable[ConfirmedPlume]) -> str:
-    """``x,y,radius,sightings,uncertainty:...`` with 2 decimals (sightings whole); "" when none.
+    """PLUME_DETECTOR_CONFIRMED_LIST of these plumes (``auvplume.formats.format_confirmed_list``).
 
     >>> confirmed_list([ConfirmedPlume(1, 10.0, 20.5, 1.25, 3, 0.2, 1, 3, 2)])
     '10.00,20.50,1.25,3,0.20'
     """
-    return ":".join(f"{p.x:.2f},{p.y:.2f},{p.radius:.2f},{p.sightings},{p.uncertainty_m:.2f}"
-                    for p in plumes)
+    return format_confirmed_list((p.x, p.y, p.radius, p.sightings, p.uncertainty_m) for p in plumes)
 
 
 def _point(cluster) -> tuple[float, float, float]:

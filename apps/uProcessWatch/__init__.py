@@ -1,0 +1,1 @@
+"""uProcessWatch MOOS app, auvplume's stand-in (see README.md beside this file)."""

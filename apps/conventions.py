@@ -22,10 +22,11 @@ def default_log_dir() -> Path:
 
 
 class StateVars:
-    """The STATE/STATUS variables of a thesis app, as a pair of pairs.
+    """The STATE/STATUS variables of a thesis app, as a pair of pairs: the app's ``states``.
 
     ``states`` and ``statuses`` map each name to its number. A change is published at once;
-    after every (re)connect the current values are published again.
+    after every (re)connect the current values are published again. Errors go through the
+    app's ``report_error``, which sets the status here (``error_status``).
     """
 
     def __init__(self, app: MOOSApp, prefix: str, states: Mapping[str, int], statuses: Mapping[str, int],
@@ -38,17 +39,27 @@ class StateVars:
         self._check(status, self.statuses, "status")
         self.state = state
         self.status = status
-        self.last_error = ""
+        app.states = self
         app.post_on_connect(self.publish)
 
     @staticmethod
-    def variables(prefix: str) -> list[Var]:
-        """The four entries for an app's PUBLISHES table."""
+    def variables(prefix: str, states: Mapping[str, int] | None = None,
+                  statuses: Mapping[str, int] | None = None) -> list[Var]:
+        """The four entries for an app's PUBLISHES table, naming the values when given."""
+        def names(table, generic):
+            if not table:
+                return generic
+            *first, last = table
+            return f"{', '.join(first)} or {last}" if first else last
+
+        def numbers(table, generic):
+            return ", ".join(f"{number:g} {name}" for name, number in table.items()) if table else generic
+
         return [
-            Var(f"{prefix}_STATE_STRING", "string", "what the app is doing"),
-            Var(f"{prefix}_STATE_NUM", "double", "the state as a number"),
-            Var(f"{prefix}_STATUS_STRING", "string", "GOOD, or the last error"),
-            Var(f"{prefix}_STATUS_NUM", "double", "the status as a number"),
+            Var(f"{prefix}_STATE_STRING", "string", names(states, "what the app is doing")),
+            Var(f"{prefix}_STATE_NUM", "double", numbers(states, "the state as a number")),
+            Var(f"{prefix}_STATUS_STRING", "string", names(statuses, "GOOD, or the last error")),
+            Var(f"{prefix}_STATUS_NUM", "double", numbers(statuses, "the status as a number")),
         ]
 
     @staticmethod
@@ -74,19 +85,17 @@ class StateVars:
         self._publish_status()
         return True
 
-    def error(self, text: str, status: str = "PROCESSING_ERROR") -> None:
-        """An error: remembered as ``last_error``, a run warning, and the status (a registration
-        error stands until the next successful connect)."""
-        self.last_error = text
-        self.app.report_run_warning(text)
-        if self.status != REGISTRATION_ERROR:
+    def error_status(self, status: str) -> None:
+        """The status after an error (MOOSApp.report_error): a registration error stands until
+        the next successful connect; a status the app does not have leaves it as it is."""
+        if self.status != REGISTRATION_ERROR and status in self.statuses:
             self.set_status(status)
 
     def connected(self) -> None:
         """After a (re)connect: DB_REGISTRATION_ERROR if the DB refused a subscription, else
         that error is cleared."""
         if not self.app.registered:
-            self.error("could not register for every input variable", REGISTRATION_ERROR)
+            self.app.report_error("could not register for every input variable", REGISTRATION_ERROR)
         elif self.status == REGISTRATION_ERROR:
             self.set_status("GOOD")
 

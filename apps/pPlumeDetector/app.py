@@ -23,7 +23,6 @@ from auvplume.apps.conventions import StateVars, default_log_dir
 from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
-from auvplume.formats import format_cluster_list
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.mail import sonar_prefix
 from auvplume.ping360.messages import MalformedPing, decode_ping
@@ -164,12 +163,7 @@ class PlumeDetector(MOOSApp):
         Var("PLUME_DETECTOR_NUM_CLUSTERS", "double", "Clusters detected in the last sector scan"),
         Var("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "string", "All clusters of the last scan, largest "
             "first: x1,y1,r1:x2,y2,r2 (2 decimals; empty when none)"),
-        Var("PLUME_DETECTOR_STATE_STRING", "string", "DB_CONNECTED, STANDBY or ACTIVE"),
-        Var("PLUME_DETECTOR_STATE_NUM", "double", "1 DB_CONNECTED, 2 STANDBY, 3 ACTIVE"),
-        Var("PLUME_DETECTOR_STATUS_STRING", "string", "GOOD, DB_REGISTRATION_ERROR, TIMEOUT or "
-            "PROCESSING_ERROR"),
-        Var("PLUME_DETECTOR_STATUS_NUM", "double", "1 GOOD, -1 DB_REGISTRATION_ERROR, -2 TIMEOUT, "
-            "-3 PROCESSING_ERROR"),
+        *StateVars.variables("PLUME_DETECTOR", STATES, STATUSES),
         Var("PLUME_DETECTOR_CLUSTERING_TIME_SECS", "double", "Clustering time of the last scan, s"),
         Var("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS", "double", "Time to grid, cluster, "
             "georeference and save the images of the last scan, s (posted last for each scan)"),
@@ -224,7 +218,7 @@ class PlumeDetector(MOOSApp):
         self.num_samples: int | None = None
 
         # published on every change and again after every (re)connect
-        self.flags = StateVars(self, "PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
+        self.states = StateVars(self, "PLUME_DETECTOR", STATES, STATUSES, "DB_CONNECTED")
         self.last_ping_time: float | None = None
         self.active_since: float | None = None
         self.last_clusters: list = []
@@ -233,7 +227,7 @@ class PlumeDetector(MOOSApp):
         self._circles_posted = 0
 
     def on_connect(self) -> None:
-        self.flags.connected()
+        self.states.connected()
         self._update_state()
 
     # -- mail ----------------------------------------------------------------------------------
@@ -266,7 +260,7 @@ class PlumeDetector(MOOSApp):
         self._update_state()
 
     def on_bad_mail(self, name: str, text: str) -> None:
-        self._processing_error(f"{text}; keeping the last good value")
+        self.report_error(f"{text}; keeping the last good value")
 
     def _set_num_samples(self, samples: float) -> None:
         self.num_samples = int(round(samples))
@@ -288,14 +282,14 @@ class PlumeDetector(MOOSApp):
         self.report_event(f"wrote {len(self.detections)} cluster centres to {path}")
 
     def _on_ping_data(self, msg) -> None:
-        if self.flags.state != "ACTIVE":
+        if self.states.state != "ACTIVE":
             return
         self.last_ping_time = pymoos.time()
         name = msg.key()
         try:
             ping = decode_ping(msg.binary_data())
         except MalformedPing as exc:
-            self._processing_error(f"{name}: {exc}")
+            self.report_error(f"{name}: {exc}")
             return
         if self.num_samples is not None and ping.number_of_samples != self.num_samples:
             # The device may change the count to fit its sample period limits; the ping says
@@ -305,7 +299,7 @@ class PlumeDetector(MOOSApp):
         try:
             self.pipeline.add_ping(ping, msg.time())
         except ValueError as exc:  # reported and skipped, the next ping is handled as usual
-            self._processing_error(f"{name} at angle {ping.angle}: {exc}")
+            self.report_error(f"{name} at angle {ping.angle}: {exc}")
             return
         self._set_good()
 
@@ -315,24 +309,21 @@ class PlumeDetector(MOOSApp):
             self.notify("PLUME_DETECTOR_NUM_SCANS", finished.scan)
             self.worker.submit(finished)
 
-    def _processing_error(self, text: str) -> None:
-        self.flags.error(text)
-
     # -- state and status ----------------------------------------------------------------------
 
     def _update_state(self) -> None:
-        if self.flags.status == "DB_REGISTRATION_ERROR":
+        if self.states.status == "DB_REGISTRATION_ERROR":
             return
         if not self.pipeline.configured:
             wanted = "DB_CONNECTED"
         else:
             wanted = "ACTIVE" if self.pipeline.transmitting else "STANDBY"
-        if wanted == "ACTIVE" and self.flags.state != "ACTIVE":
+        if wanted == "ACTIVE" and self.states.state != "ACTIVE":
             self.active_since = pymoos.time()
             self.last_ping_time = None  # the timeout counts from now, not from an older ping
-        if wanted != "ACTIVE" and self.flags.status == "TIMEOUT":
+        if wanted != "ACTIVE" and self.states.status == "TIMEOUT":
             self._set_good()  # a quiet sonar is no timeout when it is meant to be
-        self.flags.set_state(wanted)
+        self.states.set_state(wanted)
 
     # -- results -------------------------------------------------------------------------------
 
@@ -342,24 +333,24 @@ class PlumeDetector(MOOSApp):
         if self.worker.backlog > MAX_BACKLOG:
             self.report_run_warning("sweeps arrive faster than they are processed (queued: "
                                     f"more than {MAX_BACKLOG}); consider a smaller image_width")
-        if self.flags.state == "ACTIVE" and self.flags.status in ("GOOD", "PROCESSING_ERROR"):
+        if self.states.state == "ACTIVE" and self.states.status in ("GOOD", "PROCESSING_ERROR"):
             since = self.last_ping_time if self.last_ping_time is not None else self.active_since
             if since is not None and pymoos.time() - since > self.ping_timeout:
                 self.report_run_warning(self._timeout_text())
-                self.flags.set_status("TIMEOUT")
+                self.states.set_status("TIMEOUT")
 
     def _timeout_text(self) -> str:
         return f"no {self.sonar['PING_DATA']} for {self.ping_timeout:g} s while ACTIVE"
 
     def _set_good(self) -> None:
-        if self.flags.status == "TIMEOUT":
+        if self.states.status == "TIMEOUT":
             self.retract_run_warning(self._timeout_text())
-        self.flags.set_status("GOOD")
+        self.states.set_status("GOOD")
 
     def _publish_finished(self) -> None:
         for outcome in self.worker.finished():
             if outcome.error is not None:
-                self._processing_error(outcome.error)
+                self.report_error(outcome.error)
                 continue
             if outcome.product_error is not None:
                 self.report_run_warning(outcome.product_error)
@@ -372,8 +363,7 @@ class PlumeDetector(MOOSApp):
         self.notify("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", result.block_width_px)
         self.notify("PLUME_DETECTOR_CLUSTERING_TIME_SECS", result.clustering_secs)
         self.notify("PLUME_DETECTOR_NUM_CLUSTERS", len(clusters))
-        self.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST",
-                    format_cluster_list((c.x_m, c.y_m, c.radius_m) for c in clusters))
+        self.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", centers_list(clusters))
         for n in range(1, self.num_outputs + 1):
             c = clusters[n - 1] if n <= len(clusters) else None
             self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_X_M", c.x_m if c else 0.0)
@@ -423,7 +413,7 @@ class PlumeDetector(MOOSApp):
                   else f"{pipeline.start_grads}-{pipeline.stop_grads} grads, step {pipeline.num_steps}")
         nav = pipeline.nav.latest()
         lines = [
-            f"State: {self.flags.state}   Status: {self.flags.status}",
+            f"State: {self.states.state}   Status: {self.states.status}",
             f"Sector: {sector}   Range: {pipeline.range_m if pipeline.range_m is not None else 'from pings'} m"
             f"   Transmit: {'on' if pipeline.transmitting else 'off'}",
             f"Scans: {pipeline.num_scans}   Queued sweeps: {self.worker.backlog}"
@@ -442,9 +432,14 @@ class PlumeDetector(MOOSApp):
                       f"gate {tracking.gate_m:g} m):"]
         lines += [f"  {p.track_id}: x={p.x:.2f} y={p.y:.2f} r={p.radius:.2f} sightings={p.sightings} "
                   f"+-{p.uncertainty_m:.2f} m" for p in pipeline.tracker.confirmed] or ["  none"]
-        if self.flags.last_error:
-            lines += ["", f"Last error: {self.flags.last_error}"]
+        if self.last_error:
+            lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
+
+
+def centers_list(clusters) -> str:
+    """PLUME_DETECTOR_CLUSTER_CENTERS_LIST: ``x,y,r:x,y,r`` with 2 decimals, in the given order."""
+    return ":".join(f"{c.x_m:.2f},{c.y_m:.2f},{c.radius_m:.2f}" for c in clusters)
 
 
 def main(argv: list[str] | None = None) -> int:

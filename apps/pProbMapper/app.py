@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 import time
-import traceback
 from pathlib import Path
 
 from auvplume import moos as pymoos
@@ -22,8 +21,7 @@ from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_fl
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
-from auvplume.formats import format_polygon, parse_cluster_list
-from auvplume.survey import preload_grouping
+from auvplume.survey import format_polygon, parse_cluster_list, preload_grouping
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
 CDOM = "UVILUX_CDOM_FLUORESCENCE"
@@ -141,7 +139,6 @@ class ProbMapper(MOOSApp):
         self.saved: list[Path] = []
         self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
         self.sample_result = "waiting for SURVEY_COMPLETE"
-        self.last_error = ""
         preload_grouping()   # the sonar prior groups detections
 
     # -- mail ----------------------------------------------------------------------------------
@@ -163,7 +160,7 @@ class ProbMapper(MOOSApp):
     def on_bad_mail(self, name: str, text: str) -> None:
         if name in self.invalid:
             self.invalid[name] += 1
-        self._error(f"{text} (skipped)")
+        self.report_error(f"{text} (skipped)")
 
     def _on_flag(self, msg) -> None:
         # a flag that is not a number rejects its reading (QualityGate treats NaN as all bits)
@@ -188,7 +185,7 @@ class ProbMapper(MOOSApp):
         detections, errors = parse_cluster_list(text)
         self.detections += [(d.x, d.y, d.radius) for d in detections]
         for error in errors:
-            self._error(f"{CLUSTERS}: {error} (skipped)")
+            self.report_error(f"{CLUSTERS}: {error} (skipped)")
 
     def _release(self, now: float | None) -> None:
         """Move readings whose quality flag is settled into the map (all of them when now is None)."""
@@ -224,9 +221,8 @@ class ProbMapper(MOOSApp):
         self._release(None)
         try:
             estimate = self._estimate()
-        except Exception as exc:  # reported; the vehicle is sent home rather than left loitering
-            traceback.print_exc(file=sys.stderr)
-            self._error(f"source estimate failed: {type(exc).__name__}: {exc}")
+        except Exception:  # reported; the vehicle is sent home rather than left loitering
+            self.report_exception("the source estimate")
             estimate = None
         if estimate is None or not estimate.detected:
             self.notify("SAMPLE_REQ", "false")
@@ -262,7 +258,7 @@ class ProbMapper(MOOSApp):
             self.saved = [save_png(estimate, stem.with_suffix(".png"), self.sonar.targets),
                           save_csv(estimate, stem.with_suffix(".csv"))]
         except OSError as exc:
-            self._error(f"could not save the map: {exc}")
+            self.report_error(f"could not save the map: {exc}")
             return
         self.notify("PROB_MAP_FILE", str(self.saved[1].resolve()))
         self.report_event(f"map saved: {self.saved[0]} and {self.saved[1].name}")
@@ -277,15 +273,11 @@ class ProbMapper(MOOSApp):
         if not self.saved and self.map.num_readings:
             try:
                 estimate = self._estimate()
-            except Exception as exc:  # at exit: reported, nothing more to lose
-                self._error(f"source estimate failed: {type(exc).__name__}: {exc}")
+            except Exception:  # at exit: reported, nothing more to lose
+                self.report_exception("the source estimate at exit")
                 return
             if estimate is not None:
                 self._save(estimate)
-
-    def _error(self, text: str) -> None:
-        self.last_error = text
-        self.report_run_warning(text)
 
     def build_report(self) -> str:
         background = self.map.background()

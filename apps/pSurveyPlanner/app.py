@@ -11,12 +11,11 @@ With nothing recorded, pProbMapper is asked for a fluorescence-based survey wayp
 from __future__ import annotations
 
 import sys
-import traceback
 
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
-from auvplume.formats import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list
-from auvplume.survey import plan_survey, preload_grouping
+from auvplume.survey import (CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey,
+                             preload_grouping)
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
@@ -57,10 +56,7 @@ class SurveyPlanner(MOOSApp):
         Var("SURVEY_REQ", "string", "'true' once the survey waypoints are published"),
         Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true' when the search recorded no "
             "cluster: pProbMapper makes the survey waypoint"),
-        Var("SURVEY_PLANNER_STATE_STRING", "string", "DB_CONNECTED, STANDBY or ACTIVE"),
-        Var("SURVEY_PLANNER_STATE_NUM", "double", "1 DB_CONNECTED, 2 STANDBY, 3 ACTIVE"),
-        Var("SURVEY_PLANNER_STATUS_STRING", "string", "GOOD, DB_REGISTRATION_ERROR or PROCESSING_ERROR"),
-        Var("SURVEY_PLANNER_STATUS_NUM", "double", "1 GOOD, -1 DB_REGISTRATION_ERROR, -2 PROCESSING_ERROR"),
+        *StateVars.variables("SURVEY_PLANNER", STATES, STATUSES),
     ]
 
     # -- start-up ------------------------------------------------------------------------------
@@ -101,7 +97,7 @@ class SurveyPlanner(MOOSApp):
         self._update_state()
 
     def on_bad_mail(self, name: str, text: str) -> None:
-        self.states.error(f"{text}; keeping the last good value")
+        self.report_error(f"{text}; keeping the last good value")
 
     def _on_cluster_list(self, text: str) -> None:
         if self.search_active and self.plan_from == "all":
@@ -120,7 +116,7 @@ class SurveyPlanner(MOOSApp):
         self.list_messages += 1
         self.detections.extend(detections)
         for error in errors:
-            self.states.error(f"{name}: {error} (skipped)")
+            self.report_error(f"{name}: {error} (skipped)")
         if not errors and self.states.status == "PROCESSING_ERROR":
             self.states.set_status("GOOD")
 
@@ -145,9 +141,8 @@ class SurveyPlanner(MOOSApp):
         try:
             waypoints = plan_survey(self.detections, self.survey_area_width, start)
             update = format_polygon(waypoints, self.decimals)
-        except Exception as exc:  # reported, and the vehicle still gets a fallback request
-            traceback.print_exc(file=sys.stderr)
-            self.states.error(f"survey planning failed: {type(exc).__name__}: {exc}")
+        except Exception:  # reported, and the vehicle still gets a fallback request
+            self.report_exception("survey planning")
             self.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
             self.result = "planning failed: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"
             return
@@ -178,8 +173,8 @@ class SurveyPlanner(MOOSApp):
             f"Result: {self.result}",
         ]
         lines += [f"  {i}: x={x:.2f} y={y:.2f}" for i, (x, y) in enumerate(self.waypoints, 1)]
-        if self.states.last_error:
-            lines += ["", f"Last error: {self.states.last_error}"]
+        if self.last_error:
+            lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
 
 

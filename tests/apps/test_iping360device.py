@@ -187,10 +187,10 @@ def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
             s.set(**{suffix: value})
             error = text(s.wait("LAST_ERROR", lambda m: text(m).startswith(suffix + " "), since=mark))
             assert "keeping" in error
-        # a value that is in range but cannot be sampled names the variable too
+        # a range under SonarSettings' 0.1 m (one the sonar could not sample) names the variable too
         mark = s.mark()
         s.set(RANGE=0.001)
-        assert "cannot be sampled" in text(s.wait("LAST_ERROR", lambda m: "RANGE" in text(m), since=mark))
+        assert "0.1..50" in text(s.wait("LAST_ERROR", lambda m: "RANGE" in text(m), since=mark))
         # nothing was applied: no link opened, no log started
         assert text(w.latest("STATE")) == "DB Connected"
         assert text(w.latest("LOG_STATUS")) == "Disabled"
@@ -310,7 +310,7 @@ def test_link_config_and_prefix_rule():
     assert sonar_prefix("") == "" and sonar_prefix("  ") == ""
     c = link_config({"port_type": "UDP"}, "x.ini")
     assert (c.port_type, c.sonar_ip, c.udp_port, c.serial_port, c.baudrate, c.prefix,
-            str(c.log_file_dir)) == ("udp", "192.168.0.100", 12345, "/dev/ttyS0", 115200, "", ".")
+            str(c.log_dir)) == ("udp", "192.168.0.100", 12345, "/dev/ttyS0", 115200, "", ".")
     for rate in (2400, 4800, 9600, 19200, 38400, 57600, 115200):
         assert link_config({"port_type": "serial", "baudrate": str(rate)}, "x").baudrate == rate
 

@@ -70,7 +70,7 @@ def test_thesis_defaults_and_validation():
         with pytest.raises(SettingsError, match=field):
             SonarSettings(**{field: value})
     with pytest.raises(SettingsError, match="cannot be sampled"):
-        SonarSettings(range_m=0.001)
+        samples_and_period(0.001, 600)
 
 
 def test_command_frames_carry_the_derived_values():

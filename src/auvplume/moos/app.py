@@ -41,8 +41,15 @@ warning), so the handler only ever sees good values and the last good one stays 
 that must see every message overrides ``on_mail``.
 
 Threads: the MOOS client's thread only queues mail; ``on_connect``, ``on_mail`` and ``iterate``
-all run on the app's own (main) thread, so app state needs no locks. An exception in a hook is
-printed (traceback on stderr), counted as a run warning in the appcast, and the app keeps going.
+all run on the app's own (main) thread, so app state needs no locks.
+
+Errors, one policy for every app: ``report_error(text)`` remembers the text as ``last_error``
+(the appcast report shows it), makes it a run warning (appcast and stderr), sets the status of
+the app's state object ``self.states`` when it has one (the thesis apps' STATE/STATUS
+variables, ``auvplume.apps.conventions.StateVars``) and posts it to ``last_error_variable()``
+when the app has one (iPing360Device's ``LAST_ERROR``). An exception in a hook is
+``report_exception``: its traceback on stderr (the first few times), then ``report_error``;
+the app keeps going.
 
 Iterate modes (``IterateMode`` in the block, ``--moos_iterate_mode=``), as MOOS:
 0 (default) mail is handed over just before each ``iterate``, every 1/AppTick MOOS seconds;
@@ -126,6 +133,8 @@ class MOOSApp(InterfaceText):
         self._on_connect_posts: list[Callable[[], None]] = []
         self._error_counts: collections.Counter = collections.Counter()
         self._printed_warnings: set[str] = set()
+        self.last_error = ""
+        self.states = None          # the app's STATE/STATUS object, if it has one (StateVars)
 
     # -- hooks for subclasses --------------------------------------------------------------
 
@@ -216,6 +225,40 @@ class MOOSApp(InterfaceText):
         self._new_run_warning = True
         self.appcast.run_warning(text)
         self._print_once(f"{self.alias}: run warning: {text}")
+
+    def report_error(self, text: str, status: str = "PROCESSING_ERROR") -> None:
+        """The one error policy (module docstring): last_error, a run warning, the state
+        object's ``status`` and the last-error variable."""
+        self.last_error = text
+        self.report_run_warning(text)
+        if self.states is not None:
+            self.states.error_status(status)
+        variable = self.last_error_variable()
+        if variable:
+            self.notify(variable, text)
+
+    def last_error_variable(self) -> str | None:
+        """The variable each error is posted to (None: the app has none)."""
+        return None
+
+    def print_exception(self, where: str) -> str:
+        """The exception being handled as ``<where> raised <Type>: <message>``, printed with its
+        traceback on stderr the first few times the same text comes (safe from any thread)."""
+        error = sys.exc_info()[1]
+        text = f"{where} raised {type(error).__name__}: {error}"
+        self._error_counts[text] += 1
+        count = self._error_counts[text]
+        if count <= MAX_TRACEBACKS_PER_ERROR:
+            lines = traceback.format_exc()
+            more = ("" if count < MAX_TRACEBACKS_PER_ERROR else
+                    f"{self.alias}: further identical errors are only counted in the appcast\n")
+            sys.stderr.write(f"{self.alias}: exception in {where} (the app keeps running):\n{lines}{more}")
+            sys.stderr.flush()
+        return text
+
+    def report_exception(self, where: str, status: str = "PROCESSING_ERROR") -> None:
+        """The exception being handled: printed (``print_exception``), then ``report_error``."""
+        self.report_error(self.print_exception(where), status)
 
     def retract_run_warning(self, text: str) -> None:
         if self.appcast.retract_run_warning(text):
@@ -310,7 +353,7 @@ class MOOSApp(InterfaceText):
             try:
                 self.on_quit()
             except Exception:
-                self._report_exception("on_quit")
+                self.report_exception("on_quit")
                 status = 1
             self.comms.close(True)
         return status
@@ -352,7 +395,7 @@ class MOOSApp(InterfaceText):
                 try:
                     self.on_disconnect()
                 except Exception:
-                    self._report_exception("on_disconnect")
+                    self.report_exception("on_disconnect")
             if mode != 0 and self._mail:
                 self._deliver_mail()
                 mail_since_iterate = True
@@ -386,7 +429,7 @@ class MOOSApp(InterfaceText):
         try:
             self.on_connect()
         except Exception:
-            self._report_exception("on_connect")
+            self.report_exception("on_connect")
 
     def _deliver_mail(self) -> None:
         mail = self._mail
@@ -404,7 +447,7 @@ class MOOSApp(InterfaceText):
             try:
                 self.on_mail(msg)
             except Exception:
-                self._report_exception(f"on_mail({name})")
+                self.report_exception(f"on_mail({name})")
 
     def _do_iterate(self) -> None:
         self.iteration += 1
@@ -412,24 +455,9 @@ class MOOSApp(InterfaceText):
         try:
             self.iterate()
         except Exception:
-            self._report_exception("iterate")
+            self.report_exception("iterate")
         self._post_status()
         self._post_report()
-
-    def _report_exception(self, where: str) -> None:
-        error = sys.exc_info()[1]
-        text = f"{where} raised {type(error).__name__}: {error}"
-        self._error_counts[text] += 1
-        count = self._error_counts[text]
-        if count <= MAX_TRACEBACKS_PER_ERROR:
-            print(f"{self.alias}: exception in {where} (the app keeps running):", file=sys.stderr)
-            traceback.print_exc()
-            if count == MAX_TRACEBACKS_PER_ERROR:
-                print(f"{self.alias}: further identical errors are only counted in the appcast",
-                      file=sys.stderr)
-            sys.stderr.flush()
-        self._new_run_warning = True
-        self.appcast.run_warning(text)
 
     def status_string(self) -> str:
         """The ``<ALIAS>_STATUS`` value, in CMOOSApp::MakeStatusString's form."""
@@ -464,7 +492,7 @@ class MOOSApp(InterfaceText):
         try:
             self.appcast.messages = self.build_report() or ""
         except Exception:
-            self._report_exception("build_report")
+            self.report_exception("build_report")
             return
         if self._term_reporting:
             self._last_term_report = now

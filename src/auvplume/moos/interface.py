@@ -5,16 +5,27 @@ of the block with :func:`read_params` before ``on_startup``; ``--help``, ``--exa
 ``--interface`` and the Markdown tables of each app's README are generated from them by
 :class:`InterfaceText`, so documentation and code cannot drift apart.
 
+A parameter that a library dataclass declares (``auvplume.tunable``) is not typed again: the
+app's table takes it with :func:`params_from`, and ``auvplume detect`` its options with
+:func:`add_options`.
+
 >>> p = Param("min_fill", "double", 30.0, "fill threshold, percent", lo=0, hi=100)
 >>> bounds_text(p), format_value(p.default)
 ('0..100', '30')
+>>> from auvplume.ping360.settings import SonarSettings
+>>> (gain,) = params_from(SonarSettings, {"gain": "gain"})
+>>> gain.type, gain.default, bounds_text(gain), gain.origin
+('int', 1, '0..2', 'SonarSettings.gain')
 """
 from __future__ import annotations
 
+import argparse
 import math
 from dataclasses import dataclass, field
+from typing import Mapping
 
 from auvplume import __version__
+from auvplume import tunable as _tunable
 
 from .mission import ConfigError, ProcessConfig
 
@@ -46,6 +57,7 @@ class Param:
     lo: float | None = field(default=None, kw_only=True)
     hi: float | None = field(default=None, kw_only=True)
     choices: tuple[str, ...] = field(default=(), kw_only=True)
+    origin: str = field(default="", kw_only=True)     # "Class.field" when made by params_from
 
     def __post_init__(self):
         if self.type not in PARAM_TYPES:
@@ -65,15 +77,48 @@ def format_value(value) -> str:
 
 def bounds_text(p: Param) -> str:
     """The allowed values of a parameter in words ('' when any value of its type goes)."""
-    if p.choices:
-        return "one of " + ", ".join(p.choices)
-    if p.lo is not None and p.hi is not None:
-        return f"{p.lo:g}..{p.hi:g}"
-    if p.lo is not None:
-        return f">= {p.lo:g}"
-    if p.hi is not None:
-        return f"<= {p.hi:g}"
-    return ""
+    return _tunable.bounds_text(p.lo, p.hi, p.choices)
+
+
+def params_from(cls, keys: Mapping[str, str]) -> list[Param]:
+    """The table entries of a library dataclass's tunable fields: ``keys`` maps each
+    ProcessConfig key to its field; type, default, bounds and description are the field's."""
+    specs = _tunable.tunables(cls)
+    params = []
+    for key, name in keys.items():
+        spec = specs[name]
+        params.append(Param(key, spec.type, spec.default, spec.doc, lo=spec.lo, hi=spec.hi,
+                            choices=spec.choices, origin=f"{cls.__name__}.{name}"))
+    return params
+
+
+def add_options(parser, cls, options: Mapping[str, str]) -> None:
+    """argparse options for tunable fields of ``cls`` (``options`` maps each flag to its
+    field, the option's ``dest``): typed and checked against the field's bounds, its default
+    and description in the help."""
+    specs = _tunable.tunables(cls)
+    for flag, name in options.items():
+        spec = specs[name]
+        bounds = spec.bounds_text()
+        kwargs = dict(dest=name, default=spec.default, metavar=name.rsplit("_", 1)[-1].upper(),
+                      help=f"{spec.doc}".replace("%", "%%") + f" ({bounds + '; ' if bounds else ''}"
+                      "default: %(default)s)")
+        if spec.choices:
+            kwargs.update(choices=spec.choices, metavar=None)
+        else:
+            kwargs["type"] = _option_type(spec)
+        parser.add_argument(flag, **kwargs)
+
+
+def _option_type(spec: _tunable.Tunable):
+    def parse(text: str):
+        value = _parse(Param(spec.name, spec.type, None, spec.doc), text)
+        problem = "is not of its type" if value is None else spec.problem(value)
+        if problem:
+            raise argparse.ArgumentTypeError(f"{text!r} {problem}")
+        return value
+    parse.__name__ = spec.type        # argparse names the type in its message
+    return parse
 
 
 def _parse(p: Param, text: str):

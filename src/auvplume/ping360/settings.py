@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from auvplume.tunable import problems, tunable
+
 from . import messages
 
 TICK_SECONDS = 25e-9
@@ -143,36 +145,28 @@ def in_sector(angle: int, start: int, stop: int) -> bool:
 # --------------------------------------------------------------------------------------------
 
 
-def _check(name: str, value, lo, hi) -> None:
-    if not lo <= value <= hi:
-        raise SettingsError(f"{name} {value} is out of range {lo}..{hi}")
-
-
 @dataclass(frozen=True)
 class SonarSettings:
-    """What the operator asks for (thesis C.5.3 defaults); the device values are derived."""
-    gain: int = 1                     # 0 low, 1 normal, 2 high
-    range_m: float = 15.0
-    speed_of_sound: float = 1500.0
-    transmit_frequency: int = 750     # kHz
-    number_of_samples: int = 600      # requested; see effective_samples
-    start_angle: int = 350            # grads, clockwise to stop_angle
-    stop_angle: int = 50
-    num_steps: int = 1                # grads between pings
+    """What the operator asks for (thesis C.5.3: its defaults and ranges, iPing360Device's
+    inputs); the device values are derived."""
+    gain: int = tunable(1, "analog gain: 0 low, 1 normal, 2 high", lo=0, hi=2)
+    range_m: float = tunable(15.0, "metres; sets the sample period (and, at short ranges, fewer"
+                             " samples) and the transmit duration as Ping Viewer does", lo=0.1, hi=50)
+    speed_of_sound: float = tunable(1500.0, "m/s, for the range calculation (1500 in salt water,"
+                                    " 1450 in fresh)", lo=1450, hi=1550)
+    transmit_frequency: int = tunable(750, "kHz (650-850 is practical)", lo=500, hi=1000)
+    number_of_samples: int = tunable(600, "samples per ping requested; see effective_samples",
+                                     lo=1, hi=MAX_NUMBER_OF_SAMPLES)
+    start_angle: int = tunable(350, "sector start, grads, inclusive; the sector runs clockwise"
+                               " from start to stop", lo=0, hi=GRADS_PER_TURN - 1)
+    stop_angle: int = tunable(50, "sector stop, grads, inclusive", lo=0, hi=GRADS_PER_TURN - 1)
+    num_steps: int = tunable(1, "grads (0.9 degree motor steps) between pings", lo=1, hi=10)
     mode: int = 1
-    delay: int = 0                    # extra ms between auto-transmit pings
+    delay: int = tunable(0, "extra ms between auto-transmit pings", lo=0, hi=100)
 
     def __post_init__(self) -> None:
-        _check("gain", self.gain, 0, 2)
-        if not 0 < self.range_m <= 50:
-            raise SettingsError(f"range_m {self.range_m} is out of range (0, 50] m")
-        _check("speed_of_sound", self.speed_of_sound, 1450, 1550)
-        _check("transmit_frequency", self.transmit_frequency, 500, 1000)
-        _check("number_of_samples", self.number_of_samples, 1, MAX_NUMBER_OF_SAMPLES)
-        _check("start_angle", self.start_angle, 0, GRADS_PER_TURN - 1)
-        _check("stop_angle", self.stop_angle, 0, GRADS_PER_TURN - 1)
-        _check("num_steps", self.num_steps, 1, 10)
-        _check("delay", self.delay, 0, 100)
+        for name, problem in problems(self)[:1]:
+            raise SettingsError(f"{name} {getattr(self, name)} {problem}")
         samples_and_period(self.range_m, self.number_of_samples, self.speed_of_sound)
 
     @property

@@ -23,6 +23,7 @@ from auvplume.apps.conventions import StateVars, default_log_dir
 from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
+from auvplume.formats import format_cluster_list
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.mail import sonar_prefix
 from auvplume.ping360.messages import MalformedPing, decode_ping
@@ -363,7 +364,8 @@ class PlumeDetector(MOOSApp):
         self.notify("PLUME_DETECTOR_CLUSTERING_BLOCK_WIDTH", result.block_width_px)
         self.notify("PLUME_DETECTOR_CLUSTERING_TIME_SECS", result.clustering_secs)
         self.notify("PLUME_DETECTOR_NUM_CLUSTERS", len(clusters))
-        self.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", centers_list(clusters))
+        self.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST",
+                    format_cluster_list((c.x_m, c.y_m, c.radius_m) for c in clusters))
         for n in range(1, self.num_outputs + 1):
             c = clusters[n - 1] if n <= len(clusters) else None
             self.notify(f"PLUME_DETECTOR_CLUSTER_{n}_X_M", c.x_m if c else 0.0)
@@ -435,11 +437,6 @@ class PlumeDetector(MOOSApp):
         if self.last_error:
             lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
-
-
-def centers_list(clusters) -> str:
-    """PLUME_DETECTOR_CLUSTER_CENTERS_LIST: ``x,y,r:x,y,r`` with 2 decimals, in the given order."""
-    return ":".join(f"{c.x_m:.2f},{c.y_m:.2f},{c.radius_m:.2f}" for c in clusters)
 
 
 def main(argv: list[str] | None = None) -> int:

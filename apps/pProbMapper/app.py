@@ -21,7 +21,8 @@ from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_fl
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
-from auvplume.survey import format_polygon, parse_cluster_list, preload_grouping
+from auvplume.formats import format_polygon, parse_cluster_list
+from auvplume.survey import preload_grouping
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
 CDOM = "UVILUX_CDOM_FLUORESCENCE"

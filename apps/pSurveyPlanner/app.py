@@ -14,8 +14,8 @@ import sys
 
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
-from auvplume.survey import (CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list, plan_survey,
-                             preload_grouping)
+from auvplume.formats import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list
+from auvplume.survey import plan_survey, preload_grouping
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}

@@ -5,6 +5,10 @@
 * waypoint updates: ``SURVEY_UPDATES`` / ``FLUORESCENCE_WAYPOINTS = "polygon = X1,Y1 : X2,Y2"``
   (C.5.5-C.5.7), whose point list is MOOS-IvP's ``x,y : x,y`` (moos-ivp-formats.md §4; the
   lawnmower, bowtie and radial patterns a behaviour also takes are ``auvplume.sim.waypoints``').
+* MOOS-IvP's own strings, for a fleet and for pMarineViewer: ``NODE_REPORT_LOCAL`` as
+  pNodeReporter writes it (``NodeRecord::getSpec``) and the ``VIEW_POINT`` / ``VIEW_CIRCLE`` /
+  ``VIEW_POLYGON`` specs of ``lib_geometry`` (``get_spec``), numbers written as MOOS-IvP's
+  ``doubleToStringX`` writes them.
 
 A parser names what it could not read; a cluster list loses only its bad entries. No MOOS here:
 plain strings and numbers.
@@ -189,3 +193,160 @@ def parse_waypoint_update(update: str) -> list[Point]:
     [(1.0, 2.0), (3.0, 4.0)]
     """
     return parse_point_list(waypoint_update_points(update))
+
+
+# --- MOOS-IvP strings: NODE_REPORT and the VIEW_* specs ----------------------------------------
+
+def double_to_string_x(value: float, digits: int) -> str:
+    """MOOS-IvP's ``doubleToStringX``: fixed ``digits`` decimals, trailing zeros and a bare
+    decimal point dropped, never ``-0``.
+
+    >>> double_to_string_x(12.5, 2), double_to_string_x(3.0, 2), double_to_string_x(-0.001, 2)
+    ('12.5', '3', '0')
+    """
+    text = f"{value:.{digits}f}"
+    if "." in text:
+        text = text.rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
+
+
+@dataclass
+class NodeReport:
+    """One vehicle's state as pNodeReporter reports it (``NodeRecord``); None leaves a field out."""
+
+    name: str
+    x: float | None = None
+    y: float | None = None
+    speed: float | None = None
+    heading: float | None = None
+    depth: float | None = None
+    lat: float | None = None
+    lon: float | None = None
+    type: str = ""
+    color: str = ""
+    group: str = ""
+    mode: str = ""
+    allstop: str = ""
+    altitude: float | None = None
+    index: int = 0
+    yaw: float | None = None    # radians; None: written from the heading (pNodeReporter's YAW)
+    time: float | None = None
+    length: float | None = None
+
+
+# (field, key, decimals) in NodeRecord::getSpec's order; decimals None = text
+_NODE_FIELDS = (("x", "X", 2), ("y", "Y", 2), ("speed", "SPD", 2), ("heading", "HDG", 2), ("depth", "DEP", 2),
+                ("lat", "LAT", 8), ("lon", "LON", 8), ("type", "TYPE", None), ("color", "COLOR", None),
+                ("group", "GROUP", None), ("mode", "MODE", None), ("allstop", "ALLSTOP", None),
+                ("altitude", "ALTITUDE", 2))
+
+
+def heading_to_yaw(heading: float) -> float:
+    """MOOS-IvP's ``headingToRadians``: compass degrees to radians counter-clockwise from east,
+    wrapped to [-pi, pi)."""
+    yaw = math.radians(90.0 - heading)
+    return (yaw + math.pi) % (2 * math.pi) - math.pi
+
+
+def format_node_report(report: NodeReport) -> str:
+    """``NODE_REPORT_LOCAL`` exactly as pNodeReporter writes it.
+
+    >>> format_node_report(NodeReport("alpha", 0, -20, 0, 180, 0, 43.82511993, -70.33039599, "kayak",
+    ...     mode="PARK", index=1, time=1750334692.9, length=4))
+    'NAME=alpha,X=0,Y=-20,SPD=0,HDG=180,DEP=0,LAT=43.82511993,LON=-70.33039599,TYPE=kayak,MODE=PARK,INDEX=1,YAW=-1.5707963,TIME=1750334692.9,LENGTH=4'
+    """
+    parts = [f"NAME={report.name}"]
+    for attr, key, digits in _NODE_FIELDS:
+        value = getattr(report, attr)
+        if digits is None:
+            if value:
+                parts.append(f"{key}={value}")
+        elif value is not None:
+            parts.append(f"{key}={double_to_string_x(value, digits)}")
+    if report.index:
+        parts.append(f"INDEX={report.index}")
+    yaw = heading_to_yaw(report.heading) if report.yaw is None and report.heading is not None else report.yaw
+    if yaw is not None:
+        parts.append(f"YAW={double_to_string_x(yaw, 7)}")
+    if report.time is not None:
+        parts.append(f"TIME={double_to_string_x(report.time, 2)}")
+    if report.length is not None:
+        parts.append(f"LENGTH={double_to_string_x(report.length, 2)}")
+    return ",".join(parts)
+
+
+def parse_node_report(text: str) -> NodeReport:
+    """A ``NODE_REPORT`` back into its fields (keys in any order and case; unknown keys ignored);
+    ``PointSpecError`` without a NAME or with a number that is not one.
+
+    >>> parse_node_report("NAME=bravo,X=1.5,Y=-2,HDG=90,MODE=MODE@ACTIVE:SEARCH").mode
+    'MODE@ACTIVE:SEARCH'
+    """
+    fields = {}
+    for item in text.split(","):
+        key, eq, value = item.partition("=")
+        if eq:
+            fields.setdefault(key.strip().upper(), value.strip())
+    if not fields.get("NAME"):
+        raise PointSpecError(f"node report without a NAME: {text!r}")
+    report = NodeReport(fields["NAME"])
+    try:
+        report.yaw = float(fields["YAW"]) if "YAW" in fields else None
+        for attr, key, digits in _NODE_FIELDS:
+            if key in fields:
+                setattr(report, attr, fields[key] if digits is None else float(fields[key]))
+        report.index = int(fields.get("INDEX", 0))
+        report.time = float(fields["TIME"]) if "TIME" in fields else None
+        report.length = float(fields["LENGTH"]) if "LENGTH" in fields else None
+    except ValueError as err:
+        raise PointSpecError(f"node report {text!r}: {err}") from None
+    return report
+
+
+def _view_extras(label: str = "", colors: dict[str, str] | None = None, vertex_size: float | None = None,
+                 active: bool = True) -> str:
+    """The ``XYObject::get_spec`` tail: active, label, the colours, vertex size, in its order."""
+    parts = [] if active else ["active=false"]
+    if label:
+        parts.append(f"label={label}")
+    for which in ("label", "edge", "vertex", "fill"):
+        if colors and colors.get(which):
+            parts.append(f"{which}_color={colors[which]}")
+    if vertex_size is not None:
+        parts.append(f"vertex_size={double_to_string_x(vertex_size, 1)}")
+    return ",".join(parts)
+
+
+def view_point(x: float, y: float, label: str = "", *, vertex_color: str = "", label_color: str = "",
+               vertex_size: float | None = None, active: bool = True) -> str:
+    """``VIEW_POINT`` as ``XYPoint::get_spec`` writes it (two decimals).
+
+    >>> view_point(10, 20.257, "sample", vertex_color="green", vertex_size=8)
+    'x=10,y=20.26,label=sample,vertex_color=green,vertex_size=8'
+    """
+    extras = _view_extras(label, {"label": label_color, "vertex": vertex_color}, vertex_size, active)
+    return ",".join(filter(None, (f"x={double_to_string_x(x, 2)}", f"y={double_to_string_x(y, 2)}", extras)))
+
+
+def view_circle(x: float, y: float, radius: float, label: str = "", *, edge_color: str = "",
+                fill_color: str = "", active: bool = True) -> str:
+    """``VIEW_CIRCLE`` as ``XYCircle::get_spec`` writes it.
+
+    >>> view_circle(1, 2, 3.456, "p90", edge_color="yellow")
+    'x=1,y=2,radius=3.46,label=p90,edge_color=yellow'
+    """
+    head = f"x={double_to_string_x(x, 2)},y={double_to_string_x(y, 2)},radius={double_to_string_x(radius, 2)}"
+    extras = _view_extras(label, {"edge": edge_color, "fill": fill_color}, None, active)
+    return ",".join(filter(None, (head, extras)))
+
+
+def view_polygon(points: Iterable[Point], label: str = "", *, edge_color: str = "", vertex_color: str = "",
+                 active: bool = True, decimals: int = 1) -> str:
+    """``VIEW_POLYGON`` as ``XYPolygon::get_spec`` writes it (``pts={x,y:x,y}``, one decimal).
+
+    >>> view_polygon([(0, 0), (10, 0), (10, 10.25)], "survey_1", edge_color="orange")
+    'pts={0,0:10,0:10,10.2},label=survey_1,edge_color=orange'
+    """
+    pts = ":".join(f"{double_to_string_x(px, decimals)},{double_to_string_x(py, decimals)}" for px, py in points)
+    extras = _view_extras(label, {"edge": edge_color, "vertex": vertex_color}, None, active)
+    return ",".join(filter(None, (f"pts={{{pts}}}", extras)))

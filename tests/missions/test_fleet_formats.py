@@ -1,0 +1,47 @@
+"""NODE_REPORT_LOCAL and the VIEW_* specs: written exactly as MOOS-IvP writes them, judged against
+what the real pNodeReporter logged (../shared) and the spec strings quoted in moos-ivp-formats.md."""
+from __future__ import annotations
+
+import pytest
+
+from auvplume.formats import (NodeReport, PointSpecError, format_node_report, heading_to_yaw, parse_node_report,
+                              view_circle,
+                              view_point, view_polygon)
+from auvplume.moos.alog import read_alog
+
+REAL_LOGS = ["data/moos-examples/alog/moosivp-pr51-s1_alpha-2025/MOOSLog_19_6_2025_____17_34_50/"
+             "MOOSLog_19_6_2025_____17_34_50.alog",
+             "data/moos-examples/alog/moosivp-pr51-s10_juliet-2025/JULIET_13_6_2025_____12_40_19/"
+             "JULIET_13_6_2025_____12_40_19.alog"]
+
+
+@pytest.mark.parametrize("relative", REAL_LOGS)
+def test_node_reports_are_written_as_the_real_pnodereporter_wrote_them(shared_file, relative):
+    log = read_alog(shared_file(relative), report=False)
+    reports = [str(e.value) for e in log.sorted_entries()
+               if e.name == "NODE_REPORT_LOCAL" and e.src == "pNodeReporter"]
+    assert len(reports) > 30
+    for text in reports:
+        report = parse_node_report(text)
+        assert format_node_report(report) == text
+        # YAW is the heading's, from the unrounded heading (HDG has two decimals)
+        assert heading_to_yaw(report.heading) == pytest.approx(report.yaw, abs=1e-4)
+        report.yaw = None
+        assert format_node_report(report).partition(",YAW=")[0] == text.partition(",YAW=")[0]
+
+
+def test_node_report_fields():
+    text = format_node_report(NodeReport("bravo", 12.345, -3, 1.5, 359.999, 30, mode="MODE@ACTIVE:SEARCH",
+                                         allstop="clear", index=7, time=100.0, length=3))
+    assert text == ("NAME=bravo,X=12.35,Y=-3,SPD=1.5,HDG=360,DEP=30,MODE=MODE@ACTIVE:SEARCH,ALLSTOP=clear,"
+                    "INDEX=7,YAW=1.5708138,TIME=100,LENGTH=3")
+    for bad in ("X=1,Y=2", "NAME=a,X=east"):
+        with pytest.raises(PointSpecError):
+            parse_node_report(bad)
+
+
+def test_view_specs_as_moos_ivp_formats_quotes_them():
+    # moos-ivp-formats.md section 8: x=10,y=20,label=sample,vertex_color=green and pts={0,0:10,0:10,10},label=survey_1
+    assert view_point(10, 20, "sample", vertex_color="green") == "x=10,y=20,label=sample,vertex_color=green"
+    assert view_polygon([(0, 0), (10, 0), (10, 10)], "survey_1") == "pts={0,0:10,0:10,10},label=survey_1"
+    assert view_circle(5, -5, 2.5, "p90", active=False) == "x=5,y=-5,radius=2.5,active=false,label=p90"

@@ -45,3 +45,27 @@ def test_view_specs_as_moos_ivp_formats_quotes_them():
     assert view_point(10, 20, "sample", vertex_color="green") == "x=10,y=20,label=sample,vertex_color=green"
     assert view_polygon([(0, 0), (10, 0), (10, 10)], "survey_1") == "pts={0,0:10,0:10,10},label=survey_1"
     assert view_circle(5, -5, 2.5, "p90", active=False) == "x=5,y=-5,radius=2.5,active=false,label=p90"
+
+
+@pytest.mark.slow
+def test_the_node_reporter_stand_in_reports_nav_and_helm_mode(tmp_path, fresh_db):
+    from auvplume.testing import Watcher, run_process
+
+    import sys
+
+    mission = tmp_path / "alpha.moos"
+    mission.write_text(f"ServerHost = localhost\nServerPort = {fresh_db.port}\nCommunity = alpha\n"
+                       "ProcessConfig = pNodeReporter\n{\n  AppTick = 10\n  vessel_type = UUV\n}\n")
+    cmd = [sys.executable, "-m", "auvplume.apps.pNodeReporter.app", mission, "pNodeReporter"]
+    with run_process(cmd), Watcher(fresh_db.port, ["NODE_REPORT_LOCAL"], "uSim") as w:
+        for name, value in (("NAV_SPEED", 1.5), ("NAV_HEADING", 90.0), ("NAV_DEPTH", 30.0),
+                            ("NAV_X", 70.126), ("NAV_Y", -8.5)):
+            w.notify(name, value)
+        first = parse_node_report(w.wait_for("NODE_REPORT_LOCAL", timeout=20).text)
+        w.notify("IVPHELM_STATE", "DRIVE")
+        w.notify("MODE", "ACTIVE:SEARCH")
+        driving = w.wait_for("NODE_REPORT_LOCAL", lambda m: "MODE=MODE@" in m.text, timeout=20).text
+    assert first.mode == "NOHELM-EVER"
+    assert (first.name, first.x, first.y, first.speed, first.heading, first.depth) == ("alpha", 70.13, -8.5, 1.5, 90, 30)
+    assert driving.startswith("NAME=alpha,X=70.13,Y=-8.5,SPD=1.5,HDG=90,DEP=30,TYPE=UUV,MODE=MODE@ACTIVE:SEARCH,INDEX=")
+    assert ",YAW=0,TIME=" in driving and driving.endswith(",LENGTH=4")

@@ -295,3 +295,14 @@ def test_launch_runs_the_embedded_pshare_when_the_real_one_is_not_found(tmp_path
                        "  Run = pShare @ NewConsole = false ~ pShare_alpha\n}\n")
     children, _ = build_children(MissionFile.load(mission), str(mission))
     assert children[1].argv[1:] == ["-m", "auvplume", "share", str(mission), "pShare_alpha"]
+
+
+def test_launch_runs_the_node_reporter_stand_in_when_the_real_one_is_not_found(tmp_path, monkeypatch):
+    from auvplume.moos.launcher import build_children
+    from auvplume.moos.mission import MissionFile
+
+    monkeypatch.setenv("PATH", str(tmp_path))
+    mission = tmp_path / "m.moos"
+    mission.write_text("ProcessConfig = ANTLER\n{\n  Run = pNodeReporter @ NewConsole = false\n}\n")
+    children, _ = build_children(MissionFile.load(mission), str(mission))
+    assert children[0].argv[1:] == ["-m", "auvplume.apps.pNodeReporter.app", str(mission), "pNodeReporter"]

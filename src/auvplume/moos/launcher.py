@@ -19,8 +19,9 @@ Differences from pAntler, on purpose:
 * after starting the DB the launcher waits until it accepts connections instead of only
   sleeping, so apps do not start against a DB that is not listening yet;
 * ``Run = X ~ ALIAS`` without ``@`` is accepted (pAntler would run a program named ``X~ALIAS``);
-* ``Run = MOOSDB`` falls back to ``auvplume db``, ``Run = pLogger`` to ``auvplume log`` and
-  ``Run = uProcessWatch`` to auvplume's stand-in (``apps/uProcessWatch``) when the real program
+* ``Run = MOOSDB`` falls back to ``auvplume db``, ``Run = pLogger`` to ``auvplume log``,
+  ``Run = pShare`` to ``auvplume share``, and ``Run = uProcessWatch`` and ``Run = pNodeReporter``
+  to auvplume's stand-ins (``apps/uProcessWatch``, ``apps/pNodeReporter``) when the real program
   is not found;
 * a child that quits is reported as pAntler reports it (``[pid] Process: NAME ~ ALIAS has quit``,
   with how it died) and posted to the DB as pAntler's headless process-quit notice
@@ -191,6 +192,8 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
             argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]
         elif spec.program == "pShare" and found is None:
             argv = [sys.executable, "-m", "auvplume", "share", *moos_params, *extra]
+        elif spec.program == "pNodeReporter" and found is None:
+            argv = [sys.executable, "-m", "auvplume.apps.pNodeReporter.app", *moos_params, *extra]
         elif spec.program == "uProcessWatch" and found is None:
             argv = [sys.executable, "-m", "auvplume.apps.uProcessWatch.app", *moos_params, *extra]
         elif found is None and spec.program in _own_programs():

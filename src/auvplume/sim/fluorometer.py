@@ -1,5 +1,7 @@
-"""A UviLux PAH/CDOM fluorometer in a dissolved-hydrocarbon plume downstream of a seep.
+"""A UviLux PAH/CDOM fluorometer in a steady dissolved-hydrocarbon plume downstream of a seep.
 
+This is the estimator's own world, kept for comparison (uSimUviLux ``plume = steady``, ``auvplume
+demo --plume steady``); the default simulated sea is ``auvplume.sim.sea``'s time-varying puffs.
 The field is a steady advected plume (the forward model of ``auvplume.probmap.plume``): from
 the seep the dissolved fraction drifts with the current, decays along it with e-folding length
 ``decay_length_m`` and spreads across it (width growing linearly with distance), in a layer of
@@ -9,7 +11,7 @@ is at the seep, which is where a water sample should be taken.
 
 Readings are the field plus Gaussian sensor noise in QSU, with UviLux-style quality flags
 (thesis Appendix C.5.1): bit 0 ADC clipping above ``clip_qsu``, bit 2 low signal, bit 6 a random
-sampling error with probability ``error_rate``. Seedable.
+sampling error with probability ``error_rate`` (``auvplume.sim.sea.quality_flag``). Seedable.
 """
 from __future__ import annotations
 
@@ -18,10 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvplume.probmap.plume import PlumeShape, plume_shape
-
-ADC_CLIPPING = 1 << 0
-LOW_SIGNAL = 1 << 2
-SAMPLING_ERROR = 1 << 6
+from auvplume.sim.sea import ADC_CLIPPING, LOW_SIGNAL, SAMPLING_ERROR, quality_flag  # noqa: F401 (re-exported)
 
 
 @dataclass
@@ -76,11 +75,4 @@ class UviLuxSimulator:
         return Reading(pah, cdom, self._flag(pah), self._flag(cdom))
 
     def _flag(self, value: float) -> int:
-        flag = 0
-        if value >= self.clip_qsu:
-            flag |= ADC_CLIPPING
-        if value <= self.low_signal_qsu:
-            flag |= LOW_SIGNAL
-        if self.rng.random() < self.error_rate:
-            flag |= SAMPLING_ERROR
-        return flag
+        return quality_flag(value, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate)

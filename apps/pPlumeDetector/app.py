@@ -25,8 +25,11 @@ from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
 from auvplume.formats import format_cluster_list
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
+from auvplume.moos.interface import params_from
 from auvplume.moos.mail import sonar_prefix
 from auvplume.ping360.messages import MalformedPing, decode_ping
+from auvplume.ping360.settings import SonarSettings
+from auvplume.tunable import bounds_of
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_ERROR": -3}
@@ -36,8 +39,13 @@ SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_A
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
 TRACKING = TrackerConfig()  # the library's defaults, from benchmarks/detection.py
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
-MIN_RANGE_M = 0.1         # a [PREFIX_]RANGE below this (or NaN/inf) is refused
-SPEED_OF_SOUND_LIMITS = (1300.0, 1800.0)  # m/s accepted in [PREFIX_]SPEED_OF_SOUND (sea water ~1450-1550)
+# ProcessConfig key -> DetectorConfig field (thesis Table 3.1): defaults, bounds, descriptions
+DETECTOR_PARAMS = {"segmentation_threshold": "segmentation_threshold_percent",
+                   "block_width": "block_width_m", "min_fill": "min_fill_percent",
+                   "noise_range": "noise_range_m", "image_width": "image_width_px",
+                   "instrument_offset_x": "instrument_offset_x_m",
+                   "instrument_offset_y": "instrument_offset_y_m"}
+METHOD_PARAMS = {"clustering_method": "clustering_method", "reject_extended": "reject_extended"}
 
 
 @dataclass
@@ -105,22 +113,10 @@ class PlumeDetector(MOOSApp):
     PARAMETERS = [
         Param("sonar_prefix", "string", "SONAR", "Prefix of the sonar variables ('' for none); "
               "an underscore is appended as iPing360Device does"),
-        Param("segmentation_threshold", "double", 30.0, "Segmentation threshold, percent of full "
-              "scale (0-255); samples above it are positive detections", lo=0, hi=100),
-        Param("block_width", "double", 1.0, "Clustering block width, metres", lo=0.01),
-        Param("min_fill", "double", 30.0, "Minimum fill threshold of a high-density block, percent",
-              lo=0, hi=100),
-        Param("noise_range", "double", 2.0, "Range-gate: samples nearer than this (m) are zeroed", lo=0),
-        Param("image_width", "int", 400, "Width (= height) of the Cartesian grid, pixels", lo=16, hi=4096),
-        Param("instrument_offset_x", "double", 3.0, "Sonar position forward of the nav reference, m"),
-        Param("instrument_offset_y", "double", 0.0, "Sonar position starboard of the nav reference, m"),
+        *params_from(DetectorConfig, DETECTOR_PARAMS),
         Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post",
               lo=0, hi=100),
-        Param("clustering_method", "string", "block", "block (the thesis' block clustering) or dbscan",
-              choices=("block", "dbscan")),
-        Param("reject_extended", "bool", True, "Drop clusters that are extended returns (seabed, "
-              "surface, wall, ring-down: a line or arc across the beams, not a blob); false gives "
-              "the thesis' Algorithm 1 clusters"),
+        *params_from(DetectorConfig, METHOD_PARAMS),
         Param("sonar_bow_angle", "double", 200.0, "Device angle (gradians) that points at the bow; "
               "200 when the head is mounted with 0 aft", lo=0, hi=399.999),
         Param("sonar_clockwise", "bool", True, "Device angles increase clockwise seen from above"),
@@ -182,15 +178,7 @@ class PlumeDetector(MOOSApp):
     def on_startup(self, config, mission) -> None:
         prefix = sonar_prefix(self.param("sonar_prefix"))
         self.detector_config = DetectorConfig(
-            segmentation_threshold_percent=self.param("segmentation_threshold"),
-            block_width_m=self.param("block_width"),
-            min_fill_percent=self.param("min_fill"),
-            noise_range_m=self.param("noise_range"),
-            image_width_px=self.param("image_width"),
-            instrument_offset_x_m=self.param("instrument_offset_x"),
-            instrument_offset_y_m=self.param("instrument_offset_y"),
-            clustering_method=self.param("clustering_method"),
-            reject_extended=self.param("reject_extended"),
+            **{name: self.param(key) for key, name in {**DETECTOR_PARAMS, **METHOD_PARAMS}.items()},
             mount=SonarMount(bow_angle_grads=self.param("sonar_bow_angle"),
                              clockwise=self.param("sonar_clockwise")),
         )
@@ -244,10 +232,10 @@ class PlumeDetector(MOOSApp):
             sonar["NUM_STEPS"]: on_number(setting("NUM_STEPS")),
             sonar["START_ANGLE_GRADS"]: on_number(setting("START_ANGLE_GRADS")),
             sonar["STOP_ANGLE_GRADS"]: on_number(setting("STOP_ANGLE_GRADS")),
-            sonar["RANGE"]: on_number(setting("RANGE"), lo=MIN_RANGE_M),
+            sonar["RANGE"]: on_number(setting("RANGE"), **bounds_of(SonarSettings, "range_m")),
             sonar["PING_DATA"]: self._on_ping_data,
             sonar["TRANSMIT_ENABLE"]: on_flag(setting("TRANSMIT_ENABLE")),
-            sonar["SPEED_OF_SOUND"]: on_number(setting("SPEED_OF_SOUND"), *SPEED_OF_SOUND_LIMITS),
+            sonar["SPEED_OF_SOUND"]: on_number(setting("SPEED_OF_SOUND"), **bounds_of(SonarSettings, "speed_of_sound")),
             **on_nav(self._set_nav),
             "LAT_ORIGIN": on_number(lambda lat: pipeline.set_origin(lat=lat), -90, 90),
             "LONG_ORIGIN": on_number(lambda lon: pipeline.set_origin(lon=lon), -180, 180),

@@ -18,6 +18,7 @@ from auvplume import moos as pymoos
 from auvplume.apps.conventions import default_log_dir
 from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number,
                                on_text, run_app)
+from auvplume.moos.interface import params_from
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
@@ -30,6 +31,11 @@ FLAG_SUFFIX = "_QUALITY_FLAG"
 PAH_FLAG = "UVILUX_PAH" + FLAG_SUFFIX
 CDOM_FLAG = "UVILUX_CDOM" + FLAG_SUFFIX
 CLUSTERS = "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"
+# ProcessConfig key -> SourceConfig field: defaults, bounds and descriptions are the field's
+SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": "current_towards_deg",
+                 "prior_probability": "prior_probability", "target_probability": "target_probability",
+                 "min_probability": "min_probability", "sonar_position_sd": "sonar_sd_m",
+                 "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise"}
 
 
 class ProbMapper(MOOSApp):
@@ -37,23 +43,7 @@ class ProbMapper(MOOSApp):
     SUMMARY = "Estimates the seep position from PAH fluorescence and sonar targets; publishes the sample waypoint"
 
     PARAMETERS = [
-        Param("cell_size", "double", 2.0, "Step of the source map, m (cells centred on multiples of it)", lo=0.1),
-        Param("bin_size", "double", 2.0, "Readings within one square of this size are one observation "
-              "(so a place visited often does not weigh more)", lo=0.1),
-        Param("current_towards", "double", None, "Direction the current flows to, degrees true; "
-              "default: unknown, estimated from the plume (marginalised over all directions)", lo=0.0, hi=360.0),
-        Param("prior_probability", "double", 0.01, "Prior probability of a seep in the surveyed area",
-              lo=1e-9, hi=1 - 1e-9),
-        Param("target_probability", "double", 0.8, "Prior probability of a seep in the surveyed area when "
-              "the sonar saw a target (bubbles, or a fish or the seabed)", lo=1e-9, hi=1 - 1e-9),
-        Param("min_probability", "double", 0.9, "A sample waypoint needs the PAH to make a seep at least "
-              "this probable", lo=1e-9, hi=1 - 1e-9),
-        Param("sonar_position_sd", "double", 1.0, "Standard deviation of an acoustic target's position "
-              "as a seep position, m (navigation, bubble drift)", lo=0.01),
-        Param("sonar_miss", "double", 0.2, "Prior weight of a seep away from every acoustic target "
-              "(missed by the sonar); the rest is shared by the targets", lo=1e-6, hi=1.0),
-        Param("sonar_group", "double", 5.0, "Detections within this distance are one acoustic target, m", lo=0.1),
-        Param("min_noise", "double", 0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12),
+        *params_from(SourceConfig, SOURCE_PARAMS),
         Param("min_background_readings", "int", 20, "Search readings needed to estimate the "
               "background noise from the search alone (else all readings are used)", lo=1),
         Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
@@ -102,18 +92,7 @@ class ProbMapper(MOOSApp):
     # -- start-up ------------------------------------------------------------------------------
 
     def on_startup(self, config, mission) -> None:
-        self.source_config = SourceConfig(
-            bin_m=self.param("bin_size"),
-            grid_m=self.param("cell_size"),
-            current_towards_deg=self.param("current_towards"),
-            prior_probability=self.param("prior_probability"),
-            target_probability=self.param("target_probability"),
-            min_probability=self.param("min_probability"),
-            min_noise=self.param("min_noise"),
-            sonar_sd_m=self.param("sonar_position_sd"),
-            sonar_miss=self.param("sonar_miss"),
-            sonar_group_m=self.param("sonar_group"),
-        )
+        self.source_config = SourceConfig(**{name: self.param(key) for key, name in SOURCE_PARAMS.items()})
         self.map_config = MapConfig(min_noise=self.param("min_noise"),
                                     min_background_readings=self.param("min_background_readings"))
         tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")

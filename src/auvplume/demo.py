@@ -46,6 +46,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--current", type=float, default=90.0, metavar="DEG",
                         help="direction the simulated current flows to, degrees true: the PAH plume is "
                              "advected along it (default: %(default)s)")
+    parser.add_argument("--plume", choices=("puffs", "steady"), default="puffs",
+                        help="the simulated sea: 'puffs' (default) a time-varying, intermittent puff plume "
+                             "read through a lagging fluorometer (sim/sea.py); 'steady' the estimator's own "
+                             "steady plume (sim/fluorometer.py), for comparison")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="give up after this many wall-clock seconds (default: %(default)s)")
@@ -308,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     defines = {"MOOS_PORT": str(moos_port), "PING_PORT": str(ping_port), "WARP": f"{args.warp:g}",
                "SEEP_X": f"{seep[0]:g}", "SEEP_Y": f"{seep[1]:g}", "SEED": str(args.seed),
                "LOG_DIR": str(out / "logs"), "SEARCH_POINTS": args.search_points,
-               "CURRENT": f"{args.current % 360:g}"}
+               "CURRENT": f"{args.current % 360:g}", "PLUME": args.plume}
     if args.no_sonar_target:
         defines["PLUME_DENSITY"] = "0"
     if args.no_fluorescence:

@@ -27,6 +27,8 @@ import typing
 from dataclasses import dataclass
 
 TYPE_NAMES = {float: "double", int: "int", bool: "bool", str: "string"}
+NOT_OF_TYPE = {"double": "is not a number", "int": "is not a whole number",
+               "bool": "is not True or False", "string": "is not a string"}
 
 
 @dataclass(frozen=True)
@@ -50,19 +52,20 @@ class Tunable:
         if value is None:
             return "" if self.optional else "is not given"
         if self.type == "bool":
-            return "" if isinstance(value, bool) else "is not True or False"
+            return "" if isinstance(value, bool) else NOT_OF_TYPE["bool"]
         if self.type == "string":
             if not isinstance(value, str):
-                return "is not a string"
+                return NOT_OF_TYPE["string"]
             return "" if not self.choices or value in self.choices else f"is not {self.bounds_text()}"
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return "is not a number"
+            return NOT_OF_TYPE["double"]
         if self.type == "int" and not isinstance(value, int):
-            return "is not a whole number"
+            return NOT_OF_TYPE["int"]
         if not math.isfinite(value):
             return "is not finite"
         if self.lo is not None and value < self.lo or self.hi is not None and value > self.hi:
-            return f"is outside {self.bounds_text()}"
+            return (f"is outside {self.bounds_text()}" if self.lo is not None and self.hi is not None
+                    else f"is below {self.lo:g}" if self.lo is not None else f"is above {self.hi:g}")
         return ""
 
 
@@ -104,6 +107,12 @@ def tunables(cls) -> dict[str, Tunable]:
         out[f.name] = Tunable(f.name, kind, f.default, meta["doc"], meta["lo"], meta["hi"],
                               meta["choices"], optional)
     return out
+
+
+def bounds_of(cls, name: str) -> dict:
+    """``lo``/``hi`` of another class's tunable, for a field that must accept what it does."""
+    spec = tunables(cls)[name]
+    return {"lo": spec.lo, "hi": spec.hi}
 
 
 def problems(obj) -> list[tuple[str, str]]:

@@ -117,7 +117,7 @@ def test_detect_errors_are_clear(tmp_path):
     run = detect(garbage, "--out", tmp_path / "g")
     assert run.returncode == 0 and "0 sweeps" in run.stdout
     run = detect(garbage, "--min-fill", "150")
-    assert run.returncode == 2 and "min_fill_percent" in run.stderr
+    assert run.returncode == 2 and "--min-fill: '150' is outside 0..100" in run.stderr
     run = detect(garbage, "--sector", "150", "400")
     assert run.returncode == 2 and "stop_grads" in run.stderr
     run = detect(garbage, "--method", "kmeans")

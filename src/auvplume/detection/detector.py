@@ -27,6 +27,8 @@ from auvplume.detection.geometry import (
     instrument_bearing_grads,
 )
 from auvplume.detection.sweep import SweepTracker
+from auvplume.ping360.settings import SonarSettings
+from auvplume.tunable import bounds_of, check_tunables, tunable
 
 SAMPLE_TICK_S = 25e-9
 
@@ -60,40 +62,31 @@ class DetectorConfig:
         after clustering in :mod:`auvplume.detection.clutter`; False gives the thesis' clusters.
     """
 
-    segmentation_threshold_percent: float = 30.0
-    block_width_m: float = 1.0
-    min_fill_percent: float = 30.0
-    noise_range_m: float = 2.0
-    image_width_px: int = 400
-    instrument_offset_x_m: float = 3.0
-    instrument_offset_y_m: float = 0.0
-    range_m: float = 15.0
-    speed_of_sound: float = 1500.0
-    clustering_method: str = "block"
+    segmentation_threshold_percent: float = tunable(
+        30.0, "Segmentation threshold, percent of full scale (0-255); samples above it are positive "
+        "detections", lo=0, hi=100)
+    block_width_m: float = tunable(1.0, "Clustering block width, metres", lo=0.01)
+    min_fill_percent: float = tunable(30.0, "Minimum fill threshold of a high-density block, percent",
+                                      lo=0, hi=100)
+    noise_range_m: float = tunable(2.0, "Range-gate: samples nearer than this (m) are zeroed", lo=0)
+    image_width_px: int = tunable(400, "Width (= height) of the Cartesian grid, pixels", lo=16, hi=4096)
+    instrument_offset_x_m: float = tunable(3.0, "Sonar position forward of the nav reference, m")
+    instrument_offset_y_m: float = tunable(0.0, "Sonar position starboard of the nav reference, m")
+    range_m: float = tunable(15.0, "Sonar range, m, for pings without a sample period",
+                             **bounds_of(SonarSettings, "range_m"))
+    speed_of_sound: float = tunable(1500.0, "Speed of sound, m/s, for a ping's range (Eq. 3.2)",
+                                    **bounds_of(SonarSettings, "speed_of_sound"))
+    clustering_method: str = tunable("block", "block (the thesis' block clustering) or dbscan",
+                                     choices=METHODS)
     mount: SonarMount = SonarMount()
-    reject_extended: bool = True
+    reject_extended: bool = tunable(
+        True, "Drop clusters that are extended returns (seabed, surface, wall, ring-down: a line or "
+        "arc across the beams, not a blob); false gives the thesis' Algorithm 1 clusters")
 
     def __post_init__(self):
-        def need(ok, name, what):
-            if not ok:
-                raise ValueError(f"DetectorConfig.{name} must be {what}, got {getattr(self, name)!r}")
-
-        def finite(name):
-            value = getattr(self, name)
-            return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-        for name in ("segmentation_threshold_percent", "min_fill_percent"):
-            need(finite(name) and 0 <= getattr(self, name) <= 100, name, "a percentage 0..100")
-        for name in ("block_width_m", "range_m", "speed_of_sound"):
-            need(finite(name) and getattr(self, name) > 0, name, "a positive number")
-        need(finite("noise_range_m") and self.noise_range_m >= 0, "noise_range_m", "a number >= 0")
-        for name in ("instrument_offset_x_m", "instrument_offset_y_m"):
-            need(finite(name), name, "a finite number")
-        need(isinstance(self.image_width_px, int) and not isinstance(self.image_width_px, bool)
-             and self.image_width_px >= 8, "image_width_px", "a whole number of pixels >= 8")
-        need(self.clustering_method in METHODS, "clustering_method", f"one of {', '.join(METHODS)}")
-        need(isinstance(self.mount, SonarMount), "mount", "a SonarMount")
-        need(isinstance(self.reject_extended, bool), "reject_extended", "True or False")
+        check_tunables(self)
+        if not isinstance(self.mount, SonarMount):
+            raise ValueError(f"DetectorConfig.mount must be a SonarMount, got {self.mount!r}")
 
 
 @dataclass(frozen=True)

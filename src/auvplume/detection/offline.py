@@ -23,14 +23,23 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from auvplume.detection.clustering import METHODS
 from auvplume.detection.detector import DetectorConfig
 from auvplume.detection.geometry import SonarMount
 from auvplume.detection.pipeline import SweepPipeline, run_log
 from auvplume.detection.products import ProductWriter, Track, cluster_records
 from auvplume.detection.sweep import SweepTracker
 from auvplume.detection.tracking import TrackerConfig
+from auvplume.moos.interface import add_options
 
+
+
+# auvplume detect's option -> (DetectorConfig field, metavar): defaults, bounds and help
+DETECTOR_OPTIONS = {
+    "--threshold": ("segmentation_threshold_percent", "PCT"), "--block-width": ("block_width_m", "M"),
+    "--min-fill": ("min_fill_percent", "PCT"), "--noise-range": ("noise_range_m", "M"),
+    "--image-width": ("image_width_px", "PX"), "--offset-x": ("instrument_offset_x_m", "M"),
+    "--offset-y": ("instrument_offset_y_m", "M"), "--range": ("range_m", "M"),
+    "--speed-of-sound": ("speed_of_sound", "M_S"), "--method": ("clustering_method", "")}
 
 
 class InputError(Exception):
@@ -60,27 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-steps", type=int, default=1, metavar="N",
                    help="gradians between pings (default: %(default)s)")
     g = p.add_argument_group("detector parameters (thesis Table 3.1)")
-    g.add_argument("--threshold", dest="segmentation_threshold_percent", type=float, metavar="PCT",
-                   default=defaults.segmentation_threshold_percent,
-                   help="segmentation threshold, %% of 255 (strictly greater is positive) (default: %(default)s)")
-    g.add_argument("--block-width", dest="block_width_m", type=float, metavar="M",
-                   default=defaults.block_width_m, help="clustering block width, m (default: %(default)s)")
-    g.add_argument("--min-fill", dest="min_fill_percent", type=float, metavar="PCT",
-                   default=defaults.min_fill_percent, help="minimum fill of a high-density block, %% (default: %(default)s)")
-    g.add_argument("--noise-range", dest="noise_range_m", type=float, metavar="M",
-                   default=defaults.noise_range_m, help="range-gating distance, m (default: %(default)s)")
-    g.add_argument("--image-width", dest="image_width_px", type=int, metavar="PX",
-                   default=defaults.image_width_px, help="grid width, pixels (default: %(default)s)")
-    g.add_argument("--offset-x", dest="instrument_offset_x_m", type=float, metavar="M",
-                   default=defaults.instrument_offset_x_m, help="sonar forward of the nav reference, m (default: %(default)s)")
-    g.add_argument("--offset-y", dest="instrument_offset_y_m", type=float, metavar="M",
-                   default=defaults.instrument_offset_y_m, help="sonar to starboard of the nav reference, m (default: %(default)s)")
-    g.add_argument("--range", dest="range_m", type=float, metavar="M", default=defaults.range_m,
-                   help="range, m, for pings without a sample period (default: %(default)s)")
-    g.add_argument("--speed-of-sound", dest="speed_of_sound", type=float, metavar="M_S",
-                   default=defaults.speed_of_sound, help="m/s (default: %(default)s)")
-    g.add_argument("--method", dest="clustering_method", choices=METHODS,
-                   default=defaults.clustering_method, help="clustering method (default: %(default)s)")
+    add_options(g, DetectorConfig, DETECTOR_OPTIONS)
     g.add_argument("--keep-extended", action="store_true",
                    help="keep clusters that are extended returns (seabed, surface, walls, "
                         "ring-down), as the thesis' Algorithm 1 does")

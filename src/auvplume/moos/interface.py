@@ -15,7 +15,7 @@ app's table takes it with :func:`params_from`, and ``auvplume detect`` its optio
 >>> from auvplume.ping360.settings import SonarSettings
 >>> (gain,) = params_from(SonarSettings, {"gain": "gain"})
 >>> gain.type, gain.default, bounds_text(gain), gain.origin
-('int', 1, '0..2', 'SonarSettings.gain')
+('int', 1, '0..2', 'auvplume.ping360.settings:SonarSettings.gain')
 """
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ class Param:
     lo: float | None = field(default=None, kw_only=True)
     hi: float | None = field(default=None, kw_only=True)
     choices: tuple[str, ...] = field(default=(), kw_only=True)
-    origin: str = field(default="", kw_only=True)     # "Class.field" when made by params_from
+    origin: str = field(default="", kw_only=True)     # "module:Class.field" when made by params_from
 
     def __post_init__(self):
         if self.type not in PARAM_TYPES:
@@ -88,19 +88,19 @@ def params_from(cls, keys: Mapping[str, str]) -> list[Param]:
     for key, name in keys.items():
         spec = specs[name]
         params.append(Param(key, spec.type, spec.default, spec.doc, lo=spec.lo, hi=spec.hi,
-                            choices=spec.choices, origin=f"{cls.__name__}.{name}"))
+                            choices=spec.choices, origin=f"{cls.__module__}:{cls.__qualname__}.{name}"))
     return params
 
 
-def add_options(parser, cls, options: Mapping[str, str]) -> None:
-    """argparse options for tunable fields of ``cls`` (``options`` maps each flag to its
-    field, the option's ``dest``): typed and checked against the field's bounds, its default
-    and description in the help."""
+def add_options(parser, cls, options: Mapping[str, tuple[str, str]]) -> None:
+    """argparse options for tunable fields of ``cls`` (``options`` maps each flag to its field,
+    the option's ``dest``, and its metavar): typed and checked against the field's bounds, its
+    default and description in the help."""
     specs = _tunable.tunables(cls)
-    for flag, name in options.items():
+    for flag, (name, metavar) in options.items():
         spec = specs[name]
         bounds = spec.bounds_text()
-        kwargs = dict(dest=name, default=spec.default, metavar=name.rsplit("_", 1)[-1].upper(),
+        kwargs = dict(dest=name, default=spec.default, metavar=metavar,
                       help=f"{spec.doc}".replace("%", "%%") + f" ({bounds + '; ' if bounds else ''}"
                       "default: %(default)s)")
         if spec.choices:
@@ -113,7 +113,7 @@ def add_options(parser, cls, options: Mapping[str, str]) -> None:
 def _option_type(spec: _tunable.Tunable):
     def parse(text: str):
         value = _parse(Param(spec.name, spec.type, None, spec.doc), text)
-        problem = "is not of its type" if value is None else spec.problem(value)
+        problem = _tunable.NOT_OF_TYPE[spec.type] if value is None else spec.problem(value)
         if problem:
             raise argparse.ArgumentTypeError(f"{text!r} {problem}")
         return value

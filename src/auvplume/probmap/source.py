@@ -58,6 +58,7 @@ from scipy.special import logsumexp
 from auvplume.probmap.model import check_all, estimate_background, logistic, logit
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.survey import group_detections
+from auvplume.tunable import check_tunables, tunable
 
 NUM_PARAMETERS = 9  # source x, y, current, width, upstream, decay, spread, strength, patchiness
 # (background and sigma in both the plume and the flat field)
@@ -76,34 +77,36 @@ MAX_CELLS = 400_000  # candidates x observations per vectorised block
 
 @dataclass(frozen=True)
 class SourceConfig:
-    bin_m: float = 2.0
-    grid_m: float = 2.0
+    bin_m: float = tunable(2.0, "Readings within one square of this size are one observation (so a place "
+                           "visited often does not weigh more)", lo=0.1)
+    grid_m: float = tunable(2.0, "Step of the source map, m (cells centred on multiples of it)", lo=0.1)
     margin_m: float = 10.0
     directions: int = 12
-    current_towards_deg: float | None = None
-    prior_probability: float = 0.01
-    target_probability: float = 0.8
-    min_probability: float = 0.9
-    min_noise: float = 0.01
-    sonar_sd_m: float = 1.0
-    sonar_miss: float = 0.2
-    sonar_group_m: float = 5.0
+    current_towards_deg: float | None = tunable(
+        None, "Direction the current flows to, degrees true; default: unknown, estimated from the plume "
+        "(marginalised over all directions)", lo=0.0, hi=360.0)
+    prior_probability: float = tunable(0.01, "Prior probability of a seep in the surveyed area",
+                                       lo=1e-9, hi=1 - 1e-9)
+    target_probability: float = tunable(
+        0.8, "Prior probability of a seep in the surveyed area when the sonar saw a target (bubbles, or a "
+        "fish or the seabed)", lo=1e-9, hi=1 - 1e-9)
+    min_probability: float = tunable(
+        0.9, "A sample waypoint needs the PAH to make a seep at least this probable", lo=1e-9, hi=1 - 1e-9)
+    min_noise: float = tunable(0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12)
+    sonar_sd_m: float = tunable(1.0, "Standard deviation of an acoustic target's position as a seep "
+                                "position, m (navigation, bubble drift)", lo=0.01)
+    sonar_miss: float = tunable(0.2, "Prior weight of a seep away from every acoustic target (missed by "
+                                "the sonar); the rest is shared by the targets", lo=1e-6, hi=1.0)
+    sonar_group_m: float = tunable(5.0, "Detections within this distance are one acoustic target, m",
+                                   lo=0.1)
     confidence: float = 0.9
     shape: PlumeShape = field(default_factory=PlumeShape)
 
     def __post_init__(self) -> None:
+        check_tunables(self)
         check_all([
-            (self.bin_m > 0, "bin_m must be > 0"),
-            (self.grid_m > 0, "grid_m must be > 0"),
             (self.margin_m >= 0, "margin_m must be >= 0"),
             (self.directions >= 1, "directions must be >= 1"),
-            (0 < self.prior_probability < 1, "prior_probability must be in (0, 1)"),
-            (0 < self.target_probability < 1, "target_probability must be in (0, 1)"),
-            (0 < self.min_probability < 1, "min_probability must be in (0, 1)"),
-            (self.min_noise > 0, "min_noise must be > 0"),
-            (self.sonar_sd_m > 0, "sonar_sd_m must be > 0"),
-            (0 < self.sonar_miss <= 1, "sonar_miss must be in (0, 1]"),
-            (self.sonar_group_m > 0, "sonar_group_m must be > 0"),
             (0 < self.confidence < 1, "confidence must be in (0, 1)"),
         ])
 

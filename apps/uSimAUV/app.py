@@ -106,6 +106,7 @@ class USimAUV(MOOSApp):
                             ("NAV_SPEED", nav.speed), ("NAV_DEPTH", nav.depth),
                             ("NAV_ALTITUDE", max(0.0, self.water_depth - nav.depth))):
             self.notify(name, value)
+            self.helm.post(name, value)  # pHelmIvP has the NAV_* mail (BHV_OpRegion reads NAV_ALTITUDE)
         if self.grid is not None:
             lat, lon = self.grid.to_latlon(nav.x, nav.y)
             self.notify("NAV_LAT", lat)

@@ -13,6 +13,7 @@ from auvplume.apps.pNavXY.app import NavXY
 from auvplume.apps.pPlumeDetector.app import PlumeDetector
 from auvplume.apps.pProbMapper.app import ProbMapper
 from auvplume.apps.pSurveyPlanner.app import SurveyPlanner
+from auvplume.apps.uProcessWatch.app import UProcessWatch
 from auvplume.moos.bhv import BehaviorFile
 from auvplume.moos.mission import MissionFile
 
@@ -33,7 +34,9 @@ OPERATOR_COMMANDS = {"LAT_ORIGIN", "LONG_ORIGIN", "PLUME_DETECTOR_CSV_WRITE_CMD"
                      "SONAR_LOG_ENABLE", "SONAR_DEBUG_ENABLE", "DEPTH_UPDATE"}
 # written for the operator and the logs only: the helm's mode and phase status, the count the
 # planners attach to SURVEY_UPDATES (C.5.5 lists it; no behaviour needs it)
-STATUS_ONLY = {"MODE", "SAMPLE_ACTIVE", "NUM_SURVEY_WAYPOINTS", "SEARCH_ACTIVE_TIME"}
+STATUS_ONLY = {"MODE", "SAMPLE_ACTIVE", "NUM_SURVEY_WAYPOINTS", "SEARCH_ACTIVE_TIME",
+               # the safety nets' record of what happened (README "Safety nets")
+               "SONAR_LOST", "FLUOR_LOST", "OPREGION_BREACH", "RETURN_REASON"}
 
 
 def app_interfaces():
@@ -41,6 +44,10 @@ def app_interfaces():
     for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper, NavXY):
         names = lambda table: {v.name.replace("[PREFIX_]", PREFIX) for v in table}
         apps[cls.NAME] = (names(cls.SUBSCRIBES), names(cls.PUBLISHES))
+    # uProcessWatch's dedicated postings: WATCH = NAME:VAR in the vehicle's mission
+    watch = MissionFile.load(MISSIONS / "scott_inlet/scott_inlet.moos", {}).process_config("uProcessWatch")
+    dedicated = {value.partition(":")[2].strip() for value in watch.get_all("watch") if ":" in value}
+    apps[UProcessWatch.NAME] = (set(), {v.name for v in UProcessWatch.PUBLISHES if "<" not in v.name} | dedicated)
     return apps
 
 
@@ -92,10 +99,11 @@ def test_every_c4_flag_is_in_the_behaviours(bhv):
 def test_mission_files_configure_every_app_they_run(mission):
     parsed = MissionFile.load(MISSIONS / mission, {})
     runs = [value.split("@")[0].strip() for value in parsed.process_config("ANTLER").get_all("Run")]
-    for program in ("MOOSDB", "pLogger", "iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper"):
+    for program in ("MOOSDB", "pLogger", "iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper",
+                    "uProcessWatch"):
         assert program in runs
     known = {cls.NAME: {p.name.lower() for p in cls.PARAMETERS} | {"apptick", "commstick"}
-             for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper, NavXY)}
+             for cls in (iPing360Device, PlumeDetector, SurveyPlanner, ProbMapper, NavXY, UProcessWatch)}
     for name, parameters in known.items():
         if name == "pNavXY" and "pNavXY" not in runs:
             continue  # the simulators give NAV_X/NAV_Y themselves

@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 FLAG_PARAMS = ("runflag", "endflag", "idleflag", "activeflag", "inactiveflag", "spawnflag",
-               "configflag", "wptflag", "cycleflag")
+               "configflag", "wptflag", "cycleflag",
+               # BHV_OpRegion's, posted once per kind of breach
+               "breached_poly_flag", "breached_depth_flag", "breached_altitude_flag", "breached_time_flag")
 
 
 class BehaviorFileError(ValueError):

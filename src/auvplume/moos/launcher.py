@@ -308,6 +308,9 @@ class StatusPoster:
         self.comms.set_quiet(True)
         host = "127.0.0.1" if self.db_address[0].lower() == "localhost" else self.db_address[0]
         self.comms.run(host, self.db_address[1], self.NAME)
+        deadline = time.monotonic() + 3.0  # so that the apps' launch notices reach the DB
+        while not self.comms.is_connected() and time.monotonic() < deadline:
+            time.sleep(0.02)
 
     def post(self, action: str, alias: str) -> None:
         if self.comms is not None and self.comms.is_connected():

@@ -18,7 +18,17 @@ mission can tell the difference, so the mission tests catch what the real helm w
   BHV_ConstantSpeed: speed; BHV_ConstantDepth: depth); with no objective function at all it is
   ``IVPHELM_ALLSTOP = NothingToDo``, and with some but no course or speed
   ``BHV_ERROR = MissingDecVars:speed,course`` and an all-stop, as the real helm posts them (the
-  first such iteration holds the last course, as pHelmIvP posts no DESIRED_* then).
+  first such iteration holds the last course, as pHelmIvP posts no DESIRED_* then);
+* ``duration_reset = VAR`` (no value) restarts a duration at every fresh post of VAR, of either
+  type (``IvPBehavior::checkForDurationReset``), so a BHV_Timer is a watchdog on a sensor;
+* BHV_OpRegion (``BHV_OpRegion.cpp``): the vehicle must stay in its convex ``polygon`` (out
+  for longer than ``trigger_exit_time``, default 0.5 s; with ``trigger_entry_time`` only after
+  it has first been in for that long), above ``max_depth``, at least ``min_altitude`` above the
+  seabed (``NAV_ALTITUDE``; absent, that is an error too) and within ``max_time`` of its first
+  run. A breach posts its ``breached_<poly|depth|altitude|time>_flag``s once and ``BHV_ERROR =
+  bhv_opregion: ...``, and halts the helm for good, as pHelmIvP does: ``IVPHELM_ALLSTOP =
+  BehaviorError`` and no decision. While it runs it posts ``OPREG_ABSOLUTE_PERIM_DIST`` (m to the
+  edge), ``OPREG_TIME_REMAINING`` (with a ``max_time``) and ``time_remaining_var``.
 
 No IvP optimisation happens: the highest-priority behaviour owns each decision variable.
 """
@@ -26,6 +36,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
 
 from auvplume.moos.bhv import Behavior, BehaviorFile
 from auvplume.sim.waypoints import PointSpecError, parse_points
@@ -35,6 +48,8 @@ COURSE_ONLY = ("BHV_MAINTAINHEADING", "BHV_CONSTANTHEADING")
 SPEED_ONLY = ("BHV_CONSTANTSPEED",)
 DEPTH_ONLY = ("BHV_CONSTANTDEPTH",)
 DECISION_ORDER = ("speed", "course", "depth")  # as pHelmIvP lists missing decision variables
+OPREGION_DESCRIPTOR = "bhv_opregion"            # prefixes its BHV_ERROR messages
+OPREGION_EXIT_TIME = 0.5                        # trigger_exit_time default, s
 
 
 @dataclass
@@ -75,6 +90,7 @@ class _State:
     heading: float | None = None      # BHV_MaintainHeading's held heading
     last_update: str | None = None
     pending_updates: list = field(default_factory=list)
+    region: "_Region | None" = None   # BHV_OpRegion's bookkeeping
 
     @property
     def kind(self) -> str:
@@ -94,6 +110,29 @@ class _State:
             return default
 
 
+@dataclass
+class _Region:
+    """BHV_OpRegion's clocks and which breaches it has posted."""
+    start: float | None = None
+    last: float | None = None
+    previously_in: bool = False
+    secs_in: float = 0.0
+    secs_out: float = 0.0
+    entry_made: bool = False
+    posted: set = field(default_factory=set)
+
+
+def polygon_contains(points: list[tuple[float, float]], x: float, y: float) -> tuple[bool, float]:
+    """Whether (x, y) is in the polygon (edges count as in) and its distance to the edge, m."""
+    contour = np.asarray(points, np.float32).reshape(-1, 1, 2)
+    signed = cv2.pointPolygonTest(contour, (float(x), float(y)), True)
+    return signed >= 0, abs(signed)
+
+
+def is_convex(points: list[tuple[float, float]]) -> bool:
+    return len(points) >= 3 and bool(cv2.isContourConvex(np.asarray(points, np.float32).reshape(-1, 1, 2)))
+
+
 class Helm:
     """Run a :class:`BehaviorFile` against a variable table and the vehicle's nav.
 
@@ -110,6 +149,7 @@ class Helm:
         self.desired_depth: float | None = None
         self.warnings: list[str] = []
         self.allstop: str | None = None
+        self.halted: str | None = None     # the BHV_ERROR that halted the helm (an OpRegion breach)
         self._no_decisions = 0
         self._last_course: Course | None = None
         self._last_time: float | None = None
@@ -119,6 +159,12 @@ class Helm:
             self._load_points(state, state.param("points") or state.param("polygon")
                               or state.param("point") or "")
             state.repeats_left = int(state.number("repeat", 0))
+            if state.kind == "BHV_OPREGION":
+                state.region = _Region()
+                if state.points and not is_convex(state.points):
+                    self.warnings.append(f"{state.behavior.name}: the polygon is not convex "
+                                         "(pHelmIvP refuses it)")
+                    state.points = []
         self._initialized: list[tuple[str, object]] = []  # published with the first step
         for variable, value, _ in behaviors.initialize:  # at start-up, before any mail
             self.post(variable, _typed(value))
@@ -127,14 +173,12 @@ class Helm:
     # -- mail ------------------------------------------------------------------------------
     def post(self, name: str, value) -> None:
         self.vars[name] = value
-        if not isinstance(value, str):
-            return
         for state in self.states:
-            if name in state.behavior.get_all("updates"):
+            if isinstance(value, str) and name in state.behavior.get_all("updates"):
                 state.pending_updates.append(value)
             for reset in state.behavior.get_all("duration_reset"):
                 var, _, val = reset.partition("=")
-                if var.strip() == name and _typed(val.strip()) == _typed(value):
+                if var.strip() == name and (not val.strip() or _typed(val.strip()) == _typed(value)):
                     state.reset_pending = True
 
     # -- one iteration ----------------------------------------------------------------------
@@ -161,6 +205,10 @@ class Helm:
                     if variable not in decisions or pwt > decisions[variable][0]:
                         decisions[variable] = (pwt, value, state.behavior.name)
         self.desired_depth = decisions["depth"][1] if "depth" in decisions else None
+        if self.halted is not None:  # HelmEngine: a behaviour not OK halts the helm
+            self.desired_depth = None
+            self._post_allstop("BehaviorError")
+            return self._flush(), None
         course = self._decide(functions, decisions)
         return self._flush(), course
 
@@ -264,6 +312,9 @@ class Helm:
             return [{"course": state.number("heading", 0.0) % 360.0}]
         if kind in DEPTH_ONLY:
             return [{"depth": state.number("depth", 0.0)}]
+        if kind == "BHV_OPREGION":
+            self._op_region(state, nav)
+            return []
         if kind not in COURSE_AND_SPEED or not state.points:
             return []
         if self._capture(state, nav):
@@ -301,6 +352,63 @@ class Helm:
                 completed = True
         self._flags(state, ("wptflag",), nav)
         return completed
+
+    def _op_region(self, state: _State, nav: Nav) -> None:
+        """BHV_OpRegion::onRunState: polygon, depth, altitude and time, each breach once."""
+        region, now = state.region, self._last_time
+        dt = 0.0 if region.last is None else now - region.last
+        region.last = now
+        if region.start is None:
+            region.start = now
+        elapsed = now - region.start
+        if state.points:
+            inside, distance = polygon_contains(state.points, nav.x, nav.y)
+            if inside:
+                region.secs_out = 0.0
+                region.secs_in = region.secs_in + dt if region.previously_in else 0.0
+                if region.secs_in >= state.number("trigger_entry_time", 1.0):
+                    region.entry_made = True
+            else:
+                region.secs_in = 0.0
+                region.secs_out = region.secs_out + dt if not region.previously_in else 0.0
+            region.previously_in = inside
+            armed = region.entry_made or not state.number("trigger_entry_time", 0.0) > 0
+            if not inside and armed and region.secs_out >= state.number("trigger_exit_time", OPREGION_EXIT_TIME):
+                self._breach(state, nav, "poly", f"BHV_OpRegion Polygon containment failure:  x={nav.x:.1f} y={nav.y:.1f}")
+            self._emit_changed("OPREG_ABSOLUTE_PERIM_DIST", float(round(distance)))
+        max_depth = state.number("max_depth", 0.0)
+        if max_depth > 0 and nav.depth > max_depth:
+            self._breach(state, nav, "depth", f"OpRegion Depth failure: max:{max_depth:g} detected:{nav.depth:g}")
+        min_altitude = state.number("min_altitude", 0.0)
+        if min_altitude > 0:
+            altitude = self.vars.get("NAV_ALTITUDE")
+            if not isinstance(altitude, float):
+                self._breach(state, nav, None, "No ownship altitude in info_buffer.")
+            elif altitude < min_altitude:
+                self._breach(state, nav, "altitude", f"OpRegion Altitude failure: Min-Altitude:{min_altitude:g}  "
+                                                     f"Detected Altitude: {altitude:g}")
+        max_time = state.number("max_time", 0.0)
+        if max_time > 0:
+            remaining = float(round(max(0.0, max_time - elapsed)))
+            self._emit_changed("OPREG_TIME_REMAINING", remaining)
+            if state.param("time_remaining_var"):
+                self._emit_changed(state.param("time_remaining_var"), remaining)
+            if elapsed > max_time:
+                self._breach(state, nav, "time", f"OpRegion timeout failure: MaxTime:{max_time:g}  "
+                                                 f"Elapsed Time: {elapsed:g}")
+
+    def _breach(self, state: _State, nav: Nav, kind: str | None, message: str) -> None:
+        if kind is not None and kind not in state.region.posted:
+            state.region.posted.add(kind)
+            self._flags(state, (f"breached_{kind}_flag",), nav)
+        error = f"{OPREGION_DESCRIPTOR}: {message}"
+        if self.halted is None:
+            self.halted = error
+        self._emit("BHV_ERROR", error)
+
+    def _emit_changed(self, name: str, value) -> None:
+        if self.vars.get(name) != value:
+            self._emit(name, value)
 
     def _complete(self, state: _State, nav: Nav) -> None:
         self._flags(state, ("endflag",), nav)

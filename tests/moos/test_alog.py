@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from auvplume.moos.alog import ALogWriter, banner, format_entry, log_root_name, read_alog
+from auvplume.moos.alog import ALogWriter, UnreadableLog, banner, format_entry, log_root_name, read_alog
 
 ALOGS = "data/moos-examples/alog"
 ALPHA = f"{ALOGS}/moosivp-pr51-s1_alpha-2025/MOOSLog_19_6_2025_____17_34_50/MOOSLog_19_6_2025_____17_34_50.alog"
@@ -228,15 +228,17 @@ def test_a_damaged_gzipped_log_gives_its_good_prefix_and_a_report(tmp_path, caps
         packed = bytearray(b"this was never gzip\n")
     path = tmp_path / "LOG.alog.gz"
     path.write_bytes(bytes(packed))
+    if damage == "not gzip":  # nothing readable at all: an error naming the file, not an empty log
+        with pytest.raises(UnreadableLog, match="not a readable gzip file: compressed data damaged") as error:
+            read_alog(path)
+        assert error.value.filename == str(path)
+        return
     log = read_alog(path)
     assert log.damage is not None
     good = read_alog(plain, report=False).entries
-    if damage == "not gzip":
-        assert log.entries == []
-    else:
-        assert 100 < len(log.entries) < len(good)
-        # (a CRC error is found only at the end of the stream: the damage can retype a variable)
-        assert [(e.time, e.name) for e in log.entries[:50]] == [(e.time, e.name) for e in good[:50]]
+    assert 100 < len(log.entries) < len(good)
+    # (a CRC error is found only at the end of the stream: the damage can retype a variable)
+    assert [(e.time, e.name) for e in log.entries[:50]] == [(e.time, e.name) for e in good[:50]]
     assert "compressed data" in capsys.readouterr().err
 
 

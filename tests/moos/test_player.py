@@ -245,3 +245,43 @@ def test_order_uplayback_needs_a_warp(tmp_path):
     result = subprocess.run(auvplume_command("replay", alog, "--warp", "0", "--order", "uplayback"),
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "--order uplayback needs a --warp" in result.stderr
+
+
+def gzipped_logs(tmp_path: Path) -> tuple[Path, Path, int]:
+    """(a .alog.gz whose gzip header is damaged, one cut at 60 %, the entries before the cut)."""
+    import gzip
+
+    plain = tmp_path / "plain.alog"
+    with ALogWriter(plain, 1000.0) as w:
+        for i in range(3000):
+            w.write(1000.0 + i * 0.01, "NAV_X", "uSimAUV", float(i))
+    packed = gzip.compress(plain.read_bytes())
+    damaged = tmp_path / "damaged.alog.gz"
+    damaged.write_bytes(packed[:2] + b"\x80" + packed[3:])          # 1f 8b 80: no such method
+    cut = tmp_path / "cut.alog.gz"
+    cut.write_bytes(packed[:int(len(packed) * 0.6)])
+    return damaged, cut, len(read_alog(cut, report=False).entries)
+
+
+@pytest.mark.parametrize("command", [["replay"], ["detect", "--alog"], ["view", "--alog"]])
+def test_a_damaged_gzip_header_is_one_line_naming_the_file_and_a_failure(tmp_path, command):
+    damaged, _, _ = gzipped_logs(tmp_path)
+    result = subprocess.run(auvplume_command(*command, damaged), capture_output=True, text=True, timeout=60,
+                            cwd=tmp_path)
+    assert result.returncode != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert str(damaged) in lines[0] and "not a readable gzip file" in lines[0], lines[0]
+    assert "unknown compression method" in lines[0]
+
+
+def test_a_gzip_cut_at_60_percent_is_replayed_up_to_the_cut(tmp_path):
+    _, cut, before_cut = gzipped_logs(tmp_path)
+    assert 1000 < before_cut < 3000
+    with MoosDB() as db, Watcher(db.port, ["NAV_X"], name="probe") as watcher:
+        result = subprocess.run(auvplume_command("replay", cut, "--port", db.port, "--warp", "0"),
+                                capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert "compressed data truncated" in result.stderr and str(cut) in result.stderr
+        watcher.wait_for("NAV_X", lambda m: m.double == before_cut - 1, timeout=20)
+        assert [m.double for m in watcher.messages("NAV_X")] == [float(i) for i in range(before_cut)]

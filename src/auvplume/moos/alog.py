@@ -26,6 +26,7 @@ is all strings. The one trailing space pLogger appends to strings is removed (uP
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import sys
@@ -213,14 +214,22 @@ def _gunzip(data: bytes) -> tuple[bytes, str | None]:
     return b"".join(out), ("compressed data truncated" if open_member else None)
 
 
+class UnreadableLog(OSError):
+    """A log of which nothing can be read (a .gz whose header is damaged): ``strerror`` says
+    why, ``filename`` names it."""
+
+
 def read_alog(path, *, blog=None, report=True) -> ALog:
     """Read an .alog (or .xlog, or a gzipped .alog.gz). Binary placeholders are resolved against the .blog named in
-    them, in the log's directory (or ``blog`` if given)."""
+    them, in the log's directory (or ``blog`` if given). A .gz that yields nothing at all raises
+    UnreadableLog; one damaged or cut further on gives what precedes the damage."""
     path = Path(path)
     data = path.read_bytes()
     damage = None
     if path.suffix == ".gz":  # CompressAlogs = true writes <root>.alog.gz (the .blog stays plain)
         data, damage = _gunzip(data)
+        if damage is not None and not data:
+            raise UnreadableLog(errno.EINVAL, f"not a readable gzip file: {damage}", str(path))
         if damage is not None and not data.endswith(b"\n"):
             data = data[:data.rfind(b"\n") + 1]          # the cut line is not a value
         if damage is not None:

@@ -244,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         log = read_alog(Path(args.alog), blog=args.blog)
     except OSError as err:
-        print(f"{PROG}: cannot read {args.alog}: {err.strerror}", file=sys.stderr)
+        print(f"{PROG}: cannot read {args.alog}: {err.strerror or err}", file=sys.stderr)
         return 2
     if log.logstart is None:
         say(f"warning: {args.alog} has no LOGSTART; PLAYBACK_DB_TIME counts from 0")

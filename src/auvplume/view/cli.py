@@ -137,7 +137,10 @@ def survey_width(mission) -> float:
 def load_timeline(alog: Path, sonar: SonarSetup) -> Timeline:
     from auvplume.moos.alog import read_alog
 
-    log = read_alog(alog)
+    try:
+        log = read_alog(alog)
+    except OSError as err:  # one line naming the file, as replay and detect --alog say it
+        raise ConfigError(f"cannot read {alog}: {err.strerror or err}") from None
     state = MissionState(sonar, map_dirs=(alog.parent, alog.parent.parent))
     return Timeline.from_entries(log.sorted_entries(), state)
 

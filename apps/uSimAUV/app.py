@@ -9,6 +9,7 @@ from __future__ import annotations
 from auvplume.geodesy import LocalGrid
 from auvplume.moos.app import REQUIRED, ConfigError, MOOSApp, Param, Var, on_message, run_app
 from auvplume.moos.bhv import BehaviorFile
+from auvplume.moos.interface import params_from
 from auvplume.sim.helm import Helm, Nav
 from auvplume.sim.vehicle import KinematicVehicle, VehicleLimits
 
@@ -22,7 +23,7 @@ class USimAUV(MOOSApp):
         Param("start_heading", "double", 0.0, "Start heading, compass degrees"),
         Param("water_depth", "double", 60.0, "Water depth for NAV_ALTITUDE, metres", lo=0),
         Param("deploy_delay", "double", 2.0, "Seconds before DEPLOY=true / MOOS_MANUAL_OVERRIDE=false", lo=0),
-        Param("max_turn_rate", "double", 20.0, "Turn-rate limit, degrees per second", lo=1),
+        *params_from(VehicleLimits, {"max_turn_rate": "max_turn_rate_dps"}),
         Param("ownship", "string", None, "Name used for $[OWNSHIP] in flags (default: the community)"),
     ]
     SUBSCRIBES = [Var("<every variable the .bhv reads>", "string|double",

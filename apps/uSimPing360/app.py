@@ -9,8 +9,11 @@ from __future__ import annotations
 from functools import partial
 
 from auvplume.moos.app import MOOSApp, Param, Var, on_number, run_app
+from auvplume.moos.interface import params_from
+from auvplume.ping360.link import LinkConfig
 from auvplume.ping360.scene import Plume, Scene
 from auvplume.ping360.sim import LivePose, Ping360Simulator
+from auvplume.sim.sea import SeaConfig
 
 NAV = LivePose.VARIABLES
 
@@ -19,9 +22,9 @@ class USimPing360(MOOSApp):
     NAME = "uSimPing360"
     SUMMARY = "Simulated Ping360 on UDP looking at a seep's bubble plume"
     PARAMETERS = [
-        Param("udp_port", "int", 12345, "UDP port the simulated sonar listens on (127.0.0.1)", lo=1, hi=65535),
-        Param("seep_x", "double", 70.0, "Plume position, local metres east"),
-        Param("seep_y", "double", 8.0, "Plume position, local metres north"),
+        # where iPing360Device looks for the sonar by default, and the seep the fluorometers see
+        *params_from(LinkConfig, {"udp_port": "udp_port"}),
+        *params_from(SeaConfig, {"seep_x": "seep_x", "seep_y": "seep_y"}),
         Param("plume_radius", "double", 3.0, "Plume radius, metres", lo=0.1),
         Param("plume_density", "double", 0.8, "Mean echo where the plume fills the beam (0 = no plume)",
               lo=0, hi=1),

@@ -16,11 +16,13 @@ from auvplume.moos.interface import REQUIRED
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
 from auvplume.ping360.settings import SonarSettings
 from auvplume.probmap import SourceConfig
+from auvplume.sim.vehicle import VehicleLimits
 from auvplume.tunable import tunables
 
 from .test_every_app import APPS, app_class
 
-LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig)}
+LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
+                                         VehicleLimits)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 

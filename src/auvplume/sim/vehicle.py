@@ -9,13 +9,18 @@ import math
 from dataclasses import dataclass
 
 from auvplume.sim.helm import Nav
+from auvplume.tunable import check_tunables, tunable
 
 
 @dataclass
 class VehicleLimits:
-    max_turn_rate_dps: float = 20.0
-    max_accel_mps2: float = 0.3
-    max_depth_rate_mps: float = 0.5
+    """How fast the vehicle can turn, speed up and change depth."""
+    max_turn_rate_dps: float = tunable(20.0, "Turn-rate limit, degrees per second", lo=1)
+    max_accel_mps2: float = tunable(0.3, "Acceleration limit, m/s^2", lo=0.01)
+    max_depth_rate_mps: float = tunable(0.5, "Depth-rate limit, m/s", lo=0.01)
+
+    def __post_init__(self) -> None:
+        check_tunables(self)
 
 
 class KinematicVehicle:

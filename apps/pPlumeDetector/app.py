@@ -10,12 +10,8 @@ published from the app thread.
 from __future__ import annotations
 
 import math
-import queue
 import sys
-import threading
 import time
-import traceback
-from dataclasses import dataclass
 from pathlib import Path
 
 from auvplume import moos as pymoos
@@ -23,6 +19,7 @@ from auvplume.apps.conventions import StateVars, default_log_dir
 from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
+from auvplume.detection.worker import SweepWorker
 from auvplume.formats import format_cluster_list
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_flag, on_nav, on_number, run_app
 from auvplume.moos.interface import params_from
@@ -46,64 +43,6 @@ DETECTOR_PARAMS = {"segmentation_threshold": "segmentation_threshold_percent",
                    "instrument_offset_x": "instrument_offset_x_m",
                    "instrument_offset_y": "instrument_offset_y_m"}
 METHOD_PARAMS = {"clustering_method": "clustering_method", "reject_extended": "reject_extended"}
-
-
-@dataclass
-class _Outcome:
-    finished: FinishedSweep
-    result: object | None
-    error: str | None = None          # the sweep could not be processed
-    product_error: str | None = None  # it was processed, but its images/text were not saved
-    products_secs: float = 0.0        # time spent saving its images and text
-
-
-class SweepWorker:
-    """One thread that processes sweeps in order, so clustering never blocks the mail."""
-
-    def __init__(self, products: ProductWriter):
-        self.products = products
-        self._jobs: queue.Queue[FinishedSweep | None] = queue.Queue()
-        self._done: queue.Queue[_Outcome] = queue.Queue()
-        self._thread = threading.Thread(target=self._run, name="pPlumeDetector-sweeps", daemon=True)
-        self._thread.start()
-
-    @property
-    def backlog(self) -> int:
-        return self._jobs.qsize()
-
-    def submit(self, finished: FinishedSweep) -> None:
-        self._jobs.put(finished)
-
-    def finished(self) -> list[_Outcome]:
-        out = []
-        while True:
-            try:
-                out.append(self._done.get_nowait())
-            except queue.Empty:
-                return out
-
-    def stop(self, timeout: float) -> bool:
-        """Finish the sweeps already queued (up to ``timeout`` s); True when all were done."""
-        self._jobs.put(None)
-        self._thread.join(timeout)
-        return not self._thread.is_alive()
-
-    def _run(self) -> None:
-        while (job := self._jobs.get()) is not None:
-            self._done.put(self._process(job))
-
-    def _process(self, finished: FinishedSweep) -> _Outcome:
-        try:
-            result = finished.process()
-        except Exception as exc:  # a bad sweep is reported and skipped; the app keeps running
-            traceback.print_exc(file=sys.stderr)
-            return _Outcome(finished, None, error=f"scan {finished.scan}: {type(exc).__name__}: {exc}")
-        started = time.perf_counter()
-        try:
-            self.products.save_sweep(finished, result, total_secs=result.total_secs + time.perf_counter() - started)
-        except Exception as exc:
-            return _Outcome(finished, result, product_error=f"scan {finished.scan} products: {exc}")
-        return _Outcome(finished, result, products_secs=time.perf_counter() - started)
 
 
 class PlumeDetector(MOOSApp):

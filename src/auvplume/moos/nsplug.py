@@ -25,6 +25,7 @@ success, 1 on any error (nothing is written then).
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from auvplume.moos.mission import DEFINED, ConfigError, expand_lines
@@ -55,71 +56,85 @@ def _read_macro_file(path: str, macros: dict[str, str]) -> None:
         macros[name.strip()] = value
 
 
+@dataclass
+class _Options:
+    """nsplug's command line."""
+    infile: str | None = None
+    outfile: str | None = None
+    force: bool = False
+    lenient: bool = False
+    strict: bool = False
+    terminal: bool = False
+    xfile: bool = False
+    paths: list[str] = field(default_factory=lambda: ["."])
+    tag: str | None = None
+    macros: dict[str, str] = field(default_factory=dict)
+
+
+def _parse_args(argv: list[str]) -> _Options | int:
+    """The options, or the exit status when there is nothing to expand (help, version, a bad
+    command line). A macro file that cannot be read is a ConfigError."""
+    o = _Options()
+    flags = {"-f": "force", "--force": "force", "-x": "xfile", "--xfile": "xfile", "-s": "strict",
+             "--strict": "strict", "-l": "lenient", "--lenient": "lenient", "-t": "terminal",
+             "--terminal": "terminal"}
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        position = i + 1  # nsplug's argv index
+        if arg in ("-h", "--help", "-help"):
+            print(__doc__)
+            return 0
+        if arg in ("-v", "--version", "-version"):
+            from auvplume import __version__
+
+            print(f"auvplume nsplug {__version__}")
+            return 0
+        if arg in flags:
+            setattr(o, flags[arg], True)
+        elif arg.startswith("--path="):
+            o.paths += [p.strip() for p in arg[len("--path="):].split(":") if p.strip()]
+        elif arg.startswith("--tag="):
+            o.tag = arg[len("--tag="):]
+        elif arg in ("-p", "--path") and i + 1 < len(argv):
+            i += 1
+            o.paths += [p.strip() for p in argv[i].split(":") if p.strip()]
+        elif arg in ("-i", "--interactive", "-I", "--impatient"):
+            _say(f"{arg} is not supported: undefined macros are reported, not prompted for")
+            return 1
+        elif arg.startswith("--macros="):
+            _read_macro_file(arg[len("--macros="):], o.macros)
+        elif position == 1:
+            o.infile = arg
+        elif position == 2:
+            o.outfile = arg
+        elif "=" in arg:
+            name, _, value = arg.partition("=")
+            o.macros[name] = value
+        else:
+            o.macros[arg] = DEFINED
+        i += 1
+    for name, given in (("an input", o.infile), ("an output", o.outfile)):
+        if given is None:
+            _say(f"aborted: {name} file must be provided")
+            return 1
+    return o
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    infile = outfile = None
-    force = lenient = strict = terminal = xfile = False
-    paths: list[str] = ["."]
-    tag = None
-    macros: dict[str, str] = {}
-    i = 0
     try:
-        while i < len(argv):
-            arg = argv[i]
-            position = i + 1  # nsplug's argv index
-            if arg in ("-h", "--help", "-help"):
-                print(__doc__)
-                return 0
-            if arg in ("-v", "--version", "-version"):
-                from auvplume import __version__
-
-                print(f"auvplume nsplug {__version__}")
-                return 0
-            if arg in ("-f", "--force"):
-                force = True
-            elif arg in ("-x", "--xfile"):
-                xfile = True
-            elif arg.startswith("--path="):
-                paths += [p.strip() for p in arg[len("--path="):].split(":") if p.strip()]
-            elif arg.startswith("--tag="):
-                tag = arg[len("--tag="):]
-            elif arg in ("-p", "--path") and i + 1 < len(argv):
-                i += 1
-                paths += [p.strip() for p in argv[i].split(":") if p.strip()]
-            elif arg in ("-s", "--strict"):
-                strict = True
-            elif arg in ("-l", "--lenient"):
-                lenient = True
-            elif arg in ("-t", "--terminal"):
-                terminal = True
-            elif arg in ("-i", "--interactive", "-I", "--impatient"):
-                _say(f"{arg} is not supported: undefined macros are reported, not prompted for")
-                return 1
-            elif arg.startswith("--macros="):
-                _read_macro_file(arg[len("--macros="):], macros)
-            elif position == 1:
-                infile = arg
-            elif position == 2:
-                outfile = arg
-            elif "=" in arg:
-                name, _, value = arg.partition("=")
-                macros[name] = value
-            else:
-                macros[arg] = DEFINED
-            i += 1
-        if infile is None:
-            _say("aborted: an input file must be provided")
-            return 1
-        if outfile is None:
-            _say("aborted: an output file must be provided")
-            return 1
-        source = Path(infile)
-        if xfile and Path(infile + "x").is_file():
-            source = Path(infile + "x")
+        o = _parse_args(argv)
+        if isinstance(o, int):
+            return o
+        source = Path(o.infile)
+        if o.xfile and Path(o.infile + "x").is_file():
+            source = Path(o.infile + "x")
         if not source.is_file():
-            _say(f"aborted: {infile} cannot be opened")
+            _say(f"aborted: {o.infile} cannot be opened")
             return 1
-        lines, warnings = expand_lines(source, macros, lenient=lenient, search_path=paths, strict=strict, tag=tag)
+        lines, warnings = expand_lines(source, o.macros, lenient=o.lenient, search_path=o.paths,
+                                       strict=o.strict, tag=o.tag)
     except ConfigError as error:
         _say(f"error: {error}")
         _say("aborting without writing the new file")
@@ -127,11 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     for warning in warnings:
         _say(f"warning: {warning}")
     text = "".join(line.text + "\n" for line in lines)
-    if terminal:
+    if o.terminal:
         sys.stdout.write(text)
         return 0
-    target = Path(outfile)
-    if target.exists() and not force and not _may_replace(target):
+    target = Path(o.outfile)
+    if target.exists() and not o.force and not _may_replace(target):
         _say(f"aborted: the file {target} will not be created (it exists; -f overwrites)")
         return 1
     try:

@@ -1,34 +1,50 @@
 """uSimUviLux: the PAH and CDOM UviLux fluorometers, sampling a simulated seep plume.
 
 Publishes what the vehicle's UviLux interface gives the MOOSDB (thesis Appendix C.5.1) at
-``sample_rate`` Hz of MOOS time, from the vehicle's NAV_X, NAV_Y and NAV_DEPTH.
+``sample_rate`` Hz of MOOS time, from the vehicle's NAV_X, NAV_Y and NAV_DEPTH. The sea is
+``auvplume.sim.sea``'s time-varying puff plume seen through lagging sensors (``plume = puffs``,
+the default) or the steady plume of ``auvplume.sim.fluorometer`` (``plume = steady``, the
+estimator's own forward model, for comparison). Parameters and bounds are the library's.
 """
 from __future__ import annotations
 
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, run_app
+from auvplume.moos.interface import params_from
 from auvplume.sim.fluorometer import PlumeField, UviLuxSimulator
+from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig
 
-FIELD_PARAMS = {  # ProcessConfig key -> PlumeField attribute
+SHARED_PARAMS = {  # ProcessConfig key -> field of both SeaConfig and PlumeField
     "seep_x": "seep_x", "seep_y": "seep_y", "current_towards": "current_towards_deg",
-    "peak": "peak_qsu", "background": "background_qsu", "decay_length": "decay_length_m",
-    "upstream_length": "upstream_length_m", "source_width": "source_width_m",
-    "spread_per_m": "spread_per_m", "layer_depth": "layer_depth_m",
-    "layer_thickness": "layer_thickness_m", "cdom_fraction": "cdom_fraction",
-    "cdom_background": "cdom_background_qsu",
+    "background": "background_qsu", "layer_depth": "layer_depth_m", "layer_thickness": "layer_thickness_m",
+    "cdom_fraction": "cdom_fraction", "cdom_background": "cdom_background_qsu",
 }
+SEA_PARAMS = {  # ProcessConfig key -> SeaConfig field (plume = puffs)
+    "peak": "source_qsu", "current_speed": "current_speed", "current_turn": "current_turn_deg_per_h",
+    "meander_speed": "meander_speed", "meander_time": "meander_time_s", "burst_on": "burst_on_s",
+    "burst_off": "burst_off_s", "puff_radius": "puff_radius_m", "puff_growth": "puff_growth_m3_s",
+    "puff_diffusivity": "puff_diffusivity_m2_s", "decay_time": "decay_s", "heave": "heave_m",
+    "heave_time": "heave_time_s", "gradient": "gradient_qsu_per_100m", "gradient_towards": "gradient_towards_deg",
+    "time_step": "step_s",
+}
+STEADY_PARAMS = {  # ProcessConfig key -> PlumeField field (plume = steady)
+    "decay_length": "decay_length_m", "upstream_length": "upstream_length_m", "source_width": "source_width_m",
+    "spread_per_m": "spread_per_m",
+}
+SENSOR_PARAMS = {"response_time": "response_s", "noise": "noise_qsu", "error_rate": "error_rate"}
 
 
 class USimUviLux(MOOSApp):
     NAME = "uSimUviLux"
     SUMMARY = "Simulated UviLux PAH/CDOM fluorometers in a seep plume"
     PARAMETERS = [
-        Param(key, "double", getattr(PlumeField(), attr), f"PlumeField.{attr}")
-        for key, attr in FIELD_PARAMS.items()
-    ] + [
-        Param("noise", "double", 0.15, "Sensor noise, QSU (1 sigma)", lo=0),
-        Param("error_rate", "double", 0.01, "Probability of a sampling-error quality flag", lo=0, hi=1),
+        Param("plume", "string", "puffs", "the sea: puffs (time-varying, sim/sea.py) or steady "
+              "(the estimator's forward model, sim/fluorometer.py)", choices=("puffs", "steady")),
+        *params_from(SeaConfig, SHARED_PARAMS),
+        *params_from(SeaConfig, SEA_PARAMS),
+        *params_from(PlumeField, STEADY_PARAMS),
+        *params_from(LaggedFluorometer, SENSOR_PARAMS),
         Param("sample_rate", "double", 1.0, "Readings per second of MOOS time", lo=0.01),
-        Param("seed", "int", 0, "Random seed"),
+        Param("seed", "int", 0, "Random seed", lo=0),
     ]
     SUBSCRIBES = [Var("NAV_X", "double", "m"), Var("NAV_Y", "double", "m"), Var("NAV_DEPTH", "double", "m")]
     PUBLISHES = [
@@ -39,11 +55,23 @@ class USimUviLux(MOOSApp):
     ]
 
     def on_startup(self, config, mission):
-        field = PlumeField(**{attr: self.param(key) for key, attr in FIELD_PARAMS.items()})
-        self.sensor = UviLuxSimulator(field, noise_qsu=self.param("noise"), error_rate=self.param("error_rate"),
-                                      seed=self.param("seed"))
+        seed = self.param("seed")
+        shared = {attr: self.param(key) for key, attr in SHARED_PARAMS.items()}
+        self.kind = self.param("plume")
+        if self.kind == "puffs":
+            self.sea = SeaConfig(**shared, **{attr: self.param(key) for key, attr in SEA_PARAMS.items()})
+            self.plume = PuffPlume(self.sea, seed=seed)
+            sensor = {attr: self.param(key) for key, attr in SENSOR_PARAMS.items()}
+            self.pah = LaggedFluorometer(**sensor, seed=(seed, 1))
+            self.cdom = LaggedFluorometer(**sensor, seed=(seed, 2))
+        else:
+            field = PlumeField(**shared, peak_qsu=self.param("peak"),
+                               **{attr: self.param(key) for key, attr in STEADY_PARAMS.items()})
+            self.sensor = UviLuxSimulator(field, noise_qsu=self.param("noise"), error_rate=self.param("error_rate"),
+                                          seed=seed)
         self.period = 1.0 / self.param("sample_rate")
         self.nav = {}
+        self.start = None
         self.next_sample = None
         self.readings = 0
 
@@ -57,15 +85,29 @@ class USimUviLux(MOOSApp):
         if self.next_sample is not None and now < self.next_sample:
             return
         self.next_sample = now + self.period
-        reading = self.sensor.read(self.nav["x"], self.nav["y"], self.nav["depth"])
-        self.notify("UVILUX_PAH_FLUORESCENCE", reading.pah_qsu)
-        self.notify("UVILUX_CDOM_FLUORESCENCE", reading.cdom_qsu)
-        self.notify("UVILUX_PAH_QUALITY_FLAG", reading.pah_flag)
-        self.notify("UVILUX_CDOM_QUALITY_FLAG", reading.cdom_flag)
+        if self.start is None:
+            self.start = now
+        pah, cdom, pah_flag, cdom_flag = self._read(max(now - self.start, 0.0))
+        self.notify("UVILUX_PAH_FLUORESCENCE", pah)
+        self.notify("UVILUX_CDOM_FLUORESCENCE", cdom)
+        self.notify("UVILUX_PAH_QUALITY_FLAG", pah_flag)
+        self.notify("UVILUX_CDOM_QUALITY_FLAG", cdom_flag)
         self.readings += 1
 
+    def _read(self, t: float) -> tuple[float, float, int, int]:
+        x, y, depth = self.nav["x"], self.nav["y"], self.nav["depth"]
+        if self.kind == "steady":
+            r = self.sensor.read(x, y, depth)
+            return r.pah_qsu, r.cdom_qsu, r.pah_flag, r.cdom_flag
+        self.plume.advance(max(t, self.plume.time))
+        excess = float(self.plume.excess(x, y, depth))
+        pah, pah_flag = self.pah.read(float(self.plume.background(x, y)) + excess, self.plume.time)
+        cdom, cdom_flag = self.cdom.read(self.sea.cdom_background_qsu + self.sea.cdom_fraction * excess,
+                                         self.plume.time)
+        return pah, cdom, pah_flag, cdom_flag
+
     def build_report(self):
-        return f"Readings published: {self.readings}"
+        return f"Plume: {self.kind}\nReadings published: {self.readings}"
 
 
 def main(argv=None) -> int:

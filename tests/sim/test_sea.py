@@ -55,7 +55,7 @@ def test_sample_along_is_the_field_at_each_sample_time():
     for ti, xi, yi in zip(t, x, y):
         plume.advance(ti)
         one_by_one.append(float(plume.excess(xi, yi, 30.0) + plume.background(xi, yi)))
-    assert max(one_by_one) > 3.0
+    assert max(one_by_one) > 1.5            # background 1: the track crossed the plume
     np.testing.assert_allclose(values, one_by_one, atol=1e-4)    # puffs beyond 5 radii are cut
     assert not flags.any()
 

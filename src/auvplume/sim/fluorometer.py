@@ -11,7 +11,7 @@ is at the seep, which is where a water sample should be taken.
 
 Readings are the field plus Gaussian sensor noise in QSU, with UviLux-style quality flags
 (thesis Appendix C.5.1): bit 0 ADC clipping above ``clip_qsu``, bit 2 low signal, bit 6 a random
-sampling error with probability ``error_rate`` (``auvplume.sim.sea.quality_flag``). Seedable.
+sampling error with probability ``error_rate`` (``auvplume.sim.sea.quality_flags``). Seedable.
 """
 from __future__ import annotations
 
@@ -20,24 +20,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvplume.probmap.plume import PlumeShape, plume_shape
-from auvplume.sim.sea import ADC_CLIPPING, LOW_SIGNAL, SAMPLING_ERROR, quality_flag  # noqa: F401 (re-exported)
+from auvplume.sim.sea import ADC_CLIPPING, LOW_SIGNAL, SAMPLING_ERROR, SeaConfig, quality_flags  # noqa: F401
+from auvplume.tunable import tunable
 
 
 @dataclass
 class PlumeField:
-    seep_x: float = 60.0
-    seep_y: float = 30.0
-    current_towards_deg: float = 90.0   # compass direction the water flows to
-    peak_qsu: float = 8.0               # PAH above background at the seep
-    background_qsu: float = 1.0
-    decay_length_m: float = 60.0
-    upstream_length_m: float = 6.0
-    source_width_m: float = 6.0
-    spread_per_m: float = 0.15
-    layer_depth_m: float = 30.0
-    layer_thickness_m: float = 12.0
-    cdom_fraction: float = 0.3          # CDOM excess as a fraction of the PAH excess
-    cdom_background_qsu: float = 5.0
+    """The steady plume: the seep's and layer's defaults are the simulated sea's (SeaConfig)."""
+    seep_x: float = SeaConfig.seep_x
+    seep_y: float = SeaConfig.seep_y
+    current_towards_deg: float = SeaConfig.current_towards_deg
+    peak_qsu: float = tunable(SeaConfig.source_qsu, "PAH excess at the seep (steady plume), QSU", lo=0.0, hi=1e4)
+    background_qsu: float = SeaConfig.background_qsu
+    decay_length_m: float = tunable(60.0, "e-folding length along the current (steady plume), m", lo=0.1, hi=1e5)
+    upstream_length_m: float = tunable(6.0, "fall-off length upstream of the seep (steady plume), m",
+                                       lo=0.1, hi=1e4)
+    source_width_m: float = tunable(6.0, "plume width at the seep (steady plume), m", lo=0.1, hi=1e4)
+    spread_per_m: float = tunable(0.15, "widening per metre downstream (steady plume)", lo=0.0, hi=10.0)
+    layer_depth_m: float = SeaConfig.layer_depth_m
+    layer_thickness_m: float = SeaConfig.layer_thickness_m
+    cdom_fraction: float = SeaConfig.cdom_fraction
+    cdom_background_qsu: float = SeaConfig.cdom_background_qsu
 
     def excess(self, x, y, depth):
         """PAH above background (QSU) at local x, y (m) and depth (m); numpy-broadcastable."""
@@ -75,4 +78,4 @@ class UviLuxSimulator:
         return Reading(pah, cdom, self._flag(pah), self._flag(cdom))
 
     def _flag(self, value: float) -> int:
-        return quality_flag(value, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate)
+        return int(quality_flags(value, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate))

@@ -30,9 +30,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.integrate import quad
+from scipy.optimize import brentq
 from scipy.signal import lfilter
 
 from auvplume.tunable import check_tunables, tunable
@@ -44,7 +46,7 @@ SAMPLING_ERROR = 1 << 6
 KNOT_S = 30.0           # s between the knots of each puff's random walk (and the query windows)
 CUTOFF_RADII = 5.0      # a puff is ignored beyond this many radii (exp(-12.5) of its centre)
 CHUNK_S = 600.0         # s of sea drawn at a time
-MASS_FLOOR = 1e-3       # a puff is dropped when its mass has decayed to this fraction
+PEAK_FLOOR = 1e-3       # a puff is dropped when its peak has fallen to this fraction of a new one's
 
 
 @dataclass(frozen=True)
@@ -65,7 +67,7 @@ class SeaConfig:
     burst_on_s: float = tunable(20.0, "mean length of a release burst, s", lo=0.1, hi=1e5)
     burst_off_s: float = tunable(40.0, "mean pause between bursts, s (0: continuous release)", lo=0.0, hi=1e5)
     puff_radius_m: float = tunable(1.0, "puff radius (Gaussian sigma) at release, m", lo=0.05, hi=50.0)
-    puff_growth_m3_s: float = tunable(0.02, "puff growth rate gamma: radius (r0^3 + gamma age)^(2/3), m^3/s",
+    puff_growth_m3_s: float = tunable(0.01, "puff growth rate gamma: radius (r0^3 + gamma age)^(2/3), m^3/s",
                                       lo=0.0, hi=100.0)
     puff_diffusivity_m2_s: float = tunable(0.02, "relative dispersion: each puff's random-walk diffusivity, "
                                                  "m^2/s", lo=0.0, hi=10.0)
@@ -80,7 +82,7 @@ class SeaConfig:
                                           lo=-360.0, hi=360.0)
     cdom_fraction: float = tunable(0.3, "CDOM excess as a fraction of the PAH excess", lo=0.0, hi=100.0)
     cdom_background_qsu: float = tunable(5.0, "CDOM background, QSU", lo=0.0, hi=1e4)
-    step_s: float = tunable(1.0, "time step of the flow, the heave and the release, s", lo=0.05, hi=KNOT_S)
+    step_s: float = tunable(2.0, "time step of the flow and the heave, and between puffs, s", lo=0.05, hi=KNOT_S)
 
     def __post_init__(self):
         check_tunables(self)
@@ -89,9 +91,13 @@ class SeaConfig:
         """Farrell's puff growth: radius (m) at ``age`` s."""
         return (self.puff_radius_m ** 3 + self.puff_growth_m3_s * np.asarray(age, float)) ** (2.0 / 3.0)
 
-    @property
+    @cached_property
     def max_age_s(self) -> float:
-        return self.decay_s * math.log(1.0 / MASS_FLOOR)
+        """Age (s) at which a puff's peak, decayed and spread, is PEAK_FLOOR of its first."""
+        def log_peak_over_floor(age):
+            return (-age / self.decay_s + 2 * math.log(self.puff_radius_m / float(self.puff_radius(age)))
+                    - math.log(PEAK_FLOOR))
+        return brentq(log_peak_over_floor, 0.0, self.decay_s * math.log(1.0 / PEAK_FLOOR) + 1.0)
 
     def release_rate(self) -> float:
         """Mass (QSU m²) released per second while on, so that the mean excess at the seep of a
@@ -124,13 +130,14 @@ class PuffPlume:
         self.window_s = self._knot_steps * c.step_s    # walk knots and query windows, s
         self._n_knots = int(math.ceil(c.max_age_s / self.window_s)) + 3
         self._seep = np.array([c.seep_x, c.seep_y])
-        # the flow on a grid of steps k0, k0 + 1, ...: common displacement and heave
-        self._k0 = 0
+        # the flow on a grid of steps k0, k0 + 1, ...: common displacement and heave. It starts a
+        # puff's lifetime before t = 0, so the plume is fully developed when the clock starts.
+        self._k0 = -int(math.ceil(c.max_age_s / self.window_s)) * self._knot_steps
         self._drift = np.zeros((1, 2))
         self._heave = np.array([self.rng.standard_normal() * c.heave_m])
         self._meander = self.rng.standard_normal(2) * c.meander_speed
         self._on = c.burst_off_s == 0 or self.rng.random() < c.burst_on_s / (c.burst_on_s + c.burst_off_s)
-        self._next_switch = self._burst_length()
+        self._next_switch = self._k0 * c.step_s + self._burst_length()
         # the puffs, in release order: release step, start (common frame), walk knots (n, n_knots, 2)
         self._step = np.zeros(0, int)
         self._start = np.zeros((0, 2))
@@ -295,18 +302,13 @@ class PuffPlume:
         return layer * puffs.sum(axis=1)
 
 
-def quality_flag(value: float, rng: np.random.Generator, clip_qsu: float, low_signal_qsu: float,
-                 error_rate: float) -> int:
-    """UviLux quality flags of one reading: bit 0 ADC clipping, bit 2 low signal, bit 6 a random
-    sampling error."""
-    flag = 0
-    if value >= clip_qsu:
-        flag |= ADC_CLIPPING
-    if value <= low_signal_qsu:
-        flag |= LOW_SIGNAL
-    if rng.random() < error_rate:
-        flag |= SAMPLING_ERROR
-    return flag
+def quality_flags(values, rng: np.random.Generator, clip_qsu: float, low_signal_qsu: float,
+                  error_rate: float) -> np.ndarray:
+    """UviLux quality flags of readings: bit 0 ADC clipping, bit 2 low signal, bit 6 a random
+    sampling error (drawn from ``rng``)."""
+    values = np.asarray(values, float)
+    flags = np.where(values >= clip_qsu, ADC_CLIPPING, 0) | np.where(values <= low_signal_qsu, LOW_SIGNAL, 0)
+    return flags | np.where(rng.random(values.shape) < error_rate, SAMPLING_ERROR, 0)
 
 
 @dataclass
@@ -327,23 +329,32 @@ class LaggedFluorometer:
         self._input: float | None = None
 
     def read(self, true_qsu: float, t: float) -> tuple[float, int]:
-        """The reading and its flag at time ``t`` (s, non-decreasing) for the true level now. The
-        true level is taken to change linearly since the previous call."""
-        true_qsu, t = float(true_qsu), float(t)
-        if not math.isfinite(true_qsu) or not math.isfinite(t):
-            raise ValueError(f"LaggedFluorometer.read: true level {true_qsu!r} at time {t!r} is not finite")
-        if self.time is not None and t < self.time:
-            raise ValueError(f"LaggedFluorometer.read: time {t:g} s is before the last reading's {self.time:g} s")
-        if self.level is None or self.response_s == 0:
-            self.level = true_qsu
-        elif t > self.time:
-            h = (t - self.time) / self.response_s
-            settle = -math.expm1(-h)
-            self.level = (self.level * (1 - settle) + self._input * settle
-                          + (true_qsu - self._input) * (1 - settle / h))
-        self.time, self._input = t, true_qsu
-        reading = self.level + self.rng.normal(0.0, self.noise_qsu) if self.noise_qsu else self.level
-        return reading, quality_flag(reading, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate)
+        """The reading and its flag at time ``t`` (s, non-decreasing) for the true level now."""
+        values, flags = self.read_many([true_qsu], [t])
+        return float(values[0]), int(flags[0])
+
+    def read_many(self, true_qsu, t) -> tuple[np.ndarray, np.ndarray]:
+        """Readings and flags for true levels at times ``t`` (1-D, non-decreasing, not before the
+        last reading). The true level is taken to change linearly between readings."""
+        true_qsu, t = np.asarray(true_qsu, float).ravel(), np.asarray(t, float).ravel()
+        if not (np.all(np.isfinite(true_qsu)) and np.all(np.isfinite(t))):
+            raise ValueError("LaggedFluorometer.read: true levels and times must be finite")
+        if len(t) and (np.any(np.diff(t) < 0) or self.time is not None and t[0] < self.time):
+            raise ValueError(f"LaggedFluorometer.read: time {t[0]:g} s is before the last reading's "
+                             f"{self.time if self.time is not None else t[0]:g} s, or times go back")
+        level = np.empty(len(t))
+        y, x0, t0 = self.level, self._input, self.time
+        for i, (x1, t1) in enumerate(zip(true_qsu.tolist(), t.tolist())):
+            if y is None or self.response_s == 0:
+                y = x1
+            elif t1 > t0:
+                h = (t1 - t0) / self.response_s
+                settle = -math.expm1(-h)
+                y = y * (1 - settle) + x0 * settle + (x1 - x0) * (1 - settle / h)
+            level[i], x0, t0 = y, x1, t1
+        self.level, self._input, self.time = y, x0, t0
+        readings = level + self.rng.normal(0.0, self.noise_qsu, len(t)) if self.noise_qsu else level
+        return readings, quality_flags(readings, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate)
 
 
 def sample_along(plume: PuffPlume, sensor: LaggedFluorometer, t, x, y, depth) -> tuple[np.ndarray, np.ndarray]:
@@ -363,7 +374,4 @@ def sample_along(plume: PuffPlume, sensor: LaggedFluorometer, t, x, y, depth) ->
         true[lo:hi] = plume.excess_at(t[lo:hi], x[lo:hi], y[lo:hi], depth[lo:hi]) + plume.background(x[lo:hi], y[lo:hi])
     if len(t):
         plume.advance(t[-1])
-    readings, flags = np.empty(len(t)), np.empty(len(t), int)
-    for i in range(len(t)):
-        readings[i], flags[i] = sensor.read(true[i], t[i])
-    return readings, flags
+    return sensor.read_many(true, t)

@@ -19,6 +19,9 @@ SUBCOMMANDS = {
     "detect": ("auvplume.detection.offline", "run the plume detector over a Ping360 log or a mission .alog"),
     "ping360": ("auvplume.ping360.cli", "Ping360 tools: read a log, simulate a device"),
     "view": ("auvplume.view.cli", "serve the operator's web page: sonar, map, modes, apps (live or --alog)"),
+    "report": ("auvplume.report", "write a finished dive's report: one self-contained HTML file"),
+    "export": ("auvplume.export", "write a finished dive's GIS layers (GeoJSON, KML) in WGS84"),
+    "fleet": ("auvplume.fleet", "launch a shoreside and N vehicles over pShare (missions/fleet, launch.sh's conventions)"),
     "demo": ("auvplume.demo", "run the simulated plume mission end to end and summarise it"),
 }
 

@@ -19,7 +19,7 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
-from auvplume.view.state import APP_SUFFIXES, FLAGS, MissionState, Timeline
+from auvplume.view.state import APP_SUFFIXES, FLAGS, STALE_APPCAST_S, MissionState, Timeline
 
 FLUSH_PERIOD = 0.1       # seconds between batches to the pages
 MAX_QUEUED_BATCHES = 600  # a page this far behind is disconnected (it reloads and gets a snapshot)
@@ -90,7 +90,7 @@ class ViewServer:
         span = list(self.timeline.span) if self.timeline is not None else None
         return {"k": "hello", "mode": mode, "source": self.source, "mount": self.state.sonar.to_json(),
                 "span": span, "connected": self.connected, "flags": FLAGS, "app_suffixes": APP_SUFFIXES,
-                "survey_width": self.survey_width}
+                "survey_width": self.survey_width, "stale_appcast_s": STALE_APPCAST_S}
 
     async def flush_forever(self) -> None:
         while True:

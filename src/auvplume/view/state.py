@@ -47,6 +47,9 @@ GRADIANS = 400
 MAX_TEXT = 2000          # longer strings are cut (and say so)
 TRACK_STEP_M = 0.5       # a nav fix joins the track after this much movement...
 TRACK_PERIOD_S = 0.5     # ...or this much MOOS time
+# Apps post appcasts only when asked (every 2 MOOS s live): over a log, an appcast this much
+# older than the time shown is called out with its age (the page and the report).
+STALE_APPCAST_S = 10.0
 
 
 @dataclass(frozen=True)

@@ -417,7 +417,7 @@ function camelToPrefix(proc) {
   return proc.replace(/^[a-z]+/, "").replace(/([a-z0-9])([A-Z])/g, "$1_$2").toUpperCase();
 }
 
-function renderApps() {
+function renderApps(now) {
   const box = document.getElementById("apps");
   box.replaceChildren();
   const groups = Object.keys(S.apps).sort();
@@ -450,8 +450,15 @@ function renderApps() {
     const div = cards[camelToPrefix(proc)] || card(proc);
     div.dataset.proc = proc;
     const head = html("div", c.run_warning_total ? "warn" : "",
-      `appcast ${proc}${c.node ? " @ " + c.node : ""} (iter ${c.iter}): ${c.config_warnings.length} config / ${c.run_warning_total} run warnings`);
+      `appcast ${proc}${c.node ? " @ " + c.node : ""} (iter ${c.iter}, posted at ${fmtTime(relTime(c.t))}): ` +
+      `${c.config_warnings.length} config / ${c.run_warning_total} run warnings`);
+    head.classList.add("appcast-head");
     div.append(head);
+    // apps post appcasts only when asked: over a log the last one may be from long before
+    const age = now - c.t;
+    if (hello.mode === "log" && age > hello.stale_appcast_s)
+      div.append(html("div", "appcast-age", `posted ${fmtTime(age)} before ${fmtTime(relTime(now))}: ` +
+        "the app's state then, not now (its variables above are current)"));
     for (const w of c.config_warnings) div.append(html("div", "config-warn", `config: ${w}`));
     for (const [w, n] of c.run_warnings) div.append(html("div", "warn run-warning", `${n}× ${w}`));
     if (c.messages) div.append(html("pre", "", c.messages));
@@ -478,7 +485,7 @@ function render() {
   db.className = "db " + (hello.mode === "log" || connected ? "up" : "down");
   document.getElementById("source").textContent = hello.source || "";
   document.getElementById("clock").textContent = S.t0 === null ? "" : `t = ${fmtTime(relTime(now))}`;
-  for (const [f, arg] of [[renderSonar], [renderMap], [renderTimeline, now], [renderApps]]) {
+  for (const [f, arg] of [[renderSonar], [renderMap], [renderTimeline, now], [renderApps, now]]) {
     try { f(arg); } catch (err) { console.error(err); }
   }
   document.body.dataset.rendered = String(Date.now());

@@ -33,9 +33,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.integrate import quad
-from scipy.optimize import brentq
-from scipy.signal import lfilter
 
 from auvplume.tunable import check_tunables, tunable
 
@@ -46,6 +43,7 @@ SAMPLING_ERROR = 1 << 6
 KNOT_S = 30.0           # s between the knots of each puff's random walk (and the query windows)
 CUTOFF_RADII = 5.0      # a puff is ignored beyond this many radii (exp(-12.5) of its centre)
 CHUNK_S = 600.0         # s of sea drawn at a time
+DENSE_PAIRS = 20000     # up to this many (sample, puff) pairs, all are evaluated; beyond, a k-d tree picks them
 PEAK_FLOOR = 1e-3       # a puff is dropped when its peak has fallen to this fraction of a new one's
 
 
@@ -92,29 +90,44 @@ class SeaConfig:
         return (self.puff_radius_m ** 3 + self.puff_growth_m3_s * np.asarray(age, float)) ** (2.0 / 3.0)
 
     @cached_property
+    def _ages(self) -> np.ndarray:
+        """A fine grid of puff ages (s), densest where puffs are young, up to where the mass alone
+        has decayed to PEAK_FLOOR."""
+        upper = self.decay_s * math.log(1.0 / PEAK_FLOOR)
+        return np.unique(np.r_[np.geomspace(1e-3, upper, 20000), np.linspace(0.0, upper, 20000)])
+
+    @cached_property
     def max_age_s(self) -> float:
         """Age (s) at which a puff's peak, decayed and spread, is PEAK_FLOOR of its first."""
-        def log_peak_over_floor(age):
-            return (-age / self.decay_s + 2 * math.log(self.puff_radius_m / float(self.puff_radius(age)))
-                    - math.log(PEAK_FLOOR))
-        return brentq(log_peak_over_floor, 0.0, self.decay_s * math.log(1.0 / PEAK_FLOOR) + 1.0)
+        ages = self._ages
+        peak = np.exp(-ages / self.decay_s) * (self.puff_radius_m / self.puff_radius(ages)) ** 2
+        return float(ages[min(int(np.searchsorted(-peak, -PEAK_FLOOR)), len(ages) - 1)])
 
     def release_rate(self) -> float:
         """Mass (QSU m²) released per second while on, so that the mean excess at the seep of a
-        continuous release in the mean current alone is ``source_qsu``."""
-        def at_seep(age):
-            r2 = self.puff_radius(age) ** 2
-            return math.exp(-age / self.decay_s - (self.current_speed * age) ** 2 / (2 * r2)) / (2 * math.pi * r2)
-        per_unit_rate, _ = quad(at_seep, 0.0, self.max_age_s, limit=200)
+        continuous release in the mean current alone is ``source_qsu`` (trapezoid rule over ages)."""
+        ages = self._ages[self._ages <= self.max_age_s]
+        r2 = self.puff_radius(ages) ** 2
+        at_seep = np.exp(-ages / self.decay_s - (self.current_speed * ages) ** 2 / (2 * r2)) / (2 * np.pi * r2)
+        per_unit_rate = float(np.sum((at_seep[1:] + at_seep[:-1]) / 2 * np.diff(ages)))
         return self.source_qsu / per_unit_rate
 
 
 def _ou_path(rng, shape, sigma, tau, dt, last):
     """The next ``shape[0]`` values of a stationary Ornstein-Uhlenbeck process after ``last``
-    (its exact AR(1) sampling at step ``dt``)."""
+    (its exact AR(1) sampling at step ``dt``): y_k = phi^(k+1) (last + sum_j<=k e_j phi^-(j+1)),
+    in blocks short enough that phi^-k stays finite (numpy alone: scipy.signal takes seconds to
+    import on a busy machine, and an app starting that slowly trips the mission's watchdogs)."""
     phi = math.exp(-dt / tau)
     shocks = rng.standard_normal(shape) * sigma * math.sqrt(1.0 - phi * phi)
-    path, _ = lfilter([1.0], [1.0, -phi], shocks, axis=0, zi=phi * np.asarray(last, float)[None, ...])
+    path = np.empty(shape)
+    value = np.asarray(last, float)
+    block = max(1, int(200.0 * tau / dt))
+    for lo in range(0, shape[0], block):
+        part = shocks[lo:lo + block]
+        powers = (phi ** np.arange(1, len(part) + 1)).reshape((-1,) + (1,) * (part.ndim - 1))
+        path[lo:lo + len(part)] = powers * (value + np.cumsum(part / powers, axis=0))
+        value = path[lo + len(part) - 1]
     return path
 
 
@@ -285,21 +298,36 @@ class PuffPlume:
                       & (start + np.maximum(walk_lo, walk_hi) + reach >= here.min(axis=0)), axis=1)
         if not near.any():
             return np.zeros(len(t))
-        rows, start, walk_lo, walk_hi = rows[near], start[near], walk_lo[near], walk_hi[near]
-        born = released[rows]
+        rows, start, walk_lo, walk_hi, reach = rows[near], start[near], walk_lo[near], walk_hi[near], reach[near, 0]
+        sample, puff = _pairs(here, start + (walk_lo + walk_hi) / 2,
+                              reach + np.hypot(*(walk_hi - walk_lo).T) / 2)
+        born = released[rows][puff]
         knot_t = np.maximum(born, t_lo)
-        frac = np.clip((t[:, None] - knot_t) / (t_hi - knot_t), 0.0, 1.0)[..., None]
-        centre = start + walk_lo + (walk_hi - walk_lo) * frac
-        d2 = np.sum((here[:, None, :] - centre) ** 2, axis=-1)
-        age = t[:, None] - born
+        ts = t[sample]
+        frac = np.clip((ts - knot_t) / (t_hi - knot_t), 0.0, 1.0)[:, None]
+        centre = start[puff] + walk_lo[puff] + (walk_hi[puff] - walk_lo[puff]) * frac
+        d2 = np.sum((here[sample] - centre) ** 2, axis=-1)
+        age = ts - born
         alive = (age >= 0) & (age <= c.max_age_s)
         age = np.clip(age, 0.0, c.max_age_s)
         r2 = c.puff_radius(age) ** 2
         mass = self._rate * dt * np.exp(-age / c.decay_s)
-        puffs = np.where(alive, mass / (2 * np.pi * r2) * np.exp(-0.5 * d2 / r2), 0.0)
+        level = np.where(alive, mass / (2 * np.pi * r2) * np.exp(-0.5 * d2 / r2), 0.0)
         layer = np.exp(-0.5 * ((depth - self.cfg.layer_depth_m - self._on_grid(self._heave, t))
                                / c.layer_thickness_m) ** 2)
-        return layer * puffs.sum(axis=1)
+        return layer * np.bincount(sample, weights=level, minlength=len(t))
+
+
+def _pairs(points: np.ndarray, centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point, centre) index pairs to evaluate: every pair when there are few, else only those
+    within ``radii`` of the centres (a k-d tree over the points)."""
+    if len(points) * len(centres) <= DENSE_PAIRS:
+        return np.repeat(np.arange(len(points)), len(centres)), np.tile(np.arange(len(centres)), len(points))
+    from scipy.spatial import cKDTree    # only for large grids: scipy takes seconds to import on a busy machine
+
+    found = cKDTree(points).query_ball_point(centres, radii)
+    counts = np.fromiter(map(len, found), int, len(found))
+    return np.concatenate(found).astype(int), np.repeat(np.arange(len(centres)), counts)
 
 
 def quality_flags(values, rng: np.random.Generator, clip_qsu: float, low_signal_qsu: float,

@@ -27,7 +27,9 @@ class USimAUV(MOOSApp):
         Param("ownship", "string", None, "Name used for $[OWNSHIP] in flags (default: the community)"),
     ]
     SUBSCRIBES = [Var("<every variable the .bhv reads>", "string|double",
-                      "Conditions and updates of the behaviours, e.g. SURVEY_UPDATES, SAMPLE_REQ")]
+                      "Conditions and updates of the behaviours, e.g. SURVEY_UPDATES, SAMPLE_REQ"),
+                  Var("MOOS_MANUAL_OVERRIDE", "string", "'false' lets the helm drive (posted here after "
+                      "deploy_delay, or by a shoreside)")]
     PUBLISHES = [
         Var("NAV_X", "double", "East of the origin, metres"),
         Var("NAV_Y", "double", "North of the origin, metres"),
@@ -73,7 +75,9 @@ class USimAUV(MOOSApp):
             self.report_config_warning(message)
 
     def mail_table(self):
-        return {name: on_message(self._post) for name in sorted(self.helm.file.variables_read())}
+        # MOOS_MANUAL_OVERRIDE too, as pHelmIvP: a shoreside lifts it (missions/fleet)
+        names = self.helm.file.variables_read() | {"MOOS_MANUAL_OVERRIDE"}
+        return {name: on_message(self._post) for name in sorted(names)}
 
     def _post(self, msg):
         self.helm.post(msg.key(), msg.double() if msg.is_double() else msg.string())

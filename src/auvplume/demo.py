@@ -68,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def expand_mission(out: Path, defines: dict[str, str]) -> Path:
     """Write the nsplug-expanded mission and behaviours into ``out``."""
+    parser.add_argument("--vehicles", type=int, choices=(1, 2, 3), default=None,
+                        help="a fleet over pShare (missions/fleet): a shoreside and N vehicles, each its own "
+                             "community, splitting the search; the time from DEPLOY to the first sample is "
+                             "compared with the one-vehicle fleet's on the same field (auvplume.fleet)")
+    parser.add_argument("--no-baseline", action="store_true",
+                        help="with --vehicles: do not run the one-vehicle fleet to compare with")
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
     moos = out / "targ_plume_sim.moos"
@@ -323,6 +329,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"auvplume demo: --define needs MACRO=VALUE, got {item!r}", file=sys.stderr)
             return 2
         defines[name] = value
+    if args.vehicles is not None:
+        from auvplume import fleet
+
+        return fleet.demo(args)
     real_helm = args.helm == "real" or (args.helm == "auto" and real_helm_available())
     if real_helm:
         missing = [program for program in REAL_HELM if not shutil.which(program)]

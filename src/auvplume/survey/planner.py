@@ -111,3 +111,55 @@ def plan_survey(
     labels = group_detections(points, survey_width)
     centres = group_centres(points, labels)
     return centres[greedy_order(centres, start)]
+
+
+def near_any(points, centres, radius: float) -> np.ndarray:
+    """For each point (n, 2): is it within ``radius`` of one of ``centres`` (m, 2)?
+
+    >>> near_any([(0, 0), (10, 0)], [(1, 1)], 2.0).tolist()
+    [True, False]
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if len(points) == 0 or len(centres) == 0:
+        return np.zeros(len(points), dtype=bool)
+    distances = np.hypot(*(points[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+    return (distances <= radius).any(axis=1)
+
+
+class PeerClaims:
+    """Plumes a fleet's other vehicles confirmed first: this vehicle leaves them to them.
+
+    A peer's plume is theirs when it arrives while none of this vehicle's own confirmed plumes
+    is within ``radius``; one this vehicle confirmed first stays its own. ``unclaimed`` keeps the
+    detections no peer has claimed.
+
+    >>> claims = PeerClaims(20.0)
+    >>> claims.own([(70, 8)]); claims.peer([(72, 9), (-50, 0)])
+    >>> claims.claimed, claims.unclaimed([Detection(71, 8, 1), Detection(-48, 1, 1)])
+    ([(-50.0, 0.0)], [Detection(x=71, y=8, radius=1)])
+    """
+
+    def __init__(self, radius: float):
+        self.radius = radius
+        self.mine: list[tuple[float, float]] = []
+        self.claimed: list[tuple[float, float]] = []
+
+    def own(self, plumes) -> None:
+        """This vehicle's confirmed plumes (each list holds all of them so far)."""
+        self.mine = [(float(x), float(y)) for x, y in plumes]
+
+    def peer(self, plumes) -> None:
+        for x, y in plumes:
+            point = [(float(x), float(y))]
+            if not near_any(point, self.mine, self.radius)[0] and not near_any(point, self.claimed, self.radius)[0]:
+                self.claimed.append(point[0])
+
+    def new_own(self) -> list[tuple[float, float]]:
+        """This vehicle's confirmed plumes that no peer claimed."""
+        keep = ~near_any(self.mine, self.claimed, self.radius)
+        return [p for p, k in zip(self.mine, keep) if k]
+
+    def unclaimed(self, detections: list[Detection]) -> list[Detection]:
+        keep = ~near_any([(d.x, d.y) for d in detections], self.claimed, self.radius)
+        return [d for d, k in zip(detections, keep) if k]

@@ -233,8 +233,6 @@ class iPing360Device(MOOSApp):
                   f" {s.transmit_frequency} kHz, {s.effective_samples} samples, sample period"
                   f" {s.sample_period}, tx {s.transmit_duration} us, c {s.speed_of_sound:g} m/s",
                   f"log:      {self.log_status}"]
-        if self.last_error:
-            lines.append(f"last error: {self.last_error}")
         return "\n".join(lines)
 
     # -- state and errors -------------------------------------------------------------------

@@ -361,8 +361,6 @@ class PlumeDetector(MOOSApp):
                       f"gate {tracking.gate_m:g} m):"]
         lines += [f"  {p.track_id}: x={p.x:.2f} y={p.y:.2f} r={p.radius:.2f} sightings={p.sightings} "
                   f"+-{p.uncertainty_m:.2f} m" for p in pipeline.tracker.confirmed] or ["  none"]
-        if self.last_error:
-            lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
 
 

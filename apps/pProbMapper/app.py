@@ -280,8 +280,6 @@ class ProbMapper(MOOSApp):
         lines += [f"Survey waypoint: {self.survey_result}", f"Sample waypoint: {self.sample_result}"]
         if self.saved:
             lines.append(f"Map: {self.saved[0]}")
-        if self.last_error:
-            lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
 
 

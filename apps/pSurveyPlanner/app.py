@@ -173,8 +173,6 @@ class SurveyPlanner(MOOSApp):
             f"Result: {self.result}",
         ]
         lines += [f"  {i}: x={x:.2f} y={y:.2f}" for i, (x, y) in enumerate(self.waypoints, 1)]
-        if self.last_error:
-            lines += ["", f"Last error: {self.last_error}"]
         return "\n".join(lines)
 
 

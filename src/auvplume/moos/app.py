@@ -44,7 +44,7 @@ Threads: the MOOS client's thread only queues mail; ``on_connect``, ``on_mail`` 
 all run on the app's own (main) thread, so app state needs no locks.
 
 Errors, one policy for every app: ``report_error(text)`` remembers the text as ``last_error``
-(the appcast report shows it), makes it a run warning (appcast and stderr), sets the status of
+(the appcast report ends with it), makes it a run warning (appcast and stderr), sets the status of
 the app's state object ``self.states`` when it has one (the thesis apps' STATE/STATUS
 variables, ``auvplume.apps.conventions.StateVars``) and posts it to ``last_error_variable()``
 when the app has one (iPing360Device's ``LAST_ERROR``). An exception in a hook is
@@ -182,7 +182,8 @@ class MOOSApp(InterfaceText):
         """Once, when the app stops (signal or ``stop()``), before the client closes."""
 
     def build_report(self) -> str:
-        """The free-text body of the appcast (lines separated by newlines)."""
+        """The free-text body of the appcast (lines separated by newlines); the base adds the
+        last error."""
         return ""
 
     # -- helpers ---------------------------------------------------------------------------
@@ -490,7 +491,10 @@ class MOOSApp(InterfaceText):
         if not self._term_reporting and since_appcast < interval:
             return
         try:
-            self.appcast.messages = self.build_report() or ""
+            report = self.build_report() or ""
+            if self.last_error:
+                report += ("\n\n" if report else "") + f"Last error: {self.last_error}"
+            self.appcast.messages = report
         except Exception:
             self.report_exception("build_report")
             return

@@ -22,7 +22,7 @@ from auvplume.moos.interface import params_from
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
-from auvplume.formats import format_polygon, parse_cluster_list
+from auvplume.formats import WaypointFormat, format_polygon, parse_cluster_list
 from auvplume.survey import preload_grouping
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
@@ -50,7 +50,7 @@ class ProbMapper(MOOSApp):
               "nearest to it within this many seconds (else the last one before it)", lo=0.0, hi=60.0),
         Param("quality_flag_mask", "int", ALL_BITS, "Quality flag bits that reject a reading "
               "(decimal or 0x hex; default all bits)", lo=0),
-        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in the waypoint strings", lo=0, hi=6),
+        *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
               ".csv); default: /log if it exists, else the working directory"),
     ]

@@ -14,7 +14,8 @@ import sys
 
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
-from auvplume.formats import CONFIRMED_FIELDS, Detection, format_polygon, parse_cluster_list
+from auvplume.formats import CONFIRMED_FIELDS, Detection, WaypointFormat, format_polygon, parse_cluster_list
+from auvplume.moos.interface import params_from
 from auvplume.survey import plan_survey, preload_grouping
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
@@ -28,7 +29,7 @@ class SurveyPlanner(MOOSApp):
     PARAMETERS = [
         Param("survey_area_width", "double", 40.0,
               "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives", lo=1e-3),
-        Param("waypoint_decimals", "int", 2, "Decimals of the coordinates in SURVEY_UPDATES", lo=0, hi=6),
+        *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("plan_from", "string", "all", "all: every cluster of the search's "
               "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis); confirmed: the plumes of the last "
               "PLUME_DETECTOR_CONFIRMED_LIST received during the search", choices=("all", "confirmed")),

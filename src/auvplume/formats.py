@@ -27,12 +27,20 @@ from typing import Iterable
 
 import numpy as np
 
+from auvplume.tunable import tunable
+
 Point = tuple[float, float]
 
 CLUSTER_FIELDS = ("x", "y", "radius")                                  # ..._CLUSTER_CENTERS_LIST
 CONFIRMED_FIELDS = ("x", "y", "radius", "sightings", "uncertainty")    # ..._CONFIRMED_LIST
 CLUSTER_DECIMALS = 2
 WAYPOINT_KEYS = ("polygon", "points", "point")   # a behaviour update's key before the point list
+
+
+@dataclass(frozen=True)
+class WaypointFormat:
+    """How pSurveyPlanner and pProbMapper write their waypoint strings (``waypoint_decimals``)."""
+    decimals: int = tunable(2, "Decimals of the coordinates in the waypoint strings", lo=0, hi=6)
 
 
 class PointSpecError(ValueError):
@@ -128,7 +136,7 @@ def format_coordinate(value: float, decimals: int = 2) -> str:
     return "0" if text in ("-0", "") else text
 
 
-def format_polygon(points, decimals: int = 2) -> str:
+def format_polygon(points, decimals: int = WaypointFormat.decimals) -> str:
     """A waypoint-behaviour update ``"polygon = X1,Y1 : X2,Y2"`` (thesis C.5.5-C.5.7).
 
     A single waypoint is written twice: the waypoint behaviour does not update its flags

@@ -12,6 +12,7 @@ import pytest
 
 from auvplume.detection import DetectorConfig
 from auvplume.detection.offline import DETECTOR_OPTIONS, build_parser
+from auvplume.formats import WaypointFormat
 from auvplume.moos.interface import REQUIRED
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
 from auvplume.ping360.settings import SonarSettings
@@ -22,7 +23,7 @@ from auvplume.tunable import tunables
 from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
-                                         VehicleLimits)}
+                                         VehicleLimits, WaypointFormat)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 
@@ -110,3 +111,9 @@ def test_one_sound_speed_and_range_for_the_sonar_and_the_detector():
         assert (detector[field].lo, detector[field].hi) == (sonar[field].lo, sonar[field].hi)
         assert (INPUTS[suffix].lo, INPUTS[suffix].hi) == (sonar[field].lo, sonar[field].hi)
     assert (sonar["speed_of_sound"].lo, sonar["speed_of_sound"].hi) == (1450, 1550)
+
+
+def test_the_waypoint_strings_have_one_precision():
+    for name in ("pSurveyPlanner", "pProbMapper"):
+        (p,) = [p for p in app_class(name).PARAMETERS if p.name == "waypoint_decimals"]
+        assert p.origin.endswith(":WaypointFormat.decimals"), name

@@ -31,7 +31,7 @@ setup(
         "auvplume.apps.iPing360Device": ["Ping360.ini"],
         "auvplume.view": ["static/*.html", "static/*.js", "static/*.css"],
         "auvplume.apps": ["*/README.md", "*/*.moos"],
-        "auvplume.missions": ["*/*.moos", "*/*.bhv", "*/*.ini", "*/*.json", "*/README.md", "README.md"],
+        "auvplume.missions": ["*/*.moos", "*/*.bhv", "*/*.ini", "*/*.json", "*/*.sh", "*/README.md", "README.md"],
     },
     include_package_data=True,
     ext_modules=cythonize(extensions, language_level=3),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import socket
 import subprocess
@@ -56,10 +57,11 @@ class VehiclePlan:
     search_points: list[tuple[float, float]]
     start: tuple[float, float]
     color: str
+    host: str = "localhost"     # where its pShare listens (its address on the fleet's network)
 
     @property
     def route(self) -> str:
-        return f"localhost:{self.pshare_port}"
+        return f"{self.host}:{self.pshare_port}"
 
 
 def search_boxes(area: tuple[float, float, float, float], n: int) -> list[list[tuple[float, float]]]:
@@ -101,11 +103,12 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def vehicle_macros(plan: VehiclePlan, plans: list[VehiclePlan], shore_pshare: int, field_macros: dict) -> dict:
+def vehicle_macros(plan: VehiclePlan, plans: list[VehiclePlan], shore_pshare: int, field_macros: dict,
+                   shore_host: str = "localhost") -> dict:
     peers = [p.route for p in plans if p is not plan]
     macros = {**field_macros, "VNAME": plan.name, "MOOS_PORT": str(plan.moos_port),
-              "PSHARE_PORT": str(plan.pshare_port), "PING_PORT": str(plan.ping_port),
-              "SHORE_PSHARE": str(shore_pshare), "SEARCH_POINTS": points_text(plan.search_points),
+              "PSHARE_PORT": str(plan.pshare_port), "PSHARE_HOST": plan.host, "PING_PORT": str(plan.ping_port),
+              "SHORE_PSHARE": str(shore_pshare), "SHORE_HOST": shore_host, "SEARCH_POINTS": points_text(plan.search_points),
               "START_POS": f"{plan.start[0]:g},{plan.start[1]:g}", "COLOR": plan.color,
               "SURVEY_ON_CONFIRMATION": "true" if peers else "false"}
     if peers:
@@ -113,28 +116,30 @@ def vehicle_macros(plan: VehiclePlan, plans: list[VehiclePlan], shore_pshare: in
     return macros
 
 
-def shore_macros(plans: list[VehiclePlan], shore_port: int, shore_pshare: int, field_macros: dict) -> dict:
+def shore_macros(plans: list[VehiclePlan], shore_port: int, shore_pshare: int, field_macros: dict,
+                 shore_host: str = "localhost") -> dict:
     if len(plans) > SHORE_SLOTS:
         print(f"auvplume fleet: shoreside.moos has per-vehicle routes for {SHORE_SLOTS} vehicles; "
               f"the others get the _ALL routes only", file=sys.stderr)
     macros = {**field_macros, "SHORE_PORT": str(shore_port), "SHORE_PSHARE": str(shore_pshare),
-              "VEHICLE_ROUTES": "&".join(p.route for p in plans)}
+              "SHORE_LISTEN": shore_host, "VEHICLE_ROUTES": "&".join(p.route for p in plans)}
     for k, plan in enumerate(plans[:SHORE_SLOTS], start=1):
         macros |= {f"VNAME{k}": plan.name, f"UVNAME{k}": plan.name.upper(), f"ROUTE{k}": plan.route}
     return macros
 
 
 def expand_fleet(out: Path, plans: list[VehiclePlan], field_macros: dict, shore_port: int = SHORE_PORT,
-                 shore_pshare: int = SHORE_PSHARE) -> list[Path]:
+                 shore_pshare: int = SHORE_PSHARE, shore_host: str = "localhost") -> list[Path]:
     """Write targ_shoreside.moos and each vehicle's targ_<name>.moos/.bhv into ``out``; returns
-    the .moos files, shoreside first."""
+    the .moos files, shoreside first. ``shore_host`` and each plan's ``host`` are where the
+    pShares listen (localhost when every community runs on this computer)."""
     out.mkdir(parents=True, exist_ok=True)
     shore = out / "targ_shoreside.moos"
     shore.write_text(preprocess(FLEET_DIR / "shoreside.moos", shore_macros(plans, shore_port, shore_pshare,
-                                                                           field_macros)))
+                                                                           field_macros, shore_host)))
     missions = [shore]
     for plan in plans:
-        macros = vehicle_macros(plan, plans, shore_pshare, field_macros)
+        macros = vehicle_macros(plan, plans, shore_pshare, field_macros, shore_host)
         moos = out / f"targ_{plan.name}.moos"
         moos.write_text(preprocess(FLEET_DIR / "vehicle.moos", macros))
         (out / f"targ_{plan.name}.bhv").write_text(preprocess(FLEET_DIR / "vehicle.bhv", macros))
@@ -152,6 +157,30 @@ def launch(missions: list[Path], out: Path) -> list[subprocess.Popen]:
                                       start_new_session=True))
         log.close()
     return procs
+
+
+def tree_cpu_seconds(root: int) -> float:
+    """CPU seconds (user + system) used so far by ``root`` and its descendants, from /proc: each
+    live process's own time plus what its reaped children used."""
+    parents: dict[int, int] = {}
+    used: dict[int, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rpartition(")")[2].split()
+        except OSError:
+            continue
+        parents[int(entry.name)] = int(fields[1])
+        used[int(entry.name)] = sum(int(v) for v in fields[11:15]) / tick
+    tree, frontier = {root}, [root]
+    while frontier:
+        parent = frontier.pop()
+        children = [pid for pid, ppid in parents.items() if ppid == parent and pid not in tree]
+        tree.update(children)
+        frontier += children
+    return sum(used.get(pid, 0.0) for pid in tree)
 
 
 def stop(procs: list[subprocess.Popen]) -> None:
@@ -294,6 +323,7 @@ class FleetRun:
     completed: bool
     wall_s: float
     out: Path
+    cpu_s: dict[str, float] = field(default_factory=dict)   # community -> CPU seconds, whole run
 
     @property
     def first_sample_s(self) -> float | None:
@@ -321,6 +351,7 @@ def run_fleet(n: int, out: Path, warp: float, field_macros: dict, timeout: float
     procs = launch(missions, out)
     watch = ShoreWatch(shore_port, [p.name for p in plans], warp, quiet)
     completed = False
+    cpu: dict[str, float] = {}
     try:
         deadline = started + timeout
         while time.monotonic() < deadline and all(p.poll() is None for p in procs):
@@ -331,9 +362,11 @@ def run_fleet(n: int, out: Path, warp: float, field_macros: dict, timeout: float
                 break
             time.sleep(0.2)
     finally:
+        wall = time.monotonic() - started
+        cpu = {name: tree_cpu_seconds(proc.pid) for name, proc in zip(["shoreside", *(p.name for p in plans)], procs)}
         watch.close()
         stop(procs)
-    return FleetRun(list(watch.vehicles.values()), watch.deploy_time, completed, time.monotonic() - started, out)
+    return FleetRun(list(watch.vehicles.values()), watch.deploy_time, completed, wall, out, cpu)
 
 
 def describe(run: FleetRun, seeps: list[tuple[float, float]]) -> list[str]:
@@ -374,6 +407,8 @@ def demo(args) -> int:
         print(f"\n{n} vehicle(s), wall time {run.wall_s:.0f} s at warp {args.warp:g} ({run.out}):")
         for line in describe(run, [seep]):
             print("  " + line)
+        print("  CPU over the run (cores): " + ", ".join(f"{name} {seconds / run.wall_s:.2f}"
+                                                        for name, seconds in run.cpu_s.items()))
     first = {n: run.first_sample_s for n, run in runs.items()}
     print()
     for n, t in first.items():

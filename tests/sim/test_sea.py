@@ -176,3 +176,33 @@ def test_bad_times_are_refused():
         sensor.read(1.0, 9.0)
     with pytest.raises(ValueError, match="response_s"):
         LaggedFluorometer(response_s=-1.0)
+
+
+def test_the_layer_heaves_by_its_rms_over_its_correlation_time():
+    cfg = SeaConfig(heave_m=3.0, heave_time_s=200.0)
+    plume = PuffPlume(cfg, seed=4)
+    depth = []
+    for chunk in np.split(np.arange(0.0, 40000.0, 20.0), 40):
+        plume.advance(chunk[0])
+        depth.extend(plume.layer_depth(chunk))
+    anomaly = np.array(depth) - np.mean(depth)
+    assert anomaly.std() == pytest.approx(3.0, rel=0.15)
+    lag = 10                                                   # 200 s
+    correlation = np.corrcoef(anomaly[:-lag], anomaly[lag:])[0, 1]
+    assert correlation == pytest.approx(math.exp(-1), abs=0.1)
+
+
+def test_the_plume_turns_with_the_current():
+    cfg = SeaConfig(seep_x=0.0, seep_y=0.0, current_towards_deg=90.0, current_turn_deg_per_h=40.0,
+                    meander_speed=0.0, burst_off_s=0.0, heave_m=0.0)
+    plume = PuffPlume(cfg, seed=0)
+    xs, ys = np.meshgrid(np.arange(-40.0, 41.0, 2.0), np.arange(-40.0, 41.0, 2.0))
+
+    def bearing():
+        field = plume.excess(xs, ys, cfg.layer_depth_m) * (np.hypot(xs, ys) < 20.0)
+        return math.degrees(math.atan2((field * xs).sum(), (field * ys).sum()))
+
+    first = bearing()
+    plume.advance(3600.0)
+    assert first == pytest.approx(90.0, abs=6.0)
+    assert bearing() - first == pytest.approx(40.0, abs=6.0)

@@ -23,7 +23,7 @@ def fly(planners, limit=4000.0, dt=0.5, behaviors=None):
     while t < limit and not (helm.vars.get("MISSION") == "complete" and helm.allstop == "ManualOverride"):
         # the vehicle's altitude (BHV_OpRegion) and the sensors' readings (the mission's watchdogs)
         for name, value in (("NAV_ALTITUDE", 60.0 - vehicle.nav.depth), ("UVILUX_PAH_FLUORESCENCE", 1.0),
-                            ("SONAR_TRANSMIT_ANGLE_GRADS", 200.0)):
+                            ("UVILUX_PAH_QUALITY_FLAG", 0.0), ("SONAR_TRANSMIT_ANGLE_GRADS", 200.0)):
             helm.post(name, value)
         posts, course = helm.step(t, vehicle.nav)
         for name, value in posts:

@@ -140,6 +140,7 @@ def fly(sensors, limit=4000.0, dt=0.5, planners_present=lambda t: True):
         helm.post("NAV_ALTITUDE", 60.0 - vehicle.nav.depth)
         if "pah" in sensors(t):
             helm.post("UVILUX_PAH_FLUORESCENCE", 1.0)
+            helm.post("UVILUX_PAH_QUALITY_FLAG", 0.0)
         if "sonar" in sensors(t):
             helm.post("SONAR_TRANSMIT_ANGLE_GRADS", 200.0)
         if planners_present(t) != present:     # uProcessWatch posts on change
@@ -159,6 +160,11 @@ def test_a_silent_fluorometer_sends_the_mission_home(tmp_path):
     assert names[("RETURN_REASON", "fluorometer_silent")] == 99.5 + 60
     assert ("MODE", "ACTIVE:RETURN") in names and helm.vars["MISSION"] == "complete"
     assert not [v for _, n, v in log if n == "BHV_ERROR"]
+
+
+def test_sensors_still_starting_are_not_lost():
+    log, helm = fly(lambda t: {"sonar", "pah"} if t > 150 else set(), limit=400)
+    assert not [(n, v) for _, n, v in log if n in ("SONAR_LOST", "FLUOR_LOST") and v == "true"]
 
 
 def test_a_lost_sonar_is_recorded_and_the_mission_goes_on():

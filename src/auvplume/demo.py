@@ -24,6 +24,8 @@ from auvplume.moos.launcher import free_port
 from auvplume.moos.mission import preprocess
 
 SIM_DIR = MISSIONS_DIR / "sim"
+OPREGION_MARGIN = 50.0          # m around the search waypoints: the surveys and bowties reach ~40 m out
+HOME = (0.0, -20.0)             # plume_sim's start and RETURN_POINT
 PHASE_VARIABLES = ("MODE", "MISSION", "PLUME_DETECTOR_NUM_CLUSTERS", "SURVEY_UPDATES",
                    "FLUORESCENCE_WAYPOINTS", "RETURN_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD")
 
@@ -80,6 +82,20 @@ def expand_mission(out: Path, defines: dict[str, str]) -> Path:
     moos.write_text(preprocess(SIM_DIR / "plume_sim.moos", defines))
     (out / "targ_plume_sim.bhv").write_text(preprocess(SIM_DIR / "plume_sim.bhv", defines))
     return moos
+
+
+def op_region(search_points: str, margin: float = OPREGION_MARGIN) -> str:
+    """The mission's BHV_OpRegion polygon: the box around the search waypoints and home, grown
+    by ``margin`` (raises PointSpecError for bad points).
+
+    >>> op_region("0,0 : 100,0", 10)
+    '-10,-30 : 110,-30 : 110,10 : -10,10'
+    """
+    from auvplume.sim.waypoints import parse_points
+
+    xs, ys = zip(*parse_points(search_points), HOME)
+    x0, x1, y0, y1 = min(xs) - margin, max(xs) + margin, min(ys) - margin, max(ys) + margin
+    return " : ".join(f"{x:g},{y:g}" for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)))
 
 
 @dataclass
@@ -333,6 +349,14 @@ def main(argv: list[str] | None = None) -> int:
         from auvplume import fleet
 
         return fleet.demo(args)
+    if "OPREGION" not in defines:
+        from auvplume.sim.waypoints import PointSpecError
+
+        try:
+            defines["OPREGION"] = op_region(defines["SEARCH_POINTS"])
+        except PointSpecError as error:
+            print(f"auvplume demo: --search-points: {error}", file=sys.stderr)
+            return 2
     real_helm = args.helm == "real" or (args.helm == "auto" and real_helm_available())
     if real_helm:
         missing = [program for program in REAL_HELM if not shutil.which(program)]

@@ -3,15 +3,17 @@
 bytes), and an .alog's pings come with the nav interpolated at their times."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 from brping import PingParser
 
+from auvplume import cli
 from auvplume.moos.alog import ALogWriter
 from auvplume.ping360.log import iter_pings, read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, Ping, encode_ping
@@ -40,9 +42,15 @@ def _same(ping: dict, original: Ping) -> bool:
         original.data.tobytes() == ping["data"]
 
 
-def export(*args):
-    return subprocess.run([sys.executable, "-m", "auvplume", "ping360", "export", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+def export(*args) -> subprocess.CompletedProcess:
+    """``auvplume ping360 export ARGS`` in this process: (returncode, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(["ping360", "export", *map(str, args)])
+        except SystemExit as exit:          # argparse's errors
+            code = exit.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 @pytest.mark.parametrize("recording", RECORDINGS)

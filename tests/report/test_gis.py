@@ -2,16 +2,18 @@
 counts the log holds, at the places its local metres give by the geodesic from the origin."""
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import subprocess
-import sys
 import xml.etree.ElementTree as ET
 
 import pytest
 from pyproj import Geod
 from shapely.geometry import shape
 
+from auvplume import cli
 from auvplume.geodesy import LocalGrid
 from auvplume.report import scripted
 from auvplume.report.scripted import write_dive_log
@@ -20,9 +22,15 @@ GEOD = Geod(ellps="WGS84")
 LAT0, LON0 = scripted.ORIGIN
 
 
-def export(*args):
-    return subprocess.run([sys.executable, "-m", "auvplume", "export", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+def export(*args) -> subprocess.CompletedProcess:
+    """``auvplume export ARGS`` in this process: (returncode, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(["export", *map(str, args)])
+        except SystemExit as exit:          # argparse's errors
+            code = exit.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def geodesic_offset(lon: float, lat: float) -> tuple[float, float]:
@@ -44,6 +52,7 @@ def layers(tmp_path_factory):
     return collection, by_layer, folder / "dive.kml", done.stdout
 
 
+@pytest.mark.slow
 def test_every_layer_loads_back_with_the_log_s_counts(layers):
     collection, by_layer, _, stdout = layers
     counts = {layer: len(features) for layer, features in by_layer.items()}
@@ -114,6 +123,7 @@ def test_kml_holds_the_same_placemarks(layers):
     assert folders == ["track", "detection", "confirmed_plume", "survey_area", "pah", "sample", "sample_90"]
 
 
+@pytest.mark.slow
 def test_a_log_without_an_origin_is_refused_until_one_is_given(tmp_path):
     alog = write_dive_log(tmp_path)
     (alog.parent / "dive._moos").unlink()

@@ -2,15 +2,17 @@
 (``auvplume.report.scripted``) as its log has it, with the apps summarised at the end."""
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import re
 import subprocess
-import sys
 from html.parser import HTMLParser
 
 import pytest
 from pyproj import Geod
 
+from auvplume import cli
 from auvplume.report import scripted
 from auvplume.report.scripted import write_dive_log
 
@@ -38,9 +40,15 @@ class Elements(HTMLParser):
         return re.sub(r"\s+", " ", " ".join(self.text))
 
 
-def report(*args):
-    return subprocess.run([sys.executable, "-m", "auvplume", "report", *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+def report(*args) -> subprocess.CompletedProcess:
+    """``auvplume report ARGS`` in this process: (returncode, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(["report", *map(str, args)])
+        except SystemExit as exit:          # argparse's errors
+            code = exit.code
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +60,7 @@ def dive_report(tmp_path_factory):
     return alog, (folder / "report.html").read_text(encoding="utf-8")
 
 
+@pytest.mark.slow
 def test_the_report_is_one_file_with_everything_inline_and_the_same_bytes_each_time(dive_report, tmp_path):
     alog, text = dive_report
     page = Elements(text)
@@ -118,6 +127,7 @@ def test_apps_are_summarised_from_their_status_at_the_end_not_a_start_of_dive_ap
     assert "UVILUX_PAH_FLUORESCENCE = nan — UVILUX_PAH_FLUORESCENCE is not finite" in plain
 
 
+@pytest.mark.slow
 def test_a_log_without_its_mission_file_still_reports_without_lat_long(tmp_path):
     alog = write_dive_log(tmp_path)
     (alog.parent / "dive._moos").unlink()

@@ -17,8 +17,8 @@ group with an unlimited ``ping_time`` dimension, ``backscatter_r``, ``sample_int
 Where it does not: the Ping360 has one beam per ping, so there is no ``beam`` dimension; the
 samples are the device's raw 0..255 echo strengths in a fixed ``range_sample`` dimension
 (padded with 0, ``sample_count`` says how many are real) rather than a calibrated variable-length
-float; ``ping_time`` is float64 seconds (since 1970 from an ``.alog`` with LOGSTART, else since
-the log's start) rather than uint64 nanoseconds; and the head angle is kept as the device's
+float; ``ping_time`` is float64 seconds (since 1970 from an ``.alog`` with LOGSTART, divided by the
+MOOSTimeWarp of the log's mission copy, else since the log's start) rather than uint64 nanoseconds; and the head angle is kept as the device's
 gradians and degrees, not as a beam rotation.
 """
 from __future__ import annotations
@@ -31,12 +31,13 @@ import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Union
 
 import numpy as np
 
 from . import log as pvlog
 from .messages import PING_IDS, EmptyPing, MalformedPing, Ping, decode_ping
+from .units import TICK_SECONDS
 
 PROG = "auvplume ping360 export"
 BLOCK_PINGS = 2048          # rows written at a time (bounds memory with any log length)
@@ -94,39 +95,29 @@ class ExportError(ValueError):
     """The input cannot be exported (says why)."""
 
 
-@dataclass
-class Source:
-    """What an export reads: how many pings, the widest beam, and the rows in order."""
-
-    path: Path
-    count: int
-    max_samples: int
-    has_nav: bool
-    epoch: float | None               # absolute time of time_s = 0 (LOGSTART), if known
-    skipped: int                      # pings that could not be decoded (reported on stderr)
-
-    def rows(self) -> Iterator[tuple[float, float, Ping, dict[str, float]]]:   # pragma: no cover
-        raise NotImplementedError
-
-
 def _report(path: Path, message: str) -> None:
     print(f"{PROG}: {path}: {message}", file=sys.stderr)
 
 
-class BinSource(Source):
-    """A Ping Viewer log or a plain stream of frames (no nav)."""
+class BinSource:
+    """A Ping Viewer log or a plain stream of frames (no nav). Reading it once on opening counts
+    its pings and finds the widest beam; ``rows()`` reads it again."""
+
+    has_nav = False
+    epoch = None                      # the log's clock has no date
+    time_warp = 1.0
 
     def __init__(self, path: Path, speed_of_sound: float):
+        self.path = Path(path)
         self.speed_of_sound = speed_of_sound
-        count = widest = 0
-        for _, ping in self._pings(Path(path)):
-            count += 1
-            widest = max(widest, ping.number_of_samples)
-        super().__init__(Path(path), count, widest, False, None, self._skipped)
+        self.count = self.max_samples = self.skipped = 0
+        for _, ping in self._pings():
+            self.count += 1
+            self.max_samples = max(self.max_samples, ping.number_of_samples)
 
-    def _pings(self, path: Path) -> Iterator[tuple[float, Ping]]:
-        self._skipped = 0
-        for record in pvlog.read_log(path):
+    def _pings(self) -> Iterator[tuple[float, Ping]]:
+        self.skipped = 0
+        for record in pvlog.read_log(self.path):
             if record.message_id not in PING_IDS:
                 continue
             try:
@@ -134,29 +125,44 @@ class BinSource(Source):
             except EmptyPing:
                 continue                   # the reply to a transmit=0 command: no echo
             except MalformedPing as exc:
-                self._skipped += 1
-                _report(path, f"skipped a ping: {exc}")
+                self.skipped += 1
+                _report(self.path, f"skipped a ping: {exc}")
                 continue
             seconds = record.seconds
             yield (math.nan if seconds is None else seconds), ping
 
-    def rows(self):
-        for seconds, ping in self._pings(self.path):
+    def rows(self) -> Iterator[tuple[float, float, Ping, dict[str, float]]]:
+        """(time_s, speed of sound, ping, nav columns) in log order."""
+        for seconds, ping in self._pings():
             yield seconds, self.speed_of_sound, ping, {}
 
 
-class AlogSource(Source):
+class AlogSource:
     """The ``[PREFIX_]PING_DATA`` entries of a mission log, with the nav interpolated at each."""
+
+    has_nav = True
 
     def __init__(self, path: Path, prefix: str | None, speed_of_sound: float):
         from auvplume.moos.alog import read_alog
 
-        log = read_alog(path)
+        from auvplume.moos.mission import ConfigError, MissionFile
+        from auvplume.report.dive import mission_beside
+
+        self.path = Path(path)
+        log = read_alog(self.path)
+        self.epoch = log.logstart     # time_s + epoch is MOOS time: the wall clock times the time warp
+        self.time_warp = 1.0
+        mission = mission_beside(self.path)
+        if mission is not None:
+            try:
+                self.time_warp = MissionFile.load(mission).time_warp or 1.0
+            except (OSError, ConfigError) as exc:
+                _report(mission, f"cannot read the mission's MOOSTimeWarp (taken as 1): {exc}")
         self.pings: list[tuple[float, float, Ping]] = []
         nav: dict[str, list[tuple[float, float]]] = {column: [] for column in NAV_VARIABLES}
         by_name = {variable: column for column, variable in NAV_VARIABLES.items()}
         speeds: dict[str, float] = {}
-        skipped = 0
+        self.skipped = 0
         for entry in log.sorted_entries():
             name = entry.name
             if name in by_name and isinstance(entry.value, float) and math.isfinite(entry.value):
@@ -170,13 +176,13 @@ class AlogSource(Source):
                 try:
                     ping = decode_ping(entry.value)
                 except MalformedPing as exc:
-                    skipped += 1
-                    _report(path, f"line {entry.lineno}: skipped {name}: {exc}")
+                    self.skipped += 1
+                    _report(self.path, f"line {entry.lineno}: skipped {name}: {exc}")
                     continue
                 self.pings.append((entry.time, speeds.get(ping_prefix, speed_of_sound), ping))
         self.nav = {column: np.array(series, dtype=float).reshape(-1, 2) for column, series in nav.items()}
-        widest = max((ping.number_of_samples for _, _, ping in self.pings), default=0)
-        super().__init__(Path(path), len(self.pings), widest, True, log.logstart, skipped)
+        self.count = len(self.pings)
+        self.max_samples = max((ping.number_of_samples for _, _, ping in self.pings), default=0)
 
     def nav_at(self, times: np.ndarray) -> dict[str, np.ndarray]:
         """Each nav variable linearly interpolated at ``times`` (NaN outside its fixes)."""
@@ -192,12 +198,15 @@ class AlogSource(Source):
             out[column] = np.mod(values, 360.0) if column == "nav_heading" else values
         return out
 
-    def rows(self):
+    def rows(self) -> Iterator[tuple[float, float, Ping, dict[str, float]]]:
         for start in range(0, len(self.pings), BLOCK_PINGS):
             block = self.pings[start:start + BLOCK_PINGS]
             nav = self.nav_at(np.array([t for t, _, _ in block]))
             for i, (t, speed, ping) in enumerate(block):
                 yield t, speed, ping, {column: float(values[i]) for column, values in nav.items()}
+
+
+Source = Union[BinSource, AlogSource]
 
 
 def open_source(path, *, prefix: str | None = None, speed_of_sound: float = DEFAULT_SPEED_OF_SOUND) -> Source:
@@ -326,7 +335,7 @@ def write_netcdf(source: Source, out: Path, progress) -> None:
                            else "seconds since the start of the log")
         ping_time.axis = "T"
         spec = {  # SONAR-netCDF4 name: (our column, scale to SI, units)
-            "sample_interval": ("sample_period_ticks", 25e-9, "s"),
+            "sample_interval": ("sample_period_ticks", TICK_SECONDS, "s"),
             "transmit_duration_nominal": ("transmit_duration_us", 1e-6, "s"),
             "transmit_frequency_start": ("transmit_frequency_khz", 1e3, "Hz"),
             "transmit_frequency_stop": ("transmit_frequency_khz", 1e3, "Hz"),
@@ -354,7 +363,7 @@ def write_netcdf(source: Source, out: Path, progress) -> None:
         done = 0
         for block, samples in _blocks(source, progress):
             rows = slice(done, done + len(block))
-            ping_time[rows] = block["time_s"] + (source.epoch or 0.0)
+            ping_time[rows] = (block["time_s"] + (source.epoch or 0.0)) / source.time_warp
             for name, (column, scale, _) in spec.items():
                 beam[name][rows] = block[column] * scale
             for c in cols:

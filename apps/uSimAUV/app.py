@@ -46,9 +46,11 @@ class USimAUV(MOOSApp):
         Var("DESIRED_DEPTH", "double", "metres"),
         Var("IVPHELM_STATE", "string", "DRIVE or PARK"),
         Var("IVPHELM_ALLSTOP", "string", "clear, or why the helm stopped: ManualOverride, NothingToDo, "
-            "MissingDecVars:speed,course (as pHelmIvP posts it, on change)"),
+            "MissingDecVars:speed,course, BehaviorError (an OpRegion breach; as pHelmIvP posts it, on change)"),
         Var("BHV_ERROR", "string", "MissingDecVars:... for each iteration of an ACTIVE mode with no "
-            "course or speed behaviour, as pHelmIvP posts it"),
+            "course or speed behaviour, or bhv_opregion: ... for a BHV_OpRegion breach, as pHelmIvP posts it"),
+        Var("OPREG_ABSOLUTE_PERIM_DIST", "double", "BHV_OpRegion: metres to the polygon's edge, on change"),
+        Var("OPREG_TIME_REMAINING", "double", "BHV_OpRegion: seconds left of its max_time, on change"),
     ]
 
     def on_startup(self, config, mission):

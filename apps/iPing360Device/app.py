@@ -108,10 +108,7 @@ class iPing360Device(MOOSApp):
         Param("auto_transmit", "string", "auto", "auto: firmware auto-transmit (2301) when the"
               " firmware is newer than 3.3.0; true/false to force it on/off",
               choices=("auto", "true", "false")),
-        Param("reply_timeout", "double", 0.5, "seconds allowed beyond the expected time for a"
-              " sonar reply before it counts as missed", lo=1e-3),
-        Param("retry_backoff_max", "double", 8.0, "longest wait, in seconds, between attempts to"
-              " reach a sonar that stopped answering", lo=1e-3),
+        *params_from(dev.Timeouts, {"reply_timeout": "reply", "retry_backoff_max": "backoff_max"}),
     ]
     SUBSCRIBES = [Var(f"[PREFIX_]{suffix}", "double",
                       f"{spec.doc} ({spec.bounds_text()}, default {format_value(spec.default)})")
@@ -169,10 +166,9 @@ class iPing360Device(MOOSApp):
         self.link = link_config({**values, **overrides}, source)
         self.prefix = sonar_prefix(self.link.prefix)
         self.auto_transmit = {"auto": None, "true": True, "false": False}[self.param("auto_transmit")]
-        reply = self.param("reply_timeout")
         backoff = self.param("retry_backoff_max")
-        self.timeouts = dev.Timeouts(reply=reply, backoff_initial=min(0.5, backoff),
-                                     backoff_max=backoff)
+        self.timeouts = dev.Timeouts(reply=self.param("reply_timeout"), backoff_max=backoff,
+                                     backoff_initial=min(dev.Timeouts.backoff_initial, backoff))
 
     def var(self, suffix: str) -> str:
         return f"{self.prefix}{suffix}"

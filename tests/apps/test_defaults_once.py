@@ -14,6 +14,7 @@ from auvplume.detection import DetectorConfig
 from auvplume.detection.offline import DETECTOR_OPTIONS, build_parser
 from auvplume.formats import WaypointFormat
 from auvplume.moos.interface import REQUIRED
+from auvplume.ping360.device import Timeouts
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
 from auvplume.ping360.settings import SonarSettings
 from auvplume.probmap import SourceConfig
@@ -23,7 +24,7 @@ from auvplume.tunable import tunables
 from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
-                                         VehicleLimits, WaypointFormat)}
+                                         VehicleLimits, WaypointFormat, Timeouts)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 
@@ -53,12 +54,15 @@ def library_keywords(path: Path) -> dict[str, str]:
     Class a library dataclass: a parameter the shell hands over to the library by hand."""
     found = {}
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Call) and getattr(node.func, "id", None) in LIBRARY:
+        if not isinstance(node, ast.Call):
+            continue
+        name = getattr(node.func, "id", None) or getattr(node.func, "attr", None)
+        if name in LIBRARY:
             for kw in node.keywords:
                 value = kw.value
                 if (isinstance(value, ast.Call) and getattr(value.func, "attr", None) == "param"
                         and value.args and isinstance(value.args[0], ast.Constant)):
-                    found[value.args[0].value] = f"{node.func.id}.{kw.arg}"
+                    found[value.args[0].value] = f"{name}.{kw.arg}"
     return found
 
 
@@ -73,8 +77,10 @@ def test_no_app_types_a_library_default_again(name):
 
 def test_the_check_finds_a_default_typed_twice(tmp_path):
     shell = tmp_path / "app.py"
-    shell.write_text("x = SonarSettings(gain=self.param('gain'), range_m=self.param('range'))\n")
-    assert library_keywords(shell) == {"gain": "SonarSettings.gain", "range": "SonarSettings.range_m"}
+    shell.write_text("x = SonarSettings(gain=self.param('gain'), range_m=self.param('range'))\n"
+                     "y = dev.Timeouts(reply=self.param('reply'))\n")
+    assert library_keywords(shell) == {"gain": "SonarSettings.gain", "range": "SonarSettings.range_m",
+                                       "reply": "Timeouts.reply"}
 
 
 def test_every_library_field_a_table_takes_is_declared_once():

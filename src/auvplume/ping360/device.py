@@ -26,6 +26,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+from auvplume.tunable import check_tunables, tunable
+
 from . import messages as m
 from .settings import GRADS_PER_TURN, TICK_SECONDS, SectorScan, SonarSettings
 
@@ -180,11 +182,16 @@ class SerialLink:
 @dataclass(frozen=True)
 class Timeouts:
     """Seconds. The legacy reply timeout adds the head's travel and the listening time."""
-    reply: float = 0.5           # margin on every expected reply
+    reply: float = tunable(0.5, "seconds allowed beyond the expected time for a sonar reply before"
+                           " it counts as missed", lo=1e-3)
     max_retries: int = 3         # consecutive timeouts before the state turns to error
     backoff_initial: float = 0.5
-    backoff_max: float = 8.0
+    backoff_max: float = tunable(8.0, "longest wait, in seconds, between attempts to reach a sonar"
+                                 " that stopped answering", lo=1e-3)
     nack_pause: float = 0.5      # before retrying a nacked command
+
+    def __post_init__(self) -> None:
+        check_tunables(self)
 
 
 class Ping360Device:

@@ -7,6 +7,13 @@ plumes pPlumeDetector saw in N of M sweeps); when SEARCH_COMPLETE becomes 'true'
 into survey areas no wider than SURVEY_AREA_WIDTH and the area centres are published, nearest to
 the vehicle first.
 With nothing recorded, pProbMapper is asked for a fluorescence-based survey waypoint instead.
+
+In a fleet (``missions/fleet``), PEER_CONFIRMED_LIST carries the plumes the other vehicles
+confirmed: one a peer confirmed first is theirs (``auvplume.survey.PeerClaims``), and this vehicle
+plans only from the detections no peer has claimed; when all it saw was claimed, it asks to
+return (RETURN_REQ) instead of falling back to the fluorescence survey. With
+``survey_on_confirmation``, the first plume this vehicle confirms that no peer has claimed ends its
+search at once (SEARCH_COMPLETE), so it surveys and samples while the others finish their strips.
 """
 from __future__ import annotations
 
@@ -16,7 +23,7 @@ from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
 from auvplume.formats import CONFIRMED_FIELDS, Detection, WaypointFormat, format_polygon, parse_cluster_list
 from auvplume.moos.interface import params_from
-from auvplume.survey import plan_survey, preload_grouping
+from auvplume.survey import PeerClaims, plan_survey, preload_grouping
 
 STATES = {"DB_CONNECTED": 1, "STANDBY": 2, "ACTIVE": 3}
 STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "PROCESSING_ERROR": -2}
@@ -33,6 +40,10 @@ class SurveyPlanner(MOOSApp):
         Param("plan_from", "string", "all", "all: every cluster of the search's "
               "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis); confirmed: the plumes of the last "
               "PLUME_DETECTOR_CONFIRMED_LIST received during the search", choices=("all", "confirmed")),
+        Param("peer_radius", "double", 20.0, "A peer's confirmed plume within this distance of one of "
+              "this vehicle's is the same plume, m (PEER_CONFIRMED_LIST)", lo=0),
+        Param("survey_on_confirmation", "bool", False, "End the search (SEARCH_COMPLETE) at the first "
+              "plume this vehicle confirms that no peer has claimed (a fleet's vehicles)"),
     ]
 
     SUBSCRIBES = [
@@ -48,6 +59,8 @@ class SurveyPlanner(MOOSApp):
             "clusters is wider (overrides survey_area_width)"),
         Var("NAV_X", "double", "Vehicle easting in the local frame, m (start of the greedy order)"),
         Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
+        Var("PEER_CONFIRMED_LIST", "string", "(new, fleet) A peer vehicle's PLUME_DETECTOR_CONFIRMED_LIST "
+            "(same format): its plumes that this vehicle had not confirmed first are left to it"),
     ]
 
     PUBLISHES = [
@@ -57,6 +70,10 @@ class SurveyPlanner(MOOSApp):
         Var("SURVEY_REQ", "string", "'true' once the survey waypoints are published"),
         Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true' when the search recorded no "
             "cluster: pProbMapper makes the survey waypoint"),
+        Var("SEARCH_COMPLETE", "string", "(fleet) 'true' with survey_on_confirmation, at this "
+            "vehicle's first confirmed plume no peer has claimed"),
+        Var("RETURN_REQ", "string", "(fleet) 'true' when every detection of the search was a plume "
+            "a peer vehicle confirmed first"),
         *StateVars.variables("SURVEY_PLANNER", STATES, STATUSES),
     ]
 
@@ -74,6 +91,8 @@ class SurveyPlanner(MOOSApp):
         self.nav: dict[str, float] = {}
         self.waypoints: list[tuple[float, float]] = []
         self.result = "waiting for SEARCH_COMPLETE"
+        self.claims = PeerClaims(self.param("peer_radius"))
+        self.survey_on_confirmation = self.param("survey_on_confirmation")
         preload_grouping()   # so that SEARCH_COMPLETE is answered at once
 
     def on_connect(self) -> None:
@@ -90,6 +109,7 @@ class SurveyPlanner(MOOSApp):
             "SEARCH_ACTIVE": on_flag(self._on_search_active),
             "SEARCH_COMPLETE": on_flag(self._on_search_complete),
             "SURVEY_AREA_WIDTH": on_number(self._on_survey_area_width, lo=1e-3),
+            "PEER_CONFIRMED_LIST": on_text(self._on_peer_list),
             **nav_into(self.nav, ("x", "y")),
         }
 
@@ -107,11 +127,28 @@ class SurveyPlanner(MOOSApp):
     def _on_confirmed_list(self, text: str) -> None:
         """Each list holds every plume confirmed so far, refined: the latest replaces the record
         (a list with a malformed entry only adds its good ones, so nothing is lost)."""
-        if self.search_active and self.plan_from == "confirmed":
-            detections, errors = parse_cluster_list(text, CONFIRMED_FIELDS)
+        if not self.search_active:
+            return
+        detections, errors = parse_cluster_list(text, CONFIRMED_FIELDS)
+        self.claims.own((d.x, d.y) for d in detections)
+        if self.plan_from == "confirmed":
             if not errors:
                 self.detections = []
             self._record("PLUME_DETECTOR_CONFIRMED_LIST", detections, errors)
+        if self.survey_on_confirmation and not self.completed and self.claims.new_own():
+            self.report_event(f"confirmed a plume no peer has claimed at {self.claims.new_own()[0]}: "
+                              "ending the search to survey it")
+            self.notify("SEARCH_COMPLETE", "true")
+            self._on_search_complete(True)
+
+    def _on_peer_list(self, text: str) -> None:
+        plumes, errors = parse_cluster_list(text, CONFIRMED_FIELDS)
+        before = len(self.claims.claimed)
+        self.claims.peer((d.x, d.y) for d in plumes)
+        for error in errors:
+            self.report_error(f"PEER_CONFIRMED_LIST: {error} (skipped)")
+        if len(self.claims.claimed) > before:
+            self.report_event(f"peer plumes left to their vehicles: {self.claims.claimed}")
 
     def _record(self, name: str, detections: list[Detection], errors: list[str]) -> None:
         self.list_messages += 1
@@ -131,6 +168,18 @@ class SurveyPlanner(MOOSApp):
         if self.completed or not complete:
             return
         self.completed = True
+        recorded = len(self.detections)
+        self.detections = self.claims.unclaimed(self.detections)
+        if recorded and not self.detections:
+            self.notify("RETURN_REQ", "true")
+            self.result = f"all {recorded} detections are plumes peers confirmed first: RETURN_REQ = true"
+            self.report_event(self.result)
+            return
+        if not self.detections and self.claims.claimed:
+            self.notify("RETURN_REQ", "true")
+            self.result = "no detection; peers have confirmed plumes: RETURN_REQ = true"
+            self.report_event(self.result)
+            return
         if not self.detections:
             self.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
             self.result = "no cluster recorded: GEN_FLUOR_SURVEY_WAYPOINTS_CMD = true"

@@ -1,0 +1,67 @@
+"""pSurveyPlanner in a fleet, as a real process: plumes a peer confirmed first are left to it
+(PEER_CONFIRMED_LIST), and with survey_on_confirmation a vehicle's first plume of its own ends
+its search. The expected waypoints are written out by hand from the posted lists."""
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from auvplume.testing import MoosDB, Watcher, run_process
+
+pytestmark = pytest.mark.slow
+
+OUTPUTS = ["SURVEY_UPDATES", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "RETURN_REQ", "SEARCH_COMPLETE",
+           "SURVEY_PLANNER_STATE_STRING"]
+TIMEOUT, STARTUP = 20.0, 60.0
+
+
+@pytest.fixture
+def planner(tmp_path, request):
+    on_confirmation = getattr(request, "param", False)
+    with MoosDB() as db:
+        mission = tmp_path / "alpha.moos"
+        mission.write_text(f"ServerHost = 127.0.0.1\nServerPort = {db.port}\nCommunity = alpha\n\n"
+                           "ProcessConfig = pSurveyPlanner\n{\n  AppTick = 10\n  CommsTick = 10\n"
+                           f"  peer_radius = 20\n  survey_on_confirmation = {str(on_confirmation).lower()}\n}}\n")
+        with Watcher(db.port, OUTPUTS) as watcher:
+            cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
+            with run_process(cmd, log_path=tmp_path / "pSurveyPlanner.log"):
+                watcher.wait_for("SURVEY_PLANNER_STATE_STRING", lambda m: m.text == "STANDBY", timeout=STARTUP)
+                watcher.notify("NAV_X", 0.0)
+                watcher.notify("NAV_Y", 0.0)
+                watcher.notify("SEARCH_ACTIVE", "true")
+                watcher.wait_for("SURVEY_PLANNER_STATE_STRING", lambda m: m.text == "ACTIVE", timeout=TIMEOUT)
+                yield watcher
+
+
+def test_a_plume_a_peer_confirmed_first_is_left_to_it(planner):
+    w = planner
+    w.notify("PEER_CONFIRMED_LIST", "70.00,8.00,2.00,3,0.40")
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "71.00,9.00,1.00:-30.00,40.00,1.00")
+    w.notify("SEARCH_COMPLETE", "true")
+    assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = -30,40 : -30,40"
+    assert w.messages("RETURN_REQ") == []
+
+
+def test_a_vehicle_whose_every_detection_a_peer_claimed_returns(planner):
+    w = planner
+    w.notify("PEER_CONFIRMED_LIST", "70.00,8.00,2.00,3,0.40")
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "71.00,9.00,1.00:65.00,4.00,1.00")
+    w.notify("SEARCH_COMPLETE", "true")
+    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
+    assert w.messages("SURVEY_UPDATES") == [] and w.messages("GEN_FLUOR_SURVEY_WAYPOINTS_CMD") == []
+
+
+@pytest.mark.parametrize("planner", [True], indirect=True)
+def test_its_own_first_confirmation_ends_the_search_and_a_later_peer_report_changes_nothing(planner):
+    w = planner
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "71.00,9.00,1.00")
+    w.notify("PEER_CONFIRMED_LIST", "-30.00,40.00,2.00,3,0.40")          # theirs, far away
+    w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40")  # seen second here: theirs
+    w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40:70.00,8.00,2.00,3,0.40")
+    assert w.wait_for("SEARCH_COMPLETE", timeout=TIMEOUT).text == "true"
+    assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = 71,9 : 71,9"
+    w.notify("PEER_CONFIRMED_LIST", "70.50,8.50,2.00,3,0.40")            # the peer saw ours later
+    w.notify("SEARCH_COMPLETE", "true")
+    assert len(w.messages("SEARCH_COMPLETE")) >= 1 and len(w.messages("SURVEY_UPDATES")) == 1

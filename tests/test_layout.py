@@ -5,6 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow   # imports everything in a fresh interpreter
+
 APPS = sorted(p.parent.name for p in (Path(__file__).resolve().parents[1] / "apps").glob("*/app.py"))
 
 

@@ -3,6 +3,7 @@
 * ``free_port()`` - a TCP port nobody listens on right now.
 * ``MoosDB()`` - ``auvplume db`` in a subprocess; ``with MoosDB() as db: db.port``. It stops by
   itself if the test process dies (``--exit-with-parent``, ``--lifetime``).
+* ``write_mission(path, port, process, params)`` - a one-block mission file for an app.
 * ``run_process(cmd)`` - any subprocess with its output in a log file, killed (with its process
   group) on exit.
 * ``moos_ivp_program(name)`` - a real MOOS-IvP program (nsplug, pHelmIvP, ...) from
@@ -177,6 +178,20 @@ def run_process(cmd: Iterable, *, log_path=None, env=None, cwd=None, grace: floa
     finally:
         proc.stop(grace)
 
+
+
+def write_mission(path: Path, port: int, process: str, params=(), *, community: str = "test",
+                  host: str = LOCALHOST, **globals_) -> Path:
+    """A one-block mission file: the DB's host and port, the community, any other globals
+    (``LatOrigin=...``), and ``process``'s ProcessConfig with ``params`` (a mapping; AppTick and
+    CommsTick are 10 unless it says otherwise)."""
+    params = {"AppTick": 10, "CommsTick": 10, **dict(params)}
+    block = "".join(f"  {key} = {value}\n" for key, value in params.items())
+    head = [f"ServerHost = {host}", f"ServerPort = {port}", f"Community = {community}"]
+    head += [f"{key} = {value}" for key, value in globals_.items()]
+    path = Path(path)
+    path.write_text("\n".join(head) + f"\n\nProcessConfig = {process}\n{{\n{block}}}\n")
+    return path
 
 
 def auvplume_command(*args) -> list[str]:

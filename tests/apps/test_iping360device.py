@@ -15,7 +15,7 @@ from auvplume.ping360.log import read_log
 from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, DEVICE_INFORMATION, decode_ping
 from auvplume.ping360.settings import SectorScan, samples_and_period
 from auvplume.ping360.sim import Ping360Simulator
-from auvplume.testing import MoosDB, Watcher, run_process
+from auvplume.testing import MoosDB, Watcher, run_process, write_mission
 
 from auvplume.apps.iPing360Device.app import (INPUTS, LINK_KEYS, iPing360Device, link_config,
                                               sonar_prefix)
@@ -30,18 +30,14 @@ def write_ini(tmp_path: Path, **params) -> Path:
     return path
 
 
-def write_mission(tmp_path: Path, port: int, **block) -> Path:
-    lines = [f"ServerHost = localhost", f"ServerPort = {port}", "Community = sonar", "",
-             "ProcessConfig = iPing360Device", "{", "  AppTick = 20",
-             "  reply_timeout = 0.2", "  retry_backoff_max = 0.4"]
-    lines += [f"  {k} = {v}" for k, v in block.items()] + ["}", ""]
-    path = tmp_path / "sonar.moos"
-    path.write_text("\n".join(lines))
-    return path
+def sonar_mission(tmp_path: Path, port: int, **block) -> Path:
+    params = {"AppTick": 20, "reply_timeout": 0.2, "retry_backoff_max": 0.4, **block}
+    return write_mission(tmp_path / "sonar.moos", port, "iPing360Device", params, community="sonar",
+                         host="localhost")
 
 
 def start_app(tmp_path: Path, db: MoosDB, **block):
-    return run_process(APP + [write_mission(tmp_path, db.port, **block)],
+    return run_process(APP + [sonar_mission(tmp_path, db.port, **block)],
                        log_path=tmp_path / "app.log")
 
 
@@ -76,19 +72,14 @@ class Sonar:
         return len(self.w.mail)
 
 
-@pytest.fixture
-def db():
-    with MoosDB(lifetime=300) as moosdb:
-        yield moosdb
-
-
-def test_every_variable_over_udp_with_auto_transmit(tmp_path, db):
+@pytest.mark.slow
+def test_every_variable_over_udp_with_auto_transmit(tmp_path, fresh_db):
     logs = tmp_path / "logs"
     with Ping360Simulator(udp_port=0, firmware=AUTO_FW, speedup=10, seed=2, log=None) as sim:
         ini = write_ini(tmp_path, port_type="udp", sonar_ip="127.0.0.1", udp_port=sim.udp_address[1],
                         prefix="PING360", log_file_dir=logs)
-        with start_app(tmp_path, db, config_file=ini.name) as app, \
-                Watcher(db.port, subscribe=["PING360_*"]) as w:
+        with start_app(tmp_path, fresh_db, config_file=ini.name) as app, \
+                Watcher(fresh_db.port, subscribe=["PING360_*"]) as w:
             s = Sonar(w, "PING360_")
             s.wait_state("DB Connected")
             assert text(s.wait("LOG_STATUS")) == "Disabled"
@@ -169,7 +160,8 @@ def test_unit_check_of_every_input_range(value_of):
         parse_input(suffix, suffix, value)
 
 
-def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
+@pytest.mark.slow
+def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, fresh_db):
     (tmp_path / "a_file").write_text("not a directory")
     ini = write_ini(tmp_path, port_type="udp", sonar_ip="127.0.0.1", udp_port=9, prefix="",
                     log_file_dir=tmp_path / "a_file" / "logs")
@@ -178,8 +170,8 @@ def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
            "SPEED_OF_SOUND": 1600, "TRANSMIT_FREQUENCY": 499, "NUMBER_OF_SAMPLES": 0,
            "LOG_ENABLE": 2, "DEBUG_ENABLE": "on"}   # (a variable keeps its first type)
     assert set(bad) == set(INPUTS)
-    with start_app(tmp_path, db, config_file=ini) as app, \
-            Watcher(db.port, subscribe=["LAST_ERROR", "STATE", "LOG_STATUS"]) as w:
+    with start_app(tmp_path, fresh_db, config_file=ini) as app, \
+            Watcher(fresh_db.port, subscribe=["LAST_ERROR", "STATE", "LOG_STATUS"]) as w:
         s = Sonar(w, "")
         s.wait_state("DB Connected")
         for suffix, value in bad.items():
@@ -210,14 +202,15 @@ def test_out_of_range_inputs_are_refused_with_empty_prefix(tmp_path, db):
 
 
 @pytest.mark.parametrize("firmware, message_id", [(LEGACY_FW, DEVICE_DATA), (AUTO_FW, AUTO_DEVICE_DATA)])
-def test_serial_over_a_pty_and_the_port_disappearing(tmp_path, db, firmware, message_id):
+@pytest.mark.slow
+def test_serial_over_a_pty_and_the_port_disappearing(tmp_path, fresh_db, firmware, message_id):
     link = tmp_path / "ttyPing360"
     sim = Ping360Simulator(pty_link=link, firmware=firmware, speedup=10, seed=4, log=None).start()
     try:
         ini = write_ini(tmp_path, port_type="serial", serial_port=link, baudrate=115200,
                         log_file_dir=tmp_path)
-        with start_app(tmp_path, db, config_file=ini) as app, \
-                Watcher(db.port, subscribe=["*"]) as w:
+        with start_app(tmp_path, fresh_db, config_file=ini) as app, \
+                Watcher(fresh_db.port, subscribe=["*"]) as w:
             s = Sonar(w, "")
             s.wait_state("DB Connected")
             s.set(NUMBER_OF_SAMPLES=200, RANGE=3, START_ANGLE_GRADS=195, STOP_ANGLE_GRADS=205,
@@ -240,13 +233,14 @@ def test_serial_over_a_pty_and_the_port_disappearing(tmp_path, db, firmware, mes
         sim.stop()
 
 
-def test_sonar_that_stops_answering_over_udp(tmp_path, db):
+@pytest.mark.slow
+def test_sonar_that_stops_answering_over_udp(tmp_path, fresh_db):
     sim = Ping360Simulator(udp_port=0, firmware=LEGACY_FW, speedup=10, seed=5, log=None).start()
     port = sim.udp_address[1]
     try:
         ini = write_ini(tmp_path, port_type="udp", sonar_ip="127.0.0.1", udp_port=port,
                         prefix="sonar_", log_file_dir=tmp_path)
-        with start_app(tmp_path, db, config_file=ini), Watcher(db.port, subscribe=["sonar_*"]) as w:
+        with start_app(tmp_path, fresh_db, config_file=ini), Watcher(fresh_db.port, subscribe=["sonar_*"]) as w:
             s = Sonar(w, "sonar_")
             s.set(NUMBER_OF_SAMPLES=200, RANGE=3, DEVICE_COMMS_ENABLE=1, TRANSMIT_ENABLE=1)
             s.wait_pings(10)
@@ -273,6 +267,7 @@ def test_sonar_that_stops_answering_over_udp(tmp_path, db):
     ({"port_type": "udp", "udp_port": "x"}, "udp_port = 'x'"),
     ({"port_type": "udp", "prefix": "A B"}, "prefix = 'A B'"),
 ])
+@pytest.mark.slow
 def test_bad_ini_values_stop_the_app_naming_the_parameter(tmp_path, params, problem):
     ini = write_ini(tmp_path, **params)
     result = run_app_once(tmp_path, config_file=ini)
@@ -283,10 +278,11 @@ def test_bad_ini_values_stop_the_app_naming_the_parameter(tmp_path, params, prob
 def run_app_once(tmp_path, **block):
     import subprocess
 
-    mission = write_mission(tmp_path, 1, **block)
+    mission = sonar_mission(tmp_path, 1, **block)
     return subprocess.run(APP + [mission], capture_output=True, text=True, timeout=30)
 
 
+@pytest.mark.slow
 def test_ini_problems_and_block_overrides(tmp_path):
     (tmp_path / "Ping360.ini").write_text("port_type = udp\n")
     result = run_app_once(tmp_path, config_file="Ping360.ini")

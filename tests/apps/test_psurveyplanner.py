@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from auvplume.testing import MoosDB, Watcher, run_process
+from auvplume.testing import MoosDB, Watcher, run_process, write_mission
 
 OUTPUTS = [
     "SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD",
@@ -16,14 +16,9 @@ TIMEOUT = 20.0
 STARTUP = 60.0  # s for the process to import and connect on a loaded machine
 
 
-def write_mission(path, port, width=None, plan_from=None):
-    block = "" if width is None else f"  survey_area_width = {width}\n"
-    block += "" if plan_from is None else f"  plan_from = {plan_from}\n"
-    path.write_text(
-        f"ServerHost = 127.0.0.1\nServerPort = {port}\nCommunity = test\n\n"
-        f"ProcessConfig = pSurveyPlanner\n{{\n  AppTick = 10\n  CommsTick = 10\n{block}}}\n"
-    )
-    return path
+def planner_mission(path, port, width=None, plan_from=None):
+    params = {"survey_area_width": width, "plan_from": plan_from}
+    return write_mission(path, port, "pSurveyPlanner", {k: v for k, v in params.items() if v is not None})
 
 
 class Planner:
@@ -64,7 +59,7 @@ def planner(tmp_path, request):
     param = getattr(request, "param", None)
     width, plan_from = param if isinstance(param, tuple) else (param, None)
     with MoosDB() as db:
-        mission = write_mission(tmp_path / "planner.moos", db.port, width, plan_from)
+        mission = planner_mission(tmp_path / "planner.moos", db.port, width, plan_from)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
             with run_process(cmd, log_path=tmp_path / "pSurveyPlanner.log") as app:
@@ -73,6 +68,7 @@ def planner(tmp_path, request):
                 yield p
 
 
+@pytest.mark.slow
 def test_states_and_status_on_start(planner):
     w = planner.watcher
     states = [m.text for m in w.messages("SURVEY_PLANNER_STATE_STRING")]
@@ -84,6 +80,7 @@ def test_states_and_status_on_start(planner):
     assert w.messages("SURVEY_PLANNER_STATE_NUM")[-2].double == 3.0
 
 
+@pytest.mark.slow
 def test_no_cluster_asks_pprobmapper_for_a_fluorescence_survey(planner):
     planner.watcher.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "10,10,2")  # before the search
     planner.search(["", ""])
@@ -97,6 +94,7 @@ def test_no_cluster_asks_pprobmapper_for_a_fluorescence_survey(planner):
     assert planner.watcher.messages("SURVEY_REQ") == []
 
 
+@pytest.mark.slow
 def test_one_cluster_is_written_twice(planner):
     planner.search(["12.5,-7.25,1.5"], nav=(100.0, 100.0))
     planner.complete()
@@ -111,6 +109,7 @@ def test_one_cluster_is_written_twice(planner):
 
 
 @pytest.mark.parametrize("planner", [30], indirect=True)
+@pytest.mark.slow
 def test_many_clusters_grouped_by_width_and_ordered_greedily(planner):
     # three seeps: A near (0,0) seen three times within 30 m, B at (200,0) (two detections 35 m
     # apart: farther than the width, so two surveys), C at (90,60)
@@ -136,6 +135,7 @@ def test_many_clusters_grouped_by_width_and_ordered_greedily(planner):
     assert "Cluster lists recorded: 4" in cast.text
 
 
+@pytest.mark.slow
 def test_survey_area_width_mail_overrides_the_default(planner):
     planner.watcher.notify("SURVEY_AREA_WIDTH", 50.0)
     planner.search(["0,0,1:45,0,1:100,0,1"], nav=(0.0, 0.0))
@@ -146,6 +146,7 @@ def test_survey_area_width_mail_overrides_the_default(planner):
     assert w.latest("SURVEY_UPDATES").text == "polygon = 22.5,0 : 100,0"
 
 
+@pytest.mark.slow
 def test_malformed_entries_are_reported_and_the_rest_kept(planner):
     w = planner.watcher
     planner.search(["5,5,1:oops:7,7"], nav=(0.0, 0.0))
@@ -159,6 +160,7 @@ def test_malformed_entries_are_reported_and_the_rest_kept(planner):
 
 
 @pytest.mark.parametrize("planner", [(30, "confirmed")], indirect=True)
+@pytest.mark.slow
 def test_plan_from_confirmed_plumes_only(planner):
     # the single-sweep clusters (a fish school at 100,0) are ignored; each confirmed list holds
     # every plume so far, refined, so the last one is planned from; a malformed one only adds
@@ -172,6 +174,7 @@ def test_plan_from_confirmed_plumes_only(planner):
     assert w.messages("SURVEY_PLANNER_STATUS_STRING")[-1].text == "PROCESSING_ERROR"
 
 
+@pytest.mark.slow
 def test_search_complete_is_handled_once(planner):
     planner.search(["1,2,1"])
     planner.complete()

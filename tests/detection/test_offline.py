@@ -11,6 +11,8 @@ import pytest
 
 from auvplume.detection.products import CSV_COLUMNS
 
+pytestmark = pytest.mark.slow
+
 PICTURES = [f"orig_images/Scan_N_{name}" for name in
             ("Im1_Segmented_Unwarped", "Im2_Segmented_Warped", "Img3_ClusteredCores", "Img4_LabelledRegions",
              "Img5_Clustered")] + \

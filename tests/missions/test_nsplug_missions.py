@@ -48,12 +48,14 @@ def test_the_readmes_expand_every_mission_template():
 
 
 @pytest.mark.parametrize("folder, args", COMMANDS, ids=[f"{f.name}/{a[1]}" for f, a in COMMANDS])
+@pytest.mark.slow
 def test_auvplume_nsplug_gives_the_expected_expansion(folder, args, tmp_path):
     got = expand([sys.executable, "-m", "auvplume", "nsplug"], folder, args, tmp_path / args[1])
     assert got == (EXPECTED / folder.name / args[1]).read_bytes(), \
         "expansion changed: rerun `python tests/missions/test_nsplug_missions.py` and review the diff"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(moos_ivp_program("nsplug") is None,
                     reason="MOOS-IvP's nsplug is not on PATH or in AUVPLUME_MOOS_BIN")
 @pytest.mark.parametrize("folder, args", COMMANDS, ids=[f"{f.name}/{a[1]}" for f, a in COMMANDS])

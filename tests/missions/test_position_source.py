@@ -9,23 +9,21 @@ import time
 import pytest
 
 from auvplume.geodesy import LocalGrid
-from auvplume.testing import MoosDB, Watcher, moos_ivp_program, run_process
+from auvplume.testing import MoosDB, Watcher, moos_ivp_program, run_process, write_mission
 
 ORIGIN = (71.3760, -70.0770)  # the Scott Inlet mission's LatOrigin/LongOrigin
 TIMEOUT = 20.0
 
 
-def write_mission(path, port, block="pNavXY", body=""):
-    path.write_text(f"ServerHost = 127.0.0.1\nServerPort = {port}\nCommunity = explorer\n"
-                    f"LatOrigin = {ORIGIN[0]}\nLongOrigin = {ORIGIN[1]}\n\n"
-                    f"ProcessConfig = {block}\n{{\n  AppTick = 10\n  CommsTick = 10\n{body}}}\n")
-    return path
+def nav_mission(path, port, process="pNavXY", **params):
+    return write_mission(path, port, process, params, community="explorer",
+                         LatOrigin=ORIGIN[0], LongOrigin=ORIGIN[1])
 
 
 @pytest.fixture
 def navxy(tmp_path):
     with MoosDB() as db:
-        mission = write_mission(tmp_path / "nav.moos", db.port)
+        mission = nav_mission(tmp_path / "nav.moos", db.port)
         with Watcher(db.port, ["NAV_X", "NAV_Y", "PNAVXY_STATUS"]) as watcher:
             with run_process([sys.executable, "-m", "auvplume.apps.pNavXY.app", mission],
                          log_path=tmp_path / "pNavXY.log"):
@@ -33,6 +31,7 @@ def navxy(tmp_path):
                 yield watcher
 
 
+@pytest.mark.slow
 def test_each_fix_becomes_nav_x_and_nav_y_of_the_mission_origin_at_the_fix_time(navxy):
     grid = LocalGrid(*ORIGIN)
     fixes = [(70.0, 8.0), (-35.5, 120.25), (0.0, -20.0)]
@@ -49,6 +48,7 @@ def test_each_fix_becomes_nav_x_and_nav_y_of_the_mission_origin_at_the_fix_time(
     assert {m.source for m in xs} == {"pNavXY"}
 
 
+@pytest.mark.slow
 def test_bad_latitudes_are_skipped_and_the_origin_follows_lat_long_origin_mail(navxy):
     navxy.notify("NAV_LAT", float("nan"))
     navxy.notify("NAV_LONG", ORIGIN[1])
@@ -64,6 +64,7 @@ def test_bad_latitudes_are_skipped_and_the_origin_follows_lat_long_origin_mail(n
     assert abs(x.double) < 1e-6 and abs(navxy.wait_for("NAV_Y", timeout=TIMEOUT).double) < 1e-6
 
 
+@pytest.mark.slow
 def test_no_origin_is_a_config_error(tmp_path):
     mission = tmp_path / "no_origin.moos"
     mission.write_text("ServerPort = 9\nProcessConfig = pNavXY\n{\n  AppTick = 4\n}\n")
@@ -72,14 +73,15 @@ def test_no_origin_is_a_config_error(tmp_path):
     assert result.returncode == 1 and "LatOrigin and LongOrigin" in result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(moos_ivp_program("pNodeReporter") is None,
                     reason="MOOS-IvP's pNodeReporter is not on PATH or in AUVPLUME_MOOS_BIN")
 def test_the_real_pnodereporter_posts_no_nav_x(tmp_path):
     """It reports the lat/long it is given (its crossfill_policy can fill the x/y of its own
     NODE_REPORT_LOCAL, nothing else) and posts no NAV_X/NAV_Y: the vehicle needs pNavXY."""
     with MoosDB() as db:
-        mission = write_mission(tmp_path / "nr.moos", db.port, "pNodeReporter",
-                                "  platform_type = UUV\n  crossfill_policy = global\n")
+        mission = nav_mission(tmp_path / "nr.moos", db.port, "pNodeReporter",
+                              platform_type="UUV", crossfill_policy="global")
         with Watcher(db.port, ["NAV_X", "NAV_Y", "NODE_REPORT_LOCAL"]) as watcher:
             with run_process([moos_ivp_program("pNodeReporter"), mission], log_path=tmp_path / "nr.log"):
                 lat, lon = LocalGrid(*ORIGIN).to_latlon(70.0, 8.0)

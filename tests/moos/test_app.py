@@ -113,6 +113,7 @@ def write_mission(tmp_path, port: int, warp: float = 1.0, text: str = MISSION):
 
 # --- what the tables print ---------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_help_example_interface_version(app_script):
     out = run_cli(app_script, "--help")
     assert out.returncode == 0 and out.stderr == ""
@@ -152,6 +153,7 @@ def test_markdown_tables_follow_the_class_tables():
     assert text.count("| `DOC_") == 4
 
 
+@pytest.mark.slow
 def test_command_line_errors(app_script, tmp_path):
     missing = run_cli(app_script)
     assert missing.returncode == 2 and "no mission file given" in missing.stderr
@@ -172,6 +174,7 @@ def test_parse_follows_moos_ivp_conventions():
 
 # --- configuration errors name the key and the file ---------------------------------------------
 
+@pytest.mark.slow
 def test_bad_value_names_the_key_and_the_file(app_script, tmp_path):
     mission = write_mission(tmp_path, 9000, text=MISSION.replace("gain      = 2.5", "gain      = fast"))
     out = run_cli(app_script, mission)
@@ -180,6 +183,7 @@ def test_bad_value_names_the_key_and_the_file(app_script, tmp_path):
     assert str(mission) in out.stderr
 
 
+@pytest.mark.slow
 def test_missing_required_parameter_names_key_and_file(app_script, tmp_path):
     mission = write_mission(tmp_path, 9000, text=MISSION.replace("  label     = first block\n", ""))
     out = run_cli(app_script, mission)
@@ -256,12 +260,8 @@ def test_appcast_requests_match_node_app_and_expire():
 
 # --- the app running against a real DB ------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB() as db:
-        yield db
 
-
+@pytest.mark.slow
 def test_app_runs_echoes_appcasts_and_exits_on_sigterm(app_script, db, tmp_path):
     mission = write_mission(tmp_path, db.port)
     watch = ["ECHO_OUT", "ECHO_ITER", "APPCAST", "ECHO_STATE_STRING", "ECHO_STATE_NUM",
@@ -306,6 +306,7 @@ def test_app_runs_echoes_appcasts_and_exits_on_sigterm(app_script, db, tmp_path)
     assert "config warning: Unhandled config line: typo_key = 3" in log
 
 
+@pytest.mark.slow
 def test_alias_selects_the_block_and_the_db_name(app_script, db, tmp_path):
     mission = write_mission(tmp_path, db.port)
     with run_process([sys.executable, app_script, mission, "pEcho_2"], log_path=tmp_path / "app2.log") as app:
@@ -318,6 +319,7 @@ def test_alias_selects_the_block_and_the_db_name(app_script, db, tmp_path):
         assert app.wait(10) == 0
 
 
+@pytest.mark.slow
 def test_app_clock_follows_the_time_warp(app_script, tmp_path):
     with MoosDB(None, "--warp", "4") as warped:
         mission = write_mission(tmp_path, warped.port, warp=4)
@@ -331,6 +333,7 @@ def test_app_clock_follows_the_time_warp(app_script, tmp_path):
 
 @pytest.mark.skipif(_moos.backend != "embedded", reason="libMOOS keeps its reader thread running after a "
                     "POISON, so an app on the real pymoos cannot tell and keeps waiting, like a C++ MOOSApp")
+@pytest.mark.slow
 def test_app_exits_when_the_db_refuses_its_name(app_script, db, tmp_path):
     mission = write_mission(tmp_path, db.port)
     with Watcher(db.port, [], name="pEcho_taken"):
@@ -342,6 +345,7 @@ def test_app_exits_when_the_db_refuses_its_name(app_script, db, tmp_path):
 
 
 @pytest.mark.parametrize("mode", ["1", "2"])
+@pytest.mark.slow
 def test_comms_driven_iterate_modes_deliver_mail(app_script, db, tmp_path, mode):
     mission = write_mission(tmp_path, db.port)
     name = f"pEcho_mode{mode}"
@@ -356,6 +360,7 @@ def test_comms_driven_iterate_modes_deliver_mail(app_script, db, tmp_path, mode)
         assert app.wait(10) == 0, app.output()
 
 
+@pytest.mark.slow
 def test_term_reporting_true_prints_the_report_even_without_a_tty(app_script, db, tmp_path):
     mission = write_mission(tmp_path, db.port, text="TERM_REPORTING = true\n" + MISSION)
     cmd = [sys.executable, app_script, mission, "--moos_name=pEcho_term"]

@@ -15,6 +15,8 @@ import pytest
 from auvplume import moos as pymoos
 from auvplume.testing import MoosDB, Watcher, run_process
 
+pytestmark = pytest.mark.slow
+
 if pymoos.backend != "embedded":
     pytest.skip("these tests are about the embedded client", allow_module_level=True)
 
@@ -73,11 +75,6 @@ class Mailbox:
     def close(self):
         self.comms.close(True)
 
-
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB() as db:
-        yield db
 
 
 PUBLISHER = textwrap.dedent("""

@@ -14,8 +14,9 @@ from auvplume.moos import codec
 from auvplume.moos.codec import DataType, Message, MsgType
 from auvplume.testing import MoosDB, Watcher
 
-pytestmark = pytest.mark.skipif(bool(os.environ.get("AUVPLUME_MOOSDB")),
-                                reason="checks auvplume db's own fault handling, which the real MOOSDB lacks")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(bool(os.environ.get("AUVPLUME_MOOSDB")),
+                                 reason="checks auvplume db's own fault handling, which the real MOOSDB lacks")]
 
 
 def closed_by_peer(sock: socket.socket, timeout: float = 5.0) -> tuple[bool, bytes]:
@@ -48,11 +49,6 @@ def still_serving(pub: Watcher, sub: Watcher, value: float) -> None:
     pub.notify("FAULT_ALIVE", value)
     assert sub.wait_for("FAULT_ALIVE", lambda m: m.double == value).source == pub.name
 
-
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB() as running:
-        yield running
 
 
 @pytest.fixture

@@ -17,8 +17,9 @@ from auvplume.moos import codec
 from auvplume.moos.codec import DataType, Message, MsgType
 from auvplume.testing import MoosDB, Watcher
 
-pytestmark = pytest.mark.skipif(bool(os.environ.get("AUVPLUME_MOOSDB")),
-                                reason="checks auvplume db's own limits, which the real MOOSDB lacks")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(bool(os.environ.get("AUVPLUME_MOOSDB")),
+                                 reason="checks auvplume db's own limits, which the real MOOSDB lacks")]
 
 PACE_VAR = "HOSTILE_PACE"
 PACE_HZ = 50.0
@@ -101,10 +102,7 @@ class RssMonitor:
         self._thread.join(2)
 
 
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB(None, "--timeout", "2") as running:
-        yield running
+MOOSDB_ARGS = ("--timeout", "2")   # for the shared ``db`` fixture (tests/conftest.py)
 
 
 @contextlib.contextmanager

@@ -102,6 +102,7 @@ def test_parse_run_line():
 
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.slow
 def test_launch_runs_db_and_apps_and_stops_them_all(tmp_path, sig):
     make_programs(tmp_path)
     port = free_port()
@@ -130,6 +131,7 @@ def test_launch_runs_db_and_apps_and_stops_them_all(tmp_path, sig):
         assert "pBeta ~ pBeta_2 launched" in out and "stopping every process" in out
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_a_child_that_dies_is_reported_posted_and_the_others_keep_running(tmp_path):
     """As pAntler: the dead child is named ('has quit') and posted as ANTLER_STATUS; the DB and
@@ -156,6 +158,7 @@ def test_a_child_that_dies_is_reported_posted_and_the_others_keep_running(tmp_pa
         wait_dead([info["pid"] for info in found.values()])
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_restart_is_a_per_app_choice_with_a_limit(tmp_path):
     make_programs(tmp_path)
@@ -185,6 +188,7 @@ def test_restart_is_a_per_app_choice_with_a_limit(tmp_path):
     assert result.returncode == 2 and "Restart = 'often'" in result.stderr and "m.moos:" in result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(60)
 def test_stop_on_death_stops_the_others(tmp_path):
     """The old behaviour, on request: the first death stops the launch, which names it."""
@@ -205,6 +209,7 @@ def test_stop_on_death_stops_the_others(tmp_path):
 
 
 @pytest.mark.timeout(60)
+@pytest.mark.slow
 def test_exit_with_parent_stops_an_orphaned_launch(tmp_path):
     """A demo or script killed outright must not leave its mission running unseen."""
     make_programs(tmp_path, names=("pAlpha",))
@@ -220,6 +225,7 @@ def test_exit_with_parent_stops_an_orphaned_launch(tmp_path):
         os.kill(proc.pid, signal.SIGKILL)             # the starter alone: the launch is orphaned
         wait_dead([launch_pid, found["pAlpha-pAlpha.json"]["pid"]], timeout=20)
 
+@pytest.mark.slow
 def test_dry_run_prints_commands_and_prefers_a_real_moosdb(tmp_path):
     bin_dir = make_programs(tmp_path, ("pAlpha", "MOOSDB"))
     mission = write_mission(tmp_path, 9000, """
@@ -242,6 +248,7 @@ def test_dry_run_prints_commands_and_prefers_a_real_moosdb(tmp_path):
     assert result.stdout.splitlines()[0].endswith("MOOSDB --exit-with-parent --host 0.0.0.0")
 
 
+@pytest.mark.slow
 def test_overloads_write_a_plus_plus_copy(tmp_path):
     make_programs(tmp_path, ("pAlpha",))
     mission = write_mission(tmp_path, 9000, "  Run = pAlpha @ NewConsole = false\n")
@@ -255,6 +262,7 @@ def test_overloads_write_a_plus_plus_copy(tmp_path):
     assert MissionFile.load(copy).time_warp == 10.0
 
 
+@pytest.mark.slow
 def test_errors_are_clear(tmp_path):
     make_programs(tmp_path, ("pAlpha",))
     mission = write_mission(tmp_path, 9000, "  Run = pMissing @ NewConsole = false\n")
@@ -268,6 +276,7 @@ def test_errors_are_clear(tmp_path):
     assert result.returncode == 2 and "no Nope parameter" in result.stderr
 
 
+@pytest.mark.slow
 def test_macro_arguments_expand_a_template_first(tmp_path):
     make_programs(tmp_path, ("pAlpha",))
     template = tmp_path / "meta.moos"
@@ -290,6 +299,7 @@ ProcessConfig = ANTLER
 
 
 @pytest.mark.timeout(90)
+@pytest.mark.slow
 def test_a_python_app_under_the_launcher_with_db_and_logger(tmp_path):
     """The whole stack: embedded DB, logger and a real MOOSApp started as `python -m ...`."""
     from auvplume.moos.alog import read_alog
@@ -337,6 +347,7 @@ ProcessConfig = pLogger
     assert "connected=pSurveyPlanner_1" in events and "connected=pLogger" in events
 
 
+@pytest.mark.slow
 def test_own_programs_run_from_this_python_when_not_on_path(tmp_path):
     """pSurveyPlanner & co. launch even when the scripts directory is not on PATH."""
     mission = tmp_path / "own.moos"

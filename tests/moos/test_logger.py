@@ -73,6 +73,7 @@ ProcessConfig = pLogger_2
 """
 
 
+@pytest.mark.slow
 def test_logger_under_the_launcher_writes_every_file(tmp_path):
     port = free_port()
     mission = tmp_path / "logtest.moos"
@@ -133,6 +134,7 @@ def test_logger_under_the_launcher_writes_every_file(tmp_path):
         f"LastOpenedLoggingDirectory={tmp_path}/LOG_TEST\n"
 
 
+@pytest.mark.slow
 def test_sigkill_loses_nothing_already_flushed(tmp_path):
     """Every line is on disk once the batch that carried it has been handled."""
     with MoosDB() as db:
@@ -155,6 +157,7 @@ def test_sigkill_loses_nothing_already_flushed(tmp_path):
     assert alog.read_bytes().endswith(b"\n")
 
 
+@pytest.mark.slow
 def test_without_a_mission_everything_is_logged_and_sigterm_closes(tmp_path):
     with MoosDB() as db:
         cmd = auvplume_command("log", "--port", db.port, "--path", tmp_path, "--file", "W", "--no-timestamp")
@@ -172,6 +175,7 @@ def test_without_a_mission_everything_is_logged_and_sigterm_closes(tmp_path):
     assert (tmp_path / "W" / "W.blog").stat().st_size == 0              # always created
 
 
+@pytest.mark.slow
 def test_bad_configuration_is_reported(tmp_path):
     import subprocess
 
@@ -183,6 +187,7 @@ def test_bad_configuration_is_reported(tmp_path):
     assert "DoublePrecision" in result.stderr and "bad.moos:3" in result.stderr
 
 
+@pytest.mark.slow
 def test_sync_log_table(tmp_path):
     mission = tmp_path / "sync.moos"
     mission.write_text("""ProcessConfig = pLogger
@@ -223,6 +228,7 @@ def test_sync_log_table(tmp_path):
     assert float(data[-1][0]) > float(data[0][0])
 
 
+@pytest.mark.slow
 def test_copy_file_requests_are_limited_to_the_mission_directory(tmp_path):
     (tmp_path / "secret.txt").write_text("root:x:0:0\n")
     home = tmp_path / "mission"

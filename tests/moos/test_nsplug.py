@@ -207,6 +207,7 @@ SELF_REFERENCES = [
 
 
 @pytest.mark.parametrize("text, macro, line", SELF_REFERENCES)
+@pytest.mark.slow
 def test_a_self_referring_macro_is_an_error_naming_it_and_the_line(tmp_path, text, macro, line):
     src = tmp_path / "self.moos"
     src.write_text(text)
@@ -240,6 +241,7 @@ def run_cli(*args, cwd) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
 
 
+@pytest.mark.slow
 def test_command_line_macros_force_and_refusal(tmp_path):
     (tmp_path / "in.moos").write_text("Community = $(VNAME)\nPort = $(PORT=9000)\n#ifdef SIM\nsim\n#endif\n")
     result = run_cli("in.moos", "out.moos", "-f", "VNAME=abe", "SIM", cwd=tmp_path)
@@ -255,6 +257,7 @@ def test_command_line_macros_force_and_refusal(tmp_path):
     assert run_cli("in.moos", cwd=tmp_path).returncode == 1
 
 
+@pytest.mark.slow
 def test_command_line_path_strict_lenient_and_tag(tmp_path):
     (tmp_path / "plugs").mkdir()
     (tmp_path / "plugs" / "p.moos").write_text("<tag><a>\nA = $(V)\n<tag><b>\nB = $(V) $(W)")
@@ -283,6 +286,7 @@ REAL_CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(real_nsplug() is None, reason="MOOS-IvP's nsplug is not on PATH or in AUVPLUME_MOOS_BIN")
 def test_same_bytes_as_the_real_nsplug(tmp_path):
     (tmp_path / "sub").mkdir()

@@ -13,7 +13,7 @@ from auvplume.moos.codec import DataType, Message, MsgType
 from auvplume.moos.player import split_source
 from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(120)]
 
 ALPHA = ("data/moos-examples/alog/moosivp-pr51-s1_alpha-2025/MOOSLog_19_6_2025_____17_34_50/"
          "MOOSLog_19_6_2025_____17_34_50.alog")

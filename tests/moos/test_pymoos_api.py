@@ -118,6 +118,7 @@ def test_calls_before_connecting_return_false_like_libmoos():
     assert c.get_description() == ":0"
 
 
+@pytest.mark.slow
 def test_run_twice_is_refused_and_close_stops_the_threads():
     c = pymoos.comms()
     c.set_quiet(True)
@@ -212,11 +213,6 @@ def without_times(m: Message) -> tuple:
             m.double, m.double_aux, m.payload)
 
 
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB() as db:
-        yield db
-
 
 def run_pymoos_scenario(db, name: str, on_connect=None, body=None, seconds: float = 2.6):
     """Connect a client named ``name`` through a proxy; returns the recorded c2s bytes."""
@@ -238,6 +234,7 @@ def run_pymoos_scenario(db, name: str, on_connect=None, body=None, seconds: floa
     return bytes(proxy.c2s[0])
 
 
+@pytest.mark.slow
 def test_handshake_bytes_match_pymoos(db, shared_file):
     golden_protocol, golden = golden_packets(shared_file("moos-golden/handshake/a.c2s.bin"))
     data = run_pymoos_scenario(db, "golden_a", seconds=2.5)
@@ -256,6 +253,7 @@ def test_handshake_bytes_match_pymoos(db, shared_file):
     assert abs(times[0] - time.time()) < 30      # local (unwarped here) epoch time
 
 
+@pytest.mark.slow
 def test_registrations_go_in_one_packet_behind_timing(db, shared_file):
     _, golden = golden_packets(shared_file("moos-golden/register/a.c2s.bin"))
 
@@ -269,6 +267,7 @@ def test_registrations_go_in_one_packet_behind_timing(db, shared_file):
     assert [without_times(m) for m in packets[1]] == [without_times(m) for m in golden[1]]
 
 
+@pytest.mark.slow
 def test_skew_off_on_the_db_host_but_quiet_clients_keep_it(db):
     """libMOOS turns skew estimation off when the WELCOME names its own host, but only in the
     non-quiet branch: a quiet client adopts the WELCOME skew (moos-protocol.md §6)."""
@@ -294,6 +293,7 @@ def test_skew_off_on_the_db_host_but_quiet_clients_keep_it(db):
         client._set_skew(0.0)
 
 
+@pytest.mark.slow
 def test_notify_bytes_match_pymoos(db, shared_file):
     _, golden = golden_packets(shared_file("moos-golden/notify/a.c2s.bin"))
     calls = json.loads(shared_file("moos-golden/notify/calls.json").read_text())
@@ -329,6 +329,7 @@ SWITCH_CHECK = (
 )
 
 
+@pytest.mark.slow
 def test_auvplume_moos_pymoos_selects_an_importable_pymoos(tmp_path):
     """With AUVPLUME_MOOS=pymoos the package re-exports whatever module ``import pymoos`` finds
     (a stand-in module here: the real one needs libMOOS); without one it warns and falls back."""
@@ -359,6 +360,7 @@ def test_auvplume_moos_pymoos_selects_an_importable_pymoos(tmp_path):
     assert out.stdout.split()[0] == "embedded" and out.stderr == ""
 
 
+@pytest.mark.slow
 def test_extensions_write_what_libmoos_writes(db, shared_file):
     """unregister (both forms) and server_request against moos-golden/cxx_unregister (libMOOS)."""
     _, golden = golden_packets(shared_file("moos-golden/cxx_unregister/unreg.c2s.bin"))
@@ -384,6 +386,7 @@ def test_extensions_write_what_libmoos_writes(db, shared_file):
     assert {"GOLDEN_D", "GOLDEN_W1"} <= {m.name() for m in replies}
 
 
+@pytest.mark.slow
 def test_db_requested_write_delay_batches_notifies(shared_file):
     """As moos-golden/response_throttle: the DB's TIMING echo asks for 200 ms between writes
     (double aux 0.2), and the client sleeps that long after each packet, so notifies bunch up."""

@@ -12,6 +12,8 @@ import pytest
 from auvplume import moos as pymoos
 from auvplume.testing import MoosDB, Watcher, run_process
 
+pytestmark = pytest.mark.slow
+
 if pymoos.backend != "embedded":
     pytest.skip("these tests are about the embedded client", allow_module_level=True)
 

@@ -121,6 +121,7 @@ def loop_thread():
     lt.close()
 
 
+@pytest.mark.slow
 def test_golden_client_streams_get_the_real_replies(shared_dir, loop_thread):
     root = shared_dir / "moos-golden"
     index = json.loads((root / "index.json").read_text())["scenarios"]
@@ -213,12 +214,10 @@ def notify(key, value, source="", **kw) -> Message:
     return Message(MsgType.NOTIFY, DataType.DOUBLE, key, source=source, time=time.time(), double=value, **kw)
 
 
-@pytest.fixture(scope="module")
-def db():
-    with MoosDB(None, "--community", "semantics") as running:
-        yield running
+MOOSDB_ARGS = ("--community", "semantics")   # for the shared ``db`` fixture (tests/conftest.py)
 
 
+@pytest.mark.slow
 def test_current_value_on_register_and_relay_keeps_the_writer_fields(db):
     with Watcher(db.port, name="early_pub") as pub:
         pub.notify("SEM_EARLY", 42.0, time=1234.5)
@@ -232,6 +231,7 @@ def test_current_value_on_register_and_relay_keeps_the_writer_fields(db):
             assert sub.welcome.community == "semantics"
 
 
+@pytest.mark.slow
 def test_interval_drops_writes_in_between_and_reregistering_changes_it(db):
     with Watcher(db.port, name="thr_pub") as pub, Watcher(db.port, name="thr_sub") as sub:
         sub.register("SEM_THR", interval=60.0)
@@ -250,6 +250,7 @@ def test_interval_drops_writes_in_between_and_reregistering_changes_it(db):
         assert [m.double for m in sub.messages("SEM_THR")] == [0.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0]
 
 
+@pytest.mark.slow
 def test_type_is_fixed_at_first_write_and_string_binary_do_not_mix(db):
     with Watcher(db.port, ["SEM_Y*"], name="type_sub") as sub, Watcher(db.port, name="type_pub") as pub:
         time.sleep(0.2)
@@ -266,6 +267,7 @@ def test_type_is_fixed_at_first_write_and_string_binary_do_not_mix(db):
     assert 'Attempting to update var "SEM_YB" which is type B with data type S' in db.output()
 
 
+@pytest.mark.slow
 def test_wildcards_match_writer_and_name_and_unregister_keeps_the_filter(db):
     with Watcher(db.port, name="wc_pub_1") as pub, Watcher(db.port, name="other") as other, \
             Watcher(db.port, name="wc_sub") as sub:
@@ -285,6 +287,7 @@ def test_wildcards_match_writer_and_name_and_unregister_keeps_the_filter(db):
         assert sub.messages("SEM_W_OTHER") == []
 
 
+@pytest.mark.slow
 def test_duplicate_name_is_poisoned_and_the_first_keeps_working(db):
     with Watcher(db.port, ["SEM_DUP"], name="dup") as first:
         with pytest.raises(ConnectionError, match='A client of this name \\("dup"\\) already exists'):
@@ -294,6 +297,7 @@ def test_duplicate_name_is_poisoned_and_the_first_keeps_working(db):
             assert first.wait_for("SEM_DUP").double == 5.0
 
 
+@pytest.mark.slow
 def test_own_writes_echo_back_and_unregister_stops_them(db):
     raw = RawClient(db.port, "self_echo")
     raw.send(Message(MsgType.REGISTER, DataType.DOUBLE, "SEM_SELF", 0, time=time.time(), double=0.0))
@@ -307,6 +311,7 @@ def test_own_writes_echo_back_and_unregister_stops_them(db):
     raw.close()
 
 
+@pytest.mark.slow
 def test_server_requests_all_var_summary_proc_summary(db):
     raw = RawClient(db.port, "asker")
     raw.send(notify("SEM_Q_B", "b", id=0), notify("SEM_Q_A", 1.0, id=1),
@@ -324,6 +329,7 @@ def test_server_requests_all_var_summary_proc_summary(db):
     raw.close()
 
 
+@pytest.mark.slow
 def test_sync_client_gets_null_first_replies_and_no_pushes(db):
     sync = RawClient(db.port, "old_sync", asynchronous=False)
     sync.send(codec.null_message(source="old_sync"))
@@ -340,6 +346,7 @@ def test_sync_client_gets_null_first_replies_and_no_pushes(db):
     sync.close()
 
 
+@pytest.mark.slow
 def test_timing_is_echoed_only_when_first(db):
     raw = RawClient(db.port, "timer")
     raw.send(codec.timing_message(time.time() - 0.25))
@@ -350,6 +357,7 @@ def test_timing_is_echoed_only_when_first(db):
     raw.close()
 
 
+@pytest.mark.slow
 def test_db_variables_and_events(db):
     with Watcher(db.port, ["DB_CLIENTS", "DB_RWSUMMARY", "DB_TIME", "DB_UPTIME", "DB_QOS", "DB_EVENT",
                            "DB_VARSUMMARY"], name="dbvars") as w:
@@ -367,6 +375,7 @@ def test_db_variables_and_events(db):
         w.wait_for("DB_QOS", lambda m: "dbvars=" in m.text, timeout=8)
 
 
+@pytest.mark.slow
 def test_db_clear_resets_values(loop_thread):
     raw = RawClient(loop_thread.start_db().port, "clearer")
     raw.send(notify("SEM_CLR", 1.0, id=0))
@@ -376,6 +385,7 @@ def test_db_clear_resets_values(loop_thread):
     raw.close()
 
 
+@pytest.mark.slow
 def test_response_option_sets_the_consolidation_period_and_warp_scales_the_clock():
     with MoosDB(None, "--response", "slow*:250,other:50", "--warp", "10") as warped:
         slow = RawClient(warped.port, "slow_one")
@@ -390,6 +400,7 @@ def test_response_option_sets_the_consolidation_period_and_warp_scales_the_clock
         fast.close()
 
 
+@pytest.mark.slow
 def test_mission_file_supplies_port_and_community(tmp_path):
     from auvplume.testing import auvplume_command, run_process, wait_for_port
 
@@ -415,6 +426,7 @@ def moos_tool(name: str) -> str:
     return found
 
 
+@pytest.mark.slow
 def test_real_libmoos_clients_work_through_our_db(db, tmp_path):
     from auvplume.testing import run_process
 

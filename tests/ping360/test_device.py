@@ -14,9 +14,7 @@ from auvplume.ping360.device import (CONNECTING, ERROR, READY, TRANSMITTING, Pin
                                      Timeouts, firmware_supports_auto_transmit)
 from auvplume.ping360.messages import decode_ping
 from auvplume.ping360.settings import SectorScan, SonarSettings, in_sector
-
-sim_module = pytest.importorskip("auvplume.ping360.sim")
-Ping360Simulator = sim_module.Ping360Simulator
+from auvplume.ping360.sim import Ping360Simulator
 
 AUTO_FW, LEGACY_FW = "3.3.1", "3.1.1"
 FAST = Timeouts(reply=0.3, max_retries=2, backoff_initial=0.1, backoff_max=0.4, nack_pause=0.1)
@@ -45,6 +43,7 @@ def udp_sim(request):
 
 @pytest.mark.parametrize("udp_sim, message_id", [(AUTO_FW, m.AUTO_DEVICE_DATA),
                                                  (LEGACY_FW, m.DEVICE_DATA)], indirect=["udp_sim"])
+@pytest.mark.slow
 def test_sector_scan_over_udp(udp_sim, message_id):
     device = Ping360Device.udp(*udp_sim.udp_address, settings=SETTINGS, timeouts=FAST)
     assert device.state == "closed"
@@ -77,6 +76,7 @@ def test_sector_scan_over_udp(udp_sim, message_id):
 
 
 @pytest.mark.parametrize("udp_sim", [AUTO_FW, LEGACY_FW], indirect=True)
+@pytest.mark.slow
 def test_run_time_changes(udp_sim):
     device = Ping360Device.udp(*udp_sim.udp_address, settings=SETTINGS, timeouts=FAST)
     device.connect()
@@ -119,6 +119,7 @@ def test_over_a_pty_and_the_port_disappearing(tmp_path, firmware):
 
 
 @pytest.mark.parametrize("firmware", [AUTO_FW, LEGACY_FW])
+@pytest.mark.slow
 def test_silent_device_error_state_and_resume(firmware):
     sim = simulator(udp_port=0, firmware=firmware)
     address = sim.udp_address
@@ -180,6 +181,7 @@ class UdpWire(threading.Thread):
 
 
 @pytest.mark.parametrize("udp_sim", [AUTO_FW, LEGACY_FW], indirect=True)
+@pytest.mark.slow
 def test_bad_checksums_are_counted_and_dropped(udp_sim):
     counter = itertools.count()
     corrupted = []
@@ -210,6 +212,7 @@ def test_bad_checksums_are_counted_and_dropped(udp_sim):
 
 
 @pytest.mark.parametrize("udp_sim", [LEGACY_FW], indirect=True)
+@pytest.mark.slow
 def test_auto_transmit_nacked_by_the_firmware(udp_sim):
     # the firmware claims 3.3.1 but refuses 2602: the driver falls back to 2601 -> 2300
     def claim_new_firmware(data: bytes) -> bytes:
@@ -241,6 +244,7 @@ def test_auto_transmit_nacked_by_the_firmware(udp_sim):
     device.close()
 
 
+@pytest.mark.slow
 def test_backoff_between_attempts_grows_to_the_cap():
     """A device that never answers: probes at growing intervals (a fake clock, no timing)."""
     silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -290,6 +294,7 @@ def test_firmware_rule():
     assert firmware_supports_auto_transmit(4, 0, 0)
 
 
+@pytest.mark.slow
 def test_first_ping_allows_for_the_head_travelling_half_a_turn():
     # real-time simulator: the head starts at 0 and needs ~1.1 s to reach 190
     with Ping360Simulator(udp_port=0, firmware=LEGACY_FW, speedup=1.0, seed=1, log=None) as sim:

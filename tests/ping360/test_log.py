@@ -240,6 +240,7 @@ def test_names_and_timestamps():
     assert decode_ping(encode_ping(make_pings(1)[0])).angle == 395
 
 
+@pytest.mark.slow
 def test_read_command_summarises_a_real_log(shared_file):
     import subprocess
     import sys

@@ -131,6 +131,7 @@ def test_firmware_versions():
 # -- the protocol over UDP ----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_general_requests_are_answered(udp_sim):
     sim, client = udp_sim(firmware="3.3.5")
     info = client.request(m.encode_general_request(m.DEVICE_INFORMATION), m.DEVICE_INFORMATION)
@@ -149,6 +150,7 @@ def test_general_requests_are_answered(udp_sim):
     assert nack["nacked_id"] == m.GENERAL_REQUEST and "1234" in nack["nack_message"].decode()
 
 
+@pytest.mark.slow
 def test_transducer_pings_at_the_requested_angle(udp_sim):
     sim, client = udp_sim()
     for angle in (200, 17, 399):
@@ -166,6 +168,7 @@ def test_transducer_pings_at_the_requested_angle(udp_sim):
     assert sim.stats()["pings"] == 3
 
 
+@pytest.mark.slow
 def test_number_of_samples_and_range_follow_the_request(udp_sim):
     sim, client = udp_sim()
     ping = m.decode_ping(client.request(transducer(200, number_of_samples=600, sample_period=444),
@@ -179,6 +182,7 @@ def scan(start: int, stop: int, num_steps: int, count: int) -> list[int]:
 
 
 @pytest.mark.parametrize("num_steps", [1, 3])
+@pytest.mark.slow
 def test_auto_transmit_sweeps_back_and_forth_across_zero(udp_sim, num_steps):
     sim, client = udp_sim(speedup=200.0)
     client.send(auto_transmit(350, 50, num_steps))
@@ -214,6 +218,7 @@ def test_auto_transmit_sweeps_back_and_forth_across_zero(udp_sim, num_steps):
     assert not [f for f in client.frames if m.frame_message_id(f) == m.AUTO_DEVICE_DATA]
 
 
+@pytest.mark.slow
 def test_transducer_interrupts_auto_transmit(udp_sim):
     sim, client = udp_sim(speedup=200.0)
     client.send(auto_transmit(0, 399, 1))
@@ -226,6 +231,7 @@ def test_transducer_interrupts_auto_transmit(udp_sim):
     assert not [f for f in client.frames if m.frame_message_id(f) == m.AUTO_DEVICE_DATA]
 
 
+@pytest.mark.slow
 def test_requests_during_auto_transmit_are_answered_and_the_scan_goes_on(udp_sim):
     sim, client = udp_sim(speedup=200.0)
     client.send(auto_transmit(100, 300, 1))
@@ -238,6 +244,7 @@ def test_requests_during_auto_transmit_are_answered_and_the_scan_goes_on(udp_sim
     assert all(b - a == 1 for a, b in zip(angles, angles[1:]))
 
 
+@pytest.mark.slow
 def test_reset_stops_the_scan_without_reply(udp_sim):
     sim, client = udp_sim(speedup=200.0)
     client.send(auto_transmit(100, 300, 1))
@@ -253,6 +260,7 @@ def test_reset_stops_the_scan_without_reply(udp_sim):
                 if m.frame_message_id(f) in (m.AUTO_DEVICE_DATA, m.ACK, m.NACK)]
 
 
+@pytest.mark.slow
 def test_legacy_firmware_nacks_auto_transmit_and_motor_off(udp_sim):
     sim, client = udp_sim(firmware="3.1.1")
     version = m.decode_message(
@@ -266,6 +274,7 @@ def test_legacy_firmware_nacks_auto_transmit_and_motor_off(udp_sim):
     assert m.decode_ping(client.request(transducer(210), m.DEVICE_DATA)).angle == 210
 
 
+@pytest.mark.slow
 def test_unknown_and_out_of_range_requests_get_nack(udp_sim):
     sim, client = udp_sim()
     unknown = m.build_frame(1234, b"\x01\x02")
@@ -281,6 +290,7 @@ def test_unknown_and_out_of_range_requests_get_nack(udp_sim):
     assert sim.stats()["nacks"] == 7
 
 
+@pytest.mark.slow
 def test_garbage_is_skipped_and_the_device_keeps_answering(udp_sim):
     sim, client = udp_sim()
     good = m.encode_general_request(m.DEVICE_INFORMATION)
@@ -299,6 +309,7 @@ def test_garbage_is_skipped_and_the_device_keeps_answering(udp_sim):
     assert stats["pings"] == 0 and stats["requests"] == 1
 
 
+@pytest.mark.slow
 def test_brping_driver_talks_to_the_udp_device(udp_sim):
     from brping import Ping360
 
@@ -320,6 +331,7 @@ def test_brping_driver_talks_to_the_udp_device(udp_sim):
         device.iodev.close()
 
 
+@pytest.mark.slow
 def test_same_seed_same_pings(udp_sim):
     replies = []
     for _ in range(2):
@@ -336,6 +348,7 @@ def test_same_seed_same_pings(udp_sim):
     (90.0, (3.0, -17.0), 300),   # east-bound, plume to starboard (south)
     (180.0, (17.0, -3.0), 100),  # south-bound, plume to port (east)
 ])
+@pytest.mark.slow
 def test_plume_shows_at_its_device_angle_and_range(udp_sim, heading, plume_xy, angle):
     scene = Scene(plumes=[Plume(*plume_xy, radius=1.5, density=0.8)], seed=3,
                   noise_line_probability=0.0)
@@ -351,6 +364,7 @@ def test_plume_shows_at_its_device_angle_and_range(udp_sim, heading, plume_xy, a
         assert (beam.data[band] > threshold).mean() < 0.1
 
 
+@pytest.mark.slow
 def test_detector_places_the_simulated_plume(udp_sim):
     """End to end: auto-transmit frames off the wire into auvplume.detection."""
     from auvplume.detection import Detector, DetectorConfig, NavState
@@ -376,6 +390,7 @@ def test_detector_places_the_simulated_plume(udp_sim):
     assert abs(found.device_angle - 300) <= 2
 
 
+@pytest.mark.slow
 def test_scripted_track_moves_the_plume_through_the_beam(udp_sim):
     # driving north at 1 m/s (simulated) towards a plume 40 m ahead: its range shrinks
     scene = Scene(plumes=[Plume(0.0, 43.0, radius=1.0, density=0.9)], seed=3, speckle=0.0,
@@ -480,6 +495,7 @@ def test_pty_link_refuses_to_replace_a_file(tmp_path):
 # -- command line ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_cli_serves_udp_and_exits_by_itself(tmp_path):
     scene = tmp_path / "scene.json"
     scene.write_text(json.dumps({"plumes": [{"x": 0, "y": 20, "radius": 2}],
@@ -507,6 +523,7 @@ def test_cli_serves_udp_and_exits_by_itself(tmp_path):
             proc.wait()
 
 
+@pytest.mark.slow
 def test_cli_duration_ends_the_process():
     proc = subprocess.run([sys.executable, "-m", "auvplume.ping360.sim", "--pty", "--duration",
                            "0.5"], capture_output=True, text=True, timeout=30)
@@ -539,6 +556,7 @@ def test_cli_print_scene_is_a_loadable_scene_file(tmp_path, capsys):
 NAV = dict(NAV_X=100.0, NAV_Y=80.0, NAV_HEADING=0.0, NAV_DEPTH=20.0)
 
 
+@pytest.mark.slow
 def test_pose_from_moosdb():
     from auvplume.ping360.sim import MoosPose
     from auvplume.testing import MoosDB, Watcher
@@ -560,6 +578,7 @@ def test_pose_from_moosdb():
             publisher.close()
 
 
+@pytest.mark.slow
 def test_cli_takes_the_pose_from_a_moosdb(tmp_path):
     from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
 

@@ -259,6 +259,7 @@ def test_config_is_checked(field, value):
         SourceConfig(**{field: value})
 
 
+@pytest.mark.long   # many fits over many seeds: -m long
 def test_the_90_percent_radius_holds_the_seep_about_nine_times_in_ten():
     """On the model's own fields (random seep, current, shape and strength) the published radius
     is honest: neither a point nor the whole map."""

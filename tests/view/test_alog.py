@@ -12,7 +12,7 @@ import pytest
 from auvplume.testing import auvplume_command, run_process
 from auvplume.view.scripted import DETECTION, MODE
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
 
 def _wait_for_text(path_glob, folder, text: str, timeout: float, poke=lambda: None) -> None:

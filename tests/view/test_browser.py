@@ -12,7 +12,7 @@ import pytest
 
 from auvplume.view.scripted import DETECTION, MODE, SAMPLE, SONAR_PREFIX, SURVEY
 
-pytestmark = pytest.mark.timeout(180)
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
 
 def screen_position(driver, selector: str) -> dict:

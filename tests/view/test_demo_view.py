@@ -10,7 +10,7 @@ import pytest
 
 from auvplume.testing import auvplume_command, run_process
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(420)]
+pytestmark = [pytest.mark.slow, pytest.mark.long, pytest.mark.timeout(420)]   # the whole demo: -m long
 
 
 def test_demo_view_shows_the_whole_mission(browser, wait_until, tmp_path):

@@ -126,6 +126,7 @@ def test_every_c54_publication_is_declared():
     assert c54 <= declared
 
 
+@pytest.mark.slow
 def test_unknown_parameter_is_a_config_warning_naming_the_key_and_the_file(tmp_path):
     """One policy for every app (MOOS-IvP's reportUnhandledConfigWarning): a key no parameter
     names is reported in the appcast and on stderr with its file and line; the app runs."""
@@ -179,6 +180,7 @@ def offline_sweeps(frames, **config) -> list:
     return results
 
 
+@pytest.mark.slow
 def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
     frames = log_frames(shared_file("data/ping360/duke_robosub/SampleTylerData.bin"))
     expected = offline_sweeps(frames, block_width_m=0.25, min_fill_percent=30.0, noise_range_m=1.0,
@@ -266,6 +268,7 @@ def publish_ping(client: Watcher, pose: Pose, frame: bytes, prefix: str = "SONAR
     client.notify(f"{prefix}_PING_DATA", frame)
 
 
+@pytest.mark.slow
 def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     scene = Scene(plumes=[PLUME], seed=7)
     scan = SectorScan(150, 250, 1)
@@ -331,6 +334,7 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     assert (root / "track_detections.png").stat().st_size > 1000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("firmware, prefix", [("3.3.1", "SONAR"), ("3.1.1", "PING360")])
 def test_simulator_recordings_place_the_plume(tmp_path, repo_dir, firmware, prefix):
     """iPing360Device's recordings of the simulator (2301 and 2300 pings, sector 190-210 in
@@ -355,6 +359,7 @@ def test_simulator_recordings_place_the_plume(tmp_path, repo_dir, firmware, pref
         x, y, r = (float(v) for v in listed.split(":")[0].split(","))
         assert math.hypot(x - 0.0, y - 20.0) < 0.5 and 2.0 < r < 4.5, lists
 
+@pytest.mark.slow
 def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(tmp_path):
     scene = Scene(plumes=[PLUME], seed=3)
     pings = list(sim_pings(scene, vehicle_poses(3), [150, 151, 152]))
@@ -386,6 +391,7 @@ def test_malformed_ping_is_a_processing_error_and_the_next_good_ping_clears_it(t
     assert "checksum" in log and "pings carry 300 samples" in log and "Traceback" not in log, log
 
 
+@pytest.mark.slow
 def test_timeout_when_pings_stop_while_active(tmp_path):
     scene = Scene(plumes=[PLUME], seed=4)
     pings = list(sim_pings(scene, vehicle_poses(2), [150, 151]))
@@ -410,6 +416,7 @@ def test_timeout_when_pings_stop_while_active(tmp_path):
         assert app.alive()
 
 
+@pytest.mark.slow
 def test_mail_keeps_flowing_while_a_sweep_is_clustered(tmp_path):
     """A slow sweep (DBSCAN on a fine grid: seconds) must not hold up the pings of the next one.
 
@@ -500,6 +507,7 @@ def replay_into_detector(tmp_path: Path, alog: Path, count: int) -> list[str]:
     return published
 
 
+@pytest.mark.slow
 def test_replayed_log_gives_the_offline_detections(tmp_path):
     alog = record_sim_run(tmp_path)
     expected = offline_from_alog(alog)
@@ -507,6 +515,7 @@ def test_replayed_log_gives_the_offline_detections(tmp_path):
     assert replay_into_detector(tmp_path, alog, len(expected)) == expected
 
 
+@pytest.mark.slow
 def test_live_sonar_run_logged_and_replayed(tmp_path):
     """iPing360Device driving the simulator over UDP, all logged by `auvplume log`; the log
     replayed into pPlumeDetector gives the detections of `auvplume detect` over the same pings,
@@ -568,6 +577,7 @@ def test_live_sonar_run_logged_and_replayed(tmp_path):
                                               abs=0.006)
 
 
+@pytest.mark.slow
 def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
     scene = Scene(plumes=[PLUME], seed=9)
     scan = SectorScan(150, 250, 1)
@@ -599,6 +609,7 @@ def test_db_restart_keeps_the_configuration_and_the_detections_coming(tmp_path):
     assert math.hypot(x - PLUME.x, y - PLUME.y) < 0.5
 
 
+@pytest.mark.slow
 def test_interface_and_example_are_printed_from_the_tables(tmp_path):
     with run_process(APP + ["--interface"], log_path=tmp_path / "interface.log") as proc:
         assert proc.wait(30) == 0
@@ -612,6 +623,7 @@ def test_interface_and_example_are_printed_from_the_tables(tmp_path):
         assert f"  {param.name} =" in example
 
 
+@pytest.mark.slow
 def test_the_example_mission_runs(tmp_path, repo_dir):
     example = repo_dir / "apps" / "pPlumeDetector" / "example.moos"
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, \
@@ -649,6 +661,7 @@ def active_detector(tmp_path_factory):
         yield client, app, iter(pings)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,value", BAD_MAIL, ids=[f"{n}={v}" for n, v in BAD_MAIL])
 def test_unusable_mail_is_a_processing_error_naming_the_variable(active_detector, name, value):
     client, app, pings = active_detector
@@ -662,6 +675,7 @@ def test_unusable_mail_is_a_processing_error_naming_the_variable(active_detector
     assert client.latest("PLUME_DETECTOR_STATE_STRING").payload == b"ACTIVE"
 
 
+@pytest.mark.slow
 def test_after_unusable_mail_the_last_good_values_still_find_the_plume(active_detector):
     client, app, pings = active_detector
     for pose, frame in pings:

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from auvplume.testing import MoosDB, Watcher, run_process
+from auvplume.testing import MoosDB, Watcher, run_process, write_mission
 
 OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
            "SAMPLE_WAYPOINT_UNCERTAINTY", "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
@@ -21,13 +21,8 @@ BACKGROUND, NOISE = 1.0, 0.15
 POLYGON = re.compile(r"^polygon = (-?[\d.]+),(-?[\d.]+) : (-?[\d.]+),(-?[\d.]+)$")
 
 
-def write_mission(path, port, log_dir):
-    path.write_text(
-        f"ServerHost = 127.0.0.1\nServerPort = {port}\nCommunity = test\n\n"
-        "ProcessConfig = pProbMapper\n{\n  AppTick = 10\n  CommsTick = 10\n"
-        f"  cell_size = {CELL}\n  log_dir = {log_dir}\n}}\n"
-    )
-    return path
+def mapper_mission(path, port, log_dir):
+    return write_mission(path, port, "pProbMapper", {"cell_size": CELL, "log_dir": log_dir})
 
 
 class Vehicle:
@@ -54,7 +49,7 @@ class Vehicle:
 def mapper(tmp_path):
     log_dir = tmp_path / "maps" / "new"  # created by the app
     with MoosDB() as db:
-        mission = write_mission(tmp_path / "mapper.moos", db.port, log_dir)
+        mission = mapper_mission(tmp_path / "mapper.moos", db.port, log_dir)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission]
             with run_process(cmd, log_path=tmp_path / "pProbMapper.log") as app:
@@ -89,6 +84,7 @@ def polygon_point(text):
     return x1, y1
 
 
+@pytest.mark.slow
 def test_survey_waypoint_at_the_highest_search_reading(mapper):
     vehicle, w, app, _ = mapper
     rng = np.random.default_rng(0)
@@ -112,6 +108,7 @@ def test_survey_waypoint_at_the_highest_search_reading(mapper):
     assert w.messages("RETURN_REQ") == []
 
 
+@pytest.mark.slow
 def test_no_reading_means_return(mapper):
     vehicle, w, app, _ = mapper
     vehicle.read(5.0, 5.0, 3.0)  # no phase active
@@ -120,6 +117,7 @@ def test_no_reading_means_return(mapper):
     assert w.messages("SURVEY_UPDATES") == [] and w.messages("SURVEY_REQ") == []
 
 
+@pytest.mark.slow
 def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     vehicle, w, app, log_dir = mapper
     rng = np.random.default_rng(1)
@@ -170,6 +168,7 @@ def _plume_survey(vehicle, excess, rng):
     vehicle.flag("SURVEY_ACTIVE", "false")
 
 
+@pytest.mark.slow
 def test_the_sonar_target_sharpens_the_sample_waypoint(mapper):
     """A seep the PAH alone places within metres: the acoustic target (recorded while the search
     or survey is active) pins it, and the uncertainty shrinks to the sonar's."""
@@ -195,6 +194,7 @@ def test_the_sonar_target_sharpens_the_sample_waypoint(mapper):
     assert "entry 2 'bad,entry'" in cast.text
 
 
+@pytest.mark.slow
 def test_a_sonar_target_without_pah_is_never_sampled(mapper):
     vehicle, w, app, _ = mapper
     rng = np.random.default_rng(4)
@@ -209,6 +209,7 @@ def test_a_sonar_target_without_pah_is_never_sampled(mapper):
     assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_WAYPOINT_UNCERTAINTY") == []
 
 
+@pytest.mark.slow
 def test_flat_field_sends_the_vehicle_home(mapper):
     vehicle, w, app, log_dir = mapper
     rng = np.random.default_rng(2)
@@ -249,6 +250,7 @@ def test_readme_tables_and_example_match_the_code(repo_dir):
     assert keys == documented - {"log_dir", "current_towards"}
 
 
+@pytest.mark.slow
 def test_bad_configuration_stops_with_a_clear_error(tmp_path):
     mission = tmp_path / "bad.moos"
     mission.write_text("ServerPort = 9\nCommunity = t\nProcessConfig = pProbMapper\n{\n  cell_size = -2\n}\n")

@@ -4,6 +4,11 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
+# two runs of the benchmark (minutes): with the long cases, outside the default run
+pytestmark = [pytest.mark.slow, pytest.mark.long]
+
 METHODS = ("cell map (baseline)", "PAH-only source", "fused PAH + sonar")
 
 

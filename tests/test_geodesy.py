@@ -21,3 +21,17 @@ def test_round_trip_and_distance(x, y):
     assert GRID.to_local(lat, lon) == pytest.approx((x, y), abs=1e-6)
     _, _, distance = Geod(ellps="WGS84").inv(-70.077, 71.376, lon, lat)
     assert distance == pytest.approx((x * x + y * y) ** 0.5, rel=1e-3)
+
+
+def test_fix_pairer_pairs_halves_within_the_window_and_rounds():
+    from auvplume.geodesy import FixPairer
+
+    grid = LocalGrid(71.37635, -70.07686)
+    lat, lon = grid.to_latlon(12.3456, -7.8912)
+    pairer = FixPairer(grid, pair_window=0.5, decimals=2)
+    assert pairer.add("lat", lat, 100.0) is None
+    assert pairer.add("lon", lon, 101.0) is None          # 1 s apart: not one fix
+    assert pairer.add("lat", lat, 101.2) == (12.35, -7.89, 101.2)
+    assert pairer.add("lon", lon, 102.0) is None          # the pair was used up
+    with pytest.raises(ValueError, match="FixPairer.decimals"):
+        FixPairer(grid, decimals=12)

@@ -10,20 +10,19 @@ origin, as it does for pPlumeDetector.
 """
 from __future__ import annotations
 
-from auvplume.geodesy import LocalGrid
-from auvplume.moos.app import MOOSApp, Param, Var, on_number, run_app
+from auvplume.geodesy import FixPairer, LocalGrid
+from auvplume.moos.app import MOOSApp, Var, on_number, run_app
+from auvplume.moos.interface import params_from
 from auvplume.moos.mission import ConfigError
+
+PAIRING = {"pair_window": "pair_window", "decimals": "decimals"}   # key -> FixPairer field
 
 
 class NavXY(MOOSApp):
     NAME = "pNavXY"
     SUMMARY = "Publishes NAV_X/NAV_Y in the mission's local frame from NAV_LAT/NAV_LONG"
 
-    PARAMETERS = [
-        Param("pair_window", "double", 0.5,
-              "A NAV_LAT and a NAV_LONG at most this many seconds apart are one fix, s", lo=0.0),
-        Param("decimals", "int", 3, "Decimals of NAV_X/NAV_Y, m", lo=0, hi=9),
-    ]
+    PARAMETERS = params_from(FixPairer, PAIRING)
 
     SUBSCRIBES = [
         Var("NAV_LAT", "double", "Vehicle latitude, degrees (-90..90)"),
@@ -42,10 +41,7 @@ class NavXY(MOOSApp):
         if grid is None:
             raise ConfigError(f"{self.NAME} needs the LatOrigin and LongOrigin globals ({mission.path})")
         self.origin = [grid.lat_origin, grid.long_origin]
-        self.grid = grid
-        self.pair_window = self.param("pair_window")
-        self.decimals = self.param("decimals")
-        self.fix: dict[str, tuple[float, float]] = {}   # "lat"/"lon" -> (value, time)
+        self.pairer = FixPairer(grid, **{name: self.param(key) for key, name in PAIRING.items()})
         self.fixes = 0
         self.last = None
 
@@ -59,20 +55,15 @@ class NavXY(MOOSApp):
 
     def _set_origin(self, index: int, value: float) -> None:
         self.origin[index] = value
-        self.grid = LocalGrid(*self.origin)
+        self.pairer.grid = LocalGrid(*self.origin)
 
-    def _on_fix(self, field: str, value: float, time: float) -> None:
-        self.fix[field] = (value, time)
-        if len(self.fix) < 2:
+    def _on_fix(self, which: str, value: float, time: float) -> None:
+        fix = self.pairer.add(which, value, time)
+        if fix is None:
             return
-        (lat, lat_time), (lon, lon_time) = self.fix["lat"], self.fix["lon"]
-        if abs(lat_time - lon_time) > self.pair_window:
-            return  # wait for the other half of this fix
-        self.fix.clear()
-        x, y = self.grid.to_local(lat, lon)
-        stamp = max(lat_time, lon_time)
-        self.notify("NAV_X", round(float(x), self.decimals), stamp)
-        self.notify("NAV_Y", round(float(y), self.decimals), stamp)
+        x, y, stamp = fix
+        self.notify("NAV_X", x, stamp)
+        self.notify("NAV_Y", y, stamp)
         self.fixes += 1
         self.last = (x, y)
 

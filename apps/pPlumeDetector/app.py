@@ -68,7 +68,9 @@ class PlumeDetector(MOOSApp):
               "confirmed once seen in confirm_hits of the last confirm_window sweeps", lo=1, hi=100),
         Param("confirm_window", "int", TRACKING.window, "Sweeps the confirmation looks back over", lo=1, hi=100),
         Param("confirm_gate", "double", TRACKING.gate_m, "A cluster joins a plume seen before when "
-              "within this distance of its refined centre, m", lo=0.01),
+              f"within this distance of its refined centre, m, plus {TRACKING.gate_radius_fraction:g} x "
+              f"the cluster's radius and {TRACKING.gate_range_fraction:g} x its range from the sonar "
+              "(a wide or distant plume's centre scatters more)", lo=0.01),
     ]
 
     SUBSCRIBES = [
@@ -140,7 +142,11 @@ class PlumeDetector(MOOSApp):
         except ValueError as exc:
             raise ConfigError(f"parameters confirm_hits/confirm_window: {exc} ({config.source})") from None
         # Its waits are for mail in transit, which a time warp does not speed up: wall seconds.
-        self.pipeline = SweepPipeline(self.detector_config, clock=time.monotonic, confirmation=confirmation)
+        # A MOOSDB hands a registering app the last ping and nav, maybe minutes old: sweeps are
+        # built only from mail stamped after start-up.
+        self.pipeline = SweepPipeline(self.detector_config, clock=time.monotonic, confirmation=confirmation,
+                                      not_before=pymoos.time())
+        self._cut_sweeps = 0
         if mission is not None:  # the LatOrigin/LongOrigin globals, until LAT_ORIGIN/LONG_ORIGIN mail
             self.pipeline.set_origin(mission.lat_origin, mission.long_origin)
         self.num_samples: int | None = None
@@ -236,6 +242,9 @@ class PlumeDetector(MOOSApp):
         for finished in self.pipeline.poll():
             self.notify("PLUME_DETECTOR_NUM_SCANS", finished.scan)
             self.worker.submit(finished)
+        if self.pipeline.cut_sweeps != self._cut_sweeps:
+            self._cut_sweeps = self.pipeline.cut_sweeps
+            self.report_event(self.pipeline.last_cut)
 
     # -- state and status ----------------------------------------------------------------------
 
@@ -350,6 +359,8 @@ class PlumeDetector(MOOSApp):
             f"Nav: x={nav.x:.1f} y={nav.y:.1f} hdg={nav.heading:.1f}"
             + ("" if pipeline.nav.newest_time() > -math.inf else " (no nav received yet)")
             + (f"   Player batches reordered: {pipeline.order.reordered_batches}" if pipeline.order.player else ""),
+            f"Sweeps cut at a nav jump: {pipeline.cut_sweeps}   Pings and nav stamped "
+            f"before start-up, ignored: {pipeline.stale_entries}",
             f"Products: {self.products.root}",
             "",
             "Clusters of the last scan (largest first):",
@@ -357,8 +368,9 @@ class PlumeDetector(MOOSApp):
         lines += [f"  {i}: x={c.x_m:.2f} y={c.y_m:.2f} r={c.radius_m:.2f}"
                   for i, c in enumerate(self.last_clusters, 1)] or ["  none"]
         tracking = pipeline.tracker.config
-        lines += ["", f"Confirmed plumes ({tracking.confirm_hits} of {tracking.window} sweeps, "
-                      f"gate {tracking.gate_m:g} m):"]
+        lines += ["", f"Confirmed plumes ({tracking.confirm_hits} of {tracking.window} sweeps, gate "
+                      f"{tracking.gate_m:g} m + {tracking.gate_radius_fraction:g} x radius + "
+                      f"{tracking.gate_range_fraction:g} x range):"]
         lines += [f"  {p.track_id}: x={p.x:.2f} y={p.y:.2f} r={p.radius:.2f} sightings={p.sightings} "
                   f"+-{p.uncertainty_m:.2f} m" for p in pipeline.tracker.confirmed] or ["  none"]
         return "\n".join(lines)

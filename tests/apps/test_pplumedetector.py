@@ -684,3 +684,100 @@ def test_after_unusable_mail_the_last_good_values_still_find_the_plume(active_de
     x, y, _ = (float(v) for v in lists[-1].split(":")[0].split(","))
     assert math.hypot(x - PLUME.x, y - PLUME.y) < 0.5, lists
     assert "Traceback" not in app.output()
+
+
+# --------------------------------------------------------------------------------------------
+# nav jumps and restarts (issue 21)
+
+JUMP_STOPS = [(0.0, 0.0), (120.0, 60.0), (-60.0, 330.0)]   # jumps of 134 and 324 m
+
+
+def jump_pings(scene: Scene, stops, changes, count: int, start_time: float):
+    """``count`` (time, pose, frame) of a vehicle creeping north-north-east that is moved to the
+    next of ``stops`` at the ping indices in ``changes``; one time for each ping and its nav."""
+    scan = SectorScan(150, 250, 1)
+    poses = vehicle_poses(count)
+    out = []
+    for i, (pose, angle) in enumerate(zip(poses, (next(scan) for _ in poses))):
+        dx, dy = stops[sum(i >= c for c in changes)]
+        moved = Pose(pose.x + dx, pose.y + dy, pose.heading, pose.depth)
+        ((_, frame),) = sim_pings(scene, [moved], [angle])
+        out.append((start_time + 0.01 * i, moved, frame))
+    return out
+
+
+def publish_at(client: Watcher, t: float, pose: Pose, frame: bytes) -> None:
+    """A ping and the nav of that moment, all stamped with one MOOS time."""
+    for name, value in (("NAV_X", pose.x), ("NAV_Y", pose.y), ("NAV_HEADING", pose.heading)):
+        client.notify(name, value, time=t)
+    client.notify("SONAR_PING_DATA", frame, time=t)
+
+
+def published_clusters(client: Watcher) -> list[tuple[float, float]]:
+    return [tuple(map(float, c.split(",")[:2])) for m in client.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")
+            for c in text(m).split(":") if c]
+
+
+def appcast(client: Watcher, wanted: str) -> str:
+    client.register("APPCAST")
+    client.notify("APPCAST_REQ", "node=all,app=all,duration=3.0,key=test,thresh=any")
+    return text(client.wait_for("APPCAST", lambda m: wanted in text(m), since=len(client.mail), timeout=30))
+
+
+@pytest.mark.slow
+def test_nav_jumps_between_and_within_sweeps_never_place_a_cluster_at_the_old_position(tmp_path):
+    plumes = [Plume(PLUME.x + dx, PLUME.y + dy, PLUME.radius, PLUME.density) for dx, dy in JUMP_STOPS]
+    scene = Scene(plumes=plumes, seed=11)
+    # sweeps are pings 0-100, 101-200, 201-300 ...: the first jump is in the middle of the third
+    # sweep (which is dropped, and said so), the second between the sixth and the seventh
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client, start(tmp_path, db, save_images="false") as app:
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
+        configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+        client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
+        for t, pose, frame in jump_pings(scene, JUMP_STOPS, [250, 601], 701, client.moos_time()):
+            publish_at(client, t, pose, frame)
+        wait_for_scans(client, 6, timeout=90)   # 7 sweeps end, one straddles a jump
+        report = appcast(client, "Sweeps cut at a nav jump: 1")
+        assert "straddled a nav jump of 120.0 m" in report and "dropped" in report
+        assert app.alive()
+    clusters = published_clusters(client)
+    nearest = [min(range(3), key=lambda k: math.dist(c, (plumes[k].x, plumes[k].y))) for c in clusters]
+    errors = [math.dist(c, (plumes[k].x, plumes[k].y)) for c, k in zip(clusters, nearest)]
+    assert max(errors) < 0.5, (clusters, report)
+    assert set(nearest) == {0, 1, 2}   # each stop's plume found at its own place
+    assert "Traceback" not in (tmp_path / "app.log").read_text()
+
+
+@pytest.mark.slow
+def test_a_restarted_detector_ignores_the_stale_ping_and_nav_the_db_hands_it(tmp_path):
+    plumes = [Plume(PLUME.x + dx, PLUME.y + dy, PLUME.radius, PLUME.density) for dx, dy in JUMP_STOPS[:2]]
+    scene = Scene(plumes=plumes, seed=12)
+    with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client:
+        with start(tmp_path, db, save_images="false") as first:
+            client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
+            configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
+            client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
+            before = jump_pings(scene, JUMP_STOPS[:1], [], 201, client.moos_time())
+            for t, pose, frame in before:
+                publish_at(client, t, pose, frame)
+            wait_for_scans(client, 2)
+            first.stop(grace=20)
+        heard = len(client.messages("PLUME_DETECTOR_TOTAL_PROCESSING_TIME_SECS"))
+        # the vehicle goes on 134 m away while the detector restarts; the DB still holds the
+        # last ping and nav of the old place (and the sonar settings, which stay good)
+        with start(tmp_path, db, save_images="false") as second:
+            client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE",
+                            since=len(client.mail), timeout=STARTUP)
+            after = jump_pings(scene, JUMP_STOPS[1:], [], 301, client.moos_time() + 1.0)
+            for t, pose, frame in after:
+                publish_at(client, t, pose, frame)
+            wait_for_scans(client, heard + 2)
+            # the three nav values at least (the ping too, unless it came before the settings)
+            report = appcast(client, "Scans: 3")
+            assert int(report.split("before start-up, ignored: ")[1].split("!@")[0]) >= 3, report
+            assert second.alive()
+    clusters = published_clusters(client)
+    errors = [min(math.dist(c, (p.x, p.y)) for p in plumes) for c in clusters]
+    assert max(errors) < 0.5, (clusters, report)
+    assert any(math.dist(c, (plumes[1].x, plumes[1].y)) < 0.5 for c in clusters)
+    assert "Cut at a nav jump: 0" in report.replace("Sweeps cut", "Cut")

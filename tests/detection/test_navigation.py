@@ -39,3 +39,21 @@ def test_out_of_order_samples_and_trimming():
     assert nav.at(0.0).x == 100.0  # samples more than max_age old are gone
     assert nav.newest_time() == 10.0  # fields never received do not hold it back
     assert NavHistory().newest_time() == float("-inf")
+
+
+def test_a_position_jump_is_not_interpolated_and_is_listed_for_the_sweeps_it_straddles():
+    # 1.5 m/s at 10 Hz, then a GPS fix 120 m east between 2.0 and 2.1 s
+    samples = [(0.1 * k, 0.15 * k + (120.0 if k > 20 else 0.0), 5.0, 90.0) for k in range(40)]
+    nav = history(samples)
+    assert nav.at(2.05).x == pytest.approx(3.0)            # the nav before the jump holds
+    assert nav.at(2.15).x == pytest.approx(120.0 + 3.225)  # motion after it is interpolated again
+    assert nav.at(1.05).x == pytest.approx(1.575)
+    (jump,) = nav.jumps_between(1.0, 3.0)
+    assert jump[:2] == pytest.approx((2.0, 2.1)) and jump[2] == pytest.approx(120.15)
+    assert nav.jumps_between(0.0, 2.0) == [] and nav.jumps_between(2.1, 4.0) == []
+
+
+def test_fast_motion_and_a_slow_nav_rate_are_not_jumps():
+    nav = history([(0.0, 0.0, 0.0, 0.0), (1.0, 3.0, 0.0, 0.0), (11.0, 33.0, 0.0, 0.0)])  # 3 m/s, a 10 s gap
+    assert nav.jumps_between(-1.0, 20.0) == []
+    assert nav.at(6.0).x == pytest.approx(18.0)

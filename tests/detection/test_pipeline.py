@@ -276,3 +276,46 @@ def test_settings_rebuild_the_detector_and_2301_pings_set_the_sector():
     assert not pipeline.active
     pipeline.set_sonar("TRANSMIT_ENABLE", 1)
     assert pipeline.active
+
+
+def _still_pipeline(**kwargs):
+    from types import SimpleNamespace
+
+    pipeline = SweepPipeline(DetectorConfig(range_m=5.0), **kwargs)
+    pipeline.set_sonar("START_ANGLE_GRADS", 150)
+    pipeline.set_sonar("STOP_ANGLE_GRADS", 250)
+    pipeline.set_sonar("TRANSMIT_ENABLE", 1)
+    ping = lambda angle: SimpleNamespace(angle=angle, data=np.zeros(100, np.uint8), sample_period=0)
+    return pipeline, ping
+
+
+def _feed(pipeline, ping, angles, t0, x_of):
+    for step, angle in enumerate(angles):
+        t = t0 + 0.1 * step
+        for field, value in (("x", x_of(step)), ("y", 0.0), ("heading", 0.0)):
+            pipeline.add_nav(field, value, t)
+        pipeline.add_ping(ping(angle), t)
+
+
+def test_mail_stamped_before_not_before_is_not_used_for_sweeps():
+    pipeline, ping = _still_pipeline(not_before=100.0)
+    _feed(pipeline, ping, range(150, 200), 50.0, lambda step: 500.0)   # the DB's stale values
+    _feed(pipeline, ping, range(150, 251), 100.0, lambda step: 0.0)
+    (finished,) = pipeline.poll() + pipeline.flush()
+    assert pipeline.stale_entries == 50 * 4
+    assert finished.sweep.angles == tuple(range(150, 251))
+    assert np.all(finished.sweep.nav[150:251, 0] == 0.0)
+
+
+@pytest.mark.parametrize("jump_at, kept", [(50, None), (98, tuple(range(150, 248)))])
+def test_a_sweep_straddling_a_nav_jump_is_dropped_or_loses_only_its_few_beams_past_it(jump_at, kept):
+    pipeline, ping = _still_pipeline()
+    _feed(pipeline, ping, range(150, 251), 0.0, lambda step: 200.0 if step >= jump_at else 0.0)
+    finished = pipeline.poll() + pipeline.flush()
+    assert pipeline.cut_sweeps == 1 and "straddled a nav jump of 200.0 m" in pipeline.last_cut
+    if kept is None:
+        assert finished == [] and pipeline.dropped_sweeps == 1
+    else:
+        (sweep,) = [f.sweep for f in finished]
+        assert sweep.angles == kept and not sweep.complete and not sweep.present[248:251].any()
+        assert np.all(sweep.nav[list(kept), 0] == 0.0)

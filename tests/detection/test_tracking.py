@@ -1,4 +1,4 @@
-"""Cross-sweep confirmation: N of M sweeps, association gates, refined centres, dropping."""
+"""Cross-sweep confirmation: N of M sweeps, association gates, drift, refined centres, dropping."""
 from __future__ import annotations
 
 import math
@@ -9,6 +9,13 @@ import pytest
 from auvplume.detection import Cluster
 from auvplume.detection.tracking import (ConfirmedPlume, PlumeTracker, TrackerConfig,
                                          confirmed_list)
+
+# the gate of the earlier default: a fixed distance
+FIXED_GATE = dict(gate_radius_fraction=0.0, gate_range_fraction=0.0)
+# four consecutive sweeps of the simulated mission's seep (true centre 70, 8; radius 3 m) as
+# pPlumeDetector published them while the vehicle passed it (auvplume demo, seed 1): the centre
+# of what one sweep sees of a wide plume moves about by metres
+DEMO_SEEP = [(69.90, 7.89, 4.36), (70.21, 7.88, 3.98), (71.18, 6.82, 4.09), (71.47, 6.80, 3.43)]
 
 
 def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
@@ -30,7 +37,7 @@ def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
 
 
 def test_things_that_move_more_than_the_gate_between_sweeps_are_never_confirmed():
-    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.5))
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.5, **FIXED_GATE))
     for scan in range(20):   # a fish school swimming 2 m per sweep
         assert tracker.update([(2.0 * scan, 5.0, 1.0)]) == []
     assert len(tracker.tracks) <= 2  # old tracks that can no longer be confirmed are dropped
@@ -53,7 +60,7 @@ def test_speckle_that_comes_back_too_late_starts_afresh():
 
 
 def test_a_split_plume_is_one_sighting_and_clusters_beyond_the_gate_are_another_track():
-    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.0))
+    tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3, gate_m=1.0, **FIXED_GATE))
     tracker.update([(0.0, 0.0, 4.0), (0.8, 0.0, 1.0)])          # one plume in two clusters
     assert len(tracker.tracks) == 1 and tracker.tracks[0].sightings == 1
     assert tracker.tracks[0].points == [(0.4, 0.0, 4.0)]         # their mean, the larger radius
@@ -91,3 +98,30 @@ def test_bad_configuration_names_the_field(kwargs, word):
     assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (3, 4)  # benchmarks/detection.py
     with pytest.raises(ValueError, match=word):
         TrackerConfig(**kwargs)
+
+
+def test_the_gate_grows_with_the_radius_and_range_so_the_passing_seep_is_confirmed_in_three_sweeps():
+    fixed, default = PlumeTracker(TrackerConfig(**FIXED_GATE)), PlumeTracker()
+    for sighting in DEMO_SEEP:
+        fixed.update([sighting])
+        confirmed = default.update([sighting])
+    assert fixed.confirmed == []                       # 1.5 m off the mean after two sweeps
+    (plume,) = confirmed
+    assert plume.confirmed_scan == 3 and plume.sightings == 4
+    assert math.dist((plume.x, plume.y), (70.0, 8.0)) < 1.0
+    config = TrackerConfig()
+    assert config.gate(4.0, 10.0) == pytest.approx(config.gate_m + 4.0 * config.gate_radius_fraction
+                                                   + 10.0 * config.gate_range_fraction)
+    assert config.gate(4.0, 10.0) > config.gate(1.0, 10.0) > config.gate(1.0, 0.0)
+
+
+def test_a_return_that_travels_with_the_sonar_is_not_confirmed_and_stays_when_the_sonar_does():
+    def ring(sonar_x):   # the surface ring 16 m ahead of a sonar heading east
+        return Cluster(x_m=sonar_x + 16.0, y_m=0.0, radius_m=4.0, lat=None, lon=None, row=0.0, col=0.0,
+                       radius_px=1.0, sonar_range_m=16.0, sonar_x_m=sonar_x, sonar_y_m=0.0)
+    moving, still = PlumeTracker(), PlumeTracker()
+    for scan in range(6):
+        moving.update([ring(0.8 * scan)])
+        still.update([ring(0.0)])
+    assert moving.confirmed == []
+    assert len(still.confirmed) == 1   # static as a seep: nothing tells them apart

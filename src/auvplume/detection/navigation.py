@@ -6,6 +6,12 @@ nav that arrived" couples the result to mail delivery order, which differs betwe
 and its replay and grows with load. :class:`NavHistory` keeps a short time series of each field
 and interpolates it at the ping's time (headings the short way round), holding the nearest
 sample beyond the ends of the series.
+
+A position that steps further between two samples than the vehicle can move (``max_speed``
+m/s, plus ``jump_m`` of nav noise) is a *jump*: a nav reset, e.g. a GPS fix after dead
+reckoning drifted. Nothing is interpolated across it: until the sample after the jump the pose
+is the one before (the nav said so), and :meth:`NavHistory.jumps_between` names the jumps a
+sweep's beams straddle.
 """
 from __future__ import annotations
 
@@ -15,6 +21,9 @@ from collections import deque
 from auvplume.detection.geometry import NavState
 
 FIELDS = ("x", "y", "heading")
+POSITION_FIELDS = ("x", "y")
+MAX_SPEED_MPS = 10.0   # faster than any AUV: a step beyond it is a nav jump
+JUMP_M = 2.0           # a step within this is never a jump (nav noise, a fix's small correction)
 
 
 class NavHistory:
@@ -28,10 +37,16 @@ class NavHistory:
     NavState(x=1.0, y=0.0, heading=0.0)
     """
 
-    def __init__(self, max_age: float = 60.0):
+    def __init__(self, max_age: float = 60.0, max_speed: float = MAX_SPEED_MPS, jump_m: float = JUMP_M):
         self.max_age = max_age
+        self.max_speed = max_speed
+        self.jump_m = jump_m
         self._times = {name: deque() for name in FIELDS}
         self._values = {name: deque() for name in FIELDS}
+        self.jumps: deque[tuple[float, float, float]] = deque()  # (time before, time after, metres)
+
+    def _is_jump(self, field: str, v0: float, v1: float, dt: float) -> bool:
+        return field in POSITION_FIELDS and abs(v1 - v0) > self.jump_m + self.max_speed * abs(dt)
 
     def update(self, field: str, value: float, time: float) -> None:
         times, values = self._times[field], self._values[field]
@@ -42,9 +57,21 @@ class NavHistory:
         else:
             times.append(time)
             values.append(value)
+        index = bisect.bisect_left(times, time)   # where the new sample sits
+        for a, b in ((index - 1, index), (index, index + 1)):
+            if 0 <= a and b < len(times) and self._is_jump(field, values[a], values[b], times[b] - times[a]):
+                self.jumps.append((times[a], times[b], abs(values[b] - values[a])))
         while times and times[-1] - times[0] > self.max_age:
             times.popleft()
             values.popleft()
+        while self.jumps and times and self.jumps[0][1] < times[0] - self.max_age:
+            self.jumps.popleft()
+
+    def jumps_between(self, start: float, end: float) -> list[tuple[float, float, float]]:
+        """The jumps (time before, time after, metres in one axis) whose interval overlaps
+        [start, end]: a sweep with beams in that span has beams on both sides, or some at an
+        unknown side."""
+        return [jump for jump in self.jumps if jump[0] < end and jump[1] > start]
 
     def _field_at(self, field: str, time: float) -> float:
         times, values = self._times[field], self._values[field]
@@ -59,6 +86,8 @@ class NavHistory:
         v0, v1 = values[index - 1], values[index]
         if t1 == t0:
             return v1
+        if self._is_jump(field, v0, v1, t1 - t0):
+            return v0   # the pose before the jump holds until the nav says otherwise
         fraction = (time - t0) / (t1 - t0)
         if field == "heading":
             return (v0 + fraction * ((v1 - v0 + 180.0) % 360.0 - 180.0)) % 360.0

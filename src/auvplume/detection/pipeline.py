@@ -7,6 +7,13 @@ give the same sweeps and the same clusters. It
   (:class:`ArrivalOrder`),
 * places each beam with the nav interpolated at its own ping time (:class:`NavHistory`),
 * holds a finished sweep until the nav after its last beam is in (at most ``nav_wait``),
+* never places a cluster across a nav jump (:meth:`NavHistory.jumps_between`): a sweep whose
+  beams straddle one at its very start or end (at most :data:`MAX_CUT_BEAMS` beams on the other
+  side, or between the nav samples either side of it, where the pose is unknown) is processed
+  without them, each beam with its own nav; one straddling it further in is dropped, since a
+  cluster cut by the jump would be placed by the part of it left; both are counted and described,
+* ignores pings and nav stamped before ``not_before`` (a restarted app: a MOOSDB hands a
+  registering client the last value of each variable, which may be minutes old),
 * rebuilds the detector when the range, the speed of sound or the origin change,
 * and confirms plumes across sweeps (:meth:`SweepPipeline.confirm`, a
   :class:`~auvplume.detection.tracking.PlumeTracker`), once each sweep is processed.
@@ -48,6 +55,7 @@ NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav afte
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
 MAX_HEAD_STEP_GRADS = 50  # longer steps between consecutive pings are a slew, not a scan
 BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
+MAX_CUT_BEAMS = 5        # beams a sweep may lose to a nav jump and still be processed
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
                   "TRANSMIT_ENABLE")
 PING = "ping"
@@ -210,6 +218,9 @@ class SweepPipeline:
         See :class:`ArrivalOrder`.
     confirmation : TrackerConfig, optional
         How :meth:`confirm` associates and confirms plumes across sweeps.
+    not_before : float
+        Pings and nav stamped earlier are ignored (counted in :attr:`stale_entries`): an app
+        gives its start time.
 
     Feed it with :meth:`add_ping`, :meth:`add_nav`, :meth:`set_sonar` and :meth:`set_origin`;
     take finished sweeps from :meth:`poll` (call it after feeding and from time to time) and, at
@@ -219,7 +230,8 @@ class SweepPipeline:
 
     def __init__(self, config: DetectorConfig | None = None, origin: tuple[float, float] | None = None, *,
                  clock: Callable[[], float] | None = None, nav_wait: float = NAV_WAIT_SECS,
-                 player_tick: float = PLAYER_TICK_SECS, confirmation: TrackerConfig | None = None):
+                 player_tick: float = PLAYER_TICK_SECS, confirmation: TrackerConfig | None = None,
+                 not_before: float = -math.inf):
         self.config = config if config is not None else DetectorConfig()
         self.origin = origin
         self._lat, self._lon = origin if origin is not None else (None, None)
@@ -243,6 +255,11 @@ class SweepPipeline:
         self.tracker = PlumeTracker(confirmation)
         self.dropped_pings = 0  # pings refused when placed (after add_ping accepted them)
         self.last_drop = ""
+        self.not_before = not_before
+        self.stale_entries = 0    # pings and nav stamped before not_before
+        self.cut_sweeps = 0       # sweeps that straddled a nav jump: cut to one side of it, or dropped
+        self.dropped_sweeps = 0   # ... of them dropped
+        self.last_cut = ""
 
     # -- settings (applied at once) ------------------------------------------------------------
 
@@ -319,6 +336,9 @@ class SweepPipeline:
         return self._clock() if self._clock is not None else self._newest_stamp
 
     def _queue(self, stamp: float, kind: str, item) -> None:
+        if stamp < self.not_before:
+            self.stale_entries += 1
+            return
         self._newest_stamp = max(self._newest_stamp, stamp)
         self._last_arrival = self._now()
         self._apply(self.order.add(stamp, kind, item))
@@ -382,6 +402,25 @@ class SweepPipeline:
         ones too, they count as sweeps that did not see a plume); every plume confirmed so far."""
         return self.tracker.update(result.clusters)
 
+    def _cut_at_jumps(self, sweep: Sweep, jumps) -> Sweep | None:
+        """The sweep without the beams on the short side of the jumps, or None (dropped) when that
+        is more than :data:`MAX_CUT_BEAMS`; counted and described (:attr:`last_cut`)."""
+        stretches = _stretches({a: float(sweep.times[a]) for a in sweep.angles}, jumps)
+        kept = set(max(stretches, key=len, default=[]))
+        self.cut_sweeps += 1
+        what = (f"a sweep of {len(sweep.angles)} beams straddled a nav jump of "
+                f"{max(j[2] for j in jumps):.1f} m at {jumps[0][1]:.2f} s")
+        if len(sweep.angles) - len(kept) > MAX_CUT_BEAMS:
+            self.dropped_sweeps += 1
+            self.last_cut = f"{what}: dropped ({len(sweep.angles) - len(kept)} beams on the other side)"
+            return None
+        for angle in set(sweep.angles) - kept:
+            sweep.present[angle] = False
+            sweep.segmented[angle] = 0
+            sweep.intensities[angle] = 0
+        self.last_cut = f"{what}: processed without the {len(sweep.angles) - len(kept)} beams on the other side"
+        return dataclasses.replace(sweep, angles=tuple(a for a in sweep.angles if a in kept), complete=False)
+
     def _release(self, now: float, force: bool) -> list[FinishedSweep]:
         out = []
         while self._waiting:
@@ -390,12 +429,29 @@ class SweepPipeline:
             if not force and self.nav.newest_time() < last_beam and now - finished_at < self.nav_wait:
                 break
             self._waiting.popleft()
+            first_beam = float(np.nanmin(sweep.times[list(sweep.angles)]))
+            jumps = self.nav.jumps_between(first_beam, last_beam)
+            if jumps:
+                sweep = self._cut_at_jumps(sweep, jumps)
+                if sweep is None:
+                    continue
             for angle in sweep.angles:
                 pose = self.nav.at(sweep.times[angle])
                 sweep.nav[angle] = (pose.x, pose.y, pose.heading)
             self.num_scans += 1
             out.append(FinishedSweep(self.num_scans, sweep, detector, last_beam))
         return out
+
+
+def _stretches(times: dict, jumps) -> list[list[int]]:
+    """The beams (angle -> time) between consecutive jumps, in time order; a beam strictly
+    inside a jump's interval (its pose unknown) is in none."""
+    stretches: dict[int, list[int]] = {}
+    for angle, t in sorted(times.items(), key=lambda item: item[1]):
+        if any(t0 < t < t1 for t0, t1, _ in jumps):
+            continue
+        stretches.setdefault(sum(t >= t1 for _, t1, _ in jumps), []).append(angle)
+    return list(stretches.values())
 
 
 def run_log(pipeline: SweepPipeline, entries: Iterable, sonar_prefix: str = "SONAR_",

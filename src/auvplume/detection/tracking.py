@@ -4,18 +4,30 @@ One sweep cannot tell a bubble plume from a fish school passing by or a burst of
 thesis leaves "tracking decisions ... based on this integrated sensor data map" to future work
 (ch. 5). :class:`PlumeTracker` takes each sweep's clusters in the local frame (metres east,
 north), associates them with the tracks of earlier sweeps and *confirms* a track once it has been
-seen in ``confirm_hits`` (N) of the last ``window`` (M) sweeps. A confirmed track's position is
-the mean of all its sightings, with the standard error of that mean as its uncertainty, so it
-sharpens as the vehicle keeps looking.
+seen in ``confirm_hits`` (N) of the last ``window`` (M) sweeps, holding its place in the water.
+A confirmed track's position is the mean of all its sightings,
+with the standard error of that mean as its uncertainty, so it sharpens as the vehicle keeps
+looking.
 
-Association: each cluster joins the nearest track whose refined centre is within ``gate_m``
-(the benchmark finds cluster centres of a static plume within 0.4 m of the truth in 90 % of
-sweeps, plumes of 5 m radius included, while a fish school swims metres between sweeps); several
-clusters of one sweep that join the same track (a plume split in two) make one sighting, at their mean (with
-the largest radius). The
-clusters left over start new tracks, merging with each other the same way. A track that has not
-been confirmed is dropped once it can no longer reach N sightings within the window; a confirmed
-track is kept (a seep does not move), up to ``max_tracks``.
+Association: each cluster joins the nearest track whose refined centre is within its gate. A
+sweep's centre of one plume scatters with what the sweep sees of it: the part of a wide plume
+lit from this side (up to about half its radius), the beam's width at its range (2 degrees:
+3.5 % of the range), the vehicle's motion during the sweep; so the gate is ``gate_m`` plus
+``gate_radius_fraction`` of the cluster's radius plus ``gate_range_fraction`` of its range
+from the sonar. Several clusters of one sweep that join the same track (a plume split in two)
+make one sighting, at their mean (with the largest radius). The clusters left over start new
+tracks, merging with each other the same way. A track that has not been confirmed is dropped
+once it can no longer reach N sightings within the window; a confirmed track is kept (a seep
+does not move), up to ``max_tracks``.
+
+What moves through the water: a school swimming further than its gate between two sweeps
+never gathers the sightings (one slower than that, seen in N of M sweeps, is confirmed: nothing
+in a few sweeps' centres tells it from a seep whose centre wanders as the vehicle passes, the
+benchmark's residue). What moves with the vehicle: a track whose sightings, fitted with a
+straight line against the sweeps, drift more in the local frame than relative to the sonar (when
+the clusters say where the sonar was) is not confirmed (yet: it is judged at each sighting). A
+boundary seen at a fixed range, such as a fragment of the surface ring, travels with the vehicle;
+a seep stays while the vehicle passes.
 
 >>> tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3))
 >>> tracker.update([(10.0, 20.0, 1.5)])
@@ -38,19 +50,20 @@ from auvplume.formats import format_confirmed_list
 class TrackerConfig:
     """How sightings become confirmed plumes.
 
-    The defaults are ``benchmarks/detection.py``'s: at the thesis' settings (block clustering,
-    extended returns rejected), 3 of 4 sweeps within 1 m confirm 81-86 % of the plumes seen in 4
-    or more sweeps (refined centre error median 0.07-0.09 m, p90 0.25-0.26 m; seeds 13 and 7)
-    while clutter-only scenes give 0.000-0.002 confirmed false plumes per sweep; 4 of 5 confirms
-    77-81 %, one sweep later, for 0.000; 2 of 3 86-91 % but 0.005-0.007 false per sweep. A 0.5 m
-    gate confirms fewer plumes (81-84 % at 3 of 4) and no fewer false ones.
+    The defaults are ``benchmarks/detection.py``'s and the simulated mission's (see the
+    pPlumeDetector README, "Tuning"): 3 of 4 sweeps, a gate of 1 m + 0.5 x radius + 3.5 % of
+    the range.
 
     Attributes
     ----------
     confirm_hits, window : int
         Confirmed once seen in ``confirm_hits`` of the last ``window`` sweeps (N of M).
     gate_m : float
-        A cluster joins the nearest track whose centre is within this many metres.
+        A cluster joins the nearest track whose centre is within this many metres, plus:
+    gate_radius_fraction : float
+        this share of the cluster's radius (a wide plume's centre scatters with the part seen),
+    gate_range_fraction : float
+        and this share of its range from the sonar (the beam's width there).
     min_sigma_m : float
         Floor of the scatter of one sighting, for the uncertainty of tracks seen a few times.
     max_tracks : int
@@ -60,6 +73,8 @@ class TrackerConfig:
     confirm_hits: int = 3
     window: int = 4
     gate_m: float = 1.0
+    gate_radius_fraction: float = 0.5
+    gate_range_fraction: float = 0.035
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 
@@ -76,6 +91,15 @@ class TrackerConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value > 0):
                 raise ValueError(f"TrackerConfig.{name} must be a positive number, got {value!r}")
+        for name in ("gate_radius_fraction", "gate_range_fraction"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    math.isfinite(value) and value >= 0):
+                raise ValueError(f"TrackerConfig.{name} must be a number >= 0, got {value!r}")
+
+    def gate(self, radius: float, range_m: float) -> float:
+        """The association gate of a cluster of this radius at this range from the sonar, m."""
+        return self.gate_m + self.gate_radius_fraction * radius + self.gate_range_fraction * range_m
 
 
 @dataclass
@@ -98,6 +122,7 @@ class PlumeTrack:
     track_id: int
     scans: list = field(default_factory=list)
     points: list = field(default_factory=list)
+    sonar: list = field(default_factory=list)   # (x, y) of the sonar at each sighting (0, 0: unknown)
     confirmed: bool = False
     confirmed_scan: int | None = None
 
@@ -116,6 +141,15 @@ class PlumeTrack:
     @property
     def radius(self) -> float:
         return float(np.mean([p[2] for p in self.points]))
+
+    def drift(self) -> float:
+        """How far a straight line fitted to the sightings against the sweeps moved from the
+        first sighting to the last, metres (0 for one sighting)."""
+        return _drift(self.scans, np.asarray(self.points, float)[:, :2])
+
+    def drift_from_sonar(self) -> float:
+        """The same for the sightings' offsets from the sonar: about 0 for what moves with it."""
+        return _drift(self.scans, np.asarray(self.points, float)[:, :2] - np.asarray(self.sonar, float))
 
     def uncertainty(self, min_sigma_m: float) -> float:
         """1-sigma radial uncertainty of the mean centre, metres: sqrt((sx^2 + sy^2) / n), each
@@ -152,21 +186,22 @@ class PlumeTracker:
         self._next_id = 1
 
     def update(self, clusters: Iterable) -> list[ConfirmedPlume]:
-        """Add one sweep's clusters, ``(x, y, radius)`` tuples or objects with ``x_m``, ``y_m``,
-        ``radius_m`` (a :class:`~auvplume.detection.Cluster`); call it for every sweep, also
-        for those with none. Returns every confirmed plume so far (:attr:`confirmed`)."""
+        """Add one sweep's clusters, ``(x, y, radius)`` or ``(x, y, radius, range)`` tuples or
+        objects with ``x_m``, ``y_m``, ``radius_m``, ``sonar_range_m`` (a
+        :class:`~auvplume.detection.Cluster`); call it for every sweep, also for those with none.
+        Returns every confirmed plume so far (:attr:`confirmed`)."""
         config = self.config
         self.scan += 1
-        points = [_point(c) for c in clusters]
         centres = [(t.x, t.y) for t in self.tracks]
         members: dict[int, list] = {}
         fresh: list[list] = []  # clusters starting new tracks, grouped
-        for point in points:
-            index = _nearest(centres, point, config.gate_m)
+        for point in (_point(c) for c in clusters):
+            gate = config.gate(point[2], point[3])
+            index = _nearest(centres, point, gate)
             if index is not None:
                 members.setdefault(index, []).append(point)
                 continue
-            group = _nearest([_mean(g)[:2] for g in fresh], point, config.gate_m)
+            group = _nearest([_mean(g)[:2] for g in fresh], point, gate)
             if group is None:
                 fresh.append([point])
             else:
@@ -175,13 +210,16 @@ class PlumeTracker:
             track = self.tracks[index]
             track.scans.append(self.scan)
             track.points.append(_mean(found))
+            track.sonar.append(_sonar(found))
         for group in fresh:
-            track = PlumeTrack(self._next_id, [self.scan], [_mean(group)])
+            track = PlumeTrack(self._next_id, [self.scan], [_mean(group)], [_sonar(group)])
             self._next_id += 1
             self.tracks.append(track)
         oldest = self.scan - config.window + 1
         for track in self.tracks:
-            if not track.confirmed and sum(s >= oldest for s in track.scans) >= config.confirm_hits:
+            if (not track.confirmed and track.scans[-1] == self.scan
+                    and sum(s >= oldest for s in track.scans) >= config.confirm_hits
+                    and self._stays(track)):
                 track.confirmed, track.confirmed_scan = True, self.scan
         self.tracks = [t for t in self.tracks if t.confirmed or self._can_confirm(t)]
         if len(self.tracks) > config.max_tracks:
@@ -189,6 +227,11 @@ class PlumeTracker:
             del self.tracks[config.max_tracks:]
             self.tracks.sort(key=lambda t: t.track_id)
         return self.confirmed
+
+    @staticmethod
+    def _stays(track: PlumeTrack) -> bool:
+        """Its sightings drift no more in the local frame than relative to the sonar."""
+        return track.drift() <= track.drift_from_sonar()
 
     def _can_confirm(self, track: PlumeTrack) -> bool:
         """Can the next sweeps still bring it to N sightings in a window with its own?"""
@@ -215,11 +258,32 @@ def confirmed_list(plumes: Iterable[ConfirmedPlume]) -> str:
     return format_confirmed_list((p.x, p.y, p.radius, p.sightings, p.uncertainty_m) for p in plumes)
 
 
-def _point(cluster) -> tuple[float, float, float]:
+def _point(cluster) -> tuple[float, ...]:
+    """(x, y, radius, range from the sonar, sonar x, sonar y); what is not known (NaN or not
+    given) counts 0."""
     if hasattr(cluster, "x_m"):
-        return float(cluster.x_m), float(cluster.y_m), float(cluster.radius_m)
-    x, y, radius = cluster
-    return float(x), float(y), float(radius)
+        values = (cluster.x_m, cluster.y_m, cluster.radius_m, getattr(cluster, "sonar_range_m", 0.0),
+                  getattr(cluster, "sonar_x_m", 0.0), getattr(cluster, "sonar_y_m", 0.0))
+    else:
+        values = (*cluster, 0.0, 0.0, 0.0)[:6]
+    values = [float(v) for v in values]
+    return tuple(values[:3]) + tuple(v if math.isfinite(v) else 0.0 for v in values[3:])
+
+
+def _sonar(points) -> tuple[float, float]:
+    """Where the sonar was for one sighting: the mean over its clusters."""
+    x, y = np.asarray(points, float)[:, 4:6].mean(axis=0)
+    return float(x), float(y)
+
+
+def _drift(scans, xy: np.ndarray) -> float:
+    """Movement of the least-squares line through positions ``xy`` against ``scans`` over their span."""
+    if len(scans) < 2:
+        return 0.0
+    scans = np.asarray(scans, float)
+    offsets = scans - scans.mean()
+    velocity = offsets @ (xy - xy.mean(axis=0)) / (offsets @ offsets)
+    return float(math.hypot(*velocity) * (scans[-1] - scans[0]))
 
 
 def _mean(points) -> tuple[float, float, float]:

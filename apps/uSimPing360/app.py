@@ -30,7 +30,8 @@ class USimPing360(MOOSApp):
               lo=0, hi=1),
         Param("plume_top_depth", "double", 5.0, "Depth the bubbles rise to, metres", lo=0),
         Param("water_depth", "double", 60.0, "Flat seabed depth, metres", lo=1),
-        Param("firmware", "string", "3.1.1", "Firmware version the device reports (auto-transmit from 3.1)"),
+        Param("firmware", "string", "3.1.1", "Firmware version the device reports (that of the recorded "
+              "Ping360s: one transducer message per ping; newer than 3.3.0: auto-transmit)"),
         Param("seed", "int", 1, "Random seed of the scene's speckle and noise"),
     ]
     SUBSCRIBES = [Var(name, "double", "Vehicle pose for the sonar's view") for name in NAV]

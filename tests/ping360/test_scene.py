@@ -94,7 +94,7 @@ def test_mount_bearing_and_device_angle_are_inverse():
     for heading in (0.0, 37.0, 271.0):
         for angle in (0, 99, 150, 399):
             bearing = mount.bearing_deg(heading, angle)
-            assert mount.device_angle(heading, bearing) == pytest.approx(angle, abs=1e-9)
+            assert mount.device_angle_toward(heading, bearing) == pytest.approx(angle, abs=1e-9)
 
 
 def test_vertical_extent_against_the_25_degree_beam():

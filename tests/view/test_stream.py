@@ -9,13 +9,14 @@ import pytest
 
 from auvplume.detection.geometry import SonarMount
 from auvplume.testing import Watcher
-from auvplume.view.state import BEAM_BINS, FLAGS, MissionState, SonarSetup
+from auvplume.view.state import BEAM_BINS, FLAGS, MissionState
 from auvplume.view.scripted import DETECTION, SAMPLE, SONAR_PREFIX, SURVEY, ping_frame
 
 pytestmark = pytest.mark.timeout(120)
-MOUNT = SonarSetup(SonarMount(200, True), 3.0, 0.0)   # pPlumeDetector's defaults
+MOUNT = SonarMount(200, True, 3.0, 0.0)   # pPlumeDetector's defaults
 
 
+@pytest.mark.slow
 def test_the_page_and_its_script_are_served_from_the_package(view):
     url, _ = view
     page = urllib.request.urlopen(url, timeout=10).read().decode()
@@ -27,12 +28,14 @@ def test_the_page_and_its_script_are_served_from_the_package(view):
         urllib.request.urlopen(url + "static/../state.py", timeout=10)
 
 
+@pytest.mark.slow
 def test_prints_where_it_serves_and_binds_only_this_machine(view):
     url, proc = view
     assert url.startswith("http://127.0.0.1:")
     assert "bound to 127.0.0.1: this machine only" in proc.output()
 
 
+@pytest.mark.slow
 def test_stream_follows_the_scripted_mission_event_by_event(view, scripted, page_stream):
     url, _ = view
     stream = page_stream(url)
@@ -79,6 +82,7 @@ def test_stream_follows_the_scripted_mission_event_by_event(view, scripted, page
     assert {m["k"] for m in stream.messages[1:]} <= {"batch", "db"}
 
 
+@pytest.mark.slow
 def test_a_page_that_connects_later_gets_everything_so_far(view, scripted, page_stream):
     url, _ = view
     first = page_stream(url)
@@ -92,6 +96,7 @@ def test_a_page_that_connects_later_gets_everything_so_far(view, scripted, page_
     assert len(beams) == len(range(150, 251, 2))
 
 
+@pytest.mark.slow
 def test_the_page_is_told_when_the_db_goes_and_comes_back(moosdb, view, page_stream):
     url, proc = view
     stream = page_stream(url)
@@ -107,6 +112,7 @@ def test_the_page_is_told_when_the_db_goes_and_comes_back(moosdb, view, page_str
     assert proc.alive()
 
 
+@pytest.mark.slow
 def test_whatever_a_page_sends_is_ignored(view, scripted, page_stream):
     url, proc = view
     rude = page_stream(url)
@@ -134,6 +140,7 @@ MALFORMED = [
 ]
 
 
+@pytest.mark.slow
 def test_malformed_values_are_shown_as_such_and_the_stream_goes_on(view, scripted, page_stream):
     url, proc = view
     stream = page_stream(url)
@@ -195,8 +202,8 @@ def test_a_source_map_is_read_by_its_relative_likelihood(tmp_path):
 
 
 def test_sonar_mount_maps_device_angles_to_bearings_from_the_bow():
-    assert MOUNT.bearing(200) == 0 and MOUNT.bearing(100) == 300
-    assert SonarSetup(SonarMount(0, False), 3, 0).bearing(100) == 300
-    state = MissionState(SonarSetup(SonarMount(0, True), 3, 0))
+    assert MOUNT.bearing_grads(200) == 0 and MOUNT.bearing_grads(100) == 300
+    assert SonarMount(0, False, 3, 0).bearing_grads(100) == 300
+    state = MissionState(SonarMount(0, True, 3, 0))
     (ping,) = state.feed("PING_DATA", ping_frame(100), 1.0)
     assert ping["prefix"] == "(none)" and ping["bearing"] == 100

@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-FULL_TURN = 400
+from auvplume.ping360.units import BOW_SCREEN_GRADS, SonarMount  # noqa: F401  (SonarMount re-exported)
+from auvplume.ping360.units import GRADS_PER_TURN as FULL_TURN
+
 GRADS_PER_RAD = FULL_TURN / (2 * math.pi)
-# Screen angle (gradians clockwise from the +column axis, rows growing downwards) of the bow.
-BOW_SCREEN_GRADS = 300
 
 
 @dataclass(frozen=True)
@@ -44,62 +44,6 @@ class NavState:
     x: float
     y: float
     heading: float
-
-
-@dataclass(frozen=True)
-class SonarMount:
-    """How the Ping360 head sits on the vehicle.
-
-    Parameters
-    ----------
-    bow_angle_grads : float
-        Device angle that points at the bow, rounded to whole gradians (the head's step). The
-        default 200 reproduces the thesis' vehicle, whose device angle 0 points aft; it is also
-        Ping Viewer's "forward".
-    clockwise : bool
-        Device angles increase clockwise seen from above (the upright Ping360); False for a head
-        mounted upside down.
-
-    Examples
-    --------
-    >>> mount = SonarMount()
-    >>> mount.bearing_grads(200), mount.bearing_grads(300), mount.bearing_grads(0)
-    (0, 100, 200)
-    >>> SonarMount(bow_angle_grads=0, clockwise=False).device_angle(100)   # starboard
-    300
-    """
-
-    bow_angle_grads: float = 200.0
-    clockwise: bool = True
-
-    def __post_init__(self):
-        if not math.isfinite(self.bow_angle_grads):
-            raise ValueError(f"bow_angle_grads must be finite, got {self.bow_angle_grads!r}")
-
-    @property
-    def bow(self) -> int:
-        return int(round(self.bow_angle_grads)) % FULL_TURN
-
-    @property
-    def sense(self) -> int:
-        return 1 if self.clockwise else -1
-
-    def bearing_grads(self, device_angle):
-        """Bearing clockwise from the bow, in gradians 0..399, of a device angle (or array)."""
-        return (self.sense * (device_angle - self.bow)) % FULL_TURN
-
-    def device_angle(self, bearing_grads):
-        """Device angle (0..399) of a bearing clockwise from the bow, in gradians."""
-        return (self.bow + self.sense * bearing_grads) % FULL_TURN
-
-    def device_angle_of_grid_row(self) -> np.ndarray:
-        """For each of the 400 polar rows fed to the grid conversion, the device angle it holds.
-
-        Polar row ``r`` is drawn at screen angle ``r`` (cv2.warpPolar), so the bow, at bearing 0,
-        must be row 300 for the bow to be up.
-        """
-        rows = np.arange(FULL_TURN)
-        return (self.bow + self.sense * (rows - BOW_SCREEN_GRADS)) % FULL_TURN
 
 
 WARP_FLAGS = cv2.INTER_LINEAR | cv2.WARP_FILL_OUTLIERS | cv2.WARP_INVERSE_MAP | cv2.WARP_POLAR_LINEAR

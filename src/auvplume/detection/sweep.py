@@ -1,7 +1,7 @@
 """End-of-sweep detection for a scanning sonar head (thesis §3.4, without its exact-angle rule)."""
 from __future__ import annotations
 
-FULL_TURN = 400  # gradians
+from auvplume.ping360.units import GRADS_PER_TURN as FULL_TURN
 
 
 def _validate_angle(angle, name="angle") -> int:

@@ -10,6 +10,7 @@ from . import log as pvlog
 from .messages import (DEVICE_INFORMATION, PING_IDS, EmptyPing, MalformedPing, decode_message,
                        decode_ping)
 from .settings import GRADS_PER_TURN
+from .units import range_m
 
 
 def covering_arc(angles: set[int]) -> tuple[int, int]:
@@ -83,7 +84,7 @@ def summarise(path: str, speed_of_sound: float = 1500.0) -> dict:
             {"message_id": mid, "mode": mode, "gain": gain, "transmit_duration_us": tx,
              "sample_period_ticks": period, "transmit_frequency_khz": freq,
              "number_of_samples": n,
-             "range_m": round(2.5e-8 * period * speed_of_sound * n / 2, 3), "pings": count}
+             "range_m": round(range_m(period, n, speed_of_sound), 3), "pings": count}
             for (mid, mode, gain, tx, period, freq, n), count in settings.most_common()],
     }
     if angles:

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from brping import definitions as _definitions
 
+from auvplume.ping360 import units
+
 # Message ids.
 ACK = 1
 NACK = 2
@@ -259,7 +261,7 @@ class Ping:
 
     def range_m(self, speed_of_sound: float = 1500.0) -> float:
         """Range of the last sample, thesis Eq. 3.2: c * sample_period * 25 ns * N / 2."""
-        return speed_of_sound * self.sample_period * 25e-9 * self.number_of_samples / 2.0
+        return units.range_m(self.sample_period, self.number_of_samples, speed_of_sound)
 
     @property
     def angle_degrees(self) -> float:

@@ -19,9 +19,8 @@ Moving things are placed at the ping's ``time`` (simulated seconds), which the s
 
 Geometry: local frame x east, y north (metres); compass heading in degrees; depth positive down.
 Sample i of N lies at slant range i·R/N with R = c·sample_period·25 ns·N/2 (Ping Viewer's
-convention, ping360-protocol.md §4). The mount defaults match the detector's ``SonarMount``
-(device angle 200 at the bow, clockwise) and ``DetectorConfig`` (sonar 3 m forward of the
-navigation reference).
+convention, ping360-protocol.md §4). The mount is the detector's ``SonarMount`` (device angle 200 at
+the bow, clockwise, the sonar 3 m forward of the navigation reference by default).
 """
 from __future__ import annotations
 
@@ -34,9 +33,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-GRADS_PER_TURN = 400
-DEGREES_PER_GRAD = 360.0 / GRADS_PER_TURN
-TICK_S = 25e-9  # sample_period unit
+from . import units
+from .units import SonarMount
+
 GAIN_FACTORS = {0: 0.5, 1: 1.0, 2: 2.0}  # gain_setting low / normal / high
 _RAYLEIGH_UNIT_MEAN = math.sqrt(2.0 / math.pi)  # Rayleigh scale whose mean is 1
 
@@ -54,34 +53,7 @@ class Pose:
     depth: float = 20.0
 
 
-@dataclass(frozen=True)
-class Mount:
-    """Where the sonar sits on the vehicle and how device angles map to bearings."""
-    bow_angle_grads: float = 200.0   # device angle that points at the bow
-    clockwise: bool = True           # device angles increase clockwise seen from above
-    offset_forward_m: float = 3.0    # sonar position relative to the navigation reference
-    offset_starboard_m: float = 0.0
-
-    def bearing_deg(self, heading: float, device_angle: float) -> float:
-        """Compass bearing (deg, 0..360) of the beam at ``device_angle`` grads."""
-        relative = (device_angle - self.bow_angle_grads) * DEGREES_PER_GRAD
-        if not self.clockwise:
-            relative = -relative
-        return (heading + relative) % 360.0
-
-    def device_angle(self, heading: float, bearing_deg: float) -> float:
-        """Inverse of :meth:`bearing_deg`: the device angle (grads, 0..400) looking at a bearing."""
-        relative = ((bearing_deg - heading) % 360.0) / DEGREES_PER_GRAD
-        if not self.clockwise:
-            relative = -relative
-        return (self.bow_angle_grads + relative) % GRADS_PER_TURN
-
-    def sonar_position(self, pose: Pose) -> tuple[float, float]:
-        """(east, north) of the transducer for a vehicle pose."""
-        h = math.radians(pose.heading)
-        fwd, stbd = self.offset_forward_m, self.offset_starboard_m
-        return (pose.x + fwd * math.sin(h) + stbd * math.cos(h),
-                pose.y + fwd * math.cos(h) - stbd * math.sin(h))
+Mount = SonarMount   # the scene's ``mount`` section: ``auvplume.ping360.units.SonarMount``
 
 
 @dataclass(frozen=True)
@@ -234,7 +206,7 @@ class Scene:
     noise_line_level: float = 0.2       # floor it puts under the beam (±25 % jitter)
     vertical_beam_deg: float = 25.0
     horizontal_beam_deg: float = 2.0
-    mount: Mount = field(default_factory=Mount)
+    mount: SonarMount = field(default_factory=SonarMount)
     track: Track = field(default_factory=Track)  # used when no live pose source is given
     seed: int | None = None
 
@@ -336,14 +308,14 @@ class Scene:
         seconds) places whatever moves: the fish schools."""
         c = self.speed_of_sound if speed_of_sound is None else speed_of_sound
         n = int(number_of_samples)
-        range_m = c * sample_period * TICK_S * n / 2.0
+        range_m = units.range_m(sample_period, n, c)
         ranges = np.arange(n, dtype=np.float64) * (range_m / n)
         level = np.full(n, self.background)
         level += self._boundary(ranges, self.water_depth - pose.depth, self.seabed_strength)
         level += self._boundary(ranges, pose.depth, self.surface_strength)
         if not (self.plumes or self.schools or self.walls):
             return level
-        sx, sy = self.mount.sonar_position(pose)
+        sx, sy = self.mount.sonar_position(pose.x, pose.y, pose.heading)
         beta = math.radians(self.mount.bearing_deg(pose.heading, device_angle))
         ux, uy = math.sin(beta), math.cos(beta)          # along the beam
         if self.schools:
@@ -399,7 +371,7 @@ class Scene:
             # segmentation threshold but not at 30 %, whatever lies along it (Fig. 4.14)
             np.maximum(level, self.noise_line_level * (1.0 + 0.25 * rng.standard_normal(n)),
                        out=level)
-        range_m = c * sample_period * TICK_S * n / 2.0
+        range_m = units.range_m(sample_period, n, c)
         ringdown = self.ringdown_m(range_m)
         if ringdown > 0:
             ranges = np.arange(n) * (range_m / n)
@@ -436,7 +408,7 @@ def default_scene(seed: int | None = None) -> Scene:
     )
 
 
-_MOUNT_KEYS = {f.name for f in fields(Mount)}
+_MOUNT_KEYS = {f.name for f in fields(SonarMount)}
 # the lists of things in the water: scene key -> (class, INI section name, required keys)
 _THINGS = {"plumes": (Plume, "plume", ("x", "y")),
            "schools": (FishSchool, "school", ("x", "y")),
@@ -457,7 +429,7 @@ def scene_from_dict(data: dict[str, Any], seed: int | None = None, source: str =
         values = {k: _number(k, v) for k, v in data.items() if k in _SCENE_KEYS}
         mount = data.get("mount", {})
         _known(mount, _MOUNT_KEYS, "mount")
-        values["mount"] = Mount(**{k: (_bool(k, v) if k == "clockwise" else _number(k, v))
+        values["mount"] = SonarMount(**{k: (_bool(k, v) if k == "clockwise" else _number(k, v))
                                    for k, v in mount.items()})
         for name, (cls, _, required) in _THINGS.items():
             values[name] = [_thing(cls, item, required, f"{name}[{i}]")

@@ -21,23 +21,17 @@ from dataclasses import dataclass
 from auvplume.tunable import problems, tunable
 
 from . import messages
+from .units import GRADS_PER_TURN, TICK_SECONDS, range_m  # noqa: F401  (re-exported)
 
-TICK_SECONDS = 25e-9
 MIN_SAMPLE_PERIOD = 80
 MAX_SAMPLE_PERIOD = 40000
 MAX_NUMBER_OF_SAMPLES = 1200
 MIN_TRANSMIT_DURATION = 5
 MAX_TRANSMIT_DURATION = 500
-GRADS_PER_TURN = 400
 
 
 class SettingsError(ValueError):
     """A setting out of its range; the message names the setting."""
-
-
-def range_m(sample_period: int, number_of_samples: int, speed_of_sound: float = 1500.0) -> float:
-    """Thesis Eq. 3.2: the range of the last sample in metres."""
-    return TICK_SECONDS * sample_period * speed_of_sound * number_of_samples / 2.0
 
 
 def sample_period_for(range_m: float, number_of_samples: int, speed_of_sound: float = 1500.0) -> int:

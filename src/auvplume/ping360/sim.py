@@ -38,8 +38,9 @@ from auvplume.ping360 import messages as m
 from auvplume.ping360.scene import (Pose, Scene, SceneError, Track, default_scene, load_scene,
                                     parse_waypoints)
 from auvplume.ping360.settings import SectorScan
+from auvplume.ping360.units import GRADS_PER_TURN, TICK_SECONDS
 
-GRADS = 400
+GRADS = GRADS_PER_TURN
 LOOP_POLL_S = 0.1  # how often blocking loops look at their stop flag
 
 
@@ -90,7 +91,7 @@ class Timing:
         return min(steps, GRADS - steps) * self.motor_s_per_grad
 
     def ping_s(self, sample_period: int, number_of_samples: int) -> float:
-        return number_of_samples * sample_period * 25e-9 + self.ping_overhead_s
+        return number_of_samples * sample_period * TICK_SECONDS + self.ping_overhead_s
 
 
 class PoseSource(Protocol):

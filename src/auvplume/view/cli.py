@@ -16,8 +16,8 @@ from pathlib import Path
 
 from auvplume.moos.mission import ConfigError, MissionFile
 from auvplume.view.server import ViewServer, bind, serve
-from auvplume.detection.geometry import SonarMount
-from auvplume.view.state import MissionState, SonarSetup, Timeline
+from auvplume.ping360.units import SonarMount
+from auvplume.view.state import MissionState, Timeline
 
 PROG = "auvplume view"
 CLIENT_NAME = "uAuvplumeView"
@@ -119,12 +119,12 @@ def app_parameter(mission, app, name: str):
     return read(name, param.default)
 
 
-def sonar_setup(mission) -> SonarSetup:
+def sonar_setup(mission) -> SonarMount:
     from auvplume.apps.pPlumeDetector.app import PlumeDetector
 
     bow, clockwise, x, y = (app_parameter(mission, PlumeDetector, name) for name in (
         "sonar_bow_angle", "sonar_clockwise", "instrument_offset_x", "instrument_offset_y"))
-    return SonarSetup(SonarMount(bow, clockwise), x, y)
+    return SonarMount(bow, clockwise, x, y)
 
 
 def survey_width(mission) -> float:
@@ -134,7 +134,7 @@ def survey_width(mission) -> float:
     return app_parameter(mission, SurveyPlanner, "survey_area_width")
 
 
-def load_timeline(alog: Path, sonar: SonarSetup) -> Timeline:
+def load_timeline(alog: Path, sonar: SonarMount) -> Timeline:
     from auvplume.moos.alog import read_alog
 
     try:

@@ -19,7 +19,7 @@ from importlib import resources
 
 from aiohttp import WSMsgType, web
 
-from auvplume.view.state import APP_SUFFIXES, FLAGS, STALE_APPCAST_S, MissionState, Timeline
+from auvplume.view.state import APP_SUFFIXES, FLAGS, STALE_APPCAST_S, MissionState, Timeline, mount_json
 
 FLUSH_PERIOD = 0.1       # seconds between batches to the pages
 MAX_QUEUED_BATCHES = 600  # a page this far behind is disconnected (it reloads and gets a snapshot)
@@ -88,7 +88,7 @@ class ViewServer:
     def hello(self) -> dict:
         mode = "live" if self.timeline is None else "log"
         span = list(self.timeline.span) if self.timeline is not None else None
-        return {"k": "hello", "mode": mode, "source": self.source, "mount": self.state.sonar.to_json(),
+        return {"k": "hello", "mode": mode, "source": self.source, "mount": mount_json(self.state.sonar),
                 "span": span, "connected": self.connected, "flags": FLAGS, "app_suffixes": APP_SUFFIXES,
                 "survey_width": self.survey_width, "stale_appcast_s": STALE_APPCAST_S}
 

@@ -13,14 +13,13 @@ import bisect
 import csv
 import math
 import re
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from auvplume.detection.geometry import SonarMount
 from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
+from auvplume.ping360.units import GRADS_PER_TURN, SonarMount
 from auvplume.formats import (CLUSTER_FIELDS, CONFIRMED_FIELDS, PointSpecError, parse_cluster_list,
                               parse_waypoint_update)
 
@@ -43,7 +42,7 @@ PROB_MAP_VARIABLE = "PROB_MAP_FILE"
 PROB_MAP_NAME = re.compile(r"prob_map_[0-9_]+\.csv")
 PROB_MAP_MAX_BYTES = 20_000_000
 BEAM_BINS = 200          # samples per beam sent to the page (maximum of each bin: bubbles stay bright)
-GRADIANS = 400
+GRADIANS = GRADS_PER_TURN
 MAX_TEXT = 2000          # longer strings are cut (and say so)
 TRACK_STEP_M = 0.5       # a nav fix joins the track after this much movement...
 TRACK_PERIOD_S = 0.5     # ...or this much MOOS time
@@ -52,23 +51,10 @@ TRACK_PERIOD_S = 0.5     # ...or this much MOOS time
 STALE_APPCAST_S = 10.0
 
 
-@dataclass(frozen=True)
-class SonarSetup:
-    """Where the head sits on the vehicle: pPlumeDetector's sonar_bow_angle and sonar_clockwise
-    (the detector's own ``SonarMount``) and instrument_offset_x/_y (m forward / starboard of the
-    nav reference)."""
-
-    mount: SonarMount
-    offset_x: float
-    offset_y: float
-
-    def bearing(self, device_angle: int) -> int:
-        """Gradians clockwise from the bow (0..399) of a device angle."""
-        return int(self.mount.bearing_grads(device_angle))
-
-    def to_json(self) -> dict:
-        return {"bow_angle": self.mount.bow, "clockwise": self.mount.clockwise,
-                "offset_x": self.offset_x, "offset_y": self.offset_y}
+def mount_json(mount: SonarMount) -> dict:
+    """The mount as the page's hello message gives it."""
+    return {"bow_angle": mount.bow, "clockwise": mount.clockwise,
+            "offset_x": mount.offset_forward_m, "offset_y": mount.offset_starboard_m}
 
 
 def shown(value) -> str:
@@ -141,7 +127,7 @@ class MissionState:
     its file name (the folder of an ``.alog``), since its path was written on another machine.
     """
 
-    def __init__(self, sonar: SonarSetup, map_dirs: tuple[Path, ...] = ()):
+    def __init__(self, sonar: SonarMount, map_dirs: tuple[Path, ...] = ()):
         self.sonar = sonar
         self.map_dirs = tuple(Path(d) for d in map_dirs)
         self.history: list[dict] = []
@@ -296,7 +282,7 @@ class MissionState:
             raise ValueError(f"ping at angle {ping.angle} has no range (sample period {ping.sample_period})")
         bins = beam_bins(ping.data)
         return [{"k": "ping", "t": time, "prefix": prefix.rstrip("_") or "(none)",
-                 "angle": ping.angle, "bearing": self.sonar.bearing(ping.angle),
+                 "angle": ping.angle, "bearing": int(self.sonar.bearing_grads(ping.angle)),
                  "step": int(min(max(steps, 1), 50)), "range": _round(range_m, 2),
                  "bins": base64.b64encode(bins.tobytes()).decode("ascii")}]
 

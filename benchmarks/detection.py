@@ -156,7 +156,7 @@ def plume_scenario(rng) -> Scenario:
     pose = scenario.pose_at(PLUME_SWEEPS / 2 * sweep_s)
     mount = Mount()
     bearing = math.radians(mount.bearing_deg(pose.heading, device))
-    sx, sy = mount.sonar_position(pose)
+    sx, sy = mount.sonar_position(pose.x, pose.y, pose.heading)
     plume = Plume(sx + distance * math.sin(bearing), sy + distance * math.cos(bearing),
                   radius=radius, density=float(rng.uniform(0.3, 0.9)),
                   top_depth=float(rng.uniform(0, max(depth - 3, 0.5))))
@@ -293,10 +293,10 @@ def plume_in_view(scenario: Scenario, outcome: SweepOutcome):
     best = None
     for angle in np.flatnonzero(outcome.present):
         x, y, heading = outcome.nav[angle]
-        sx, sy = mount.sonar_position(Pose(x, y, heading, scenario.pose.depth))
+        sx, sy = mount.sonar_position(x, y, heading)
         distance = math.hypot(plume.x - sx, plume.y - sy)
         bearing = math.degrees(math.atan2(plume.x - sx, plume.y - sy))
-        device = mount.device_angle(heading, bearing)
+        device = mount.device_angle_toward(heading, bearing)
         off = abs((device - angle + GRADS / 2) % GRADS - GRADS / 2)
         if best is None or off < best[0]:
             best = (off, distance, device)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import socket
 import struct
+import sys
 import time
 from pathlib import Path
 
@@ -306,3 +307,58 @@ def test_launch_runs_the_node_reporter_stand_in_when_the_real_one_is_not_found(t
     mission.write_text("ProcessConfig = ANTLER\n{\n  Run = pNodeReporter @ NewConsole = false\n}\n")
     children, _ = build_children(MissionFile.load(mission), str(mission))
     assert children[0].argv[1:] == ["-m", "auvplume.apps.pNodeReporter.app", str(mission), "pNodeReporter"]
+
+
+MULTICAST_SCENARIO = """
+import json, sys, tempfile
+from pathlib import Path
+from auvplume.testing import MoosDB, Watcher, auvplume_command, run_process
+base, folder = int(sys.argv[1]), Path(sys.argv[2])
+def mission(name, port, line):
+    path = folder / f"{name}.moos"
+    path.write_text(f"ServerPort = {port}\\nCommunity = {name}\\nProcessConfig = pShare\\n{{\\n"
+                    f"  multicast_base_port = {base}\\n  {line}\\n}}\\n")
+    return path
+with MoosDB(None, "--community", "alpha") as a_db, MoosDB(None, "--community", "shore") as s_db, \\
+        MoosDB(None, "--community", "bravo") as b_db:
+    share = lambda m: run_process(auvplume_command("share", m, "pShare", "--lifetime=120"))
+    with share(mission("shore", s_db.port, "input = route = multicast_7")), \\
+            share(mission("bravo", b_db.port, "input = route = multicast_7")), \\
+            share(mission("alpha", a_db.port, "output = CH_X->CH_Y:multicast_7")), \\
+            Watcher(a_db.port, ["PSHARE_STATUS"]) as a, Watcher(s_db.port, ["PSHARE_STATUS", "PSHARE_INPUT_SUMMARY", "CH_Y"]) as s, \\
+            Watcher(b_db.port, ["PSHARE_STATUS", "CH_Y"]) as b:
+        for w in (a, s, b):
+            w.wait_for("PSHARE_STATUS", timeout=30)
+        a.notify("CH_X", "over the group")
+        print(json.dumps({"shore": s.wait_for("CH_Y").text, "bravo": b.wait_for("CH_Y").text,
+                          "summary": s.wait_for("PSHARE_INPUT_SUMMARY").text}))
+"""
+
+
+@pytest.mark.slow
+def test_multicast_channels_reach_every_listener(tmp_path):
+    """multicast_N is the group 224.1.1.11 on base port + N: two communities listening on one channel
+    both get it. Run in a network namespace of the test's own, its group routed over its loopback,
+    so that no datagram leaves this computer (skipped when namespaces cannot be made)."""
+    import json
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which("ip") is None or os.geteuid() != 0:
+        pytest.skip("needs root and iproute2 to make a network namespace")
+    ns = f"t23m{os.getpid() % 100000}"
+    if subprocess.run(["ip", "netns", "add", ns], capture_output=True).returncode:
+        pytest.skip("cannot make a network namespace")
+    try:
+        for cmd in (["link", "set", "lo", "up", "multicast", "on"], ["route", "add", "224.0.0.0/4", "dev", "lo"]):
+            subprocess.run(["ip", "-n", ns, *cmd], check=True, capture_output=True)
+        base = free_udp_port()
+        done = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", MULTICAST_SCENARIO, str(base),
+                               str(tmp_path)], capture_output=True, text=True, timeout=180)
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result == {"shore": "over the group", "bravo": "over the group",
+                      "summary": f"224.1.1.11:{base + 7}:multicast_7"}

@@ -43,6 +43,7 @@ DETECTOR_PARAMS = {"segmentation_threshold": "segmentation_threshold_percent",
                    "instrument_offset_x": "instrument_offset_x_m",
                    "instrument_offset_y": "instrument_offset_y_m"}
 METHOD_PARAMS = {"clustering_method": "clustering_method", "reject_extended": "reject_extended"}
+MOUNT_PARAMS = {"sonar_bow_angle": "bow_angle_grads", "sonar_clockwise": "clockwise"}   # -> SonarMount
 
 
 class PlumeDetector(MOOSApp):
@@ -56,9 +57,7 @@ class PlumeDetector(MOOSApp):
         Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post",
               lo=0, hi=100),
         *params_from(DetectorConfig, METHOD_PARAMS),
-        Param("sonar_bow_angle", "double", 200.0, "Device angle (gradians) that points at the bow; "
-              "200 when the head is mounted with 0 aft", lo=0, hi=399.999),
-        Param("sonar_clockwise", "bool", True, "Device angles increase clockwise seen from above"),
+        *params_from(SonarMount, MOUNT_PARAMS),
         Param("ping_timeout", "double", 5.0, "Seconds without pings while ACTIVE before TIMEOUT", lo=0.01),
         Param("save_images", "bool", True, "Save the per-sweep images and Scan_N_Data.txt"),
         Param("log_dir", "string", None, "Where the plume_detector_data_<time> directory is "
@@ -120,8 +119,7 @@ class PlumeDetector(MOOSApp):
         prefix = sonar_prefix(self.param("sonar_prefix"))
         self.detector_config = DetectorConfig(
             **{name: self.param(key) for key, name in {**DETECTOR_PARAMS, **METHOD_PARAMS}.items()},
-            mount=SonarMount(bow_angle_grads=self.param("sonar_bow_angle"),
-                             clockwise=self.param("sonar_clockwise")),
+            mount=SonarMount(**{name: self.param(key) for key, name in MOUNT_PARAMS.items()}),
         )
         self.num_outputs = self.param("num_cluster_outputs")
         self.ping_timeout = self.param("ping_timeout")

@@ -109,6 +109,13 @@ def tunables(cls) -> dict[str, Tunable]:
     return out
 
 
+def same_as(cls, name: str):
+    """A field declared as another class's tunable is: the same default, description and bounds
+    (the detector's sonar offsets are the mount's)."""
+    spec = tunables(cls)[name]
+    return tunable(spec.default, spec.doc, lo=spec.lo, hi=spec.hi, choices=spec.choices)
+
+
 def bounds_of(cls, name: str) -> dict:
     """``lo``/``hi`` of another class's tunable, for a field that must accept what it does."""
     spec = tunables(cls)[name]

@@ -17,6 +17,7 @@ from auvplume.moos.interface import REQUIRED
 from auvplume.ping360.device import Timeouts
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
 from auvplume.ping360.settings import SonarSettings
+from auvplume.ping360.units import SonarMount
 from auvplume.probmap import SourceConfig
 from auvplume.sim.vehicle import VehicleLimits
 from auvplume.tunable import tunables
@@ -24,7 +25,7 @@ from auvplume.tunable import tunables
 from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
-                                         VehicleLimits, WaypointFormat, Timeouts)}
+                                         VehicleLimits, WaypointFormat, Timeouts, SonarMount)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 

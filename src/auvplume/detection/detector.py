@@ -29,7 +29,7 @@ from auvplume.detection.geometry import (
 from auvplume.detection.sweep import SweepTracker
 from auvplume.ping360 import units
 from auvplume.ping360.settings import SonarSettings
-from auvplume.tunable import bounds_of, check_tunables, tunable
+from auvplume.tunable import bounds_of, check_tunables, same_as, tunable
 
 
 @dataclass
@@ -69,8 +69,8 @@ class DetectorConfig:
                                       lo=0, hi=100)
     noise_range_m: float = tunable(2.0, "Range-gate: samples nearer than this (m) are zeroed", lo=0)
     image_width_px: int = tunable(400, "Width (= height) of the Cartesian grid, pixels", lo=16, hi=4096)
-    instrument_offset_x_m: float = tunable(3.0, "Sonar position forward of the nav reference, m")
-    instrument_offset_y_m: float = tunable(0.0, "Sonar position starboard of the nav reference, m")
+    instrument_offset_x_m: float = same_as(SonarMount, "offset_forward_m")
+    instrument_offset_y_m: float = same_as(SonarMount, "offset_starboard_m")
     range_m: float = tunable(15.0, "Sonar range, m, for pings without a sample period",
                              **bounds_of(SonarSettings, "range_m"))
     speed_of_sound: float = tunable(1500.0, "Speed of sound, m/s, for a ping's range (Eq. 3.2)",

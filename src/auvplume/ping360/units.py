@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auvplume.tunable import check_tunables, tunable
+
 TICK_SECONDS = 25e-9           # the sample period's unit
 GRADS_PER_TURN = 400
 DEGREES_PER_GRAD = 360.0 / GRADS_PER_TURN
@@ -59,15 +61,14 @@ class SonarMount:
     (10.0, 23.0)
     """
 
-    bow_angle_grads: float = 200.0
-    clockwise: bool = True
-    offset_forward_m: float = 3.0
-    offset_starboard_m: float = 0.0
+    bow_angle_grads: float = tunable(200.0, "Device angle (gradians) that points at the bow; 200 when "
+                                     "the head is mounted with 0 aft", lo=0, hi=399.999)
+    clockwise: bool = tunable(True, "Device angles increase clockwise seen from above")
+    offset_forward_m: float = tunable(3.0, "Sonar position forward of the nav reference, m")
+    offset_starboard_m: float = tunable(0.0, "Sonar position starboard of the nav reference, m")
 
     def __post_init__(self):
-        for name in ("bow_angle_grads", "offset_forward_m", "offset_starboard_m"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        check_tunables(self)
 
     @property
     def bow(self) -> int:

@@ -47,7 +47,6 @@ class InputError(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    defaults = DetectorConfig()
     p = argparse.ArgumentParser(
         prog="auvplume detect",
         description="Run the plume detector (thesis ch. 3) over a recorded Ping360 log and save "
@@ -73,8 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--keep-extended", action="store_true",
                    help="keep clusters that are extended returns (seabed, surface, walls, "
                         "ring-down), as the thesis' Algorithm 1 does")
-    g.add_argument("--bow-angle", type=float, metavar="GRADS", default=defaults.mount.bow_angle_grads,
-                   help="device angle pointing at the bow, gradians (default: %(default)s)")
+    add_options(g, SonarMount, {"--bow-angle": ("bow_angle_grads", "GRADS")})
     g.add_argument("--counterclockwise", action="store_true",
                    help="device angles increase counter-clockwise seen from above")
     tracking = TrackerConfig()
@@ -112,7 +110,7 @@ def _config_from(args) -> DetectorConfig:
         speed_of_sound=args.speed_of_sound,
         clustering_method=args.clustering_method,
         reject_extended=not args.keep_extended,
-        mount=SonarMount(args.bow_angle, clockwise=not args.counterclockwise),
+        mount=SonarMount(args.bow_angle_grads, clockwise=not args.counterclockwise),
     )
 
 

@@ -323,13 +323,11 @@ def sweep_svg(dive: Dive, event: dict) -> str:
                          f'stroke-dasharray="3 3"/><text x="{c + 2:.0f}" y="{c - r + 10:.1f}" font-size="9" '
                          f'fill="#9db">{range_m * k / 4:.1f} m</text>')
         pose = event.get("pose")
-        sonar = dive.timeline.state.sonar
         if pose:
             vx, vy, heading = pose
+            sx, sy = dive.timeline.state.sonar.sonar_position(vx, vy, heading)
             h = math.radians(heading)
             fwd, stbd = (math.sin(h), math.cos(h)), (math.cos(h), -math.sin(h))
-            sx = vx + sonar.offset_x * fwd[0] + sonar.offset_y * stbd[0]
-            sy = vy + sonar.offset_x * fwd[1] + sonar.offset_y * stbd[1]
             scale = c / range_m
             for x, y, r in event["list"]:
                 ahead = (x - sx) * fwd[0] + (y - sy) * fwd[1]
@@ -556,7 +554,10 @@ def render(dive: Dive) -> str:
     if dive.sample:
         sx, sy = dive.sample
         half = ZOOM_SPAN_M / 2
-        zoom = ("<h3>Around the sample waypoint</h3>"
+        region = (f"; its 90 % region, radius {dive.sample_radius:.2f} m, in green"
+                  if dive.sample_radius is not None else "")
+        zoom = (f'<h3>Around the sample waypoint</h3><p class="sub">x {sx:.2f} m, y {sy:.2f} m '
+                f'({escape(latlon_text(dive, sx, sy))}){region}.</p>'
                 + map_svg(dive, Frame(sx - half, sx + half, sy - half * 0.6, sy + half * 0.6, 560), detail=True))
     summary = "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in summary_rows(dive))
     sample_text = ""

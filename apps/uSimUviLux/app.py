@@ -107,7 +107,11 @@ class USimUviLux(MOOSApp):
         return pah, cdom, pah_flag, cdom_flag
 
     def build_report(self):
-        return f"Plume: {self.kind}\nReadings published: {self.readings}"
+        lines = [f"Plume: {self.kind}", f"Readings published: {self.readings}"]
+        if self.kind == "puffs":
+            lines += [f"Sea time: {self.plume.time:.0f} s, {self.plume.puffs} puffs, layer centre at "
+                      f"{float(self.plume.layer_depth(self.plume.time)):.1f} m"]
+        return "\n".join(lines)
 
 
 def main(argv=None) -> int:

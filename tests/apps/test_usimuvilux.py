@@ -13,6 +13,7 @@ pytestmark = pytest.mark.slow
 
 OUTPUTS = ["UVILUX_PAH_FLUORESCENCE", "UVILUX_CDOM_FLUORESCENCE", "UVILUX_PAH_QUALITY_FLAG",
            "UVILUX_CDOM_QUALITY_FLAG"]
+WATCHED = [*OUTPUTS, "APPCAST"]
 STARTUP = 60.0  # s for the process to import and connect on a loaded machine
 APP = [sys.executable, "-m", "auvplume.apps.uSimUviLux.app"]
 # a calm sea, so that a few seconds at one place say what the field there is
@@ -35,9 +36,14 @@ def readings_at(watcher, x, y, count=10):
 @pytest.mark.parametrize("plume", ["puffs", "steady"])
 def test_readings_rise_in_the_plume_downstream_of_the_seep(tmp_path, fresh_db, plume):
     mission = write_mission(tmp_path / "uvilux.moos", fresh_db.port, "uSimUviLux", {"plume": plume, **CALM})
-    with Watcher(fresh_db.port, OUTPUTS) as watcher, run_process([*APP, mission], log_path=tmp_path / "app.log"):
+    with Watcher(fresh_db.port, WATCHED) as watcher, run_process([*APP, mission], log_path=tmp_path / "app.log"):
         upstream = readings_at(watcher, -300.0, 0.0)
         downstream = readings_at(watcher, 4.0, 0.0)
+        since = len(watcher.mail)
+        watcher.notify("APPCAST_REQ", "node=all,app=all,duration=3.0,key=test,thresh=any")
+        report = watcher.wait_for("APPCAST", lambda m: "Readings published" in m.text, since=since).text
+    assert f"Plume: {plume}" in report
+    assert ("puffs, layer centre at 30.0 m" in report) == (plume == "puffs")     # no heave here
     assert np.median(upstream["UVILUX_PAH_FLUORESCENCE"]) == pytest.approx(1.0, abs=0.1)   # the background
     raised = np.median(downstream["UVILUX_PAH_FLUORESCENCE"]) - 1.0
     assert raised > 2.0

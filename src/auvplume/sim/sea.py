@@ -229,6 +229,12 @@ class PuffPlume:
             self._k0 += old
 
     # ---- the field -----------------------------------------------------------------------------
+    @property
+    def puffs(self) -> int:
+        """How many puffs are in the sea now."""
+        born = self._step * self.cfg.step_s
+        return int(np.count_nonzero((born <= self.time) & (born >= self.time - self.cfg.max_age_s)))
+
     def advance(self, t: float) -> None:
         """Evolve the sea to time ``t`` (s since the start; never backwards)."""
         t = float(t)

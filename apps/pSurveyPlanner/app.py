@@ -2,8 +2,10 @@
 
 A thin MOOS shell over ``auvplume.survey`` with the interface of the thesis' app (Appendix
 C.5.6). While SEARCH_ACTIVE is 'true' every cluster in PLUME_DETECTOR_CLUSTER_CENTERS_LIST is
-recorded (or, with ``plan_from = confirmed``, the latest PLUME_DETECTOR_CONFIRMED_LIST: only the
-plumes pPlumeDetector saw in N of M sweeps); when SEARCH_COMPLETE becomes 'true' they are grouped
+recorded (or, with ``plan_from = confirmed``, the default, the latest PLUME_DETECTOR_CONFIRMED_LIST:
+only the plumes pPlumeDetector saw in N of M sweeps, so that a fish school crossing the search
+does not become a survey; every cluster while no such list came); when SEARCH_COMPLETE becomes
+'true' they are grouped
 into survey areas no wider than SURVEY_AREA_WIDTH and the area centres are published, nearest to
 the vehicle first.
 With nothing recorded, pProbMapper is asked for a fluorescence-based survey waypoint instead.
@@ -37,9 +39,10 @@ class SurveyPlanner(MOOSApp):
         Param("survey_area_width", "double", 40.0,
               "Width of one survey area, m: the grouping cut-off until SURVEY_AREA_WIDTH mail arrives", lo=1e-3),
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
-        Param("plan_from", "string", "all", "all: every cluster of the search's "
-              "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis); confirmed: the plumes of the last "
-              "PLUME_DETECTOR_CONFIRMED_LIST received during the search", choices=("all", "confirmed")),
+        Param("plan_from", "string", "confirmed", "confirmed: the plumes of the last "
+              "PLUME_DETECTOR_CONFIRMED_LIST received during the search (every cluster when none came: "
+              "a detector that does not confirm); all: every cluster of the search's "
+              "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis)", choices=("confirmed", "all")),
         Param("peer_radius", "double", 20.0, "A peer's confirmed plume within this distance of one of "
               "this vehicle's is the same plume, m (PEER_CONFIRMED_LIST)", lo=0),
         Param("survey_on_confirmation", "bool", False, "End the search (SEARCH_COMPLETE) at the first "
@@ -85,6 +88,7 @@ class SurveyPlanner(MOOSApp):
         self.plan_from = self.param("plan_from")
         self.states = StateVars(self, "SURVEY_PLANNER", STATES, STATUSES, "DB_CONNECTED")
         self.detections: list[Detection] = []
+        self.confirmed_lists = 0   # PLUME_DETECTOR_CONFIRMED_LIST received during the search
         self.list_messages = 0
         self.search_active = False
         self.completed = False
@@ -121,7 +125,8 @@ class SurveyPlanner(MOOSApp):
         self.report_error(f"{text}; keeping the last good value")
 
     def _on_cluster_list(self, text: str) -> None:
-        if self.search_active and self.plan_from == "all":
+        # plan_from = confirmed: recorded only until the detector shows it confirms
+        if self.search_active and (self.plan_from == "all" or not self.confirmed_lists):
             self._record("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", *parse_cluster_list(text))
 
     def _on_confirmed_list(self, text: str) -> None:
@@ -132,6 +137,7 @@ class SurveyPlanner(MOOSApp):
         detections, errors = parse_cluster_list(text, CONFIRMED_FIELDS)
         self.claims.own((d.x, d.y) for d in detections)
         if self.plan_from == "confirmed":
+            self.confirmed_lists += 1
             if not errors:
                 self.detections = []
             self._record("PLUME_DETECTOR_CONFIRMED_LIST", detections, errors)
@@ -200,7 +206,7 @@ class SurveyPlanner(MOOSApp):
         self.notify("SURVEY_UPDATES", update)
         self.notify("NUM_SURVEY_WAYPOINTS", len(self.waypoints))
         self.notify("SURVEY_REQ", "true")
-        what = "clusters" if self.plan_from == "all" else "confirmed plumes"
+        what = "confirmed plumes" if self.plan_from == "confirmed" and self.confirmed_lists else "clusters"
         self.result = (f"{len(self.detections)} {what} -> {len(self.waypoints)} survey waypoints "
                        f"(width {self.survey_area_width:g} m)")
         self.report_event(f"{self.result}: {update}")

@@ -175,6 +175,29 @@ def test_plan_from_confirmed_plumes_only(planner):
 
 
 @pytest.mark.slow
+def test_by_default_a_detector_that_confirms_is_planned_from_its_confirmed_plumes(planner):
+    # a fish school crossing the search (95,0 then 97,2) is clustered twice and never confirmed;
+    # the seep at 70,8 is; the clusters heard before the first confirmed list are dropped then
+    planner.search(["95,0,2", "69.5,8.2,3:97,2,2", "70.4,7.6,4"],
+                   confirmed=["", "", "70.1,7.9,3.5,3,0.4"], nav=(0.0, 0.0))
+    planner.complete()
+    w = planner.watcher
+    assert w.wait_for("SURVEY_REQ", timeout=TIMEOUT).text == "true"
+    assert w.latest("SURVEY_UPDATES").text == "polygon = 70.1,7.9 : 70.1,7.9"
+
+
+@pytest.mark.parametrize("planner", [(20, "all")], indirect=True)
+@pytest.mark.slow
+def test_plan_from_all_groups_every_cluster_as_the_thesis_does(planner):
+    planner.search(["95,0,2", "69.5,8.2,3:97,2,2", "70.4,7.6,4"],
+                   confirmed=["", "", "70.1,7.9,3.5,3,0.4"], nav=(0.0, 0.0))
+    planner.complete()
+    w = planner.watcher
+    assert w.wait_for("SURVEY_REQ", timeout=TIMEOUT).text == "true"
+    assert w.latest("SURVEY_UPDATES").text == "polygon = 69.95,7.9 : 96,1"
+
+
+@pytest.mark.slow
 def test_search_complete_is_handled_once(planner):
     planner.search(["1,2,1"])
     planner.complete()

@@ -108,6 +108,7 @@ def test_the_map_sweeps_and_timeline_draw_what_the_log_holds(dive_report):
     centre = 140.0
     assert float(cluster["cx"]) == pytest.approx(centre, abs=1.0)
     assert (centre - float(cluster["cy"])) / ring * 6.24 == pytest.approx(3.12, abs=0.1)
+    assert "PAH readings, 1.00 (purple) to 2.80 (yellow)" in Elements(text).plain     # readings 1.0 .. 2.8
     titles = re.findall(r"<title>([^<]*)</title>", text)
     assert "1:00 MODE = ACTIVE:SURVEY:SURVEY_LAWNMOWER" in titles
     assert "0:59 SEARCH_COMPLETE = true" in titles

@@ -177,7 +177,7 @@ def map_svg(dive: Dive, frame: Frame, detail: bool = False) -> str:
     pah = dive.of("pah")
     if pah:
         values = np.array([e["v"] for e in pah])
-        lo, hi = np.percentile(values, 5), np.percentile(values, 99.5)
+        lo, hi = pah_scale(values)
         colours = viridis((values - lo) / max(hi - lo, 1e-9))
         radius = 3.0 if detail else 2.2
         for e, colour in zip(pah, colours):
@@ -234,11 +234,20 @@ def _scale_bar(f: Frame) -> str:
             f'<text x="{f.width - 24}" y="28" font-size="12">N</text>')
 
 
+def pah_scale(values: np.ndarray) -> tuple[float, float]:
+    """The PAH colour scale's ends: the 5th and 99.5th percentiles (a spike does not wash it out)."""
+    return float(np.percentile(values, 5)), float(np.percentile(values, 99.5))
+
+
 def map_legend(dive: Dive) -> str:
+    pah = np.array([e["v"] for e in dive.of("pah")])
+    scale = "PAH readings: none"
+    if len(pah):
+        lo, hi = pah_scale(pah)
+        scale = f"PAH readings, {lo:.2f} (purple) to {hi:.2f} (yellow)"
     items = [("#444", "track"), ("#e0301e", "sonar detections (each sweep's clusters)"),
              ("#8b0000", "confirmed plumes"), ("#0078c8", f"survey areas ({dive.survey_width:g} m)"),
-             ("#21918c", "PAH readings, low to high (5th to 99.5th percentile)"),
-             ("#0a9d3a", "sample waypoint and its 90 % region")]
+             ("#21918c", scale), ("#0a9d3a", "sample waypoint and its 90 % region")]
     if dive.latest("probmap"):
         items.append(("#fde725", "pProbMapper's map (shaded under the rest)"))
     return '<ul class="legend">' + "".join(

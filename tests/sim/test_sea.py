@@ -206,3 +206,22 @@ def test_the_plume_turns_with_the_current():
     plume.advance(3600.0)
     assert first == pytest.approx(90.0, abs=6.0)
     assert bearing() - first == pytest.approx(40.0, abs=6.0)
+
+
+def test_the_flow_is_the_mean_current_plus_a_meander_of_its_rms():
+    cfg = SeaConfig(current_towards_deg=30.0, current_speed=0.2, current_turn_deg_per_h=0.0, meander_speed=0.05,
+                    meander_time_s=120.0)
+    plume = PuffPlume(cfg, seed=6)
+    flows = []
+    for start in np.arange(0.0, 36000.0, 600.0):
+        plume.advance(start)
+        flows.append(plume.flow(start + np.arange(0.0, 600.0, 10.0)))
+    flows = np.concatenate(flows)
+    np.testing.assert_allclose(flows.mean(axis=0), 0.2 * unit(30.0), atol=0.01)
+    assert flows.std(axis=0) == pytest.approx([0.05, 0.05], rel=0.15)
+    # and the puffs go with it
+    plume.advance(36000.0)
+    xs, ys = np.meshgrid(np.arange(-40.0, 41.0, 2.0) + cfg.seep_x, np.arange(-40.0, 41.0, 2.0) + cfg.seep_y)
+    field = plume.excess(xs, ys, cfg.layer_depth_m)
+    centroid = np.array([(field * (xs - cfg.seep_x)).sum(), (field * (ys - cfg.seep_y)).sum()]) / field.sum()
+    assert math.degrees(math.atan2(*centroid)) == pytest.approx(30.0, abs=30.0)

@@ -249,6 +249,15 @@ class PuffPlume:
         w = (u - k)[(...,) + (None,) * (values.ndim - 1)]
         return values[k] * (1 - w) + values[k + 1] * w
 
+    def flow(self, t) -> np.ndarray:
+        """The common flow (m/s east, north; mean current plus meander) at time(s) ``t`` (not
+        before the plume's time), shape ``t.shape + (2,)``: what a vehicle's current estimate
+        would measure."""
+        t = np.asarray(t, float)
+        self._draw_until(float(np.max(t, initial=self.time)))
+        k = np.clip(np.floor(t / self.cfg.step_s).astype(int) - self._k0, 0, len(self._drift) - 2)
+        return (self._drift[k + 1] - self._drift[k]) / self.cfg.step_s
+
     def layer_depth(self, t) -> np.ndarray:
         """Depth (m) of the layer's centre at time(s) ``t`` (not before the plume's time)."""
         t = np.asarray(t, float)

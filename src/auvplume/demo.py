@@ -18,7 +18,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from auvplume.formats import parse_cluster_list
+from auvplume.formats import CONFIRMED_FIELDS, parse_cluster_list
 from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.launcher import free_port
 from auvplume.moos.mission import preprocess
@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the simulated sea: 'puffs' (default) a time-varying, intermittent puff plume "
                              "read through a lagging fluorometer (sim/sea.py); 'steady' the estimator's own "
                              "steady plume (sim/fluorometer.py), for comparison")
+    parser.add_argument("--fish-school", action="store_true",
+                        help="a fish school crossing the search path (60 fish swimming north at 0.5 m/s "
+                             "across x = 22 m): sonar clutter that must not be confirmed or surveyed")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
     parser.add_argument("--timeout", type=float, default=300.0,
                         help="give up after this many wall-clock seconds (default: %(default)s)")
@@ -103,6 +106,7 @@ class Summary:
     seep: tuple[float, float]
     track: list[tuple[float, float]] = field(default_factory=list)
     detections: list[tuple[float, float, float]] = field(default_factory=list)
+    confirmed: list[tuple[float, float, float]] = field(default_factory=list)  # at the end of the search
     survey_waypoints: list[tuple[float, float]] = field(default_factory=list)
     survey_source: str = ""
     sample_waypoint: tuple[float, float] | None = None
@@ -149,6 +153,8 @@ def summarise(alog_path: Path, seep: tuple[float, float]) -> Summary:
         elif name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and value and search_active:
             detections, _ = parse_cluster_list(str(value))
             summary.detections += [(d.x, d.y, d.radius) for d in detections]
+        elif name == "PLUME_DETECTOR_CONFIRMED_LIST" and search_active:
+            summary.confirmed = [(d.x, d.y, d.radius) for d in parse_cluster_list(str(value), CONFIRMED_FIELDS)[0]]
         elif name == "SURVEY_UPDATES":
             summary.survey_waypoints = list(dict.fromkeys(_points(str(value))))
             summary.survey_source = entry.src
@@ -183,6 +189,8 @@ def report(summary: Summary, preamble: list[str] = ()) -> str:
                      f"mean at ({mx:.1f}, {my:.1f}) m")
     else:
         lines.append("sonar detections:    none during search")
+    lines.append("confirmed plumes:    " + (" : ".join(f"{cx:.1f},{cy:.1f}" for cx, cy, _ in summary.confirmed)
+                                          or "none") + " (during search)")
     if summary.survey_waypoints:
         points = " : ".join(f"{px:.1f},{py:.1f}" for px, py in summary.survey_waypoints)
         lines.append(f"survey waypoints:    {points}  (from {summary.survey_source})")
@@ -339,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
         defines["PLUME_DENSITY"] = "0"
     if args.no_fluorescence:
         defines["PAH_PEAK"] = "0"
+    if args.fish_school:
+        defines["FISH_SCHOOL_COUNT"] = "60"
     for item in args.define:
         name, eq, value = item.partition("=")
         if not eq:

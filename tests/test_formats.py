@@ -4,8 +4,16 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings, strategies as st
 
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+from auvplume import formats
 from auvplume.formats import (CONFIRMED_FIELDS, PointSpecError, format_cluster_list, format_confirmed_list,
-                              format_polygon, parse_cluster_list, parse_point_list, parse_waypoint_update)
+                              format_polygon, parse_bool, parse_cluster_list, parse_point_list,
+                              parse_waypoint_update)
 
 coordinate = st.floats(-1e5, 1e5, allow_nan=False)
 radius = st.floats(0, 1e3, allow_nan=False)
@@ -61,3 +69,27 @@ def test_the_keys_of_a_behaviour_update_and_moos_ivp_point_lists():
     assert parse_point_list("pts={1,2:3,4}") == [(1, 2), (3, 4)]
     with pytest.raises(ValueError):
         format_polygon([])
+
+
+BOOLEANS = {"TRUE": True, " yes ": True, "On": True, "1": True, "2.5": True, "false": False, "No": False,
+            "OFF": False, "0": False, "-3": False, "": None, "maybe": None, "nan": None}
+
+
+def test_one_boolean_rule_for_config_scenes_and_the_page():
+    assert {text: parse_bool(text) for text in BOOLEANS} == BOOLEANS
+    # the page cannot import Python: its script spells the same words
+    script = (Path(formats.__file__).parent / "view" / "static" / "view.js").read_text()
+    words = {name: json.loads(re.search(rf"{name} = (\[[^\]]*\])", script).group(1))
+             for name in ("TRUE_WORDS", "FALSE_WORDS")}
+    assert words == {"TRUE_WORDS": list(formats.TRUE_WORDS), "FALSE_WORDS": list(formats.FALSE_WORDS)}
+    assert "number > 0" in script.split("function parseBool", 1)[1].split("}", 1)[0]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("node") is None, reason="node is not installed")
+def test_the_pages_parse_bool_gives_the_same_answers():
+    script = (Path(formats.__file__).parent / "view" / "static" / "view.js").read_text()
+    rule = re.search(r"const TRUE_WORDS.*?\nfunction parseBool\(value\) \{.*?\n\}", script, re.S).group(0)
+    code = rule + f"\nconsole.log(JSON.stringify({json.dumps(list(BOOLEANS))}.map(parseBool)));"
+    out = subprocess.run(["node", "-e", code], capture_output=True, text=True, timeout=60, check=True)
+    assert dict(zip(BOOLEANS, json.loads(out.stdout))) == BOOLEANS

@@ -2,6 +2,8 @@
 
 * cluster lists: ``PLUME_DETECTOR_CLUSTER_CENTERS_LIST = "x,y,r:x,y,r"`` (local metres, two
   decimals, largest first) and ``PLUME_DETECTOR_CONFIRMED_LIST = "x,y,r,sightings,sigma:..."``;
+* booleans: the one rule for a mission's parameters, a scene file, a flag in the mail and the
+  operator's page (``view/static/view.js`` spells the same table);
 * waypoint updates: ``SURVEY_UPDATES`` / ``FLUORESCENCE_WAYPOINTS = "polygon = X1,Y1 : X2,Y2"``
   (C.5.5-C.5.7), whose point list is MOOS-IvP's ``x,y : x,y`` (moos-ivp-formats.md §4; the
   lawnmower, bowtie and radial patterns a behaviour also takes are ``auvplume.sim.waypoints``').
@@ -54,6 +56,46 @@ class Detection:
     x: float
     y: float
     radius: float
+
+
+# --- booleans -------------------------------------------------------------------------------------
+
+TRUE_WORDS = ("true", "yes", "on")     # case-insensitive, blanks around ignored
+FALSE_WORDS = ("false", "no", "off")
+
+
+def parse_bool(text) -> bool | None:
+    """True or False for one of the words of TRUE_WORDS / FALSE_WORDS (any case) or a finite
+    number (true when above 0, as MOOS reads a boolean parameter); None for anything else, which
+    a caller refuses naming what it read.
+
+    >>> [parse_bool(t) for t in ("TRUE", " yes", "On", 1, "0", "off", "2", "-1", "", "truth", "nan")]
+    [True, True, True, True, False, False, True, False, None, None, None]
+    """
+    if isinstance(text, bool):
+        return text
+    word = str(text).strip().lower()
+    if word in TRUE_WORDS or word in FALSE_WORDS:
+        return word in TRUE_WORDS
+    try:
+        number = float(word)
+    except ValueError:
+        return None
+    return number > 0 if math.isfinite(number) else None
+
+
+def parse_flag(value) -> bool | None:
+    """An Appendix C flag in the mail (SEARCH_ACTIVE, SURVEY_REQ, ...): the first words of the
+    table only, 'true' or 'false' (any case), or the double 1 or 0, because that is what the
+    helm's conditions take for true and false; None for anything else.
+
+    >>> [parse_flag(v) for v in ("True", "false", 1.0, 0.0, "yes", "1", 0.5)]
+    [True, False, True, False, None, None, None]
+    """
+    if isinstance(value, str):
+        word = value.strip().lower()
+        return word == TRUE_WORDS[0] if word in (TRUE_WORDS[0], FALSE_WORDS[0]) else None
+    return {1: True, 0: False}.get(value)
 
 
 # --- cluster lists --------------------------------------------------------------------------------

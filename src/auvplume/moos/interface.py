@@ -27,7 +27,7 @@ from typing import Mapping
 from auvplume import __version__
 from auvplume import tunable as _tunable
 
-from .mission import ConfigError, ProcessConfig
+from .mission import VALUE_KINDS, ConfigError, ProcessConfig, check_bounds, parse_value
 
 REQUIRED = ...           # Param default of a parameter that must be in the block
 VAR_TYPES = ("double", "string", "binary")
@@ -112,7 +112,7 @@ def add_options(parser, cls, options: Mapping[str, tuple[str, str]]) -> None:
 
 def _option_type(spec: _tunable.Tunable):
     def parse(text: str):
-        value = _parse(Param(spec.name, spec.type, None, spec.doc), text)
+        value = parse_value(spec.type, text)
         problem = _tunable.NOT_OF_TYPE[spec.type] if value is None else spec.problem(value)
         if problem:
             raise argparse.ArgumentTypeError(f"{text!r} {problem}")
@@ -121,23 +121,6 @@ def _option_type(spec: _tunable.Tunable):
     return parse
 
 
-def _parse(p: Param, text: str):
-    """The typed value of ``text``, or None when it is not of the parameter's type."""
-    if p.type == "string":
-        return text
-    if p.type == "bool":
-        lowered = text.lower()
-        return {"true": True, "false": False, "yes": True, "no": False, "on": True, "off": False,
-                "1": True, "0": False}.get(lowered)
-    try:
-        number = int(text, 16) if text.lower().startswith("0x") else float(text)
-    except ValueError:
-        return None
-    if not math.isfinite(number):
-        return None
-    if p.type == "int":
-        return int(number) if number == int(number) else None
-    return number
 
 
 def read_param(config: ProcessConfig, p: Param):
@@ -155,13 +138,10 @@ def read_param(config: ProcessConfig, p: Param):
             if text.lower() == choice.lower():
                 return choice
         raise ConfigError(f"parameter {p.name!r} = {text!r} is not one of {', '.join(p.choices)} ({where})")
-    value = _parse(p, text)
+    value = parse_value(p.type, text)
     if value is None:
-        kind = {"double": "a number", "int": "an integer", "bool": "a boolean (true/false)"}[p.type]
-        raise ConfigError(f"parameter {p.name!r} = {text!r} is not {kind} ({where})")
-    if p.lo is not None and value < p.lo or p.hi is not None and value > p.hi:
-        bounds = f"[{'-inf' if p.lo is None else f'{p.lo:g}'}, {'inf' if p.hi is None else f'{p.hi:g}'}]"
-        raise ConfigError(f"parameter {p.name!r} = {text!r} is outside {bounds} ({where})")
+        raise ConfigError(f"parameter {p.name!r} = {text!r} is not {VALUE_KINDS[p.type]} ({where})")
+    check_bounds(p.name, text, value, p.lo, p.hi, where)
     return value
 
 

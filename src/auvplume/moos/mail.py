@@ -31,6 +31,8 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from auvplume.formats import parse_flag
+
 NAV_VARIABLES = {"x": "NAV_X", "y": "NAV_Y", "heading": "NAV_HEADING", "depth": "NAV_DEPTH"}
 
 
@@ -82,16 +84,17 @@ def number(msg, lo: float | None = None, hi: float | None = None, integer: bool 
 
 
 def flag(msg) -> bool:
-    """A MOOS flag: the string 'true' or 'false' (any case), or the double 1 or 0."""
+    """A MOOS flag: 'true' or 'false' (any case), or the double 1 or 0
+    (``auvplume.formats.parse_flag``)."""
     if msg.is_double():
-        value = msg.double()
-        if value in (0.0, 1.0):
-            return value == 1.0
-        raise MailError(f"{msg.key()} = {value:g} is not a flag (1 or 0, 'true' or 'false')")
-    text = message_text(msg).strip().lower()
-    if text in ("true", "false"):
-        return text == "true"
-    raise MailError(f"{msg.key()} = {text[:40]!r} is not a flag ('true' or 'false')")
+        value = parse_flag(msg.double())
+        if value is None:
+            raise MailError(f"{msg.key()} = {msg.double():g} is not a flag (1 or 0, 'true' or 'false')")
+        return value
+    value = parse_flag(message_text(msg))
+    if value is None:
+        raise MailError(f"{msg.key()} = {message_text(msg).strip()[:40]!r} is not a flag ('true' or 'false')")
+    return value
 
 
 def text(msg) -> str:

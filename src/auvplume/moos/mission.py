@@ -30,6 +30,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from auvplume.formats import parse_bool
+
 __all__ = ["ConfigError", "DEFINED", "MissionFile", "ProcessConfig", "expand_lines", "preprocess", "SourceLine"]
 
 _REQUIRED = ...
@@ -365,14 +367,40 @@ def _number(value: str) -> float | None:
     return number if math.isfinite(number) else None
 
 
-def _parse_bool(value: str) -> bool | None:
-    lowered = value.strip().lower()
-    if lowered in ("true", "yes", "on"):
-        return True
-    if lowered in ("false", "no", "off"):
-        return False
-    number = _number(lowered)
-    return None if number is None else number > 0
+VALUE_KINDS = {"double": "a number", "int": "an integer", "bool": "a boolean (true/false)"}
+
+
+def parse_value(kind: str, text: str):
+    """The one rule for a configuration value of a kind ("double", "int", "bool", "string"):
+    the value, or None when ``text`` is not one (a number is finite, decimal or 0x hex; a
+    boolean is ``auvplume.formats.parse_bool``'s).
+
+    >>> parse_value("int", "0x10"), parse_value("int", "2.5"), parse_value("double", "nan")
+    (16, None, None)
+    >>> parse_value("bool", "On"), parse_value("bool", "2"), parse_value("bool", "maybe")
+    (True, True, None)
+    """
+    if kind == "string":
+        return text
+    if kind == "bool":
+        return parse_bool(text)
+    text = text.strip()
+    number = _number(text)
+    if number is None and text.lower().startswith("0x"):
+        try:
+            number = int(text, 16)
+        except ValueError:
+            return None
+    if kind == "int":
+        return int(number) if number is not None and number == int(number) else None
+    return number
+
+
+def check_bounds(key: str, text: str, value, lo, hi, where: str) -> None:
+    """ConfigError naming the key, the value and where it was when ``value`` is outside lo..hi."""
+    if lo is not None and value < lo or hi is not None and value > hi:
+        bounds = f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
+        raise ConfigError(f"parameter {key!r} = {text!r} is outside {bounds} ({where})")
 
 
 @dataclass
@@ -429,31 +457,29 @@ class ProcessConfig:
         wanted = key.lower()
         return [(e.value, e.line) for e in self._entries if e.key.lower() == wanted]
 
-    def _typed(self, key, default, parse, kind, lo, hi):
+    def get_typed(self, key: str, kind: str, default=_REQUIRED, lo=None, hi=None):
+        """The value of ``key`` by :func:`parse_value`'s rule, checked against lo..hi; ``default``
+        when the key is absent (a ConfigError when it is required)."""
         entry = self._find(key)
         if entry is None:
             if default is _REQUIRED:
                 raise ConfigError(f"missing parameter {key!r} in ProcessConfig = {self.name} of {self.source}")
             return default
-        value = parse(entry.value)
+        value = parse_value(kind, entry.value)
         if value is None:
-            raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is not {kind} ({self._where(entry)})")
-        if lo is not None and value < lo or hi is not None and value > hi:
-            bounds = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
-            raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is outside {bounds} ({self._where(entry)})")
+            raise ConfigError(f"parameter {entry.key!r} = {entry.value!r} is not {VALUE_KINDS[kind]} "
+                              f"({self._where(entry)})")
+        check_bounds(entry.key, entry.value, value, lo, hi, self._where(entry))
         return value
 
     def get_float(self, key: str, default=_REQUIRED, lo: float | None = None, hi: float | None = None) -> float:
-        return self._typed(key, default, _number, "a number", lo, hi)
+        return self.get_typed(key, "double", default, lo, hi)
 
     def get_int(self, key: str, default=_REQUIRED, lo: int | None = None, hi: int | None = None) -> int:
-        def parse(value):
-            number = _number(value)
-            return int(number) if number is not None and number == int(number) else None
-        return self._typed(key, default, parse, "an integer", lo, hi)
+        return self.get_typed(key, "int", default, lo, hi)
 
     def get_bool(self, key: str, default=_REQUIRED) -> bool:
-        return self._typed(key, default, _parse_bool, "a boolean (true/false)", None, None)
+        return self.get_typed(key, "bool", default)
 
     def get_choice(self, key: str, choices, default=_REQUIRED) -> str:
         """One of ``choices`` (matched case-insensitively, returned as spelled in ``choices``)."""

@@ -33,6 +33,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from auvplume.formats import parse_bool
+
 from . import units
 from .units import SonarMount
 
@@ -473,14 +475,10 @@ def _number(key: str, value: Any) -> float:
 
 
 def _bool(key: str, value: Any) -> bool:
-    if isinstance(value, bool):
-        return value
-    text = str(value).strip().lower()
-    if text in ("1", "true", "yes", "on"):
-        return True
-    if text in ("0", "false", "no", "off"):
-        return False
-    raise SceneError(f"{key} = {value!r} is not a boolean")
+    flag = parse_bool(value)
+    if flag is None:
+        raise SceneError(f"{key} = {value!r} is not a boolean")
+    return flag
 
 
 def _track(data: Any) -> Track:

@@ -14,6 +14,7 @@ import time
 import webbrowser
 from pathlib import Path
 
+from auvplume.moos.interface import read_param
 from auvplume.moos.mission import ConfigError, MissionFile
 from auvplume.view.server import ViewServer, bind, serve
 from auvplume.ping360.units import SonarMount
@@ -113,10 +114,7 @@ def app_parameter(mission, app, name: str):
     """An app's parameter as the mission's ProcessConfig block sets it, else the app's default."""
     param = next(p for p in app.PARAMETERS if p.name == name)
     block = mission.process_config(app.NAME) if mission else None
-    if not block:
-        return param.default
-    read = {"double": block.get_float, "int": block.get_int, "bool": block.get_bool}.get(param.type, block.get)
-    return read(name, param.default)
+    return read_param(block, param) if block else param.default
 
 
 def sonar_setup(mission) -> SonarMount:

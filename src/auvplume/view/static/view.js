@@ -114,7 +114,16 @@ function fmtTime(seconds) {
   const s = Math.max(0, Math.round(seconds));
   return `${Math.floor(s / 60)}:${String(s % 60).padStart(2, "0")}`;
 }
-function isOn(value) { return value === "true" || value === "1" || (Number(value) !== 0 && value !== "false" && value !== ""); }
+// The one boolean rule (auvplume.formats.parse_bool; tests/test_formats.py holds the two alike):
+// these words in any case, or a number, true above 0; anything else is no boolean (null).
+const TRUE_WORDS = ["true", "yes", "on"], FALSE_WORDS = ["false", "no", "off"];
+function parseBool(value) {
+  const word = String(value).trim().toLowerCase();
+  if (TRUE_WORDS.includes(word) || FALSE_WORDS.includes(word)) return TRUE_WORDS.includes(word);
+  const number = Number(word);
+  return word !== "" && Number.isFinite(number) ? number > 0 : null;
+}
+function isOn(value) { return value !== "" && parseBool(value) !== false; }   // a flag set, or a text shown
 function niceLength(target) {
   const p = Math.pow(10, Math.floor(Math.log10(target)));
   for (const m of [1, 2, 5, 10]) if (m * p >= target) return m * p;
@@ -394,7 +403,7 @@ function renderTimeline(now) {
     svg.append(el("text", { class: "name", x: 4, y: y + 11 }, name));
     segments(S.flags[name], (h, x, w) => {
       if (!isOn(h.value)) return;
-      const plain = h.value === "true" || h.value === "1";
+      const plain = parseBool(h.value) === true;
       const g = el("g");
       g.append(el("rect", { class: plain ? "on" : "value", x: x, y: y + 2, width: Math.max(w, 1.5), height: rowH - 5 }));
       if (!plain && w > h.value.length * 6.5) g.append(el("text", { x: x + 2, y: y + 11, fill: "#fff" }, h.value));

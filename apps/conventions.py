@@ -1,4 +1,5 @@
-"""What the thesis' apps share beyond the MOOS app base: their STATE/STATUS variables and /log.
+"""What the thesis' apps share beyond the MOOS app base: their STATE/STATUS variables, /log and
+the mission-origin mail.
 
 The base (``auvplume.moos.app``) knows MOOS and MOOS-IvP; this module knows the thesis
 (Appendix C): each app publishes ``<PREFIX>_STATE_STRING``/``_NUM`` (what it is doing) and
@@ -10,9 +11,20 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
-from auvplume.moos.app import MOOSApp, Var
+from auvplume.moos.app import MOOSApp, Var, on_number
 
 REGISTRATION_ERROR = "DB_REGISTRATION_ERROR"
+ORIGIN_VARS = [  # the mission origin as mail (pPlumeDetector, pNavXY): it moves the local frame
+    Var("LAT_ORIGIN", "double", "Local frame origin latitude (else the LatOrigin global)"),
+    Var("LONG_ORIGIN", "double", "Local frame origin longitude (else the LongOrigin global)"),
+]
+
+
+def on_origin(set_origin) -> dict:
+    """LAT_ORIGIN/LONG_ORIGIN mail entries: ``set_origin(lat=...)`` or ``set_origin(lon=...)``
+    with a latitude in -90..90 or a longitude in -180..180."""
+    return {"LAT_ORIGIN": on_number(lambda lat: set_origin(lat=lat), -90, 90),
+            "LONG_ORIGIN": on_number(lambda lon: set_origin(lon=lon), -180, 180)}
 
 
 def default_log_dir() -> Path:

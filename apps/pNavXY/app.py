@@ -10,6 +10,7 @@ origin, as it does for pPlumeDetector.
 """
 from __future__ import annotations
 
+from auvplume.apps.conventions import ORIGIN_VARS, on_origin
 from auvplume.geodesy import FixPairer, LocalGrid
 from auvplume.moos.app import MOOSApp, Var, on_number, run_app
 from auvplume.moos.interface import params_from
@@ -27,8 +28,7 @@ class NavXY(MOOSApp):
     SUBSCRIBES = [
         Var("NAV_LAT", "double", "Vehicle latitude, degrees (-90..90)"),
         Var("NAV_LONG", "double", "Vehicle longitude, degrees (-180..180)"),
-        Var("LAT_ORIGIN", "double", "Local frame origin latitude (else the LatOrigin global)"),
-        Var("LONG_ORIGIN", "double", "Local frame origin longitude (else the LongOrigin global)"),
+        *ORIGIN_VARS,
     ]
 
     PUBLISHES = [
@@ -49,12 +49,11 @@ class NavXY(MOOSApp):
         return {
             "NAV_LAT": on_number(lambda value, time: self._on_fix("lat", value, time), -90, 90, stamped=True),
             "NAV_LONG": on_number(lambda value, time: self._on_fix("lon", value, time), -180, 180, stamped=True),
-            "LAT_ORIGIN": on_number(lambda value: self._set_origin(0, value), -90, 90),
-            "LONG_ORIGIN": on_number(lambda value: self._set_origin(1, value), -180, 180),
+            **on_origin(self._set_origin),
         }
 
-    def _set_origin(self, index: int, value: float) -> None:
-        self.origin[index] = value
+    def _set_origin(self, lat: float | None = None, lon: float | None = None) -> None:
+        self.origin = [self.origin[0] if lat is None else lat, self.origin[1] if lon is None else lon]
         self.pairer.grid = LocalGrid(*self.origin)
 
     def _on_fix(self, which: str, value: float, time: float) -> None:

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from auvplume import moos as pymoos
-from auvplume.apps.conventions import StateVars, default_log_dir
+from auvplume.apps.conventions import ORIGIN_VARS, StateVars, default_log_dir, on_origin
 from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
 from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
@@ -85,8 +85,7 @@ class PlumeDetector(MOOSApp):
         Var("NAV_X", "double", "Vehicle easting in the local frame, m"),
         Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
         Var("NAV_HEADING", "double", "Vehicle heading, degrees true"),
-        Var("LAT_ORIGIN", "double", "Local frame origin latitude (else the LatOrigin global)"),
-        Var("LONG_ORIGIN", "double", "Local frame origin longitude (else the LongOrigin global)"),
+        *ORIGIN_VARS,
         Var("PLUME_DETECTOR_CSV_WRITE_CMD", "double", "1: write the CSV of all cluster centres so far"),
     ]
 
@@ -180,8 +179,7 @@ class PlumeDetector(MOOSApp):
             sonar["TRANSMIT_ENABLE"]: on_flag(setting("TRANSMIT_ENABLE")),
             sonar["SPEED_OF_SOUND"]: on_number(setting("SPEED_OF_SOUND"), **bounds_of(SonarSettings, "speed_of_sound")),
             **on_nav(self._set_nav),
-            "LAT_ORIGIN": on_number(lambda lat: pipeline.set_origin(lat=lat), -90, 90),
-            "LONG_ORIGIN": on_number(lambda lon: pipeline.set_origin(lon=lon), -180, 180),
+            **on_origin(pipeline.set_origin),
             "PLUME_DETECTOR_CSV_WRITE_CMD": on_flag(self._on_csv_command),
         }
 

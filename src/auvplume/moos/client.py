@@ -28,6 +28,9 @@ Differences from pymoos, on purpose:
   ready-made message under another source), and ``moos_msg`` objects can be built from values
   with ``make_message`` (for tests and replays).
 
+The clock (``time()``, the warp and the skew) is ``auvplume.moos.clock``, the message objects
+``auvplume.moos.message``; both are re-exported here.
+
 Not provided: the comms-status monitoring calls (``enable_comms_status_monitoring``,
 ``get_client_comms_status(es)``), which need libMOOS' DB_QOS bookkeeping.
 """
@@ -59,7 +62,6 @@ from .codec import (
     welcome_hostname,
 )
 
-MAX_TIME_WARP = 400.0               # libMOOS MAX_TIME_WARP
 TIMING_MESSAGE_PERIOD = 1.0         # s of real time between heartbeats
 IDLE_WAKE = 0.333                   # s: the writer's idle wake-up
 RECONNECT_PAUSE = 1.0               # s between connection attempts
@@ -72,165 +74,24 @@ RECV_CHUNK = 256 * 1024
 DEFAULT_WARP_SCALE_FACTOR = 0.2     # TIME_WARP_AGGLOMERATION_CONSTANT
 MAX_WARP_SCALE_FACTOR = 10.0
 
-# --- process-global clock (libMOOS MOOSLocalTime / MOOSTime / SetMOOSTimeWarp) --------------
-
-_warp = 1.0
-_skew = 0.0
-
-
-def local_time(apply_timewartping: bool = True) -> float:
-    """Unix time in seconds, multiplied by the time warp (``MOOSLocalTime``); no skew."""
-    now = _time.time()
-    return now * _warp if apply_timewartping else now
-
-
-def time(apply_timewartping: bool = True) -> float:
-    """MOOS time: ``local_time()`` plus the clock skew learnt from the MOOSDB (``MOOSTime``)."""
-    now = _time.time()
-    return (now * _warp if apply_timewartping else now) + _skew
-
-
-_moos_time = time   # for code where a parameter called ``time`` hides the function
-
-
-def set_moos_timewarp(warp: float) -> bool:
-    """Set the process-global warp; like libMOOS, values outside 0 < warp <= 400 are refused."""
-    global _warp
-    warp = float(warp)
-    if 0.0 < warp <= MAX_TIME_WARP:
-        _warp = warp
-        return True
-    return False
-
-
-def get_moos_timewarp() -> float:
-    return _warp
-
-
-def get_moos_skew() -> float:
-    """The current clock skew (MOOS time minus local time). Extension: libMOOS' GetMOOSSkew."""
-    return _skew
-
-
-def _set_skew(skew: float) -> None:
-    global _skew
-    _skew = skew
-
-
-def is_little_end_in() -> bool:
-    return sys.byteorder == "little"
-
-
-class pyMOOSException(RuntimeError):
-    """Named as in pymoos; raised by nothing here (pymoos aborts instead of raising)."""
-
-
-# --- messages ------------------------------------------------------------------------------
-
-class moos_msg:
-    """One MOOS message, with pymoos' accessor methods (``msg.name()``, ``msg.double()``...)."""
-
-    __slots__ = ("_m",)
-
-    def __init__(self, message: Message | None = None):
-        self._m = message if message is not None else Message(MsgType.NULL, DataType.DOUBLE)
-
-    @property
-    def message(self) -> Message:
-        """The underlying codec message (extension)."""
-        return self._m
-
-    def name(self) -> str:
-        return self._m.key
-
-    key = name
-
-    def is_name(self, name: str) -> bool:
-        """Case-insensitive name check, as libMOOS' ``IsName``."""
-        return self._m.key.upper() == name.upper()
-
-    def source(self) -> str:
-        return self._m.source
-
-    def source_aux(self) -> str:
-        return self._m.source_aux
-
-    def community(self) -> str:
-        return self._m.community
-
-    def time(self) -> float:
-        return self._m.time
-
-    def double(self) -> float:
-        return self._m.double
-
-    def double_aux(self) -> float:
-        return self._m.double_aux
-
-    def is_double(self) -> bool:
-        return self._m.data_type == DataType.DOUBLE
-
-    def is_string(self) -> bool:
-        """True for string *and* binary messages, as in pymoos."""
-        return self._m.data_type in (DataType.STRING, DataType.BINARY)
-
-    def is_binary(self) -> bool:
-        return self._m.data_type == DataType.BINARY
-
-    def string(self) -> str:
-        """The value as text; like pymoos, raises UnicodeDecodeError for bytes that are not UTF-8."""
-        return self._m.payload.decode("utf-8")
-
-    def binary_data(self) -> bytes:
-        """The raw bytes of the string field, whatever the type."""
-        return self._m.payload
-
-    def binary_data_size(self) -> int:
-        """Length of the data, but 0 unless the message is binary (as pymoos)."""
-        return len(self._m.payload) if self._m.data_type == DataType.BINARY else 0
-
-    def mark_as_binary(self) -> None:
-        self._m.data_type = DataType.BINARY
-
-    def trace(self) -> None:
-        print(self._describe())
-
-    def _describe(self) -> str:
-        m = self._m
-        if m.data_type == DataType.DOUBLE:
-            value = repr(m.double)
-        elif m.data_type == DataType.BINARY:
-            value = f"<{len(m.payload)} bytes>"
-        else:
-            value = repr(m.text)
-        return (f"type={m.msg_type} key={m.key} value={value} time={m.time:.3f} "
-                f"source={m.source}{':' + m.source_aux if m.source_aux else ''} community={m.community}")
-
-    def __repr__(self) -> str:
-        return f"moos_msg({self._describe()})"
-
-
-class moos_msg_list(list):
-    """What ``fetch()`` returns (pymoos binds a vector with the list methods)."""
-
-
-def make_message(name: str, value, *, source: str = "", source_aux: str = "", community: str = "",
-                 time: float | None = None, msg_type: str = MsgType.NOTIFY) -> moos_msg:
-    """A ``moos_msg`` carrying ``value`` (float/int -> double, str -> string, bytes -> binary).
-
-    Extension for tests and tools: pymoos' ``moos_msg`` has no public constructor.
-    """
-    t = _moos_time() if time is None else float(time)
-    if isinstance(value, str):
-        m = Message(msg_type, DataType.STRING, name, source=source, source_aux=source_aux,
-                    community=community, time=t, payload=value.encode("utf-8", "surrogateescape"))
-    elif isinstance(value, (bytes, bytearray, memoryview)):
-        m = Message(msg_type, DataType.BINARY, name, source=source, source_aux=source_aux,
-                    community=community, time=t, payload=bytes(value))
-    else:
-        m = Message(msg_type, DataType.DOUBLE, name, source=source, source_aux=source_aux,
-                    community=community, time=t, double=float(value))
-    return moos_msg(m)
+from .clock import (  # noqa: F401  (re-exported: pymoos' clock functions)
+    MAX_TIME_WARP,
+    _moos_time,
+    _set_skew,
+    _update_skew,
+    get_moos_skew,
+    get_moos_timewarp,
+    local_time,
+    set_moos_timewarp,
+    time,
+)
+from .message import (  # noqa: F401  (re-exported: pymoos' message classes)
+    is_little_end_in,
+    make_message,
+    moos_msg,
+    moos_msg_list,
+    pyMOOSException,
+)
 
 
 # --- the client ----------------------------------------------------------------------------
@@ -847,7 +708,8 @@ class comms(base_async_comms):
             print(f"auvplume.moos: {self._name}: sent {len(batch)} message(s), {len(data)} bytes: "
                   + ", ".join(f"{m.msg_type}:{m.key}" for m in batch), file=sys.stderr)
         # libMOOS MonitorAndLimitWriteSpeed: the DB-requested delay, or warp x scale ms
-        warp_delay_ms = _warp * self._warp_scale if _warp > 1.0 else 0.0
+        warp = get_moos_timewarp()
+        warp_delay_ms = warp * self._warp_scale if warp > 1.0 else 0.0
         delay_ms = int(max(self._outgoing_delay * 1000.0, warp_delay_ms))
         if delay_ms > 0:
             self._quit.wait(delay_ms / 1000.0)
@@ -955,13 +817,6 @@ class comms(base_async_comms):
                     self._say("the mail callback returned False")
             except Exception:
                 _report_callback_error("on-mail")
-
-
-def _update_skew(request_time: float, db_time: float, reply_time: float) -> None:
-    """libMOOS UpdateMOOSSkew: mean of (DB - receive) and (DB - send), smoothed 0.9/0.1."""
-    measured = 0.5 * ((db_time - reply_time) + (db_time - request_time))
-    old = _skew
-    _set_skew(measured if old == 0.0 else 0.9 * old + 0.1 * measured)
 
 
 def _notify_extras(args: tuple, kwargs: dict) -> tuple[str, float]:

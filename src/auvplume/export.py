@@ -178,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     counts = {layer: sum(1 for f in collection["features"] if f["properties"]["layer"] == layer) for layer in LAYERS}
-    print(f"{PROG}: " + ", ".join(f"{n} {layer}" for layer, n in counts.items() if n)
-          + f" -> {', '.join(str(p) for p in (args.geojson, args.kml) if p)}")
+    found = ", ".join(f"{n} {layer}" for layer, n in counts.items() if n) or "no feature (no nav, detection or waypoint)"
+    print(f"{PROG}: {found} -> {', '.join(str(p) for p in (args.geojson, args.kml) if p)}")
     return 0
 
 

@@ -20,6 +20,8 @@ from auvplume.report.dive import AppStatus, Dive, app_statuses
 from auvplume.view.state import PROB_MAP_NAME, STALE_APPCAST_S
 
 MAP_WIDTH_PX = 860
+MAP_MIN_SPAN_M = 60.0       # the dive's map is at least this wide and tall (as the page's)...
+MAP_MAX_ASPECT = 1.2        # ...and at most this much taller than wide
 ZOOM_SPAN_M = 24.0          # the map around the sample point is this wide
 SWEEP_PX = 280
 MAX_SWEEPS = 4
@@ -106,10 +108,15 @@ def is_on(value: str) -> bool:
 # -- the map ------------------------------------------------------------------------------------
 
 class Frame:
-    """Local metres to SVG pixels, north up, for a box around the given extent."""
+    """Local metres to SVG pixels, north up, for a box around the given extent: at least
+    ``min_span`` metres across and at most ``max_aspect`` times as tall as wide (a narrow
+    extent is widened about its centre)."""
 
-    def __init__(self, x0: float, x1: float, y0: float, y1: float, width_px: int, pad: float = 0.05):
-        w, h = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
+    def __init__(self, x0: float, x1: float, y0: float, y1: float, width_px: int, pad: float = 0.05,
+                 min_span: float = 1.0, max_aspect: float = math.inf):
+        w, h = max(x1 - x0, min_span), max(y1 - y0, min_span)
+        w = max(w, h / max_aspect)
+        x0, y1 = (x0 + x1) / 2 - w / 2, (y0 + y1) / 2 + h / 2
         self.x0, self.y1 = x0 - pad * w, y1 + pad * h
         self.scale = width_px / (w * (1 + 2 * pad))
         self.width = width_px
@@ -558,7 +565,7 @@ def probmap_section(dive: Dive) -> str:
 def render(dive: Dive) -> str:
     """The report of a dive, as one HTML document."""
     x0, x1, y0, y1 = _extent(dive)
-    main_map = map_svg(dive, Frame(x0, x1, y0, y1, MAP_WIDTH_PX))
+    main_map = map_svg(dive, Frame(x0, x1, y0, y1, MAP_WIDTH_PX, min_span=MAP_MIN_SPAN_M, max_aspect=MAP_MAX_ASPECT))
     zoom = ""
     if dive.sample:
         sx, sy = dive.sample

@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from auvplume.formats import parse_bool
 from auvplume.report.dive import AppStatus, Dive, app_statuses
 from auvplume.view.state import PROB_MAP_NAME, STALE_APPCAST_S
 
@@ -102,7 +103,8 @@ def rgb(colour) -> str:
 
 
 def is_on(value: str) -> bool:
-    return value not in ("false", "0", "", "off", "FALSE", "False")
+    """A flag set, or a text shown as set: the page's rule (formats.parse_bool, not false)."""
+    return value != "" and parse_bool(value) is not False
 
 
 # -- the map ------------------------------------------------------------------------------------

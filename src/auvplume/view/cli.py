@@ -72,7 +72,11 @@ def run_moos_client(server: ViewServer, host: str, port: int):
                 value = msg.double()
             else:
                 value = msg.string()
-            mail.append((msg.key(), value, msg.time(), msg.source()))
+            # another community's mail (a vehicle's, on the shoreside) says whose, as pLogger's
+            # MarkExternalCommunityMessages writes it: pSurveyPlanner@alpha
+            community = msg.community()
+            external = community and community != comms.get_community_name()
+            mail.append((msg.key(), value, msg.time(), f"{msg.source()}@{community}" if external else msg.source()))
         server.post_mail(mail)
         return True
 

@@ -21,7 +21,7 @@ from auvplume.moos.appcast import AppCast
 from auvplume.ping360.messages import MalformedPing, decode_ping
 from auvplume.ping360.units import GRADS_PER_TURN, SonarMount
 from auvplume.formats import (CLUSTER_FIELDS, CONFIRMED_FIELDS, PointSpecError, parse_cluster_list,
-                              parse_waypoint_update)
+                              parse_node_report, parse_waypoint_update)
 
 # Thesis Appendix C.4, in the order the mission raises them.
 FLAGS = (
@@ -38,6 +38,7 @@ APP_SUFFIXES = ("_STATE_STRING", "_STATUS_STRING", "_STATE", "_LAST_ERROR", "_LO
 PING_SUFFIX = "PING_DATA"
 CIRCLE_LISTS = {"PLUME_DETECTOR_CLUSTER_CENTERS_LIST": ("clusters", CLUSTER_FIELDS),
                 "PLUME_DETECTOR_CONFIRMED_LIST": ("confirmed", CONFIRMED_FIELDS)}
+NODE_REPORTS = ("NODE_REPORT", "NODE_REPORT_LOCAL")   # every vehicle of a fleet, on the shoreside
 PROB_MAP_VARIABLE = "PROB_MAP_FILE"
 PROB_MAP_NAME = re.compile(r"prob_map_[0-9_]+\.csv")
 PROB_MAP_MAX_BYTES = 20_000_000
@@ -134,6 +135,7 @@ class MissionState:
         self.beams: dict[tuple[str, int], dict] = {}
         self.nav: dict[str, float] = {}
         self._last_fix: dict | None = None
+        self._last_node: dict[str, dict] = {}
         self._sonar_numbers: dict[str, float] = {}
         self._handlers = {
             "NAV_X": self._on_nav, "NAV_Y": self._on_nav, "NAV_HEADING": self._on_nav,
@@ -141,6 +143,7 @@ class MissionState:
             **{list_name: self._on_circles for list_name in CIRCLE_LISTS},
             "SURVEY_UPDATES": self._on_waypoints, "FLUORESCENCE_WAYPOINTS": self._on_waypoints,
             "APPCAST": self._on_appcast, PROB_MAP_VARIABLE: self._on_prob_map,
+            **{name: self._on_node for name in NODE_REPORTS},
         }
 
     # -- in --------------------------------------------------------------------------------
@@ -188,6 +191,8 @@ class MissionState:
                 "error": shown(reason)}
 
     def _on_nav(self, name: str, value, time: float, source: str) -> list[dict]:
+        if "@" in source:
+            return []   # a vehicle's nav on a shoreside: its NODE_REPORT draws it
         self.nav[name] = _finite(value, name)
         if name != "NAV_Y" or "NAV_X" not in self.nav:
             return []
@@ -200,14 +205,40 @@ class MissionState:
         self._last_fix = fix
         return [fix]
 
-    def _pose(self) -> list[float] | None:
+    def _on_node(self, name: str, value, time: float, source: str) -> list[dict]:
+        """A vehicle's NODE_REPORT (pNodeReporter's format): its position, heading and mode, the
+        track thinned per vehicle as the own nav is."""
+        if not isinstance(value, str):
+            raise ValueError(f"{name} should be a string 'NAME=..,X=..,Y=..', got {shown(value)}")
+        try:
+            report = parse_node_report(value)
+        except PointSpecError as exc:
+            raise ValueError(str(exc)) from None
+        if report.x is None or report.y is None:
+            return []
+        node = {"k": "node", "t": time, "name": shown(report.name), "x": _round(_finite(report.x, "X")),
+                "y": _round(_finite(report.y, "Y")), "h": _round(_finite(report.heading or 0.0, "HDG"), 2),
+                "mode": shown(report.mode)}
+        last = self._last_node.get(node["name"])
+        if last is not None and last["mode"] == node["mode"] and time - last["t"] < TRACK_PERIOD_S and \
+                math.dist((node["x"], node["y"]), (last["x"], last["y"])) < TRACK_STEP_M:
+            return []
+        self._last_node[node["name"]] = node
+        return [node]
+
+    def _pose(self, source: str = "") -> list[float] | None:
+        """Where the reading or sweep was made: our own nav, or for another community's mail
+        (``app@vehicle``) that vehicle's last NODE_REPORT."""
+        if "@" in source:
+            node = self._last_node.get(source.rpartition("@")[2])
+            return None if node is None else [node["x"], node["y"], node["h"]]
         if "NAV_X" not in self.nav or "NAV_Y" not in self.nav:
             return None
         return [_round(self.nav["NAV_X"]), _round(self.nav["NAV_Y"]), _round(self.nav.get("NAV_HEADING", 0.0), 2)]
 
     def _on_pah(self, name: str, value, time: float, source: str) -> list[dict]:
         reading = _finite(value, name)
-        pose = self._pose()
+        pose = self._pose(source)
         if pose is None:
             return []
         return [{"k": "pah", "t": time, "x": pose[0], "y": pose[1], "v": _round(reading, 4)}]
@@ -222,7 +253,7 @@ class MissionState:
         event = {"k": kind, "t": time, "src": source,
                  "list": [[_round(c.x, 2), _round(c.y, 2), _round(c.radius, 2)] for c in circles]}
         if kind == "clusters":
-            event["pose"] = self._pose()
+            event["pose"] = self._pose(source)
         return [event] + ([self._bad(name, value, time, source, "; ".join(errors))] if errors else [])
 
     def _on_waypoints(self, name: str, value, time: float, source: str) -> list[dict]:

@@ -14,6 +14,7 @@ function freshState() {
   return {
     t0: null, tLast: null, nav: null, track: [], pah: [], detections: [], clusters: null, confirmed: null,
     survey: null, sample: null, probmap: null, mode: null, flags: {}, modeHistory: [],
+    nodes: {}, surveys: {}, samples: {},   // a fleet's vehicles (NODE_REPORT) and their waypoints, by vehicle
     apps: {}, appcasts: {}, bad: [], sonar: {}, sonarPrefix: null, lastPing: null,
   };
 }
@@ -36,8 +37,13 @@ function apply(ev) {
         for (const c of ev.list) S.detections.push({ x: c[0], y: c[1], r: c[2], t: t });
         break;
       case "confirmed": S.confirmed = ev; break;
-      case "survey": S.survey = ev; break;
-      case "sample": S.sample = ev; break;
+      case "survey": S.survey = ev; S.surveys[vehicleOf(ev.src)] = ev; break;
+      case "sample": S.sample = ev; S.samples[vehicleOf(ev.src)] = ev; break;
+      case "node": {
+        const node = S.nodes[ev.name] || (S.nodes[ev.name] = { track: [] });
+        node.last = ev; node.track.push([ev.x, ev.y]);
+        break;
+      }
       case "probmap": S.probmap = ev; break;
       case "ping": addBeam(ev); break;
       case "appcast": S.appcasts[ev.proc] = ev; break;
@@ -49,6 +55,14 @@ function apply(ev) {
   }
   dirty = true;
 }
+
+// "pSurveyPlanner@alpha" (another community's mail, on a shoreside) -> "alpha"; "" for our own
+function vehicleOf(src) {
+  const at = String(src || "").lastIndexOf("@");
+  return at < 0 ? "" : String(src).slice(at + 1);
+}
+
+const NODE_COLOURS = ["#d4a000", "#1e90ff", "#ff7f00", "#2e8b57", "#c71585", "#6a5acd", "#b22222", "#008b8b"];
 
 function applyVar(ev) {
   if (ev.name === "MODE") {
@@ -230,11 +244,12 @@ function contentBounds() {
   const xs = [], ys = [];
   const add = (x, y, r) => { xs.push(x - (r || 0), x + (r || 0)); ys.push(y - (r || 0), y + (r || 0)); };
   for (const [x, y] of S.track) add(x, y);
+  for (const node of Object.values(S.nodes)) for (const [x, y] of node.track) add(x, y);
   for (const d of S.detections) add(d.x, d.y, d.r);
   if (S.confirmed) for (const [x, y, r] of S.confirmed.list) add(x, y, r);
   const half = hello.survey_width / 2;
-  if (S.survey) for (const [x, y] of S.survey.points) add(x, y, half);
-  if (S.sample) for (const [x, y] of S.sample.points) add(x, y);
+  for (const survey of Object.values(S.surveys)) for (const [x, y] of survey.points) add(x, y, half);
+  for (const sample of Object.values(S.samples)) for (const [x, y] of sample.points) add(x, y);
   if (S.probmap) for (const [x, y] of S.probmap.cells) add(x, y, S.probmap.cell / 2);
   if (!xs.length) return null;
   const x0 = Math.min(...xs), x1 = Math.max(...xs), y0 = Math.min(...ys), y1 = Math.max(...ys);
@@ -290,19 +305,30 @@ function renderMap() {
   const marker = 6 * mpp;
   const survey = document.getElementById("layer-survey");
   survey.replaceChildren();
-  if (S.survey) S.survey.points.forEach(([x, y], i) => {
+  for (const [who, ev] of Object.entries(S.surveys)) ev.points.forEach(([x, y], i) => {
     const half = hello.survey_width / 2;
     survey.append(el("rect", { class: "survey-area", x: x - half, y: -y - half, width: 2 * half, height: 2 * half }));
     survey.append(el("circle", { class: "survey-waypoint", cx: x, cy: -y, r: marker, "data-x": x, "data-y": y }));
-    survey.append(el("text", { x: x + marker * 1.5, y: -y - marker, "font-size": 12 * mpp }, `survey ${i + 1}`));
+    survey.append(el("text", { x: x + marker * 1.5, y: -y - marker, "font-size": 12 * mpp }, `survey ${i + 1}${who ? " (" + who + ")" : ""}`));
   });
   const sample = document.getElementById("layer-sample");
   sample.replaceChildren();
-  if (S.sample && S.sample.points.length) {
-    const [x, y] = S.sample.points[0], a = 1.6 * marker;
+  for (const [who, ev] of Object.entries(S.samples)) {
+    if (!ev.points.length) continue;
+    const [x, y] = ev.points[0], a = 1.6 * marker;
     sample.append(el("path", { class: "sample-waypoint", d: `M${x - a},${-y - a}L${x + a},${-y + a}M${x - a},${-y + a}L${x + a},${-y - a}`, "data-x": x, "data-y": y }));
-    sample.append(el("text", { x: x + a * 1.3, y: -y + a, "font-size": 12 * mpp, fill: "#0a9d3a" }, "sample"));
+    sample.append(el("text", { x: x + a * 1.3, y: -y + a, "font-size": 12 * mpp, fill: "#0a9d3a" }, who ? `sample (${who})` : "sample"));
   }
+  const nodes = document.getElementById("layer-nodes");
+  nodes.replaceChildren();
+  Object.keys(S.nodes).sort().forEach((name, i) => {
+    const node = S.nodes[name], last = node.last, colour = NODE_COLOURS[i % NODE_COLOURS.length], L = 12 * mpp;
+    nodes.append(el("polyline", { class: "node-track", stroke: colour, points: node.track.map(([x, y]) => `${x},${-y}`).join(" ") }));
+    nodes.append(el("path", { class: "node", fill: colour, "data-name": name, d: `M0,${-L} L${L * 0.45},${L * 0.6} L${-L * 0.45},${L * 0.6} Z`,
+      transform: `translate(${last.x},${-last.y}) rotate(${last.h})` }));
+    nodes.append(el("text", { class: "node-label", x: last.x + L, y: -last.y - L, "font-size": 12 * mpp, fill: colour },
+      `${name} ${last.mode.replace(/^MODE@/, "")}`));
+  });
   const vehicle = document.getElementById("layer-vehicle");
   vehicle.replaceChildren();
   if (S.nav) {
@@ -327,6 +353,9 @@ function renderLegend() {
     legend.append(li);
   };
   item("#555", S.track.length ? `track (${S.track.length} fixes)` : "track: no NAV_X/NAV_Y yet");
+  const names = Object.keys(S.nodes).sort();
+  if (names.length) item(NODE_COLOURS[0], `vehicles (NODE_REPORT): ` +
+    names.map((n) => `${n} ${S.nodes[n].last.mode.replace(/^MODE@/, "")}`).join(", "));
   item("#e0301e", S.detections.length ? `detections (${S.detections.length})` : "detections: none yet");
   if (S.confirmed) item("#8b0000", `confirmed plumes (${S.confirmed.list.length})`);
   item("#0078c8", S.survey ? `survey waypoints (${S.survey.points.length}, from ${S.survey.src || "?"})` : "survey waypoints: none yet");
@@ -467,7 +496,7 @@ function renderApps(now) {
     const age = now - c.t;
     if (hello.mode === "log" && age > hello.stale_appcast_s)
       div.append(html("div", "appcast-age", `posted ${fmtTime(age)} before ${fmtTime(relTime(now))}: ` +
-        "the app's state then, not now (its variables above are current)"));
+        "it shows the app's state then, not at this time"));
     for (const w of c.config_warnings) div.append(html("div", "config-warn", `config: ${w}`));
     for (const [w, n] of c.run_warnings) div.append(html("div", "warn run-warning", `${n}× ${w}`));
     if (c.messages) div.append(html("pre", "", c.messages));

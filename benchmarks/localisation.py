@@ -1,11 +1,11 @@
-"""Where does the sample waypoint land? Today's cell map against the source estimate, PAH only and
-fused with the sonar, over seeded scenarios (no MOOS).
+"""Where does the sample waypoint land, and is its uncertainty honest? Today's cell map against the
+source estimate, PAH only and fused with the sonar, over seeded scenarios (no MOOS).
 
-Each scenario draws a seep position, the current's direction (all 360 degrees), a source
-strength of 1-20 noise levels, the noise and background levels, and a survey: two search lines
-past the seep, then a lawnmower (lane spacing, orientation, sampling step and offset drawn)
-centred where the mission would centre it (the sonar's target, else the search's highest
-reading). The field is one of:
+**Static fields** (the first round). Each draws a seep position, the current's direction (all
+360 degrees), a source strength of 1-20 noise levels, the noise and background levels, and a
+survey: two search lines past the seep, then a lawnmower (lane spacing, orientation, sampling
+step and offset drawn) centred where the mission would centre it (the sonar's target, else the
+search's highest reading). The field is one of:
 
 * ``model``     the estimator's own forward model, random shape;
 * ``round``     a round Gaussian peak (no current);
@@ -15,10 +15,30 @@ reading). The field is one of:
 * ``false-target`` a plume, and a sonar target with no PAH 10-30 m from it;
 * ``flat``      no PAH at all, sometimes a sonar target (the answer is "no sample").
 
-In 20 % of the scenarios with a seep the sonar saw nothing. Success is a waypoint within 5 m
-of the (stronger) seep, or no waypoint where there is no PAH source.
+In 20 % of the scenarios with a seep the sonar saw nothing.
 
-    python benchmarks/localisation.py [--scenarios 240] [--seed 0] [--jobs 2]
+**The time-varying sea** (``auvplume.sim.sea``, written apart from the estimator: puffs released
+in bursts, a current that may turn, a meander common to the puffs, puff growth and decay, a
+heaving layer, a fluorometer with a 2-5 s first-order lag). The vehicle flies the mission in
+time at 1.5 m/s, read at 1 Hz: two search legs past the seep, then plume_sim.bhv's 40 m
+lawnmower (lanes 10 m, north-south) at each acoustic target as pSurveyPlanner centres it, else
+at the search's highest reading, so the plume evolves during the survey. The seep's strength
+is 20-200 noise levels of the sea's ``source_qsu`` (the mean excess at the seep of a steady
+release: the vehicle sees a few per cent of it; the demo's is 53); the sonar's target is the
+bubble column, about 1 m (rms) from the seep, missed in 25 % of the missions. Kinds:
+``sea-steady``, ``sea-turning`` (20-60 degrees an hour), ``sea-meander``, ``sea-bursty`` (the
+regimes of ``SEA_REGIMES``), ``sea-gradient`` (a seep, and a background rising 1-3 noise levels
+per 100 m), ``sea-false-target`` (a target with no PAH 10-30 m away, beside the seep's own but
+for the 25 % missed) and ``sea-no-seep`` (a gradient, sometimes a false target: the answer is
+"no sample"). Beside the methods, two baselines: the sonar's target alone and the highest
+reading.
+
+Success is a waypoint within 5 m of the (stronger) seep, or no waypoint where there is no seep.
+Printed per kind and overall: the error distribution, success, how often the fused 90 % radius
+holds the seep, the Brier score of P(seep), and P(seep)'s reliability table; ``--calibration``
+adds, per evidence regime, the factor by which the radius would have to grow to hold 90 %.
+
+    python benchmarks/localisation.py [--scenarios 240] [--sea-scenarios 160] [--seed 0] [--jobs 2]
 """
 from __future__ import annotations
 
@@ -35,11 +55,33 @@ import numpy as np
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
+from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig, sample_along
+from auvplume.sim.waypoints import parse_points
+from auvplume.survey import group_detections
 
 KINDS = ("model", "round", "meander", "puffy", "two-seeps", "false-target", "flat")
 WEIGHTS = (0.3, 0.1, 0.15, 0.15, 0.1, 0.12, 0.08)
+# the time-varying sea of auvplume.sim.sea: the regimes' ranges of its parameters (drawn uniformly;
+# a pair of pairs is a magnitude range with either sign)
+SEA_KINDS = ("sea-steady", "sea-turning", "sea-meander", "sea-bursty", "sea-gradient", "sea-false-target",
+             "sea-no-seep")
+SEA_WEIGHTS = (0.16, 0.14, 0.16, 0.16, 0.14, 0.14, 0.10)
+SEA_REGIMES = {
+    "sea-steady": {"current_speed": (0.05, 0.2), "current_turn_deg_per_h": (-5.0, 5.0),
+                   "meander_speed": (0.0, 0.02), "burst_off_s": (0.0, 10.0)},
+    "sea-turning": {"current_speed": (0.05, 0.15), "current_turn_deg_per_h": ((20.0, 60.0),),
+                    "meander_speed": (0.01, 0.03)},
+    "sea-meander": {"current_speed": (0.05, 0.15), "meander_speed": (0.04, 0.1), "meander_time_s": (100.0, 600.0)},
+    "sea-bursty": {"current_speed": (0.05, 0.2), "burst_on_s": (5.0, 20.0), "burst_off_s": (30.0, 120.0)},
+}
+SPEED_M_S = 1.5          # the mission's SPEED
+SAMPLE_S = 1.0           # uSimUviLux's sample_rate
+SPIN_UP_S = 1200.0       # the plume is established before the vehicle arrives
+SURVEY_SPEC = "format=lawnmower, x={x}, y={y}, width=40, height=40, lane_width=10, rows=north-south"  # plume_sim.bhv
+DETECTOR_ERROR_M = 0.7   # per axis: the sonar's bubble column is about 1 m (rms) from the seep
 SUCCESS_M = 5.0
 METHODS = ("cell map (baseline)", "PAH-only source", "fused PAH + sonar")
+BASELINES = ("sonar target alone", "highest reading")
 
 
 @dataclass
@@ -53,6 +95,8 @@ class Scenario:
     sonar_missed: bool
     strength_sigmas: float
     notes: dict = field(default_factory=dict)
+    times: np.ndarray | None = None  # when each reading was taken (the time-varying kinds)
+    lag_s: float = 0.0               # the fluorometer's response time
 
 
 def _lines(points, step):
@@ -74,6 +118,14 @@ def _lawnmower(centre, size, lane, step, north_south):
         points += [(cx + offset, cy + a), (cx + offset, cy + b)] if north_south else \
                   [(cx + a, cy + offset), (cx + b, cy + offset)]
     return _lines(points, step)
+
+
+def _bubble_column(rng, at) -> list[tuple[float, float, float]]:
+    """The sonar's detections of a seep's bubble column: 3-30 clusters scattered 0.7 m about a
+    place offset from the seep by the detector's error (0.7 m a side, 1 m rms)."""
+    bias = rng.normal(0, DETECTOR_ERROR_M, 2)
+    count = int(rng.integers(3, 30))
+    return [(*(np.asarray(at) + bias + rng.normal(0, 0.7, 2)), rng.uniform(0.5, 2)) for _ in range(count)]
 
 
 def _random_field(rng, scale_m):
@@ -135,9 +187,7 @@ def make_scenario(rng: np.random.Generator) -> Scenario:
     missed = kind != "flat" and rng.random() < 0.2
     detections = []
     if kind != "flat" and not missed:
-        bias = rng.normal(0, 0.3, 2)
-        count = int(rng.integers(3, 30))
-        detections += [(*(seep + bias + rng.normal(0, 0.7, 2)), rng.uniform(0.5, 2)) for _ in range(count)]
+        detections += _bubble_column(rng, seep)
     false_target = None
     if kind == "false-target" or (kind == "flat" and rng.random() < 0.5):
         bearing = rng.uniform(0, 2 * math.pi)
@@ -168,6 +218,87 @@ def make_scenario(rng: np.random.Generator) -> Scenario:
                     {"false_target": false_target})
 
 
+def _fly(points, start_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times, positions) of the samples taken every SAMPLE_S along the polyline, flown at
+    SPEED_M_S from ``start_s``."""
+    points = np.asarray(points, dtype=float)
+    legs = np.hypot(*np.diff(points, axis=0).T)
+    at = np.concatenate([[0.0], np.cumsum(legs)])
+    distance = np.arange(0.0, at[-1], SPEED_M_S * SAMPLE_S)
+    xy = np.column_stack([np.interp(distance, at, points[:, 0]), np.interp(distance, at, points[:, 1])])
+    return start_s + distance / SPEED_M_S, xy
+
+
+def _draw(rng, low_high):
+    """A uniform draw; ``((lo, hi),)``: a magnitude in lo..hi with either sign."""
+    if isinstance(low_high[0], tuple):
+        return float(rng.choice([-1.0, 1.0]) * rng.uniform(*low_high[0]))
+    return float(rng.uniform(*low_high))
+
+
+def make_sea_scenario(rng: np.random.Generator) -> Scenario:
+    """A mission in the time-varying sea: search legs past the seep, then the 40 m lawnmower at
+    each acoustic target (pSurveyPlanner), else at the search's highest reading (pProbMapper),
+    flown in time at 1.5 m/s, read at 1 Hz through a lagging fluorometer while the plume evolves."""
+    kind = str(rng.choice(SEA_KINDS, p=SEA_WEIGHTS))
+    seep = np.array([rng.uniform(20, 120), rng.uniform(10, 60)])
+    noise = rng.uniform(0.05, 0.5)
+    strength_sigmas = math.exp(rng.uniform(math.log(20.0), math.log(200.0)))  # source_qsu / noise; the demo: 53
+    regime = SEA_REGIMES.get(kind) or SEA_REGIMES[str(rng.choice(list(SEA_REGIMES)))]
+    settings = {name: _draw(rng, bounds) for name, bounds in regime.items()}
+    has_seep = kind != "sea-no-seep"
+    gradient = rng.uniform(1.0, 3.0) * noise if kind in ("sea-gradient", "sea-no-seep") else 0.0
+    config = SeaConfig(seep_x=float(seep[0]), seep_y=float(seep[1]), current_towards_deg=rng.uniform(0, 360),
+                       source_qsu=strength_sigmas * noise if has_seep else 0.0,
+                       background_qsu=rng.uniform(1.0, 10.0), gradient_qsu_per_100m=gradient,
+                       gradient_towards_deg=rng.uniform(0, 360), **settings)
+    lag = rng.uniform(2.0, 5.0)
+    plume_seed, sensor_seed = (int(v) for v in rng.integers(0, 2**31, 2))
+
+    missed = has_seep and rng.random() < 0.25
+    detections = []
+    if has_seep and not missed:
+        detections += _bubble_column(rng, seep)
+    false_target = None
+    if kind == "sea-false-target" or (kind == "sea-no-seep" and rng.random() < 0.5):
+        bearing = rng.uniform(0, 2 * math.pi)
+        false_target = seep + rng.uniform(10, 30) * np.array([math.sin(bearing), math.cos(bearing)])
+        detections += [(*(false_target + rng.normal(0, 0.7, 2)), rng.uniform(0.5, 3))
+                       for _ in range(int(rng.integers(3, 30)))]
+    detections = np.array(detections).reshape(-1, 3)
+
+    plume = PuffPlume(config, seed=plume_seed)
+    sensor = LaggedFluorometer(response_s=lag, noise_qsu=noise, seed=sensor_seed)
+    plume.advance(SPIN_UP_S)
+    lines = seep[1] + rng.uniform(-20, 20, 2)
+    west, east = seep[0] - 60, seep[0] + 60
+    search_points = [(west, lines[0]), (east, lines[0]), (east, lines[1]), (west, lines[1])]
+    if rng.random() < 0.5:
+        search_points = [(2 * seep[0] - x, y) for x, y in search_points]
+    times, xy = _fly(search_points, SPIN_UP_S)
+    values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    phases = [SEARCH] * len(times)
+    if len(detections):  # pSurveyPlanner: a lawnmower at each group of detections
+        labels = group_detections(detections[:, :2], 5.0)
+        centres = [detections[labels == label, :2].mean(axis=0) for label in range(int(labels.max()) + 1)]
+    else:  # pProbMapper's fallback survey: the search's highest reading
+        centres = [xy[int(np.argmax(np.where(flags == 0, values, -np.inf)))]]
+    parts = [(times, xy, values, flags)]
+    for centre in centres:
+        pattern = parse_points(SURVEY_SPEC.format(x=f"{centre[0]:.2f}", y=f"{centre[1]:.2f}"))
+        transit = math.dist(parts[-1][1][-1], pattern[0]) / SPEED_M_S
+        t, p = _fly(pattern, parts[-1][0][-1] + transit)
+        v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
+        parts.append((t, p, v, f))
+        phases += [SURVEY] * len(t)
+    times, xy, values, flags = (np.concatenate(a) for a in zip(*parts))
+    good = flags == 0  # pProbMapper's quality gate (every bit rejects)
+    answer = (float(seep[0]), float(seep[1])) if has_seep else None
+    return Scenario(kind, answer, xy[good], values[good], [ph for ph, g in zip(phases, good) if g], detections,
+                    missed, strength_sigmas, {"false_target": false_target, "gradient": gradient,
+                     "towards": config.current_towards_deg}, times[good], lag)
+
+
 def baseline(scenario: Scenario) -> tuple[float, float] | None:
     fmap = FluorescenceMap()
     for (x, y), value, phase in zip(scenario.xy, scenario.values, scenario.phases):
@@ -176,101 +307,215 @@ def baseline(scenario: Scenario) -> tuple[float, float] | None:
     return None if best is None else best[:2]
 
 
+def sonar_target_alone(scenario: Scenario) -> tuple[float, float] | None:
+    """The acoustic target with the most detections, as it is (no PAH)."""
+    if not len(scenario.detections):
+        return None
+    targets = SonarPrior.from_detections(scenario.detections, SourceConfig()).targets
+    best = max(targets, key=lambda t: t.detections)
+    return best.x, best.y
+
+
+def highest_reading(scenario: Scenario) -> tuple[float, float]:
+    i = int(np.argmax(scenario.values))
+    return float(scenario.xy[i, 0]), float(scenario.xy[i, 1])
+
+
 def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig):
     fmap = FluorescenceMap()
-    for (x, y), value, phase in zip(scenario.xy, scenario.values, scenario.phases):
-        fmap.add_pah(x, y, value, phase)
+    times = scenario.times if scenario.times is not None else np.full(len(scenario.values), math.nan)
+    for (x, y), value, phase, t in zip(scenario.xy, scenario.values, scenario.phases, times):
+        fmap.add_pah(x, y, value, phase, t)
     sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
     xy, values = fmap.pah_readings()
-    estimate = locate_source(xy, values, config, sonar, noise=fmap.background().noise)
+    estimate = locate_source(xy, values, config, sonar, noise=fmap.background().noise,
+                             times=fmap.pah_times() if scenario.times is not None else None)
     if estimate is None or not estimate.detected:
         return None, estimate
     return (estimate.x, estimate.y), estimate
 
 
-def evaluate(scenario: Scenario, config: SourceConfig = SourceConfig()):
-    """The waypoint, the seconds taken per method, and whether the fused 90 % radius holds the seep
-    (None: no fused waypoint for a seep)."""
-    waypoints, seconds, covered = [], [], None
-    for method in METHODS:
+@dataclass
+class Outcome:
+    """One method's answer to one scenario."""
+    waypoint: tuple[float, float] | None
+    seconds: float = 0.0
+    probability: float | None = None  # P(seep) (the source estimates)
+    radius_m: float | None = None     # the 90 % radius of a waypoint
+    regime: str = ""                  # the estimate's evidence regime
+
+
+def evaluate(scenario: Scenario) -> dict[str, Outcome]:
+    """Every method's and baseline's outcome (the sensor's response time known, as from its
+    data sheet)."""
+    config = SourceConfig(sensor_lag_s=scenario.lag_s)
+    out = {}
+    for method in METHODS + BASELINES:
         t = time.perf_counter()
         if method == METHODS[0]:
-            waypoint = baseline(scenario)
-        else:
+            out[method] = Outcome(baseline(scenario))
+        elif method in METHODS:
             waypoint, estimate = source_estimate(scenario, method == METHODS[2], config)
-            if method == METHODS[2] and waypoint is not None and scenario.seep is not None:
-                covered = math.dist(waypoint, scenario.seep) <= estimate.radius_m
-        seconds.append(time.perf_counter() - t)
-        waypoints.append(waypoint)
-    return waypoints, seconds, covered
+            out[method] = Outcome(waypoint, 0.0, None if estimate is None else estimate.probability,
+                                  None if estimate is None else estimate.radius_m,
+                                  "" if estimate is None else estimate.regime)
+        elif method == BASELINES[0]:
+            out[method] = Outcome(sonar_target_alone(scenario))
+        else:
+            out[method] = Outcome(highest_reading(scenario))
+        out[method].seconds = time.perf_counter() - t
+    return out
+
+
+@dataclass
+class Figures:
+    errors: np.ndarray
+    missing: int
+    success: float
+    count: int
+
+    @classmethod
+    def of(cls, scenarios, outcomes) -> Figures:
+        errors, missing, success = [], 0, 0
+        for scenario, outcome in zip(scenarios, outcomes):
+            if scenario.seep is None:
+                success += outcome.waypoint is None
+            elif outcome.waypoint is None:
+                missing += 1
+            else:
+                errors.append(math.dist(outcome.waypoint, scenario.seep))
+                success += errors[-1] <= SUCCESS_M
+        return cls(np.array(errors), missing, 100.0 * success / max(len(scenarios), 1), len(scenarios))
+
+    def row(self) -> str:
+        if len(self.errors):
+            spread = (f"{np.median(self.errors):7.2f}m {np.percentile(self.errors, 90):7.2f}m "
+                      f"{self.errors.max():7.2f}m")
+        else:
+            spread = f"{'-':>8s} {'-':>8s} {'-':>8s}"
+        return f"{spread} {self.missing:7d} {self.success:7.1f}%"
+
+
+def coverage(scenarios, outcomes) -> tuple[int, int]:
+    """(waypoints whose 90 % radius holds the seep, waypoints with a radius and a seep)."""
+    held = [math.dist(o.waypoint, s.seep) <= o.radius_m for s, o in zip(scenarios, outcomes)
+            if s.seep is not None and o.waypoint is not None and o.radius_m is not None]
+    return sum(held), len(held)
+
+
+def brier(scenarios, outcomes) -> float:
+    pairs = [(o.probability or 0.0, s.seep is not None) for s, o in zip(scenarios, outcomes)]
+    return float(np.mean([(p - truth) ** 2 for p, truth in pairs])) if pairs else math.nan
+
+
+RELIABILITY_BINS = (0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 0.99, 1.0 + 1e-9)
+
+
+def reliability(scenarios, outcomes) -> list[str]:
+    """Per bin of P(seep): scenarios, mean P, fraction with a seep."""
+    p = np.array([o.probability or 0.0 for o in outcomes])
+    truth = np.array([s.seep is not None for s in scenarios])
+    lines = []
+    for lo, hi in zip(RELIABILITY_BINS[:-1], RELIABILITY_BINS[1:]):
+        inside = (p >= lo) & (p < hi)
+        if inside.any():
+            lines.append(f"  P in [{lo:.2f}, {min(hi, 1.0):.2f}{']' if hi > 1 else ')'} {inside.sum():5d} "
+                         f"mean P {p[inside].mean():.3f}  seep in {100 * truth[inside].mean():5.1f} %")
+    return lines
+
+
+def _table(title, scenarios, results, methods, kinds) -> None:
+    print(f"\n{title}")
+    print(f"{'kind':18s} {'method':24s} {'median':>8s} {'p90':>8s} {'max':>8s} {'no wpt':>7s} {'success':>8s} "
+          f"{'90% holds':>10s} {'Brier':>6s}")
+    for kind in kinds + ("all",):
+        picks = [i for i, s in enumerate(scenarios) if kind == "all" or s.kind == kind]
+        if not picks:
+            continue
+        chosen = [scenarios[i] for i in picks]
+        for method in methods:
+            outcomes = [results[i][method] for i in picks]
+            held, given = coverage(chosen, outcomes)
+            holds = f"{100 * held / given:8.0f} %" if given else f"{'-':>10s}"
+            score = f"{brier(chosen, outcomes):6.3f}" if method in METHODS[1:] else f"{'-':>6s}"
+            label = f"{kind} ({len(picks)})" if method == methods[0] else ""
+            print(f"{label:18s} {method:24s} {Figures.of(chosen, outcomes).row()} {holds} {score}")
+
+
+def calibration(scenarios, results, method) -> list[str]:
+    """Per evidence regime, the factor by which the radius would have to grow to hold 90 % of
+    the seeps (the calibration, done on one seed and checked on another)."""
+    by_regime: dict[str, list[float]] = {}
+    for scenario, result in zip(scenarios, results):
+        o = result[method]
+        if scenario.seep is not None and o.waypoint is not None and o.radius_m:
+            by_regime.setdefault(o.regime, []).append(math.dist(o.waypoint, scenario.seep) / o.radius_m)
+    return [f"  {regime:12s} {len(r):4d} waypoints: 90 % of error/radius {np.percentile(r, 90):.3f}"
+            for regime, r in sorted(by_regime.items())]
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenarios", type=int, default=240)
+    parser.add_argument("--scenarios", type=int, default=240, help="static fields")
+    parser.add_argument("--sea-scenarios", type=int, default=160, help="missions in the time-varying sea")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (the figures are the same for any number)")
     parser.add_argument("--verbose", action="store_true", help="one line per scenario")
+    parser.add_argument("--calibration", action="store_true", help="the radius factors per evidence regime")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     scenarios = [make_scenario(rng) for _ in range(args.scenarios)]
-    results = {m: [] for m in METHODS}  # waypoint per scenario
-    seconds = dict.fromkeys(METHODS, 0.0)
-    covered = []
+    sea_rng = np.random.default_rng([args.seed, 20])
+    scenarios += [make_sea_scenario(sea_rng) for _ in range(args.sea_scenarios)]
     started = time.perf_counter()
+    results = []
     with multiprocessing.Pool(args.jobs) if args.jobs > 1 else contextlib.nullcontext() as pool:
         outcomes = pool.imap(evaluate, scenarios) if pool else map(evaluate, scenarios)
-        for index, (scenario, (waypoints, times, holds)) in enumerate(zip(scenarios, outcomes)):
-            for method, waypoint, t in zip(METHODS, waypoints, times):
-                results[method].append(waypoint)
-                seconds[method] += t
-            if holds is not None:
-                covered.append(holds)
+        for index, (scenario, result) in enumerate(zip(scenarios, outcomes)):
+            results.append(result)
             if args.verbose:
-                line = " ".join(_describe(scenario, w) for w in waypoints)
-                print(f"{index:3d} {scenario.kind:12s} {scenario.strength_sigmas:5.1f}x "
-                      f"{'no-sonar' if scenario.sonar_missed else '        '} {line}", flush=True)
+                line = " ".join(_describe(scenario, result[m].waypoint) for m in METHODS + BASELINES)
+                fused = result[METHODS[2]]
+                extra = "" if fused.radius_m is None else f" r {fused.radius_m:5.2f} {fused.regime}"
+                print(f"{index:3d} {scenario.kind:16s} {scenario.strength_sigmas:5.1f}x "
+                      f"{'no-sonar' if scenario.sonar_missed else '        '} {line} P {fused.probability or 0:.3f}{extra}",
+                      flush=True)
     total = time.perf_counter() - started
-    print(f"\n{len(scenarios)} scenarios ({', '.join(f'{k} {sum(s.kind == k for s in scenarios)}' for k in KINDS)}; "
-          f"sonar missed the seep in {sum(s.sonar_missed for s in scenarios)}), {total:.1f} s wall time, "
-          f"{sum(seconds.values()):.1f} s of estimation in {args.jobs} process{'es' if args.jobs > 1 else ''}\n")
-    print(f"{'method':24s} {'median':>8s} {'p90':>8s} {'max':>8s} {'no wpt':>7s} {'success':>8s} {'s/scen':>7s}")
-    for method in METHODS:
-        errors, missing, success = [], 0, 0
-        for scenario, waypoint in zip(scenarios, results[method]):
-            if scenario.seep is None:
-                success += waypoint is None
-            elif waypoint is None:
-                missing += 1
-            else:
-                errors.append(math.dist(waypoint, scenario.seep))
-                success += errors[-1] <= SUCCESS_M
-        errors = np.array(errors)
-        print(f"{method:24s} {np.median(errors):7.2f}m {np.percentile(errors, 90):7.2f}m {errors.max():7.2f}m "
-              f"{missing:7d} {100 * success / len(scenarios):7.1f}% {seconds[method] / len(scenarios):7.3f}")
-    print("\nerrors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no "
-          "waypoint; success: within 5 m, or no waypoint where there is no PAH source")
-    if covered:
-        print(f"fused 90 % radius holds the seep in {100 * np.mean(covered):.0f} % of the waypoints")
-    by_kind = {}
-    for kind in KINDS:
-        picks = [i for i, s in enumerate(scenarios) if s.kind == kind]
-        rates = []
-        for method in METHODS:
-            ok = sum(_success(scenarios[i], results[method][i]) for i in picks)
-            rates.append(f"{100 * ok / max(len(picks), 1):5.0f}%")
-        by_kind[kind] = rates
-    print(f"\nsuccess by field   {'  '.join(m.split()[0] for m in METHODS)}")
-    for kind, rates in by_kind.items():
-        print(f"  {kind:14s} {'  '.join(rates)}")
+    seconds = {m: sum(r[m].seconds for r in results) for m in METHODS}
+    static = [i for i, s in enumerate(scenarios) if s.kind in KINDS]
+    sea = [i for i, s in enumerate(scenarios) if s.kind in SEA_KINDS]
+    print(f"\n{len(static)} static fields ({', '.join(f'{k} {sum(s.kind == k for s in scenarios)}' for k in KINDS)}) "
+          f"and {len(sea)} missions in the time-varying sea "
+          f"({', '.join(f'{k} {sum(s.kind == k for s in scenarios)}' for k in SEA_KINDS)}); sonar missed the seep "
+          f"in {sum(s.sonar_missed for s in scenarios)}; {total:.1f} s wall time, "
+          f"{sum(seconds.values()):.1f} s of estimation in {args.jobs} process{'es' if args.jobs > 1 else ''}")
+    for title, picks, kinds, methods in (("static fields", static, KINDS, METHODS),
+                                         ("the time-varying sea", sea, SEA_KINDS, METHODS[1:] + BASELINES)):
+        if not picks:
+            continue
+        chosen, chosen_results = [scenarios[i] for i in picks], [results[i] for i in picks]
+        _table(title, chosen, chosen_results, methods, kinds)
+        without_target = [i for i, s in enumerate(chosen) if s.seep is not None and not _true_target(s)]
+        if without_target:
+            outcomes = [chosen_results[i][METHODS[2]] for i in without_target]
+            print(f"{'no true target':18s} {'fused PAH + sonar':24s} "
+                  f"{Figures.of([chosen[i] for i in without_target], outcomes).row()}  ({len(without_target)})")
+        for method in METHODS[1:]:
+            print(f"P(seep) reliability, {method}, {title}:")
+            print("\n".join(reliability(chosen, [r[method] for r in chosen_results])))
+        if args.calibration:
+            print(f"radius calibration, {title}:")
+            print("\n".join(calibration(chosen, chosen_results, METHODS[2])))
+    print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
+    print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "
+          "success: within 5 m, or no waypoint where there is no seep; '90% holds': the waypoints whose "
+          "radius holds the seep; Brier: of P(seep) against whether there is a seep")
     return 0
 
 
-def _success(scenario: Scenario, waypoint) -> bool:
-    if scenario.seep is None:
-        return waypoint is None
-    return waypoint is not None and math.dist(waypoint, scenario.seep) <= SUCCESS_M
+def _true_target(scenario: Scenario) -> bool:
+    return scenario.seep is not None and not scenario.sonar_missed
 
 
 def _describe(scenario, waypoint) -> str:

@@ -35,7 +35,8 @@ CLUSTERS = "PLUME_DETECTOR_CLUSTER_CENTERS_LIST"
 SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": "current_towards_deg",
                  "prior_probability": "prior_probability", "target_probability": "target_probability",
                  "min_probability": "min_probability", "sonar_position_sd": "sonar_sd_m",
-                 "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise"}
+                 "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise",
+                 "sensor_lag": "sensor_lag_s"}
 
 
 class ProbMapper(MOOSApp):
@@ -169,10 +170,10 @@ class ProbMapper(MOOSApp):
 
     def _release(self, now: float | None) -> None:
         """Move readings whose quality flag is settled into the map (all of them when now is None)."""
-        for sensor, gate in self.gates.items():
-            add = self.map.add_pah if sensor == PAH else self.map.add_cdom
-            for _, value, (x, y, phase) in gate.release(now):
-                add(x, y, value, phase)
+        for t, value, (x, y, phase) in self.gates[PAH].release(now):
+            self.map.add_pah(x, y, value, phase, t)
+        for _, value, (x, y, phase) in self.gates[CDOM].release(now):
+            self.map.add_cdom(x, y, value, phase)
 
     # -- the two commands ----------------------------------------------------------------------
 
@@ -199,11 +200,13 @@ class ProbMapper(MOOSApp):
             return
         self.sample_done = True
         self._release(None)
+        started = time.perf_counter()
         try:
             estimate = self._estimate()
         except Exception:  # reported; the vehicle is sent home rather than left loitering
             self.report_exception("the source estimate")
             estimate = None
+        seconds = time.perf_counter() - started
         if estimate is None or not estimate.detected:
             self.notify("SAMPLE_REQ", "false")
             self.notify("RETURN_REQ", "true")
@@ -218,7 +221,8 @@ class ProbMapper(MOOSApp):
             sonar = ("near an acoustic target" if estimate.sonar_target is not None
                      else "no acoustic target near" if self.detections else "no acoustic target")
             self.sample_result = (f"sample at P(seep) = {estimate.probability:.3f}, 90 % within "
-                                  f"{estimate.radius_m:.2f} m, {sonar}: {update}")
+                                  f"{estimate.radius_m:.2f} m ({estimate.regime}), {sonar}: {update}")
+        self.sample_result += f" [{seconds:.2f} s]"
         self.report_event(self.sample_result)
         if estimate is not None:
             self._save(estimate)
@@ -230,7 +234,8 @@ class ProbMapper(MOOSApp):
             return None
         self.sonar = SonarPrior.from_detections(self.detections, self.source_config)
         xy, values = self.map.pah_readings()
-        return locate_source(xy, values, self.source_config, self.sonar, noise=background.noise)
+        return locate_source(xy, values, self.source_config, self.sonar, noise=background.noise,
+                             times=self.map.pah_times())
 
     def _save(self, estimate) -> None:
         stem = self.log_dir / time.strftime("prob_map_%Y%m%d_%H%M%S")

@@ -22,7 +22,8 @@ POLYGON = re.compile(r"^polygon = (-?[\d.]+),(-?[\d.]+) : (-?[\d.]+),(-?[\d.]+)$
 
 
 def mapper_mission(path, port, log_dir):
-    return write_mission(path, port, "pProbMapper", {"cell_size": CELL, "log_dir": log_dir})
+    # the readings here are the field where they are reported (no sensor lag to undo)
+    return write_mission(path, port, "pProbMapper", {"cell_size": CELL, "log_dir": log_dir, "sensor_lag": 0})
 
 
 class Vehicle:

@@ -85,6 +85,7 @@ class Reading:
     y: float
     value: float
     phase: str
+    time: float = math.nan  # when it was taken (MOOS time, s): the sensor's lag is undone in time order
 
 
 @dataclass(frozen=True)
@@ -196,8 +197,8 @@ class FluorescenceMap:
     def count(self, phase: str) -> int:
         return sum(1 for r in self._pah if r.phase == phase)
 
-    def add_pah(self, x: float, y: float, value: float, phase: str) -> None:
-        self._pah.append(self._checked(x, y, value, phase))
+    def add_pah(self, x: float, y: float, value: float, phase: str, time: float = math.nan) -> None:
+        self._pah.append(self._checked(x, y, value, phase, time))
 
     def add_cdom(self, x: float, y: float, value: float, phase: str) -> None:
         """CDOM is mapped and exported beside PAH but not used for the probability: it
@@ -205,17 +206,21 @@ class FluorescenceMap:
         self._cdom.append(self._checked(x, y, value, phase))
 
     @staticmethod
-    def _checked(x: float, y: float, value: float, phase: str) -> Reading:
+    def _checked(x: float, y: float, value: float, phase: str, time: float = math.nan) -> Reading:
         if phase not in PHASES:
             raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
         if not all(math.isfinite(v) for v in (x, y, value)):
             raise ValueError(f"reading with non-finite values x={x} y={y} value={value}")
-        return Reading(float(x), float(y), float(value), phase)
+        return Reading(float(x), float(y), float(value), phase, float(time))
 
     def pah_readings(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (n, 2) and values (n,) of every PAH reading, both phases."""
         xy = np.array([(r.x, r.y) for r in self._pah], dtype=float).reshape(-1, 2)
         return xy, np.array([r.value for r in self._pah], dtype=float)
+
+    def pah_times(self) -> np.ndarray:
+        """When each PAH reading was taken (NaN where not given), in the order of pah_readings."""
+        return np.array([r.time for r in self._pah], dtype=float)
 
     def peak(self, phase: str = SEARCH) -> Reading | None:
         """The highest PAH reading of a phase (the fallback survey waypoint), or None."""

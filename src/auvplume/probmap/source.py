@@ -56,7 +56,8 @@ from scipy.spatial import cKDTree
 from scipy.special import logsumexp
 
 from auvplume.probmap.model import check_all, estimate_background, logistic, logit
-from auvplume.probmap.plume import PlumeShape, plume_shape
+from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
+from auvplume.probmap.track import undo_lag
 from auvplume.survey import group_detections
 from auvplume.tunable import check_tunables, tunable
 
@@ -73,6 +74,19 @@ MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relat
 VUONG_Z = 2.5  # standard errors by which the PAH must prefer another place to override an acoustic target
 TAIL_DOF = 4.0  # Student-t errors: a puff or a spike several sigmas out costs logarithmically, not quadratically
 MAX_CELLS = 400_000  # candidates x observations per vectorised block
+# the source and the raised readings (a plume drifts downstream of its source, so its upstream
+# edge is where the source is, and PAH far upstream of an acoustic target is not its plume)
+RAISED_SIGMAS = 3.0  # an observation this many noise levels above the background is raised
+UPSTREAM_REACH_M = 6.0  # how far upstream of its source a plume's readings are raised (diffusion, meander)
+UPSTREAM_FRACTION = 0.2  # an acoustic target with more of the raised readings that far upstream is not the source
+CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and its widening per metre
+CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
+EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
+EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
+PATCHY = 0.5  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
+PATCHY_INFLATION = 3.0  # the plume is not the model's: the "pah-patchy" regime
+# the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
+RADIUS_SCALE = {"target": 0.68, "pah": 5.7, "pah-patchy": 7.4}  # seed 0: 83, 20 and 8 waypoints
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,9 @@ class SourceConfig:
     sonar_group_m: float = tunable(5.0, "Detections within this distance are one acoustic target, m",
                                    lo=0.1)
     confidence: float = 0.9
+    sensor_lag_s: float = tunable(3.0, "Mean delay of a PAH reading behind the position it was taken at: the "
+                                  "fluorometer's first-order response time, s (undone along the track; 0: none)",
+                                  lo=0.0, hi=60.0)
     shape: PlumeShape = field(default_factory=PlumeShape)
 
     def __post_init__(self) -> None:
@@ -278,6 +295,8 @@ class SourceEstimate:
     observations: int
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
     map: SourceMap
+    regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it), "pah"
+    # (the PAH, a plume like the model's) or "pah-patchy" (the PAH of a patchy, meandering plume)
 
 
 def _profile(f: np.ndarray, y: np.ndarray, noise: NoiseModel):
@@ -399,16 +418,28 @@ def _data_residuals(residual: np.ndarray, variance: np.ndarray, log_floor: float
                            np.sqrt(np.log(variance) - log_floor)])
 
 
-def _flat_nll(values: np.ndarray, min_noise: float) -> float:
-    """Negative log likelihood of a flat field (background and sigma fitted) in the fits' terms."""
+def _no_plume_nll(obs: Observations, min_noise: float) -> float:
+    """Negative log likelihood, in the fits' terms, of a field with no plume: a flat background,
+    or a background plane (level and gradient) at the BIC's price of the gradient, whichever is
+    the better (sigma fitted, Student-t errors): a trend in the background is not a plume."""
     log_floor = 2 * math.log(0.5 * min_noise)
-    level, spread = float(np.median(values)), max(float(np.std(values)), min_noise)
+    values = obs.values
+    design = np.column_stack([np.ones(len(values)), obs.xy - obs.xy.mean(axis=0)])
+    best = math.inf
+    for columns, price in ((1, 0.0), (3, math.log(max(len(values), 2)))):
+        start = np.linalg.lstsq(design[:, :columns], values, rcond=None)[0]
+        spread = max(float(np.std(values - design[:, :columns] @ start)), min_noise)
 
-    def residuals(p):
-        return _data_residuals(values - p[0], np.full(len(values), math.exp(2 * p[1])), log_floor)
+        def residuals(p, columns=columns):
+            return _data_residuals(values - design[:, :columns] @ p[:columns],
+                                   np.full(len(values), math.exp(2 * p[columns])), log_floor)
 
-    solution = least_squares(residuals, [level, math.log(spread)], bounds=([-np.inf, math.log(min_noise)], np.inf))
-    return float(np.sum(_nll_terms(values - solution.x[0], np.full(len(values), math.exp(2 * solution.x[1])))))
+        solution = least_squares(residuals, [*start, math.log(spread)],
+                                 bounds=([-np.inf] * columns + [math.log(min_noise)], np.inf))
+        variance = np.full(len(values), math.exp(2 * solution.x[columns]))
+        nll = float(np.sum(_nll_terms(values - design[:, :columns] @ solution.x[:columns], variance)))
+        best = min(best, nll + price)
+    return best
 
 
 def _nll_terms(residual: np.ndarray, variance: np.ndarray) -> np.ndarray:
@@ -439,11 +470,15 @@ def _marginal(log_ratio: np.ndarray, span_deg: float) -> np.ndarray:
 
 
 def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPrior = NO_SONAR,
-                  noise: float | None = None) -> SourceEstimate | None:
+                  noise: float | None = None, times=None) -> SourceEstimate | None:
     """The source estimate from PAH readings at positions xy (n, 2), or None with too few readings
     to fit the model. ``noise`` is the background noise of one reading if known (it only seeds
-    the search; the fit's residual error is the one used)."""
+    the search; the fit's residual error is the one used). ``times``: when each reading was
+    taken, so the sensor's lag (``sensor_lag_s``) is undone along the track."""
     cfg = config or SourceConfig()
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if times is not None:
+        xy = undo_lag(times, xy, cfg.sensor_lag_s)
     obs = decluster(xy, values, cfg.bin_m)
     n = len(obs)
     if n <= NUM_PARAMETERS + 2:
@@ -487,7 +522,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     # 2. fit source, current, shape and noise from each (the source near raised readings); the
     #    likelihood is tempered by the correlation of the best fit's neighbouring standardised
     #    residuals (model error is not white)
-    fits = []
+    fits, held_at = [], []  # held_at: the acoustic target each fit after the PAH's own is held at
     pah_box = (*(candidates.min(axis=0) - step), *(candidates.max(axis=0) + step))
     for i in sorted(starts):
         towards = float(directions[int(np.argmax(gains[:, i]))])
@@ -513,7 +548,8 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         for towards in currents:
             fits.append(_fit(obs, (target.x, target.y, towards), nearest.shape, start_noise, box, known,
                              cfg.min_noise, target))
-    flat_nll = _flat_nll(obs.values, cfg.min_noise)
+            held_at.append(target)
+    flat_nll = _no_plume_nll(obs, cfg.min_noise)
 
     def log_posterior(f: PlumeFit) -> float:
         return -f.nll / inflation - f.shape_cost + float(sonar.log_density(np.array([f.x, f.y]), area))
@@ -527,7 +563,9 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         return log_posterior(f) + VUONG_Z * math.sqrt(n * float(np.var(differences)) / inflation)
 
     scores = [log_posterior(f) for f in fits[:len(starts)]] + [acoustic_score(f) for f in fits[len(starts):]]
-    best = fits[int(np.argmax(scores))]
+    chosen = int(np.argmax(scores))
+    best = fits[chosen]
+    held = held_at[chosen - len(starts)] if chosen >= len(starts) else None
     free = _free_parameters(known, noise=False)  # position, current, shape
     strength_range = max(float(np.ptp(obs.values)), cfg.min_noise)
 
@@ -551,7 +589,10 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         return float(logistic(logit(prior) + log_evidence(f)))
 
     if probability(best) < cfg.min_probability <= probability(pah_fit):
-        best = pah_fit  # the sonar target has no PAH worth sampling: follow the PAH alone
+        best, held = pah_fit, None  # the sonar target has no PAH worth sampling: follow the PAH alone
+    target = _acoustic_source(held, best, _raised(obs, best), sonar)
+    if target is None and held is not None:
+        best = pah_fit  # PAH well upstream of the target: its plume comes from further up
     # an acoustic target (bubbles, or a fish or the seabed) makes a seep in the area more probable:
     # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
     # there does not make probable at the plain prior loses to a plume the PAH is sure of)
@@ -591,11 +632,69 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         relative_likelihood=relative.reshape(rows, cols),
         posterior=post.reshape(rows, cols), observations=counts.reshape(rows, cols))
     p = probability(best, prior)
-    target = sonar.nearest(best.x, best.y)
-    if target is not None and math.hypot(target.x - best.x, target.y - best.y) > 3 * target.sd_m:
-        target = None
-    return SourceEstimate(best.x, best.y, radius, p, p >= cfg.min_probability, best, noise_model, n, target,
-                          source_map)
+    if target is not None:  # the bubble column is the seep; the PAH downstream of it confirms it
+        x, y, regime = target.x, target.y, "target"
+        radius = RADIUS_SCALE[regime] * math.sqrt(-2 * math.log(1 - cfg.confidence)) * target.sd_m
+    else:
+        (x, y) = _upstream_edge(best, _raised(obs, best, unexplained=True))
+        patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
+        regime = "pah-patchy" if patchy else "pah"
+        radius = RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y)))
+    return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, n, target,
+                          source_map, regime)
+
+
+def _raised(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
+    """Positions (k, 2) of the observations clearly above the fit's background (RAISED_SIGMAS);
+    with ``unexplained``, only those of which the fit's plume explains less than half."""
+    excess = obs.values - fit.background
+    raised = excess > RAISED_SIGMAS * fit.noise.sigma
+    if unexplained:
+        raised &= fit.residual + excess < 0.5 * excess
+    return obs.xy[raised]
+
+
+def _along_across(points: np.ndarray, origin, towards_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    return current_frame(points[:, 0] - origin[0], points[:, 1] - origin[1], towards_deg)
+
+
+def _acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
+                     sonar: SonarPrior) -> SonarTarget | None:
+    """The acoustic target that is the source: the one the chosen fit is held at, or one the PAH
+    source lies downstream of (in the fit's current, within the plume's cone); either way not
+    one with raised readings well upstream of it (the PAH then comes from further up)."""
+    def upstream_pah(t: SonarTarget) -> bool:
+        along, across = _along_across(raised, (t.x, t.y), fit.towards_deg)
+        up = (along < -(UPSTREAM_REACH_M + 3 * t.sd_m)) & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)
+        return len(raised) > 0 and up.sum() > UPSTREAM_FRACTION * len(raised)
+
+    if held is not None:
+        return None if upstream_pah(held) else held
+    for t in sorted(sonar.targets, key=lambda t: math.hypot(t.x - fit.x, t.y - fit.y)):
+        along, across = current_frame(fit.x - t.x, fit.y - t.y, fit.towards_deg)
+        downstream = -3 * t.sd_m <= along <= CONFIRM_REACH_M
+        if downstream and abs(across) <= CONE_BASE_M + CONE_SLOPE * max(along, 0.0) and not upstream_pah(t):
+            return t
+    return None
+
+
+def _upstream_edge(fit: PlumeFit, raised: np.ndarray) -> tuple[float, float]:
+    """The source at or upstream of the most upstream raised readings (a puff plume's brightest
+    readings are often well downstream): the fit's source, moved up the current to the edge
+    (the EDGE_RANK-th most upstream of the ``raised`` readings its plume does not explain, within
+    the cone) when it lies below it."""
+    if len(raised) < EDGE_RANK:
+        return fit.x, fit.y
+    along, across = _along_across(raised, (fit.x, fit.y), fit.towards_deg)
+    inside = np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along)
+    if inside.sum() < EDGE_RANK:
+        return fit.x, fit.y
+    edge = float(np.sort(along[inside])[EDGE_RANK - 1])
+    if edge >= 0:
+        return fit.x, fit.y
+    edge = max(edge, -EDGE_MAX_MOVE_M)
+    rad = math.radians(fit.towards_deg)
+    return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad)
 
 
 def _correlation_inflation(obs: Observations, residual: np.ndarray, distance: float,

@@ -1,0 +1,106 @@
+"""The source estimate in the time-varying sea of ``auvplume.sim.sea`` (written apart from the
+estimator): the sensor's lag undone along the track, a background gradient without a seep, and
+an acoustic target that the PAH downstream confirms rather than moves."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auvplume.probmap import NO_SONAR, SonarPrior, SourceConfig, locate_source
+from auvplume.probmap.track import undo_lag
+from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig, sample_along
+
+SPEED = 1.5
+
+
+def fly(points, start=0.0):
+    """(times, positions) at 1 Hz along a polyline flown at SPEED."""
+    points = np.asarray(points, dtype=float)
+    at = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    distance = np.arange(0.0, at[-1], SPEED)
+    xy = np.column_stack([np.interp(distance, at, points[:, 0]), np.interp(distance, at, points[:, 1])])
+    return start + distance / SPEED, xy
+
+
+def mission(seep, start):
+    """Two search legs past the seep, then the 40 m lawnmower (lanes 10 m, north-south) on it."""
+    sx, sy = seep
+    search = [(sx - 60, sy - 12), (sx + 60, sy - 12), (sx + 60, sy + 15), (sx - 60, sy + 15)]
+    lanes = []
+    for i, x in enumerate(np.arange(sx - 20, sx + 20.1, 10.0)):
+        ends = (sy - 20, sy + 20)
+        lanes += [(x, ends[i % 2]), (x, ends[1 - i % 2])]
+    t1, xy1 = fly(search, start)
+    t2, xy2 = fly(lanes, t1[-1] + 30.0)
+    return np.concatenate([t1, t2]), np.vstack([xy1, xy2])
+
+
+def sea_readings(config: SeaConfig, lag_s=3.0, noise=0.15, seed=0):
+    plume = PuffPlume(config, seed=seed)
+    plume.advance(1200.0)
+    times, xy = mission((config.seep_x, config.seep_y), 1200.0)
+    values, flags = sample_along(plume, LaggedFluorometer(response_s=lag_s, noise_qsu=noise, seed=seed),
+                                 times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    good = flags == 0
+    return times[good], xy[good], values[good]
+
+
+def test_the_lag_is_undone_along_the_track_in_both_directions():
+    # a front crossed east then west by a lagging sensor: the raw readings put it on either side
+    # of the front, the readings moved back along the track put it at the front both times
+    sensor = LaggedFluorometer(response_s=4.0, noise_qsu=0.0, error_rate=0.0, seed=0)
+    times, xy = fly([(0, 0), (100, 0), (100, 5), (0, 5)])
+    values = np.array([sensor.read(10.0 if x >= 50 else 0.0, t)[0] for t, (x, _) in zip(times, xy)])
+
+    def crossing(positions, eastward):
+        leg = positions[:, 1] < 1 if eastward else positions[:, 1] > 4
+        half_way = np.flatnonzero(leg & (values > 5.0) if eastward else leg & (values < 5.0))
+        return positions[half_way[0], 0]
+
+    raw = (crossing(xy, True), crossing(xy, False))
+    moved = undo_lag(times, xy, 4.0)
+    fixed = (crossing(moved, True), crossing(moved, False))
+    assert raw[0] - raw[1] > 6.0  # 4 s at 1.5 m/s on each side
+    assert abs(fixed[0] - 50) < 3.0 and abs(fixed[1] - 50) < 3.0
+
+
+def test_undo_lag_keeps_readings_without_times_and_across_gaps():
+    times = np.array([0.0, 1.0, 2.0, np.nan, 100.0, 101.0])
+    xy = np.column_stack([np.arange(6.0) * 10, np.zeros(6)])
+    moved = undo_lag(times, xy, 1.0)
+    assert moved[3, 0] == 30.0 and moved[4, 0] == 40.0  # no time; the gap before it
+    assert moved[2, 0] == 10.0 and moved[5, 0] == 40.0
+
+
+def test_a_background_gradient_without_a_seep_gives_no_sample():
+    config = SeaConfig(source_qsu=0.0, gradient_qsu_per_100m=0.5, gradient_towards_deg=60.0)
+    times, xy, values = sea_readings(config, noise=0.15)
+    estimate = locate_source(xy, values, SourceConfig(), NO_SONAR, times=times)
+    assert estimate is not None and not estimate.detected and estimate.probability < 0.5
+
+
+def test_pah_downstream_of_a_good_sonar_target_confirms_it_and_does_not_move_it():
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    times, xy, values = sea_readings(config, seed=3)
+    target = (seep[0] + 0.8, seep[1] - 0.5)
+    rng = np.random.default_rng(0)
+    detections = [(*(np.array(target) + rng.normal(0, 0.3, 2)), 1.0) for _ in range(12)]
+    sonar = SonarPrior.from_detections(detections, SourceConfig())
+    fused = locate_source(xy, values, SourceConfig(), sonar, times=times)
+    assert fused.detected and fused.regime == "target"
+    assert (fused.x, fused.y) == (sonar.targets[0].x, sonar.targets[0].y)
+    assert math.dist((fused.x, fused.y), seep) <= fused.radius_m
+
+
+def test_a_false_target_with_pah_far_upstream_of_it_is_not_the_source():
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1,
+                       source_qsu=20.0, meander_speed=0.0, current_turn_deg_per_h=0.0)
+    times, xy, values = sea_readings(config, seed=5)
+    false_target = [(seep[0] + 35.0, seep[1], 1.0)] * 5  # in the plume, well downstream of the seep
+    sonar = SonarPrior.from_detections(false_target, SourceConfig())
+    fused = locate_source(xy, values, SourceConfig(current_towards_deg=90.0), sonar, times=times)
+    assert fused.detected and fused.regime != "target"
+    assert math.dist((fused.x, fused.y), seep) < 15.0

@@ -114,8 +114,9 @@ def test_a_mission_log_gives_each_ping_the_nav_at_its_time(tmp_path):
         log.write_relative(0.1, "SONAR_SPEED_OF_SOUND", "iPing360Device", 1480.0)
         for k in range(1, 39):
             t = 0.25 * k + 0.05
-            data = np.arange(300, dtype=np.uint16).astype(np.uint8) ^ k
-            ping = Ping(AUTO_DEVICE_DATA, 1, 2, (k * 3) % 400, 30, 400, 750, 300, data,
+            n = 150 if k % 7 == 0 else 300                     # a few shorter beams: padded rows
+            data = (np.arange(n, dtype=np.uint16).astype(np.uint8) ^ k) | 1
+            ping = Ping(AUTO_DEVICE_DATA, 1, 2, (k * 3) % 400, 30, 400, 750, n, data,
                         start_angle=0, stop_angle=399, num_steps=3, delay=0)
             pings.append((t, ping))
             log.write_relative(t, "SONAR_PING_DATA", "iPing360Device", encode_ping(ping))
@@ -136,7 +137,9 @@ def test_a_mission_log_gives_each_ping_the_nav_at_its_time(tmp_path):
         assert row["nav_lat"] == ""                            # not in this log: NaN, written empty
         assert float(row["speed_of_sound"]) == 1480.0
         assert (int(row["num_steps"]), int(row["gain_setting"]), int(row["angle_grads"])) == (3, 2, ping.angle)
-        assert bytes(int(row[f"s{i}"]) for i in range(300)) == ping.data.tobytes()
+        assert int(row["number_of_samples"]) == len(ping.data)
+        samples = bytes(int(row[f"s{i}"]) for i in range(300))
+        assert samples[:len(ping.data)] == ping.data.tobytes() and not any(samples[len(ping.data):])
     netCDF4 = pytest.importorskip("netCDF4")
     with netCDF4.Dataset(tmp_path / "d.nc") as nc:
         times = nc["Sonar/Beam_group1/ping_time"][:]

@@ -68,8 +68,9 @@ class PlumeDetector(MOOSApp):
         Param("confirm_window", "int", TRACKING.window, "Sweeps the confirmation looks back over", lo=1, hi=100),
         Param("confirm_gate", "double", TRACKING.gate_m, "A cluster joins a plume seen before when "
               f"within this distance of its refined centre, m, plus {TRACKING.gate_radius_fraction:g} x "
-              f"the cluster's radius and {TRACKING.gate_range_fraction:g} x its range from the sonar "
-              "(a wide or distant plume's centre scatters more)", lo=0.01),
+              f"the radius it was seen with (the cluster's or the plume's widest sighting's) and "
+              f"{TRACKING.gate_range_fraction:g} x its range from the sonar (a wide or distant plume's "
+              "centre scatters more)", lo=0.01),
     ]
 
     SUBSCRIBES = [

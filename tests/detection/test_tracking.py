@@ -16,6 +16,8 @@ FIXED_GATE = dict(gate_radius_fraction=0.0, gate_range_fraction=0.0)
 # pPlumeDetector published them while the vehicle passed it (auvplume demo, seed 1): the centre
 # of what one sweep sees of a wide plume moves about by metres
 DEMO_SEEP = [(69.90, 7.89, 4.36), (70.21, 7.88, 3.98), (71.18, 6.82, 4.09), (71.47, 6.80, 3.43)]
+# seed 1 on a loaded machine (sweeps of 5 s): the third sweep sees a part of it 3.8 m off the mean
+DEMO_SEEP_SLIVER = [(67.62, 8.62, 2.47), (70.41, 7.80, 4.44), (71.90, 5.77, 2.56), (72.46, 6.13, 1.22)]
 
 
 def test_a_static_plume_is_confirmed_on_its_second_sighting_and_refined():
@@ -100,15 +102,16 @@ def test_bad_configuration_names_the_field(kwargs, word):
         TrackerConfig(**kwargs)
 
 
-def test_the_gate_grows_with_the_radius_and_range_so_the_passing_seep_is_confirmed_in_three_sweeps():
+@pytest.mark.parametrize("sightings", [DEMO_SEEP, DEMO_SEEP_SLIVER])
+def test_the_gate_grows_with_the_radius_and_range_so_the_passing_seep_is_confirmed_in_three_sweeps(sightings):
     fixed, default = PlumeTracker(TrackerConfig(**FIXED_GATE)), PlumeTracker()
-    for sighting in DEMO_SEEP:
+    for sighting in sightings:
         fixed.update([sighting])
         confirmed = default.update([sighting])
     assert fixed.confirmed == []                       # 1.5 m off the mean after two sweeps
     (plume,) = confirmed
     assert plume.confirmed_scan == 3 and plume.sightings == 4
-    assert math.dist((plume.x, plume.y), (70.0, 8.0)) < 1.0
+    assert math.dist((plume.x, plume.y), (70.0, 8.0)) < 1.5
     config = TrackerConfig()
     assert config.gate(4.0, 10.0) == pytest.approx(config.gate_m + 4.0 * config.gate_radius_fraction
                                                    + 10.0 * config.gate_range_fraction)

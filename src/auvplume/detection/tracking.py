@@ -11,10 +11,12 @@ looking.
 
 Association: each cluster joins the nearest track whose refined centre is within its gate. A
 sweep's centre of one plume scatters with what the sweep sees of it: the part of a wide plume
-lit from this side (up to about half its radius), the beam's width at its range (2 degrees:
-3.5 % of the range), the vehicle's motion during the sweep; so the gate is ``gate_m`` plus
-``gate_radius_fraction`` of the cluster's radius plus ``gate_range_fraction`` of its range
-from the sonar. Several clusters of one sweep that join the same track (a plume split in two)
+lit from this side (the near side of a plume as the vehicle comes, the far side as it goes: metres
+for a plume a few metres wide), the beam's width at its range (2 degrees: 3.5 % of the range),
+the vehicle's motion during the sweep; so the gate is ``gate_m`` plus ``gate_radius_fraction``
+of the radius (the cluster's, or the largest the track was seen with, whichever is larger: a
+sweep may see only a sliver of a wide plume) plus ``gate_range_fraction`` of its range from the
+sonar. Several clusters of one sweep that join the same track (a plume split in two)
 make one sighting, at their mean (with the largest radius). The clusters left over start new
 tracks, merging with each other the same way. A track that has not been confirmed is dropped
 once it can no longer reach N sightings within the window; a confirmed track is kept (a seep
@@ -51,7 +53,7 @@ class TrackerConfig:
     """How sightings become confirmed plumes.
 
     The defaults are ``benchmarks/detection.py``'s and the simulated mission's (see the
-    pPlumeDetector README, "Tuning"): 3 of 4 sweeps, a gate of 1 m + 0.5 x radius + 3.5 % of
+    pPlumeDetector README, "Tuning"): 3 of 4 sweeps, a gate of 1 m + 0.75 x radius + 3.5 % of
     the range.
 
     Attributes
@@ -61,7 +63,8 @@ class TrackerConfig:
     gate_m : float
         A cluster joins the nearest track whose centre is within this many metres, plus:
     gate_radius_fraction : float
-        this share of the cluster's radius (a wide plume's centre scatters with the part seen),
+        this share of the radius (the cluster's or the track's widest sighting's, whichever is
+        larger: a wide plume's centre scatters with the part seen),
     gate_range_fraction : float
         and this share of its range from the sonar (the beam's width there).
     min_sigma_m : float
@@ -73,7 +76,7 @@ class TrackerConfig:
     confirm_hits: int = 3
     window: int = 4
     gate_m: float = 1.0
-    gate_radius_fraction: float = 0.5
+    gate_radius_fraction: float = 0.75
     gate_range_fraction: float = 0.035
     min_sigma_m: float = 0.3
     max_tracks: int = 200
@@ -142,6 +145,11 @@ class PlumeTrack:
     def radius(self) -> float:
         return float(np.mean([p[2] for p in self.points]))
 
+    @property
+    def widest(self) -> float:
+        """The largest radius it was seen with: how far apart the parts of it a sweep sees can be."""
+        return max(p[2] for p in self.points)
+
     def drift(self) -> float:
         """How far a straight line fitted to the sightings against the sweeps moved from the
         first sighting to the last, metres (0 for one sighting)."""
@@ -193,15 +201,16 @@ class PlumeTracker:
         config = self.config
         self.scan += 1
         centres = [(t.x, t.y) for t in self.tracks]
+        widest = [t.widest for t in self.tracks]
         members: dict[int, list] = {}
         fresh: list[list] = []  # clusters starting new tracks, grouped
         for point in (_point(c) for c in clusters):
-            gate = config.gate(point[2], point[3])
-            index = _nearest(centres, point, gate)
+            radius, range_m = point[2], point[3]
+            index = _nearest(centres, point, [config.gate(max(radius, w), range_m) for w in widest])
             if index is not None:
                 members.setdefault(index, []).append(point)
                 continue
-            group = _nearest([_mean(g)[:2] for g in fresh], point, gate)
+            group = _nearest([_mean(g)[:2] for g in fresh], point, [config.gate(radius, range_m)] * len(fresh))
             if group is None:
                 fresh.append([point])
             else:
@@ -293,11 +302,11 @@ def _mean(points) -> tuple[float, float, float]:
     return float(x), float(y), float(points[:, 2].max())
 
 
-def _nearest(centres, point, gate_m: float) -> int | None:
-    """Index of the centre nearest ``point`` within ``gate_m``, or None."""
+def _nearest(centres, point, gates) -> int | None:
+    """Index of the centre nearest ``point`` within its gate, or None."""
     best, best_distance = None, math.inf
-    for index, (x, y) in enumerate(centres):
+    for index, ((x, y), gate) in enumerate(zip(centres, gates)):
         distance = math.hypot(point[0] - x, point[1] - y)
-        if distance <= gate_m and distance < best_distance:
+        if distance <= gate and distance < best_distance:
             best, best_distance = index, distance
     return best

@@ -39,8 +39,7 @@ main { max-width: 900px; margin: 0 auto; background: #fff; padding: 14px 20px 30
 h1 { font-size: 20px; margin: 4px 0 2px; } h2 { font-size: 16px; margin: 18px 0 6px; border-bottom: 1px solid #dde; }
 h3 { font-size: 13px; margin: 10px 0 4px; }
 .sub { color: #556; margin: 0 0 8px; }
-table { border-collapse: collapse; } td, th { padding: 2px 10px 2px 0; vertical-align: top; text-align: left; }
-th { color: #556; font-weight: 600; white-space: nowrap; }
+table { border-collapse: collapse; } td { padding: 2px 10px 2px 0; vertical-align: top; text-align: left; }
 table.summary td:first-child { color: #556; white-space: nowrap; }
 .answer { font-weight: 700; }
 .mono, .var { font-family: ui-monospace, "DejaVu Sans Mono", monospace; font-size: 12px; }

@@ -290,7 +290,9 @@ def test_app_runs_echoes_appcasts_and_exits_on_sigterm(app_script, db, tmp_path)
             cast = AppCast.from_string(reply.text)
             assert (cast.proc, cast.node) == ("pEcho", "alpha")
             assert reply.text.startswith(f"proc=pEcho!@#iter={cast.iteration}!@#node=alpha!@#iter={cast.iteration}!@#")
-            assert cast.messages == "label: first block\nechoed: 2\n"
+            # the base ends the report with the last error (report_exception -> report_error)
+            assert cast.messages == ("label: first block\nechoed: 2\n\n"
+                                     "Last error: on_mail(ECHO_FAIL) raised RuntimeError: asked to fail\n")
             assert cast.config_warnings == ["Unhandled config line: typo_key = 3"]
             assert cast.run_warnings == {"on_mail(ECHO_FAIL) raised RuntimeError: asked to fail": 1}
             assert [e.split(": ", 1)[1] for e in cast.events] == ["echo 1", "echo 2"]

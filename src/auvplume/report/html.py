@@ -547,9 +547,8 @@ def probmap_section(dive: Dive) -> str:
         return '<p class="note">pProbMapper saved no map (no PROB_MAP_FILE in the log).</p>'
     if probmap.get("error"):
         return f'<p class="warn">{escape(probmap["error"])}</p>'
-    what = ("the probability of oil in each cell" if probmap["value"] == "probability" else
-            "the likelihood of the source in each cell relative to the best cell")
-    text = (f'<p class="sub">{escape(what)}: {len(probmap["cells"])} cells of {probmap["cell"]:g} m, saved at '
+    text = (f'<p class="sub">The map\'s &quot;{escape(probmap["value"])}&quot; column (0 to 1, as pProbMapper wrote '
+            f'it): {len(probmap["cells"])} cells of {probmap["cell"]:g} m, saved at '
             f'{clock(probmap["t"])} ({escape(Path(probmap["path"]).name)}); shaded under the map above '
             f'(transparent where it is 0).</p>')
     picture = saved_picture(dive, probmap)

@@ -10,7 +10,7 @@ import importlib
 import sys
 
 SUBCOMMANDS = {
-    "db": ("auvplume.moos.server", "run the MOOSDB (embedded, wire-compatible with MOOS V10)"),
+    "db": ("auvplume.moos.moosdb", "run the MOOSDB (embedded, wire-compatible with MOOS V10)"),
     "launch": ("auvplume.moos.launcher", "launch a mission's Antler block (pAntler)"),
     "nsplug": ("auvplume.moos.nsplug", "expand a mission template: nsplug in.moos out.moos -f KEY=VAL ..."),
     "log": ("auvplume.moos.logger", "log a community to .alog/.blog (pLogger)"),

@@ -17,7 +17,7 @@ from pathlib import Path
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import ORIGIN_VARS, StateVars, default_log_dir, on_origin
 from auvplume.detection import DetectorConfig, SonarMount, TrackerConfig, confirmed_list
-from auvplume.detection.pipeline import FinishedSweep, SweepPipeline
+from auvplume.detection.pipeline import SONAR_PREFIX, FinishedSweep, SweepPipeline
 from auvplume.detection.products import ClusterRecord, ProductWriter, Track, cluster_records
 from auvplume.detection.worker import SweepWorker
 from auvplume.formats import format_cluster_list
@@ -51,7 +51,7 @@ class PlumeDetector(MOOSApp):
     SUMMARY = "Detects plume-like clusters in Ping360 sector scans and publishes their positions"
 
     PARAMETERS = [
-        Param("sonar_prefix", "string", "SONAR", "Prefix of the sonar variables ('' for none); "
+        Param("sonar_prefix", "string", SONAR_PREFIX, "Prefix of the sonar variables ('' for none); "
               "an underscore is appended as iPing360Device does"),
         *params_from(DetectorConfig, DETECTOR_PARAMS),
         Param("num_cluster_outputs", "int", 5, "How many PLUME_DETECTOR_CLUSTER_<N>_* triples to post",

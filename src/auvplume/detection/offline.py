@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from auvplume.detection.detector import DetectorConfig
 from auvplume.detection.geometry import SonarMount
-from auvplume.detection.pipeline import SweepPipeline, run_log
+from auvplume.detection.pipeline import SONAR_PREFIX, SweepPipeline, run_log
 from auvplume.detection.products import ProductWriter, Track, cluster_records
 from auvplume.detection.sweep import SweepTracker
 from auvplume.detection.tracking import TrackerConfig
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a pLogger mission log: pings, sonar settings and nav as pPlumeDetector gets them")
     p.add_argument("-o", "--out", type=Path, default=None,
                    help="output directory (default: ./<log name>_detect)")
-    p.add_argument("--sonar-prefix", default="SONAR", metavar="PREFIX",
+    p.add_argument("--sonar-prefix", default=SONAR_PREFIX, metavar="PREFIX",
                    help="with --alog: prefix of the sonar variables, as pPlumeDetector's sonar_prefix "
                         "(default: %(default)s; '' for none)")
     p.add_argument("--sector", nargs=2, type=int, metavar=("START", "STOP"), default=None,

@@ -55,6 +55,7 @@ NAV_WAIT_SECS = 1.0      # clock seconds a finished sweep waits for the nav afte
 PLAYER_TICK_SECS = 0.01  # uPlayback posts one batch per 10 ms of wall time
 MAX_HEAD_STEP_GRADS = 50  # longer steps between consecutive pings are a slew, not a scan
 BATCH_HOLD_SECS = 0.25   # clock seconds after which a batch nothing followed is taken as complete
+SONAR_PREFIX = "SONAR"    # the sonar variables' prefix, pPlumeDetector's and auvplume detect's default
 MAX_CUT_BEAMS = 5        # beams a sweep may lose to a nav jump and still be processed
 SONAR_SETTINGS = ("START_ANGLE_GRADS", "STOP_ANGLE_GRADS", "NUM_STEPS", "RANGE", "SPEED_OF_SOUND",
                   "TRANSMIT_ENABLE")
@@ -454,7 +455,7 @@ def _stretches(times: dict, jumps) -> list[list[int]]:
     return list(stretches.values())
 
 
-def run_log(pipeline: SweepPipeline, entries: Iterable, sonar_prefix: str = "SONAR_",
+def run_log(pipeline: SweepPipeline, entries: Iterable, sonar_prefix: str = SONAR_PREFIX + "_",
             on_bad_entry: Callable[[object, Exception], None] | None = None) -> Iterator[FinishedSweep]:
     """Feed a mission log's entries to ``pipeline`` as pPlumeDetector's mail would; its sweeps.
 

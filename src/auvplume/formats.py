@@ -400,3 +400,18 @@ def view_polygon(points: Iterable[Point], label: str = "", *, edge_color: str = 
     pts = ":".join(f"{double_to_string_x(px, decimals)},{double_to_string_x(py, decimals)}" for px, py in points)
     extras = _view_extras(label, {"edge": edge_color, "vertex": vertex_color}, None, active)
     return ",".join(filter(None, (f"pts={{{pts}}}", extras)))
+
+
+VIEW_COLOURS = ("dodger_blue", "cyan", "yellow", "orange", "red")   # low to high, pMarineViewer's names
+
+
+def view_colour(value: float, lo: float, hi: float, colours: tuple[str, ...] = VIEW_COLOURS) -> str:
+    """The colour of ``value`` on a scale from ``lo`` to ``hi`` (clipped), for a coloured VIEW_POINT.
+
+    >>> view_colour(0, 0, 10), view_colour(5, 0, 10), view_colour(99, 0, 10), view_colour(3, 3, 3)
+    ('dodger_blue', 'yellow', 'red', 'dodger_blue')
+    """
+    if not hi > lo:
+        return colours[0]
+    share = min(max((value - lo) / (hi - lo), 0.0), 1.0)
+    return colours[min(int(share * len(colours)), len(colours) - 1)]

@@ -38,9 +38,9 @@ class USimPing360(MOOSApp):
         Param("fish_school_count", "int", 0, "Fish in a school swimming through the scene (0: no school)",
               lo=0, hi=10000),
         Param("fish_school_x", "double", 22.0, "The school's centre at simulated time 0, local metres east"),
-        Param("fish_school_y", "double", -45.0, "The school's centre at simulated time 0, local metres north"),
+        Param("fish_school_y", "double", -95.0, "The school's centre at simulated time 0, local metres north"),
         Param("fish_school_vx", "double", 0.0, "The school's velocity east, m/s"),
-        Param("fish_school_vy", "double", 0.5, "The school's velocity north, m/s"),
+        Param("fish_school_vy", "double", 1.0, "The school's velocity north, m/s"),
         Param("fish_school_radius", "double", 2.0, "Radius of the disc the fish keep to, m", lo=0.1),
         Param("fish_school_depth", "double", 30.0, "Depth of the school, m", lo=0),
     ]

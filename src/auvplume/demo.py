@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "read through a lagging fluorometer (sim/sea.py); 'steady' the estimator's own "
                              "steady plume (sim/fluorometer.py), for comparison")
     parser.add_argument("--fish-school", action="store_true",
-                        help="a fish school crossing the search path (60 fish swimming north at 0.5 m/s "
+                        help="a fish school crossing the search path (60 fish swimming north at 1 m/s "
                              "across x = 22 m): sonar clutter that must not be confirmed or surveyed")
     parser.add_argument("--seed", type=int, default=1, help="simulator seed (default: %(default)s)")
     parser.add_argument("--timeout", type=float, default=300.0,

@@ -81,6 +81,7 @@ UPSTREAM_REACH_M = 6.0  # how far upstream of its source a plume's readings are 
 UPSTREAM_FRACTION = 0.2  # an acoustic target with more of the raised readings that far upstream is not the source
 CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and its widening per metre
 CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
+CONFIRM_NEAR_M = 12.0  # if EDGE_RANK raised observations lie this close to it, downstream
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
 PATCHY = 0.5  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
@@ -661,19 +662,28 @@ def _along_across(points: np.ndarray, origin, towards_deg: float) -> tuple[np.nd
 def _acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
                      sonar: SonarPrior) -> SonarTarget | None:
     """The acoustic target that is the source: the one the chosen fit is held at, or one the PAH
-    source lies downstream of (in the fit's current, within the plume's cone); either way not
-    one with raised readings well upstream of it (the PAH then comes from further up)."""
-    def upstream_pah(t: SonarTarget) -> bool:
-        along, across = _along_across(raised, (t.x, t.y), fit.towards_deg)
+    source lies downstream of (in the fit's current, within the plume's cone) with raised readings
+    near it downstream; either way not one with raised readings well upstream of it (the PAH then
+    comes from further up)."""
+    def plume_from(t: SonarTarget, towards: float) -> bool:
+        along, across = _along_across(raised, (t.x, t.y), towards)
+        near = (along >= -3 * t.sd_m) & (np.hypot(along, across) <= CONFIRM_NEAR_M) \
+            & (np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.maximum(along, 0.0))
+        return int(near.sum()) >= EDGE_RANK
+
+    def upstream_pah(t: SonarTarget, towards: float) -> bool:
+        along, across = _along_across(raised, (t.x, t.y), towards)
         up = (along < -(UPSTREAM_REACH_M + 3 * t.sd_m)) & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)
         return len(raised) > 0 and up.sum() > UPSTREAM_FRACTION * len(raised)
 
     if held is not None:
-        return None if upstream_pah(held) else held
+        return None if upstream_pah(held, fit.towards_deg) else held
+    towards = fit.towards_deg
     for t in sorted(sonar.targets, key=lambda t: math.hypot(t.x - fit.x, t.y - fit.y)):
-        along, across = current_frame(fit.x - t.x, fit.y - t.y, fit.towards_deg)
+        along, across = current_frame(fit.x - t.x, fit.y - t.y, towards)
         downstream = -3 * t.sd_m <= along <= CONFIRM_REACH_M
-        if downstream and abs(across) <= CONE_BASE_M + CONE_SLOPE * max(along, 0.0) and not upstream_pah(t):
+        if downstream and abs(across) <= CONE_BASE_M + CONE_SLOPE * max(along, 0.0) \
+                and plume_from(t, towards) and not upstream_pah(t, towards):
             return t
     return None
 

@@ -31,7 +31,7 @@ from pathlib import Path
 from auvplume.formats import PointSpecError, parse_node_report, parse_waypoint_update
 from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.launcher import free_port
-from auvplume.moos.mission import preprocess
+from auvplume.moos.nsplug import preprocess
 
 FLEET_DIR = MISSIONS_DIR / "fleet"
 VEHICLE_NAMES = ("alpha", "bravo", "charlie", "delta", "echo", "foxtrot", "golf", "hotel")

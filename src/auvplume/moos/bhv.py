@@ -216,7 +216,7 @@ class BehaviorFile:
     @classmethod
     def load(cls, path, defines: dict[str, str] | None = None) -> "BehaviorFile":
         """Read a .bhv file, expanding nsplug macros first (``#include``, ``$(VAR)``…)."""
-        from auvplume.moos.mission import preprocess
+        from auvplume.moos.nsplug import preprocess
 
         path = Path(path)
         return cls.parse(preprocess(path, defines or {}), path)

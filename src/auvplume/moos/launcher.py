@@ -50,7 +50,8 @@ from functools import partial
 from pathlib import Path
 
 from auvplume.moos import console
-from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig, preprocess
+from auvplume.moos.mission import ConfigError, MissionFile, ProcessConfig
+from auvplume.moos.nsplug import preprocess
 
 PROG = "auvplume launch"
 RESTART_DELAY = 1.0        # s between a child's death and its restart (Restart = true)

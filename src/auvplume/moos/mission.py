@@ -1,8 +1,8 @@
-"""MOOS mission files: the nsplug-style preprocessor and the .moos reader.
+"""MOOS mission files: the .moos reader (its nsplug-style preprocessor is ``auvplume.moos.nsplug``).
 
 Two layers, as on a real vehicle:
 
-* :func:`preprocess` does what MOOS-IvP's ``nsplug`` does to a mission template
+* ``nsplug.preprocess`` (also importable from here) does what MOOS-IvP's ``nsplug`` does to a mission template
   (``#include`` with the ``<tag>`` form, ``#define``, ``#ifdef``/``#ifndef``/``#elseifdef``/
   ``#else``/``#endif`` with ``||`` and ``&&``, ``$(VAR)``, ``%(VAR)`` upper-cased, ``$(VAR=dflt)``
   and ``$(VAR:=dflt)``), including nsplug's quirks so that the MOOS-IvP conformance cases give
@@ -34,13 +34,16 @@ from auvplume.formats import parse_bool
 
 __all__ = ["ConfigError", "DEFINED", "MissionFile", "ProcessConfig", "expand_lines", "preprocess", "SourceLine"]
 
+
+def __getattr__(name: str):
+    """The nsplug expander's names, importable from here as before (``auvplume.moos.nsplug``)."""
+    if name in ("DEFINED", "expand_lines", "preprocess"):
+        from auvplume.moos import nsplug
+
+        return getattr(nsplug, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 _REQUIRED = ...
-
-# nsplug marks "#define NAME" and a bare NAME argument (no value) with this literal; it expands to "".
-DEFINED = "<defined>"
-
-# The longest line macro expansion may make (nsplug has no bound and runs out of memory).
-_MAX_LINE = 1_000_000
 
 # Keys every MOOS app accepts in its block; never reported as unused.
 _STANDARD_KEYS = {
@@ -64,270 +67,6 @@ class SourceLine:
 
     def where(self) -> str:
         return f"{self.file}:{self.lineno}"
-
-
-# --------------------------------------------------------------------------------------------
-# nsplug
-
-
-class _Expander:
-    """nsplug's expansion state: the macro table and the #ifdef mode stack (shared by includes).
-
-    ``search_path`` is nsplug's include path: ``#include NAME`` opens the first ``DIR/NAME``
-    that exists, for DIR in order, whichever file the line is in (nsplug's ``m_path``, "."
-    first, then every ``--path``)."""
-
-    _MACRO = re.compile(r"([$%])\(([^()=:]*?)(?:(:?=)([^()]*))?\)")
-    _REFERENCE = re.compile(r"[$%]\(([^()=:]*?)(?::?=[^()]*)?\)")
-
-    def __init__(self, defines: dict[str, str], search_path, lenient: bool, strict: bool = False):
-        self.macros: dict[str, str] = {str(k): str(v) for k, v in defines.items()}
-        self.search_path = [str(p) for p in search_path]
-        self.lenient = lenient
-        self.strict = strict
-        self.modes: list[str] = ["top"]
-        self.warnings: list[str] = []
-        self._cyclic: set[str] | None = None
-
-    # -- conditions ------------------------------------------------------------------------
-    def _value(self, name: str) -> str:
-        return self.macros.get(name, "")
-
-    def _check_ifdef(self, entry: str, where: str) -> bool:
-        disj, conj = "||" in entry, "&&" in entry
-        if disj and conj:
-            self.warnings.append(f"{where}: mixed || and && in #ifdef evaluates to false")
-            return False
-        if conj:
-            for clause in entry.split("&&"):
-                name, _, value = clause.strip().partition(" ")
-                value = value.strip()
-                if value == "":
-                    if name not in self.macros:
-                        return False
-                # nsplug also accepts a value that is itself the name of a macro with the
-                # same value (so an undefined name matches an empty one): kept for conformance.
-                elif self._value(name) != value and self._value(name) != self._value(value):
-                    return False
-            return True
-        for clause in entry.split("||"):
-            name, _, value = clause.strip().partition(" ")
-            value = value.strip()
-            if name not in self.macros:
-                continue
-            if value == "":
-                if self.macros[name] != "":
-                    return True
-            elif self.macros[name] == value or self.macros[name] == self._value(value):
-                return True
-        return False
-
-    def _check_ifndef(self, entry: str) -> bool:
-        names = entry.split()
-        return bool(names) and all(self._value(n) == "" for n in names)
-
-    def _skipping(self) -> bool:
-        if any(m in ("ifdefno", "ifdefnomore", "elseno", "ifndefno") for m in self.modes):
-            return True
-        return self.modes[-1] not in ("top", "ifdefyes", "elseyes", "ifndefyes")
-
-    def _set_mode(self, mode: str) -> None:
-        if len(self.modes) > 1:
-            self.modes[-1] = mode
-
-    # -- macros ----------------------------------------------------------------------------
-    def _cycle_through(self, name: str) -> list[str] | None:
-        """The chain of macro references from ``name`` back to itself, if there is one."""
-        if self._cyclic is None:
-            self._cyclic = set()
-            graph = {k: set(self._REFERENCE.findall(v)) & self.macros.keys() for k, v in self.macros.items()}
-            for start in graph:
-                seen, frontier = set(), list(graph[start])
-                while frontier:
-                    node = frontier.pop()
-                    if node == start:
-                        self._cyclic.add(start)
-                        break
-                    if node not in seen:
-                        seen.add(node)
-                        frontier.extend(graph[node])
-            self._graph = graph
-        if name not in self._cyclic:
-            return None
-        chain, node = [name], name
-        while True:  # walk to the first macro already on the chain (a cycle exists)
-            node = next(n for n in sorted(self._graph[node]) if n in self._cyclic)
-            chain.append(node)
-            if node == name or chain.count(node) > 1:
-                return chain
-
-    def expand_line(self, line: str, where: str) -> str:
-        """Expand $(X), %(X) and their default forms; nsplug leaves a line with an undefined
-        macro untouched unless lenient. A macro that refers to itself, or a line that grows
-        past _MAX_LINE characters, is a ConfigError naming the macro and the line (nsplug
-        itself doubles such a line on each of its 100 passes until memory runs out)."""
-        subs = 0
-
-        def repl(m: re.Match) -> str:
-            nonlocal subs
-            sigil, name, op, default = m.group(1), m.group(2), m.group(3), m.group(4)
-            if name in self.macros:
-                cycle = self._cycle_through(name)
-                if cycle:
-                    raise ConfigError(f"{where}: macro {name} refers to itself "
-                                      f"({' -> '.join(cycle)}); expanding it never ends")
-                value = self.macros[name]
-                if value == DEFINED:
-                    value = ""
-                if op == ":=" and value == "":
-                    value = default
-            elif op:
-                value = default
-            else:
-                return m.group(0)
-            subs += 1
-            if len(value) > _MAX_LINE:
-                raise ConfigError(f"{where}: expanding macro {name} makes the line longer than {_MAX_LINE} characters")
-            return value.upper() if sigil == "%" else value
-
-        new = line
-        for _ in range(100):  # nsplug's cap on substitutions per line
-            before = subs
-            new = self._MACRO.sub(repl, new)
-            if len(new) > _MAX_LINE:
-                raise ConfigError(f"{where}: expanding the macros of this line makes it longer than "
-                                  f"{_MAX_LINE} characters")
-            if subs == before:
-                break
-        if "$(" in new or "%(" in new:
-            commented = line.lstrip().startswith("//")
-            if not commented:
-                self.warnings.append(f"{where}: undefined macro in: {line.strip()}")
-                if self.strict:
-                    raise ConfigError(f"{where}: undefined macro (strict): {line.strip()}")
-            if not self.lenient:
-                return line
-        return new
-
-    # -- files -----------------------------------------------------------------------------
-    def _find_include(self, name: str) -> Path | None:
-        for base in self.search_path:
-            candidate = Path(f"{base}/{name}")  # nsplug joins with "/": an absolute NAME is inside DIR too
-            if candidate.is_file():
-                return candidate
-        return None
-
-    def expand_file(self, path: Path, stack: tuple[Path, ...], tag: str | None = None) -> list[SourceLine]:
-        """The lines of ``path`` as nsplug reads them: split at each newline, so a file that ends
-        with one gives a last, empty line (nsplug's fileBuffer)."""
-        try:
-            raw = path.read_text(encoding="utf-8", errors="surrogateescape").split("\n")
-        except OSError as exc:
-            raise ConfigError(f"cannot read mission file {path}: {exc.strerror}") from exc
-        tag = _strip_chevrons(tag) if tag else None
-        current_tag, tag_found = "", False
-        out: list[SourceLine] = []
-        for lineno, text in enumerate(raw, start=1):
-            where = f"{path}:{lineno}"
-            stripped = text.replace("\t", " ").strip()
-            if stripped.startswith("<tag>"):  # nsplug drops tag lines, tagged include or not
-                current_tag = _strip_chevrons(stripped[len("<tag>"):].strip())
-                tag_found = tag_found or current_tag == tag
-                continue
-            if tag and (current_tag != tag or stripped.startswith("#")):
-                continue  # a tagged include takes its section's plain lines only
-            word, _, rest = stripped.partition(" ")
-            rest = rest.strip()
-            if word == "#ifdef":
-                self.modes.append("ifdefyes" if self._check_ifdef(rest, where) else "ifdefno")
-            elif word == "#elseifdef":
-                mode = self.modes[-1]
-                if mode not in ("ifdefyes", "ifdefno", "ifdefnomore"):
-                    raise ConfigError(f"{where}: dangling #elseifdef")
-                if mode == "ifdefyes":
-                    self._set_mode("ifdefnomore")
-                elif mode == "ifdefno" and self._check_ifdef(rest, where):
-                    self._set_mode("ifdefyes")
-            elif word == "#else":
-                mode = self.modes[-1]
-                if mode == "top":
-                    raise ConfigError(f"{where}: dangling #else")
-                if mode in ("ifdefyes", "ifndefyes"):
-                    self._set_mode("elseno")
-                elif mode in ("ifdefno", "ifndefno"):
-                    self._set_mode("elseyes")
-            elif word == "#ifndef":
-                self.modes.append("ifndefyes" if self._check_ifndef(rest) else "ifndefno")
-            elif word == "#endif":
-                if len(self.modes) == 1:
-                    raise ConfigError(f"{where}: #endif with no open #ifdef or #ifndef")
-                self.modes.pop()
-            elif self._skipping():
-                continue
-            elif word == "#include":
-                out.extend(self._include(rest, stack, where))
-            elif word == "#define":
-                self._define(rest, where)
-            else:
-                out.append(SourceLine(self.expand_line(text, where), path, lineno))
-        if tag and not tag_found:
-            raise ConfigError(f"{path}: no <tag><{tag}> section")
-        return out
-
-    def _include(self, rest: str, stack: tuple[Path, ...], where: str) -> list[SourceLine]:
-        spec = self.expand_line(rest, where).strip()
-        tag = None
-        head, _, last = spec.rpartition(" ")
-        if head and len(last) > 2 and last[0] == "<" and last[-1] == ">":
-            spec, tag = head.strip(), last
-        if len(spec) >= 2 and spec[0] == spec[-1] == '"':
-            spec = spec[1:-1]
-        target = self._find_include(spec)
-        if target is None:
-            looked = ", ".join(self.search_path)
-            raise ConfigError(f"{where}: #include file {spec!r} not found (looked in {looked})")
-        key = target.resolve()
-        if key in stack:
-            raise ConfigError(f"{where}: #include loop: {spec!r} includes itself")
-        return self.expand_file(target, stack + (key,), tag)
-
-    def _define(self, rest: str, where: str) -> None:
-        name, _, value = " ".join(rest.split()).partition(" ")
-        if len(name) > 3 and name.startswith("$(") and name.endswith(")"):
-            name = name[2:-1]
-        if not name:
-            raise ConfigError(f"{where}: #define needs a macro name")
-        self.macros[name] = value if value else DEFINED
-        self._cyclic = None
-
-
-def _strip_chevrons(text: str) -> str:
-    return text[1:-1] if len(text) >= 2 and text[0] == "<" and text[-1] == ">" else text
-
-
-def expand_lines(path, defines=None, include_path=(), lenient=False, *, search_path=None, strict=False,
-                 tag=None) -> tuple[list[SourceLine], list[str]]:
-    """The expanded lines of ``path`` and the warnings; ``search_path`` (default: the folder of
-    ``path``, then ``include_path``) is where ``#include`` looks, ``tag`` picks one section."""
-    path = Path(path)
-    if search_path is None:
-        search_path = [path.parent, *include_path]
-    expander = _Expander(defines or {}, search_path, lenient, strict)
-    lines = expander.expand_file(path, (path.resolve(),), tag)
-    return lines, expander.warnings
-
-
-def preprocess(path, defines: dict[str, str] | None = None, *, include_path=(), lenient: bool = False) -> str:
-    """The nsplug expansion of ``path`` with ``defines`` (``NAME=value``; ``""`` = defined empty),
-    as ``nsplug`` run in the folder of ``path`` with ``--path`` for each of ``include_path``.
-
-    Like nsplug, every ``#include`` (in any file) is looked up in that folder, then in
-    ``include_path``, not next to the including file; each file's lines are its text split at
-    newlines, so a file ending with a newline leaves an empty line. Raises ConfigError for
-    missing includes, include loops, self-referring macros and dangling ``#else``/``#endif``.
-    """
-    lines, _ = expand_lines(path, defines, include_path, lenient)
-    return "".join(line.text + "\n" for line in lines)
 
 
 # --------------------------------------------------------------------------------------------
@@ -528,6 +267,8 @@ class MissionFile:
 
     @classmethod
     def load(cls, path, defines: dict[str, str] | None = None, *, include_path=()) -> "MissionFile":
+        from auvplume.moos.nsplug import expand_lines
+
         lines, warnings = expand_lines(path, defines, include_path)
         return cls(Path(path), lines, warnings)
 

@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return export.main(rest)
     if command == "sim":
-        from . import sim
+        from . import sim_cli as sim
 
         return int(sim.main(rest) or 0)
     print(f"auvplume ping360: unknown command '{command}'\n\n{USAGE}", file=sys.stderr)

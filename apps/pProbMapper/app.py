@@ -45,8 +45,7 @@ class ProbMapper(MOOSApp):
 
     PARAMETERS = [
         *params_from(SourceConfig, SOURCE_PARAMS),
-        Param("min_background_readings", "int", 20, "Search readings needed to estimate the "
-              "background noise from the search alone (else all readings are used)", lo=1),
+        *params_from(MapConfig, {"min_background_readings": "min_background_readings"}),
         Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
               "nearest to it within this many seconds (else the last one before it)", lo=0.0, hi=60.0),
         Param("quality_flag_mask", "int", ALL_BITS, "Quality flag bits that reject a reading "

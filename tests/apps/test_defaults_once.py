@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import configparser
+import dataclasses
 import importlib
 from pathlib import Path
 
@@ -18,14 +19,14 @@ from auvplume.ping360.device import Timeouts
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
 from auvplume.ping360.settings import SonarSettings
 from auvplume.ping360.units import SonarMount
-from auvplume.probmap import SourceConfig
+from auvplume.probmap import MapConfig, SourceConfig
 from auvplume.sim.vehicle import VehicleLimits
 from auvplume.tunable import tunables
 
 from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
-                                         VehicleLimits, WaypointFormat, Timeouts, SonarMount)}
+                                         VehicleLimits, WaypointFormat, Timeouts, SonarMount, MapConfig)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 
@@ -72,8 +73,11 @@ def test_no_app_types_a_library_default_again(name):
     """A parameter an app passes to a library dataclass is generated from that field."""
     params = {p.name: p for p in app_class(name).PARAMETERS}
     for key, origin in library_keywords(APPS_DIR / name / "app.py").items():
-        assert params[key].origin.endswith(":" + origin), \
-            f"{name}.{key} is typed again: make it params_from({origin})"
+        cls_name, field = origin.split(".")
+        wanted = dataclasses.replace(tunables(LIBRARY[cls_name])[field], name="")
+        assert params[key].origin, f"{name}.{key} is typed again: make it params_from({origin})"
+        source_cls, source_field = origin_class(params[key])   # the same declaration (same_as)
+        assert dataclasses.replace(tunables(source_cls)[source_field], name="") == wanted, (name, key)
 
 
 def test_the_check_finds_a_default_typed_twice(tmp_path):

@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from auvplume.tunable import check_tunables, tunable
+
 MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per unit of median absolute deviation
 
 SEARCH = "search"
@@ -55,19 +57,19 @@ class MapConfig:
     prior_probability: float = 0.01
     min_probability: float = 0.9
     smoothing_m: float = 5.0
-    min_noise: float = 0.01
-    min_background_readings: int = 20
+    min_noise: float = tunable(0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12)
+    min_background_readings: int = tunable(20, "Search readings needed to estimate the background noise "
+                                           "from the search alone (else all readings are used)", lo=1)
     max_effective_readings: float = 10.0
 
     def __post_init__(self) -> None:
+        check_tunables(self)
         check_all([
             (self.cell_size_m > 0, "cell_size_m must be > 0"),
             (self.plume_shift_sigmas > 0, "plume_shift_sigmas must be > 0"),
             (0 < self.prior_probability < 1, "prior_probability must be in (0, 1)"),
             (0 < self.min_probability < 1, "min_probability must be in (0, 1)"),
             (self.smoothing_m >= 0, "smoothing_m must be >= 0"),
-            (self.min_noise > 0, "min_noise must be > 0"),
-            (self.min_background_readings >= 1, "min_background_readings must be >= 1"),
             (self.max_effective_readings > 0, "max_effective_readings must be > 0"),
         ])
 

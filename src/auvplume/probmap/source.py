@@ -55,11 +55,11 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 from scipy.special import logsumexp
 
-from auvplume.probmap.model import check_all, estimate_background, logistic, logit
+from auvplume.probmap.model import MapConfig, check_all, estimate_background, logistic, logit
 from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
 from auvplume.probmap.track import undo_lag
 from auvplume.survey import group_detections
-from auvplume.tunable import check_tunables, tunable
+from auvplume.tunable import check_tunables, same_as, tunable
 
 NUM_PARAMETERS = 9  # source x, y, current, width, upstream, decay, spread, strength, patchiness
 # (background and sigma in both the plume and the flat field)
@@ -107,7 +107,7 @@ class SourceConfig:
         "fish or the seabed)", lo=1e-9, hi=1 - 1e-9)
     min_probability: float = tunable(
         0.9, "A sample waypoint needs the PAH to make a seep at least this probable", lo=1e-9, hi=1 - 1e-9)
-    min_noise: float = tunable(0.01, "Lower bound of the background noise estimate, QSU", lo=1e-12)
+    min_noise: float = same_as(MapConfig, "min_noise")
     sonar_sd_m: float = tunable(1.0, "Standard deviation of an acoustic target's position as a seep "
                                 "position, m (navigation, bubble drift)", lo=0.01)
     sonar_miss: float = tunable(0.2, "Prior weight of a seep away from every acoustic target (missed by "

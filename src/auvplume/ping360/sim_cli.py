@@ -7,8 +7,8 @@ import signal
 import sys
 import threading
 
-from auvplume.ping360.scene import (Pose, Scene, SceneError, Track, default_scene, load_scene,
-                                    parse_waypoints)
+from auvplume.ping360.scene import Pose, Scene, SceneError, Track, default_scene
+from auvplume.ping360.scene_file import load_scene, parse_waypoints
 from auvplume.ping360.sim import Firmware, LivePose, Ping360Simulator, PoseSource
 
 

@@ -31,6 +31,10 @@ Differences from pymoos, on purpose:
 The clock (``time()``, the warp and the skew) is ``auvplume.moos.clock``, the message objects
 ``auvplume.moos.message``; both are re-exported here.
 
+Why this file is longer than 600 lines: it is one class, ``comms``, whose API, writer thread and
+reader threads share one connection's state (queues, registrations, the handshake, the close);
+split, each part would reach into the others' private state.
+
 Not provided: the comms-status monitoring calls (``enable_comms_status_monitoring``,
 ``get_client_comms_status(es)``), which need libMOOS' DB_QOS bookkeeping.
 """

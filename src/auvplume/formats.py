@@ -279,7 +279,7 @@ class NodeReport:
     allstop: str = ""
     altitude: float | None = None
     index: int = 0
-    yaw: float | None = None    # radians; None: written from the heading (pNodeReporter's YAW)
+    yaw: float | None = None    # radians (pNodeReporter writes heading_to_yaw(heading) once NAV_YAW came)
     time: float | None = None
     length: float | None = None
 
@@ -302,7 +302,7 @@ def format_node_report(report: NodeReport) -> str:
     """``NODE_REPORT_LOCAL`` exactly as pNodeReporter writes it.
 
     >>> format_node_report(NodeReport("alpha", 0, -20, 0, 180, 0, 43.82511993, -70.33039599, "kayak",
-    ...     mode="PARK", index=1, time=1750334692.9, length=4))
+    ...     mode="PARK", index=1, yaw=heading_to_yaw(180), time=1750334692.9, length=4))
     'NAME=alpha,X=0,Y=-20,SPD=0,HDG=180,DEP=0,LAT=43.82511993,LON=-70.33039599,TYPE=kayak,MODE=PARK,INDEX=1,YAW=-1.5707963,TIME=1750334692.9,LENGTH=4'
     """
     parts = [f"NAME={report.name}"]
@@ -315,9 +315,8 @@ def format_node_report(report: NodeReport) -> str:
             parts.append(f"{key}={double_to_string_x(value, digits)}")
     if report.index:
         parts.append(f"INDEX={report.index}")
-    yaw = heading_to_yaw(report.heading) if report.yaw is None and report.heading is not None else report.yaw
-    if yaw is not None:
-        parts.append(f"YAW={double_to_string_x(yaw, 7)}")
+    if report.yaw is not None:
+        parts.append(f"YAW={double_to_string_x(report.yaw, 7)}")
     if report.time is not None:
         parts.append(f"TIME={double_to_string_x(report.time, 2)}")
     if report.length is not None:

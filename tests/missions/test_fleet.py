@@ -4,6 +4,7 @@ search split. The expected routes are written out by hand from the layout."""
 from __future__ import annotations
 
 import sys
+import time
 
 import pytest
 
@@ -70,10 +71,14 @@ def test_shoreside_and_two_vehicles_share_what_the_layout_says(tmp_path):
                                     ("NAV_Y", -5.0), ("IVPHELM_STATE", "DRIVE"), ("MODE", "ACTIVE:SEARCH")):
                     w.notify(name, value)
                 w.notify("VIEW_POINT", f"x={x:g},y=-5,label=here")
-            names = set()
-            while names != {"alpha", "bravo"}:
-                names.add(parse_node_report(op.wait_for("NODE_REPORT", lambda m: "MODE=MODE@" in m.text,
-                                                        since=len(op.mail) - 1, timeout=20).text).name)
+            names, deadline = set(), time.monotonic() + 30
+            while names != {"alpha", "bravo"} and time.monotonic() < deadline:
+                for w in (a, b):   # a helm's state and summary keep coming (pNodeReporter: NOHELM after 5 s)
+                    w.notify("IVPHELM_STATE", "DRIVE")
+                    w.notify("IVPHELM_SUMMARY", "iter=1,modes=MODE@ACTIVE:SEARCH")
+                names |= {parse_node_report(m.text).name for m in op.messages("NODE_REPORT") if "MODE=MODE@ACTIVE" in m.text}
+                time.sleep(0.5)
+            assert names == {"alpha", "bravo"}
             op.wait_for("VIEW_POINT", lambda m: m.community == "bravo", timeout=20)
             views = {m.community: m.text for m in op.messages("VIEW_POINT")}
             assert views == {"alpha": "x=10,y=-5,label=here", "bravo": "x=80,y=-5,label=here"}

@@ -74,6 +74,7 @@ def test_the_shoreside_page_shows_every_vehicle(tmp_path, browser):
                 w.notify("MODE", "ACTIVE:SEARCH:SEARCH_WAYPOINT")
                 for step in range(5):
                     w.notify("IVPHELM_STATE", "DRIVE")
+                    w.notify("IVPHELM_SUMMARY", "iter=1,modes=MODE@ACTIVE:SEARCH:SEARCH_WAYPOINT")
                     w.notify("NAV_X", x + 2 * step)
                     w.notify("NAV_Y", -5.0 + step)
                     time.sleep(0.6)

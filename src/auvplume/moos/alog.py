@@ -13,7 +13,9 @@ empty ``.blog``. Malformed lines are counted, reported on stderr and skipped. A 
 truncated ``.alog.gz`` (a logger killed while compressing) gives its good prefix and a report.
 Nothing in a log is trusted for paths or sizes: a binary placeholder names a file in the log's
 own directory, and its offset and size must lie inside that file. ``read_alog`` raises only
-``OSError`` (the file cannot be read at all).
+``OSError`` (the file cannot be read at all). ``read_alog`` holds the whole log; ``ALogStream``
+gives the same entries one at a time (a line, and a .blog payload, at a time), for logs too
+long to hold: both go through the one line parser.
 
 Types. pLogger records a value's type only with ``MarkDataType = true`` (``D:``/``S:``); then the
 reader honours it exactly. Without marks a value that looks like a number is a double, *except*
@@ -34,10 +36,10 @@ import time as _time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Union
+from typing import Iterator, Union
 
 __all__ = [
-    "LogEntry", "ALogHeader", "ALog", "MalformedLine", "read_alog", "ALogWriter",
+    "LogEntry", "ALogHeader", "ALog", "MalformedLine", "read_alog", "ALogStream", "ALogWriter",
     "format_entry", "banner", "log_root_name", "BANNER_RULE",
 ]
 
@@ -191,27 +193,34 @@ def _parse_value(raw: str, marked: bool) -> tuple[Value, str | None]:
     return (raw[:-1] if raw.endswith(" ") else raw), None
 
 
-def _gunzip(data: bytes) -> tuple[bytes, str | None]:
-    """(what decompresses, why it stopped early or None): a damaged .gz gives its good prefix."""
-    out = []
+_CHUNK = 4096        # compressed bytes per inflate call: small, since a failing call loses its output
+
+
+def _gunzip(stream) -> Iterator[bytes]:
+    """What decompresses from a gzip file, a block at a time; returns (as the generator's value)
+    why it stopped early, or None: a damaged .gz gives its good prefix."""
     inflater = zlib.decompressobj(wbits=31)
     open_member = False
-    pos = 0
-    while pos < len(data):
-        chunk = data[pos:pos + 4096]          # small: a failing call loses its output
-        pos += len(chunk)
+    unused = b""
+    while True:
+        chunk = unused or stream.read(_CHUNK)
+        unused = b""
+        if not chunk:
+            return "compressed data truncated" if open_member else None
         try:
-            out.append(inflater.decompress(chunk))
+            yield inflater.decompress(chunk)
         except zlib.error as err:
-            return b"".join(out), f"compressed data damaged ({err})"
+            return f"compressed data damaged ({err})"
         open_member = True
         if inflater.eof:                    # gzip allows several members one after the other
-            pos -= len(inflater.unused_data)
+            unused = inflater.unused_data
+            while not unused.strip(b"\0"):  # trailing zero padding, as gzip tolerates
+                more = stream.read(_CHUNK)
+                if not more:
+                    return None
+                unused = unused[:1] + more  # (one zero kept: zeros before a member are damage)
             open_member = False
             inflater = zlib.decompressobj(wbits=31)
-            if not data[pos:].strip(b"\0"):
-                break                       # trailing zero padding, as gzip tolerates
-    return b"".join(out), ("compressed data truncated" if open_member else None)
 
 
 class UnreadableLog(OSError):
@@ -219,80 +228,156 @@ class UnreadableLog(OSError):
     why, ``filename`` names it."""
 
 
+_SKIPPED = object()     # an entry of a variable not asked for (its continuation lines go with it)
+
+
+def _text(raw: bytes) -> str:
+    return raw.decode("utf-8", errors="surrogateescape")
+
+
+class ALogStream:
+    """An .alog (or .xlog, or .alog.gz) read line by line, for logs too long to hold in memory.
+
+    Iterating yields its entries in file order, each binary payload read from the .blog as its
+    line comes; iterating again reads the file again. ``header``, ``malformed`` and ``damage``
+    fill in as it goes; at the end the damage and malformed lines are reported on stderr (unless
+    ``report`` is false), as ``read_alog`` reports them. ``names`` (a set of variable names, or a
+    test of a name) keeps only those variables: the other lines are not parsed, nor reported.
+    Since entries are given as they come, a variable that reads as both string and double is all
+    strings only from its first string on (``read_alog`` gives the earlier values their text too).
+    Raises OSError (``UnreadableLog`` for a .gz of which nothing decompresses) when iterated.
+    """
+
+    def __init__(self, path, *, names=None, blog=None, report=True):
+        self.path = Path(path)
+        self.blog = Path(blog) if blog is not None else None
+        self.wanted = names if names is None or callable(names) else frozenset(names).__contains__
+        self.report = report
+        self.header = ALogHeader()
+        self.malformed: list[MalformedLine] = []
+        self.damage: str | None = None
+
+    def __iter__(self) -> Iterator[LogEntry]:
+        for entry, _ in self._entries():
+            yield entry
+
+    def report_problems(self) -> None:
+        if self.damage:
+            print(f"{self.path}: {self.damage}", file=sys.stderr)
+        if self.malformed:
+            print(f"{self.path}: {len(self.malformed)} malformed line(s) skipped", file=sys.stderr)
+            for bad in self.malformed[:10]:
+                print(f"  line {bad.lineno}: {bad.reason}: {bad.text[:120]!r}", file=sys.stderr)
+
+    def _lines(self) -> Iterator[tuple[int, str]]:
+        """(line number, text without its newline) of each line; a .gz cut or damaged on the way
+        ends at its last whole line and sets ``damage``."""
+        with open(self.path, "rb") as handle:
+            if self.path.suffix != ".gz":   # CompressAlogs = true writes <root>.alog.gz (the .blog stays plain)
+                for lineno, raw in enumerate(handle, start=1):
+                    yield lineno, _text(raw[:-1] if raw.endswith(b"\n") else raw)
+                return
+            blocks = _gunzip(handle)
+            lineno = read = kept = 0
+            rest: list[bytes] = []          # the line not yet ended
+            while True:
+                try:
+                    block = next(blocks)
+                except StopIteration as stop:
+                    damage = stop.value
+                    break
+                read += len(block)
+                if b"\n" not in block:
+                    rest.append(block)
+                    continue
+                lines = (b"".join(rest) + block).split(b"\n")
+                rest = [lines.pop()]
+                for raw in lines:
+                    lineno += 1
+                    kept += len(raw) + 1
+                    yield lineno, _text(raw)
+            if damage is None:
+                if b"".join(rest):
+                    yield lineno + 1, _text(b"".join(rest))
+                return
+            if not read:
+                raise UnreadableLog(errno.EINVAL, f"not a readable gzip file: {damage}", str(self.path))
+            self.damage = f"{damage}; read the first {kept} bytes"   # the cut line is not a value
+
+    def _entries(self) -> Iterator[tuple[LogEntry, str | None]]:
+        """(entry, its text if it is a double only by its looks) in file order."""
+        self.header, self.malformed, self.damage = ALogHeader(), [], None
+        header, malformed = self.header, self.malformed
+        blogs = _BlogReader(self.path.parent, self.blog)
+        strings: set[str] = set()       # the variables seen holding a string
+        # A multi-line string is kept open until a line that starts a new entry.
+        pending = None                  # [entry, parts], or _SKIPPED
+        try:
+            for lineno, line in self._lines():
+                stripped = line.strip()
+                first = stripped.split(None, 1)[0] if stripped else ""
+                if not line.startswith("%") and not _TIME.fullmatch(first):
+                    if pending is _SKIPPED:
+                        pass
+                    elif pending is not None:
+                        pending[1].append(line)
+                    elif stripped:
+                        malformed.append(MalformedLine(lineno, line, "no timestamp"))
+                    continue
+                if pending is not None and pending is not _SKIPPED:
+                    yield _joined(*pending), None
+                pending = None
+                if line.startswith("%"):
+                    _read_header_line(line, header)
+                    continue
+                parsed = _parse_entry(line, lineno, header.datatype_marking, blogs, malformed, self.wanted)
+                if parsed is None:
+                    continue
+                if parsed is _SKIPPED:
+                    pending = _SKIPPED
+                    continue
+                entry, raw = parsed
+                if isinstance(entry.value, str):
+                    strings.add(entry.name)
+                    pending = [entry, [raw]]
+                elif isinstance(entry.value, float) and not header.datatype_marking:
+                    if entry.name in strings:
+                        entry.value = raw[:-1] if raw.endswith(" ") else raw
+                        yield entry, None
+                    else:
+                        yield entry, raw
+                else:
+                    yield entry, None
+            if pending is not None and pending is not _SKIPPED:
+                yield _joined(*pending), None
+        finally:
+            blogs.close()
+        if self.report:
+            self.report_problems()
+
+
+def _joined(entry: LogEntry, parts: list[str]) -> LogEntry:
+    """A string entry with its continuation lines, less pLogger's one trailing blank."""
+    joined = "\n".join(parts)
+    entry.value = joined[:-1] if joined.endswith(" ") else joined
+    return entry
+
+
 def read_alog(path, *, blog=None, report=True) -> ALog:
-    """Read an .alog (or .xlog, or a gzipped .alog.gz). Binary placeholders are resolved against the .blog named in
+    """Read a whole .alog (or .xlog, or a gzipped .alog.gz). Binary placeholders are resolved against the .blog named in
     them, in the log's directory (or ``blog`` if given). A .gz that yields nothing at all raises
     UnreadableLog; one damaged or cut further on gives what precedes the damage."""
-    path = Path(path)
-    data = path.read_bytes()
-    damage = None
-    if path.suffix == ".gz":  # CompressAlogs = true writes <root>.alog.gz (the .blog stays plain)
-        data, damage = _gunzip(data)
-        if damage is not None and not data:
-            raise UnreadableLog(errno.EINVAL, f"not a readable gzip file: {damage}", str(path))
-        if damage is not None and not data.endswith(b"\n"):
-            data = data[:data.rfind(b"\n") + 1]          # the cut line is not a value
-        if damage is not None:
-            damage += f"; read the first {len(data)} bytes"
-    text = data.decode("utf-8", errors="surrogateescape")
-    header = ALogHeader()
+    stream = ALogStream(path, blog=blog, report=False)
     entries: list[LogEntry] = []
-    malformed: list[MalformedLine] = []
-    blogs = _BlogReader(path.parent, Path(blog) if blog is not None else None)
-    # A multi-line string is kept open until a line that starts a new entry.
-    pending: list | None = None   # [entry, parts]
     guessed: list[tuple[LogEntry, str]] = []   # doubles inferred from unmarked text
-
-    def close_pending():
-        nonlocal pending
-        if pending is not None:
-            entry, parts = pending
-            joined = "\n".join(parts)
-            entry.value = joined[:-1] if joined.endswith(" ") else joined
-            pending = None
-
-    try:
-        lines = text.split("\n")
-        if lines and lines[-1] == "":
-            lines.pop()
-        for lineno, line in enumerate(lines, start=1):
-            if line.startswith("%"):
-                close_pending()
-                _read_header_line(line, header)
-                continue
-            stripped = line.strip()
-            first = stripped.split(None, 1)[0] if stripped else ""
-            if not stripped:
-                if pending is not None:
-                    pending[1].append(line)
-                continue
-            if not _TIME.fullmatch(first):
-                if pending is not None:
-                    pending[1].append(line)
-                else:
-                    malformed.append(MalformedLine(lineno, line, "no timestamp"))
-                continue
-            close_pending()
-            parsed = _parse_entry(line, lineno, header.datatype_marking, blogs, malformed)
-            if parsed is None:
-                continue
-            entry, raw = parsed
-            entries.append(entry)
-            if isinstance(entry.value, str):
-                pending = [entry, [raw]]
-            elif isinstance(entry.value, float) and not header.datatype_marking:
-                guessed.append((entry, raw))
-        close_pending()
-    finally:
-        blogs.close()
+    for entry, raw in stream._entries():
+        entries.append(entry)
+        if raw is not None:
+            guessed.append((entry, raw))
     _make_types_consistent(entries, guessed)
-    if report and damage:
-        print(f"{path}: {damage}", file=sys.stderr)
-    if report and malformed:
-        print(f"{path}: {len(malformed)} malformed line(s) skipped", file=sys.stderr)
-        for bad in malformed[:10]:
-            print(f"  line {bad.lineno}: {bad.reason}: {bad.text[:120]!r}", file=sys.stderr)
-    return ALog(path, header, entries, malformed, damage)
+    if report:
+        stream.report_problems()
+    return ALog(stream.path, stream.header, entries, stream.malformed, stream.damage)
 
 
 def _make_types_consistent(entries: list[LogEntry], guessed: list[tuple[LogEntry, str]]) -> None:
@@ -318,13 +403,16 @@ def _read_header_line(line: str, header: ALogHeader) -> None:
         header.datatype_marking = True
 
 
-def _parse_entry(line, lineno, marked, blogs, malformed) -> tuple[LogEntry, str] | None:
-    """(entry, raw value text) for a line that starts with a timestamp, or None if malformed."""
+def _parse_entry(line, lineno, marked, blogs, malformed, wanted=None):
+    """(entry, raw value text) for a line that starts with a timestamp, None if malformed,
+    _SKIPPED if ``wanted`` does not want its variable."""
     m = re.match(r"(\S+)[ \t]+(\S+)[ \t]+(\S+)", line)
     if not m:
         malformed.append(MalformedLine(lineno, line, "fewer than three fields"))
         return None
     time_text, name, source = m.groups()
+    if wanted is not None and not wanted(name):
+        return _SKIPPED
     # The blanks after the source are pLogger's padding; the value starts at the next non-blank
     # and keeps pLogger's trailing blank (removed once the entry is complete).
     raw = line[m.end():].lstrip(" \t")

@@ -64,7 +64,6 @@ def logged_sweeps(full_run):
     return pipeline_sweeps(entries(full_run[1]))[0]
 
 
-@pytest.mark.slow
 def test_search_survey_sample_finds_the_seep(full_run):
     stdout, alog = full_run
     assert stdout.rstrip().splitlines()[-1].startswith("sample waypoint error: ")
@@ -95,7 +94,6 @@ def test_search_survey_sample_finds_the_seep(full_run):
             assert re.fullmatch(r"-?\d+\.\d\d,-?\d+\.\d\d,\d+\.\d\d", item)
 
 
-@pytest.mark.slow
 def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
     _, alog = run_demo(tmp_path, "--no-sonar-target")
     log = entries(alog)
@@ -111,7 +109,6 @@ def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
                 and e.time < search_complete.time]
 
 
-@pytest.mark.slow
 def test_no_signal_at_all_returns_home(tmp_path):
     _, alog = run_demo(tmp_path, "--no-sonar-target", "--no-fluorescence")
     log = entries(alog)
@@ -145,7 +142,6 @@ def replay_into_detector(alog: Path, tmp_path: Path, *replay_options: str) -> li
     return [m.payload.decode() for m in watcher.messages("PLUME_DETECTOR_CLUSTER_CENTERS_LIST")]
 
 
-@pytest.mark.slow
 def test_replaying_the_mission_log_into_the_detector_reproduces_its_detections(full_run, logged_sweeps, tmp_path):
     """Item 5 of the missions issue: `auvplume replay` of the mission's .alog into pPlumeDetector alone."""
     _, alog = full_run
@@ -216,7 +212,6 @@ def pipeline_sweeps(entries):
     return [(finished, finished.process()) for finished in run_log(pipeline, entries)], pipeline
 
 
-@pytest.mark.slow
 def test_detect_over_the_mission_log_gives_the_live_detections(full_run, logged_sweeps, tmp_path):
     _, alog = full_run
     log = entries(alog)
@@ -288,7 +283,6 @@ def _at(series, t):
     return v0 if t1 == t0 else v0 + (v1 - v0) * (t - t0) / (t1 - t0)
 
 
-@pytest.mark.slow
 def test_replay_in_uplaybacks_order_into_the_detector(full_run, tmp_path):
     """`auvplume replay --order uplayback` into pPlumeDetector: what the stock uPlayback's batches
     would give (with the pings it cannot carry), the same as the pipeline over that order."""

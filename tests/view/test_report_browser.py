@@ -22,7 +22,6 @@ def dive_log(tmp_path):
     return write_dive_log(tmp_path)
 
 
-@pytest.mark.slow
 def test_the_report_opens_with_every_panel_drawn_and_prints(dive_log, browser, wait_until, tmp_path):
     out = tmp_path / "report.html"
     done = subprocess.run([sys.executable, "-m", "auvplume", "report", str(dive_log), "-o", str(out)],
@@ -72,7 +71,6 @@ def test_the_report_opens_with_every_panel_drawn_and_prints(dive_log, browser, w
     print(f"screenshots: {tmp_path / 'report_screen.png'} {shot}; {pages} printed pages")
 
 
-@pytest.mark.slow
 def test_the_page_over_a_log_says_how_old_each_appcast_is(dive_log, browser, wait_until, tmp_path):
     cmd = auvplume_command("view", "--alog", dive_log, "--http-port", 0, "--lifetime", 300)
     with run_process(cmd, log_path=tmp_path / "view.log") as proc:

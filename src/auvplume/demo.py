@@ -21,7 +21,7 @@ from pathlib import Path
 from auvplume.formats import CONFIRMED_FIELDS, parse_cluster_list
 from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.launcher import free_port
-from auvplume.moos.mission import preprocess
+from auvplume.moos.nsplug import preprocess
 
 SIM_DIR = MISSIONS_DIR / "sim"
 OPREGION_MARGIN = 50.0          # m around the search waypoints: the surveys and bowties reach ~40 m out

@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from auvplume.formats import PointSpecError, parse_node_report, parse_waypoint_update
+from auvplume.formats import PointSpecError, parse_node_report, parse_point_list, parse_waypoint_update
 from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.launcher import free_port
 from auvplume.moos.nsplug import preprocess
@@ -386,13 +386,19 @@ def describe(run: FleetRun, seeps: list[tuple[float, float]]) -> list[str]:
 
 
 def demo(args) -> int:
-    """``auvplume demo --vehicles N``: the one-vehicle fleet, then N, on the same field."""
+    """``auvplume demo --vehicles N``: the one-vehicle fleet, then N, on the same field
+    (``--define EXTRA_SEEPS="x,y : x,y"``: more seeps than ``--seep``'s)."""
     seep = tuple(float(v) for v in args.seep.split(","))
     field_macros = {"SEEP_X": f"{seep[0]:g}", "SEEP_Y": f"{seep[1]:g}", "SEED": str(args.seed),
                     "CURRENT": f"{args.current % 360:g}"}
     for item in args.define:
         name, _, value = item.partition("=")
         field_macros[name] = value
+    try:
+        seeps = [seep, *(parse_point_list(field_macros["EXTRA_SEEPS"]) if field_macros.get("EXTRA_SEEPS") else [])]
+    except PointSpecError as err:
+        print(f"auvplume demo: EXTRA_SEEPS: {err}", file=sys.stderr)
+        return 2
     out = args.out.resolve()
     runs = {}
     counts = [args.vehicles] if args.vehicles == 1 or args.no_baseline else [1, args.vehicles]
@@ -402,10 +408,10 @@ def demo(args) -> int:
         runs[n] = run_fleet(n, out / f"fleet_{n}", args.warp, field_macros, args.timeout, args.quiet)
     print("\nauvplume demo: a fleet over pShare, simulated Scott Inlet field")
     print("=" * 62)
-    print(f"true seep:           {seep[0]:g},{seep[1]:g}")
+    print("true seeps:          " + " : ".join(f"{x:g},{y:g}" for x, y in seeps))
     for n, run in runs.items():
         print(f"\n{n} vehicle(s), wall time {run.wall_s:.0f} s at warp {args.warp:g} ({run.out}):")
-        for line in describe(run, [seep]):
+        for line in describe(run, seeps):
             print("  " + line)
         print("  CPU over the run (cores): " + ", ".join(f"{name} {seconds / run.wall_s:.2f}"
                                                         for name, seconds in run.cpu_s.items()))
@@ -415,6 +421,11 @@ def demo(args) -> int:
         print(f"DEPLOY to first sample, {n} vehicle(s): " + (f"{t:.0f} s" if t is not None else "no sample"))
     if len(runs) == 2 and None not in first.values():
         print(f"ratio {args.vehicles} vehicles / 1 vehicle: {first[args.vehicles] / first[1]:.2f}")
+    if len(seeps) > 1:
+        for n, run in runs.items():
+            sampled = {min(range(len(seeps)), key=lambda k: math.dist(v.sample, seeps[k]))
+                       for v in run.vehicles if v.sample is not None}
+            print(f"seeps sampled, {n} vehicle(s): {len(sampled)} of {len(seeps)}")
     ok = all(run.completed for run in runs.values())
     if not ok:
         print("auvplume demo: not every vehicle completed its mission; see the launch_*.log files",

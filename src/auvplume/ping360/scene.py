@@ -24,6 +24,7 @@ the bow, clockwise, the sonar 3 m forward of the navigation reference by default
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Sequence
@@ -107,13 +108,20 @@ class FishSchool:
 
     def fish(self, time: float = 0.0) -> np.ndarray:
         """(count, 3) east, north, depth of every fish at ``time``."""
-        rng = np.random.default_rng(int(self.seed))
-        n = int(self.count)
-        r = self.radius * np.sqrt(rng.random(n))
-        a = rng.random(n) * 2 * math.pi
-        return np.column_stack([self.x + self.vx * time + r * np.sin(a),
-                                self.y + self.vy * time + r * np.cos(a),
-                                self.depth + (rng.random(n) - 0.5) * self.thickness])
+        offsets = _fish_offsets(int(self.count), self.radius, self.thickness, int(self.seed))
+        return offsets + (self.x + self.vx * time, self.y + self.vy * time, self.depth)
+
+
+@functools.lru_cache(maxsize=64)
+def _fish_offsets(count: int, radius: float, thickness: float, seed: int) -> np.ndarray:
+    """Where each fish sits in its school, drawn once from ``seed`` (a simulated sonar asks for
+    every beam)."""
+    rng = np.random.default_rng(seed)
+    r = radius * np.sqrt(rng.random(count))
+    a = rng.random(count) * 2 * math.pi
+    offsets = np.column_stack([r * np.sin(a), r * np.cos(a), (rng.random(count) - 0.5) * thickness])
+    offsets.flags.writeable = False
+    return offsets
 
 
 @dataclass(frozen=True)
@@ -268,11 +276,10 @@ class Scene:
         seen = (along > 0) & (weight > 1e-3) & (slant < ranges[-1] + dr)
         sigma = 0.1  # m: a fish's length and the pulse, in range
         half = int(math.ceil(3 * sigma / dr))
-        offsets = np.arange(-half, half + 1)
-        for r, w in zip(slant[seen], weight[seen]):
-            index = int(round(r / dr)) + offsets
-            keep = (index >= 0) & (index < len(level))
-            level[index[keep]] += w * np.exp(-0.5 * ((ranges[index[keep]] - r) / sigma) ** 2)
+        r, w = slant[seen, None], weight[seen, None]
+        index = np.rint(r / dr).astype(int) + np.arange(-half, half + 1)
+        keep = (index >= 0) & (index < len(level))
+        np.add.at(level, index[keep], (w * np.exp(-0.5 * ((index * dr - r) / sigma) ** 2))[keep])
 
     def _walls(self, level: np.ndarray, ranges: np.ndarray, sonar, beam_dir) -> None:
         """Add the echo of each wall the beam hits: from the axis' hit at slant range rho out to

@@ -6,6 +6,12 @@ baseline, and the peak Python memory (tracemalloc) while exporting. Then the sam
 written out N times over into long Ping Viewer logs: a peak memory that stops growing with the
 log's length (past one block of rows) is the bounded-memory claim.
 
+Then the same for a mission ``.alog`` (streamed by ``ALogStream``): the recording's frames spread
+in time order over a real pLogger log (the shared MOOS-IvP ``ivpcheck`` log: 100 s, 20,094
+entries, nav at 10 Hz) as ``SONAR_PING_DATA``, then that log N times over with its times shifted
+by its length each time; beside each export, ``read_alog``'s peak (the whole log held, as the
+export did before it streamed).
+
     python benchmarks/ping360_export.py [--repeat 10 40] [--rounds 3]
 """
 from __future__ import annotations
@@ -16,10 +22,13 @@ import time
 import tracemalloc
 from pathlib import Path
 
+from auvplume.moos.alog import ALogWriter, read_alog
 from auvplume.ping360 import export as px
 from auvplume.ping360.log import LogWriter, format_timestamp, iter_pings, read_log
+from auvplume.ping360.messages import PING_IDS, MalformedPing, decode_ping
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ping360"
+NAV_LOG = SHARED.parent / "moos-examples" / "alog" / "moosivp-ivpcheck-2011-warped" / "test.alog"
 
 
 def largest_recording() -> Path:
@@ -89,6 +98,58 @@ def main() -> None:
                       f"   ({out.stat().st_size / 1e6:.1f} MB written)")
                 out.unlink()
             long_log.unlink()
+        if NAV_LOG.exists():
+            alog_case(recording, tmp, args.repeat, args.rounds, base_s / count)
+
+
+def mission_log(recording: Path, out: Path, times: int) -> int:
+    """The recording's ping frames spread in time order over the real nav log, ``times`` over
+    with the times shifted by the log's length each time (a ``.blog`` beside); the pings written."""
+    nav_log = read_alog(NAV_LOG, report=False)
+    frames = []
+    for record in read_log(recording):
+        if record.message_id in PING_IDS:
+            try:
+                decode_ping(record.frame)
+            except MalformedPing:
+                continue                      # the replies without echo data
+            frames.append(record.frame)
+    start, span = nav_log.entries[0].time, nav_log.entries[-1].time - nav_log.entries[0].time + 1.0
+    with ALogWriter(out, nav_log.logstart) as writer:
+        for copy in range(times):
+            shift = copy * span
+            pings = iter(enumerate(frames))
+            due = next(pings, None)
+            for entry in nav_log.entries:
+                while due is not None and start + span * (due[0] + 0.5) / len(frames) < entry.time:
+                    writer.write_relative(shift + start + span * (due[0] + 0.5) / len(frames),
+                                          "SONAR_PING_DATA", "iPing360Device", due[1])
+                    due = next(pings, None)
+                writer.write_relative(entry.time + shift, entry.name, entry.source, entry.value)
+    return times * len(frames)
+
+
+def alog_case(recording: Path, tmp: Path, repeat: list[int], rounds: int, base_s_per_ping: float) -> None:
+    for times in [1, *repeat]:
+        alog = tmp / f"dive{times}" / "dive.alog"
+        alog.parent.mkdir()
+        count = mission_log(recording, alog, times)
+        size = (alog.stat().st_size + alog.with_suffix(".blog").stat().st_size) / 1e6
+        print(f"\nmission .alog, the recording {times} time(s) over: {size:.1f} MB with its .blog, "
+              f"{count} pings")
+        if times == 1:
+            print(f"{'':<28}{'pings/s':>10}{'x .bin base':>12}{'peak MiB':>10}")
+        held = peak_mib(lambda: read_alog(alog, report=False))
+        print(f"{'read_alog (holds the log)':<28}{'':>10}{'':>12}{held:>10.1f}")
+        for fmt in px.FORMATS:
+            out = tmp / f"dive{times}{px.SUFFIXES[fmt]}"
+            took, peak = best(lambda: px.export(px.open_source(alog), out, fmt), rounds if times == 1 else 1)
+            print(f"{'export --' + fmt:<28}{count / took:>10.0f}{base_s_per_ping * count / took:>12.2f}"
+                  f"{peak:>10.1f}   ({out.stat().st_size / 1e6:.1f} MB written)")
+            out.unlink()
+        alog.unlink()
+        alog.with_suffix(".blog").unlink()
+
 
 if __name__ == "__main__":
     main()

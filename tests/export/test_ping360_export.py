@@ -1,6 +1,8 @@
 """``auvplume ping360 export``: the shared recordings round-trip through CSV, .npz and netCDF
 (re-read with csv, numpy and netCDF4, compared with the pings brping decodes from the same
-bytes), and an .alog's pings come with the nav interpolated at their times."""
+bytes), and an .alog's pings come with the nav interpolated at their times: streamed, the nav
+is what interpolating over the whole log gives (a real pLogger log with real pings in it), and
+the window a ping waits in is bounded."""
 from __future__ import annotations
 
 import contextlib
@@ -14,13 +16,17 @@ import pytest
 from brping import PingParser
 
 from auvplume import cli
-from auvplume.moos.alog import ALogWriter
+from auvplume.moos.alog import ALogWriter, read_alog
+from auvplume.ping360.export import NavAtPings
 from auvplume.ping360.log import iter_pings, read_log
-from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, Ping, encode_ping
+from auvplume.ping360.messages import AUTO_DEVICE_DATA, DEVICE_DATA, PING_IDS, Ping, decode_ping, encode_ping
 
 RECORDINGS = ["data/ping360/duke_robosub/SampleTylerData.bin",
               "data/ping360/junayed/2024-03-13_15-50-16_Gain_0.repacked.pingmsgs"]
 FIELDS = ("angle", "gain_setting", "mode", "transmit_duration", "sample_period", "transmit_frequency")
+NAV_LOG = "data/moos-examples/alog/moosivp-ivpcheck-2011-warped/test.alog"     # 100 s, nav at 10 Hz
+NAV = {"nav_x": "NAV_X", "nav_y": "NAV_Y", "nav_heading": "NAV_HEADING", "nav_depth": "NAV_DEPTH",
+       "nav_lat": "NAV_LAT", "nav_long": "NAV_LONG"}
 COLUMNS = ("angle_grads", "gain_setting", "mode", "transmit_duration_us", "sample_period_ticks",
            "transmit_frequency_khz")
 
@@ -155,3 +161,67 @@ def test_a_log_without_pings_is_an_error_that_says_so(tmp_path):
     assert done.returncode == 1 and "no ping to export" in done.stderr
     assert not (tmp_path / "x.csv").exists()
     assert "nav_heading" in export("--schema").stdout
+
+
+def test_a_real_log_with_real_pings_streams_to_the_nav_of_the_whole_log(shared_file, tmp_path):
+    """The Duke recording's frames spread in time order over a real pLogger log's 100 s (its
+    20,000 entries, nav at 10 Hz, lines up to 0.2 s out of order as pLogger wrote them): every
+    ping comes back as recorded, and its nav is np.interp over the whole log's sorted fixes (the
+    heading unwrapped), as the export gave when it held the log."""
+    nav_log = read_alog(shared_file(NAV_LOG))
+    frames = [record.frame for record in read_log(shared_file(RECORDINGS[0])) if record.message_id in PING_IDS]
+    pings = []
+    for frame in frames:
+        with contextlib.suppress(ValueError):        # the replies without echo data
+            pings.append((frame, decode_ping(frame)))
+    start, span = nav_log.entries[0].time, nav_log.entries[-1].time - nav_log.entries[0].time
+    times = [start + span * (i + 0.5) / len(pings) for i in range(len(pings))]
+    alog = tmp_path / "dive.alog"
+    with ALogWriter(alog, logstart=nav_log.logstart) as log:
+        entries, waiting = iter(nav_log.entries), list(zip(times, pings))
+        for entry in entries:
+            while waiting and waiting[0][0] < entry.time:
+                t, (frame, _) = waiting.pop(0)
+                log.write_relative(t, "SONAR_PING_DATA", "iPing360Device", frame)
+            log.write_entry(entry)
+    assert not waiting
+    done = export(alog, "--npz", tmp_path / "d.npz", "--no-progress")
+    assert done.returncode == 0 and f"{len(pings)} pings" in done.stdout, done.stderr
+    fixes = {column: np.array([(e.time, e.value) for e in read_alog(alog).sorted_entries() if e.name == name])
+             for column, name in NAV.items()}
+    with np.load(tmp_path / "d.npz") as npz:
+        assert list(npz["time_s"]) == pytest.approx(times, abs=1e-5)
+        for i, (_, ping) in enumerate(pings):
+            assert [int(npz[c][i]) for c in COLUMNS] == [getattr(ping, f) for f in FIELDS]
+            assert npz["samples"][i, :ping.number_of_samples].tobytes() == ping.data.tobytes()
+        for column, series in fixes.items():
+            values = series[:, 1] if column != "nav_heading" else np.unwrap(series[:, 1], period=360)
+            whole = np.interp(npz["time_s"], series[:, 0], values, left=np.nan, right=np.nan)
+            if column == "nav_heading":
+                assert np.allclose(np.cos(np.radians(npz[column] - whole)), 1.0)
+            else:
+                assert np.allclose(npz[column], whole, rtol=1e-12, atol=1e-9, equal_nan=True), column
+            assert np.isfinite(npz[column]).sum() >= len(pings) - 2, column
+
+
+def test_a_ping_waits_for_the_next_fix_in_a_bounded_window():
+    """A vehicle at x = t with fixes every second, pinging every 0.1 s, whose depth gauge falls
+    silent at 5 s: a ping comes out once the fix after it is in, or once 20 pings wait behind it
+    (then the silent depth is NaN, as after the last fix); nothing waits longer."""
+    nav = NavAtPings(["nav_x", "nav_depth"], lookahead=20)
+    out, waited = [], 0
+    for tenth in range(200):
+        t = tenth / 10
+        if tenth % 10 == 0:
+            out += nav.fix("nav_x", t, t)
+            if t <= 5:
+                out += nav.fix("nav_depth", t, 30.0 + t)
+        out += nav.ping(t + 0.05, t + 0.05)
+        waited = max(waited, len(nav.waiting))
+        assert all(len(times) <= 20 for times, _ in nav.fixes.values())
+    out += nav.close()
+    assert waited == 20
+    assert [t for t, _ in out] == pytest.approx([tenth / 10 + 0.05 for tenth in range(200)])
+    for t, values in out:
+        assert values["nav_x"] == pytest.approx(t) if t <= 19 else math.isnan(values["nav_x"])
+        assert values["nav_depth"] == pytest.approx(30.0 + t) if t <= 5 else math.isnan(values["nav_depth"])

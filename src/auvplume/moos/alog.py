@@ -49,6 +49,7 @@ BANNER_RULE = "%" * 59
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:nan|inf)", re.IGNORECASE)
 _TIME = re.compile(r"-?(?:\d+\.?\d*|\.\d+)")
 _BINARY = re.compile(r"^<MOOS_BINARY>(.*)</MOOS_BINARY>$")
+_FIELDS = re.compile(r"(\S+)[ \t]+(\S+)[ \t]+(\S+)")     # time, name, source
 _DOUBLE_FIELD = 12
 
 
@@ -406,7 +407,7 @@ def _read_header_line(line: str, header: ALogHeader) -> None:
 def _parse_entry(line, lineno, marked, blogs, malformed, wanted=None):
     """(entry, raw value text) for a line that starts with a timestamp, None if malformed,
     _SKIPPED if ``wanted`` does not want its variable."""
-    m = re.match(r"(\S+)[ \t]+(\S+)[ \t]+(\S+)", line)
+    m = _FIELDS.match(line)
     if not m:
         malformed.append(MalformedLine(lineno, line, "fewer than three fields"))
         return None

@@ -6,10 +6,16 @@ at the ping's time (what Ping Viewer's users ask for alongside the pings). ``SCH
 description of the columns: the CSV header, the ``.npz`` arrays, the netCDF variables and
 ``auvplume ping360 export --schema`` all come from it.
 
-Memory stays bounded: a ``.bin`` log is read twice (first to count the pings and the widest
-beam, so every format knows its shape before it writes), and rows are written in blocks of
-``BLOCK_PINGS``. An ``.alog`` is read by ``auvplume.moos.alog.read_alog``, which holds the log
-(its pings come from the ``.blog``); the writing is the same.
+Memory stays bounded: a log is read twice (first to count the pings and the widest beam, so
+every format knows its shape before it writes), and rows are written in blocks of
+``BLOCK_PINGS``. An ``.alog`` is streamed (``auvplume.moos.alog.ALogStream``: a line, and a
+``.blog`` payload, at a time): its rows come in the log's order, which pLogger writes in time
+order, and the nav at a ping needs the fix after it, so a ping waits in a look-ahead window
+(``NavAtPings``) until every nav variable has a fix at or after its time, at most
+``BLOCK_PINGS`` pings; the nav equals interpolating over the whole log's fixes unless a nav
+variable falls silent for longer than that (then NaN there). benchmarks/ping360_export.py: a
+mission log 40 times longer exports at the same pings/s in the same peak memory (figures in
+benchmarks/README.md).
 
 The netCDF file follows the ICES SONAR-netCDF4 (1.0) layout where it fits: a ``Sonar/Beam_group1``
 group with an unlimited ``ping_time`` dimension, ``backscatter_r``, ``sample_interval``,
@@ -24,11 +30,13 @@ gradians and degrees, not as a beam rotation.
 from __future__ import annotations
 
 import argparse
+import bisect
 import csv
 import math
 import sys
 import tempfile
 import zipfile
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Union
@@ -137,20 +145,84 @@ class BinSource:
             yield seconds, self.speed_of_sound, ping, {}
 
 
+class NavAtPings:
+    """The nav linearly interpolated at each ping in one pass over a log in time order, holding
+    only a window: each column keeps its fixes from the last one at or before the oldest waiting
+    ping on (at most ``lookahead`` of them), and a ping waits until every column has a fix at or
+    after its time, or until ``lookahead`` pings wait behind it (a column silent for that long
+    gives NaN there, as outside the nav). The heading goes the short way round.
+
+    ``fix()``, ``ping()`` and ``close()`` give the pings that are ready: (ping, nav by column)."""
+
+    def __init__(self, columns, lookahead: int = BLOCK_PINGS):
+        self.lookahead = lookahead
+        self.fixes: dict[str, tuple[list[float], list[float]]] = {c: ([], []) for c in columns}
+        self.waiting: deque[tuple[float, object]] = deque()
+        self.last_ping = -math.inf
+
+    def fix(self, column: str, time_s: float, value: float) -> Iterator[tuple[object, dict[str, float]]]:
+        times, values = self.fixes[column]
+        at = bisect.bisect_right(times, time_s)   # a fix logged out of order goes in its place
+        times.insert(at, time_s)
+        values.insert(at, value)
+        if len(times) > self.lookahead:
+            del times[0], values[0]
+        return self._ready()
+
+    def ping(self, time_s: float, ping) -> Iterator[tuple[object, dict[str, float]]]:
+        self.waiting.append((time_s, ping))
+        return self._ready()
+
+    def close(self) -> Iterator[tuple[object, dict[str, float]]]:
+        """The pings still waiting: the log has no more nav."""
+        return self._ready(final=True)
+
+    def _ready(self, final: bool = False):
+        while self.waiting:
+            time_s, ping = self.waiting[0]
+            if not final and len(self.waiting) <= self.lookahead and \
+                    any(not times or times[-1] < time_s for times, _ in self.fixes.values()):
+                return
+            self.waiting.popleft()
+            self.last_ping = max(self.last_ping, time_s)
+            yield ping, {column: self._at(column, time_s) for column in self.fixes}
+            oldest = self.waiting[0][0] if self.waiting else self.last_ping
+            for times, values in self.fixes.values():
+                before = bisect.bisect_right(times, oldest) - 1
+                if before > 0:
+                    del times[:before], values[:before]
+
+    def _at(self, column: str, time_s: float) -> float:
+        times, values = self.fixes[column]
+        j = bisect.bisect_right(times, time_s) - 1
+        if j < 0 or (j + 1 == len(times) and times[j] != time_s):
+            return math.nan
+        if times[j] == time_s:
+            value = values[j]
+        else:
+            step = values[j + 1] - values[j]
+            if column == "nav_heading" and abs(step) > 180.0:
+                step = (step + 180.0) % 360.0 - 180.0
+            value = step / (times[j + 1] - times[j]) * (time_s - times[j]) + values[j]
+        return value % 360.0 if column == "nav_heading" else value
+
+
 class AlogSource:
-    """The ``[PREFIX_]PING_DATA`` entries of a mission log, with the nav interpolated at each."""
+    """The ``[PREFIX_]PING_DATA`` entries of a mission log, with the nav interpolated at each.
+
+    The log is streamed twice (``ALogStream``): once on opening to count the pings, find the
+    widest beam and the nav variables it has (and report what is malformed), then by ``rows()``
+    with the nav interpolated in a bounded window (``NavAtPings``)."""
 
     has_nav = True
 
     def __init__(self, path: Path, prefix: str | None, speed_of_sound: float):
-        from auvplume.moos.alog import read_alog
-
         from auvplume.moos.mission import ConfigError, MissionFile
         from auvplume.report.dive import mission_beside
 
         self.path = Path(path)
-        log = read_alog(self.path)
-        self.epoch = log.logstart     # time_s + epoch is MOOS time: the wall clock times the time warp
+        self.prefix = prefix
+        self.speed_of_sound = speed_of_sound
         self.time_warp = 1.0
         mission = mission_beside(self.path)
         if mission is not None:
@@ -158,52 +230,63 @@ class AlogSource:
                 self.time_warp = MissionFile.load(mission).time_warp or 1.0
             except (OSError, ConfigError) as exc:
                 _report(mission, f"cannot read the mission's MOOSTimeWarp (taken as 1): {exc}")
-        self.pings: list[tuple[float, float, Ping]] = []
-        nav: dict[str, list[tuple[float, float]]] = {column: [] for column in NAV_VARIABLES}
+        self.count = self.max_samples = self.skipped = 0
+        self.nav_columns: set[str] = set()
+        stream = self._stream(report=True)
+        for item in self._items(stream, report=True):
+            if item[0] == "ping":
+                self.count += 1
+                self.max_samples = max(self.max_samples, item[3].number_of_samples)
+            else:
+                self.nav_columns.add(item[1])
+        self.epoch = stream.header.logstart   # time_s + epoch is MOOS time: the wall clock times the time warp
+
+    def _stream(self, report: bool):
+        from auvplume.moos.alog import ALogStream
+
+        nav = set(NAV_VARIABLES.values())
+        return ALogStream(self.path, report=report, names=lambda name: name in nav or name.endswith(
+            (PING_SUFFIX, SPEED_SUFFIX)))
+
+    def _items(self, stream, report: bool) -> Iterator[tuple]:
+        """("nav", column, time, value) and ("ping", time, speed of sound, Ping) in log order."""
         by_name = {variable: column for column, variable in NAV_VARIABLES.items()}
         speeds: dict[str, float] = {}
-        self.skipped = 0
-        for entry in log.sorted_entries():
-            name = entry.name
-            if name in by_name and isinstance(entry.value, float) and math.isfinite(entry.value):
-                nav[by_name[name]].append((entry.time, entry.value))
-            elif name.endswith(SPEED_SUFFIX) and isinstance(entry.value, float) and 1000 < entry.value < 2000:
-                speeds[name[:-len(SPEED_SUFFIX)]] = entry.value
-            elif name.endswith(PING_SUFFIX) and isinstance(entry.value, bytes):
+        for entry in stream:
+            name, value = entry.name, entry.value
+            if name in by_name and isinstance(value, float) and math.isfinite(value):
+                yield "nav", by_name[name], entry.time, value
+            elif name.endswith(SPEED_SUFFIX) and isinstance(value, float) and 1000 < value < 2000:
+                speeds[name[:-len(SPEED_SUFFIX)]] = value
+            elif name.endswith(PING_SUFFIX) and isinstance(value, bytes):
                 ping_prefix = name[:-len(PING_SUFFIX)]
-                if prefix is not None and ping_prefix.rstrip("_") != prefix.rstrip("_"):
+                if self.prefix is not None and ping_prefix.rstrip("_") != self.prefix.rstrip("_"):
                     continue
                 try:
-                    ping = decode_ping(entry.value)
+                    ping = decode_ping(value)
                 except MalformedPing as exc:
-                    self.skipped += 1
-                    _report(self.path, f"line {entry.lineno}: skipped {name}: {exc}")
+                    if report:
+                        self.skipped += 1
+                        _report(self.path, f"line {entry.lineno}: skipped {name}: {exc}")
                     continue
-                self.pings.append((entry.time, speeds.get(ping_prefix, speed_of_sound), ping))
-        self.nav = {column: np.array(series, dtype=float).reshape(-1, 2) for column, series in nav.items()}
-        self.count = len(self.pings)
-        self.max_samples = max((ping.number_of_samples for _, _, ping in self.pings), default=0)
-
-    def nav_at(self, times: np.ndarray) -> dict[str, np.ndarray]:
-        """Each nav variable linearly interpolated at ``times`` (NaN outside its fixes)."""
-        out = {}
-        for column, series in self.nav.items():
-            if len(series) == 0:
-                out[column] = np.full(len(times), np.nan)
-                continue
-            t, v = series[:, 0], series[:, 1]
-            if column == "nav_heading":
-                v = np.unwrap(v, period=360.0)
-            values = np.interp(times, t, v, left=np.nan, right=np.nan)
-            out[column] = np.mod(values, 360.0) if column == "nav_heading" else values
-        return out
+                yield "ping", entry.time, speeds.get(ping_prefix, self.speed_of_sound), ping
 
     def rows(self) -> Iterator[tuple[float, float, Ping, dict[str, float]]]:
-        for start in range(0, len(self.pings), BLOCK_PINGS):
-            block = self.pings[start:start + BLOCK_PINGS]
-            nav = self.nav_at(np.array([t for t, _, _ in block]))
-            for i, (t, speed, ping) in enumerate(block):
-                yield t, speed, ping, {column: float(values[i]) for column, values in nav.items()}
+        """(time_s, speed of sound, ping, nav columns) in log order; NaN for a nav variable the
+        log does not have."""
+        nav = NavAtPings(sorted(self.nav_columns))
+        absent = {column: math.nan for column in NAV_VARIABLES if column not in self.nav_columns}
+
+        def rows_of(ready):
+            for (time_s, speed, ping), values in ready:
+                yield time_s, speed, ping, {**absent, **values}
+
+        for item in self._items(self._stream(report=False), report=False):
+            if item[0] == "nav":
+                yield from rows_of(nav.fix(*item[1:]))
+            else:
+                yield from rows_of(nav.ping(item[1], item[1:]))
+        yield from rows_of(nav.close())
 
 
 Source = Union[BinSource, AlogSource]

@@ -68,17 +68,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--view", action="store_true",
                         help="serve the live page (auvplume view) and open it; it stays up after the mission until Ctrl-C")
     parser.add_argument("--view-port", type=int, default=8360, help="the page's port with --view (default: %(default)s)")
-    return parser
-
-
-def expand_mission(out: Path, defines: dict[str, str]) -> Path:
-    """Write the nsplug-expanded mission and behaviours into ``out``."""
     parser.add_argument("--vehicles", type=int, choices=(1, 2, 3), default=None,
                         help="a fleet over pShare (missions/fleet): a shoreside and N vehicles, each its own "
                              "community, splitting the search; the time from DEPLOY to the first sample is "
                              "compared with the one-vehicle fleet's on the same field (auvplume.fleet)")
     parser.add_argument("--no-baseline", action="store_true",
                         help="with --vehicles: do not run the one-vehicle fleet to compare with")
+    return parser
+
+
+def expand_mission(out: Path, defines: dict[str, str]) -> Path:
+    """Write the nsplug-expanded mission and behaviours into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
     moos = out / "targ_plume_sim.moos"
@@ -329,6 +329,10 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.vehicles is not None:
+        from auvplume import fleet
+
+        return fleet.demo(args)
     try:
         seep = tuple(float(v) for v in args.seep.split(","))
         assert len(seep) == 2
@@ -355,10 +359,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"auvplume demo: --define needs MACRO=VALUE, got {item!r}", file=sys.stderr)
             return 2
         defines[name] = value
-    if args.vehicles is not None:
-        from auvplume import fleet
-
-        return fleet.demo(args)
     if "OPREGION" not in defines:
         from auvplume.sim.waypoints import PointSpecError
 

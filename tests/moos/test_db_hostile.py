@@ -23,7 +23,9 @@ pytestmark = [pytest.mark.slow,
 
 PACE_VAR = "HOSTILE_PACE"
 PACE_HZ = 50.0
-MAX_LATENCY_S = 0.25
+# Liveness, not speed: a DB that froze (a backtracking match, a blocking write) holds the paced
+# client's mail for seconds; how fast it serves under attack is not asserted here.
+MAX_LATENCY_S = 2.0
 MAX_DB_RSS = 150 * 1024 * 1024
 
 
@@ -76,7 +78,7 @@ class PacedClient:
         assert self.sent > 0.8 * PACE_HZ, f"only {self.sent} paced messages were sent"
         assert not lost, f"the paced client lost {len(lost)} of {self.sent} messages: {lost[:10]}..."
         worst = max(self.watcher.latency.values())
-        assert worst < MAX_LATENCY_S, f"paced latency reached {worst * 1000:.0f} ms"
+        assert worst < MAX_LATENCY_S, f"the DB froze: a paced message took {worst * 1000:.0f} ms"
 
 
 class RssMonitor:

@@ -221,7 +221,8 @@ class Server:
 
     async def start(self) -> int:
         loop = asyncio.get_running_loop()
-        self._stop = asyncio.Event()
+        if self._stop is None:      # serve() made it already, with the SIGTERM handler
+            self._stop = asyncio.Event()
         self._server = await loop.create_server(lambda: Connection(self.db), self.host, self.port,
                                                 reuse_address=True)
         self.port = self._server.sockets[0].getsockname()[1]
@@ -256,12 +257,13 @@ class Server:
         await self._server.wait_closed()
 
     async def serve(self, lifetime: float | None = None, parent_pid: int | None = None) -> None:
+        loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        with contextlib.suppress(ValueError, RuntimeError, NotImplementedError):   # not the main thread
+            loop.add_signal_handler(signal.SIGTERM, self._terminated)   # before the port opens
         await self.start()
         log(f"MOOSDB {self.db.name} listening on {self.host}:{self.port} (warp {self.db.warp:g})")
         started = _time.monotonic()
-        loop = asyncio.get_running_loop()
-        with contextlib.suppress(ValueError, RuntimeError, NotImplementedError):   # not the main thread
-            loop.add_signal_handler(signal.SIGTERM, self._terminated)
         try:
             while not self._stop.is_set():
                 try:

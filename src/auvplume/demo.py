@@ -327,22 +327,17 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
     return done
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.vehicles is not None:
-        from auvplume import fleet
+class _UsageError(Exception):
+    """A command line the demo cannot run (exit status 2, the message on stderr)."""
 
-        return fleet.demo(args)
+
+def _mission_defines(args, out: Path, moos_port: int, ping_port: int):
+    """The nsplug macros of the simulated mission, the seep and whether the real helm flies."""
     try:
         seep = tuple(float(v) for v in args.seep.split(","))
         assert len(seep) == 2
     except (ValueError, AssertionError):
-        print(f"auvplume demo: --seep must be x,y, got {args.seep!r}", file=sys.stderr)
-        return 2
-    out = args.out.resolve()
-    if (out / "logs").exists():
-        shutil.rmtree(out / "logs")
-    moos_port, ping_port = free_port(), free_port()
+        raise _UsageError(f"--seep must be x,y, got {args.seep!r}") from None
     defines = {"MOOS_PORT": str(moos_port), "PING_PORT": str(ping_port), "WARP": f"{args.warp:g}",
                "SEEP_X": f"{seep[0]:g}", "SEEP_Y": f"{seep[1]:g}", "SEED": str(args.seed),
                "LOG_DIR": str(out / "logs"), "SEARCH_POINTS": args.search_points,
@@ -356,8 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.define:
         name, eq, value = item.partition("=")
         if not eq:
-            print(f"auvplume demo: --define needs MACRO=VALUE, got {item!r}", file=sys.stderr)
-            return 2
+            raise _UsageError(f"--define needs MACRO=VALUE, got {item!r}")
         defines[name] = value
     if "OPREGION" not in defines:
         from auvplume.sim.waypoints import PointSpecError
@@ -365,18 +359,18 @@ def main(argv: list[str] | None = None) -> int:
         try:
             defines["OPREGION"] = op_region(defines["SEARCH_POINTS"])
         except PointSpecError as error:
-            print(f"auvplume demo: --search-points: {error}", file=sys.stderr)
-            return 2
+            raise _UsageError(f"--search-points: {error}") from None
     real_helm = args.helm == "real" or (args.helm == "auto" and real_helm_available())
     if real_helm:
         missing = [program for program in REAL_HELM if not shutil.which(program)]
         if missing:
-            print(f"auvplume demo: --helm real needs {', '.join(missing)} on PATH", file=sys.stderr)
-            return 2
+            raise _UsageError(f"--helm real needs {', '.join(missing)} on PATH")
         defines["HELM"] = "real"
-    mission = expand_mission(out, defines)
-    if not args.quiet:
-        print(f"auvplume demo: mission in {out}, MOOSDB on 127.0.0.1:{moos_port}, warp {args.warp:g}")
+    return defines, seep, real_helm
+
+
+def _fly(mission: Path, out: Path, args, moos_port: int, real_helm: bool):
+    """Launch the mission and watch it to its end: (completed, wall seconds, the page's process)."""
     launch_log = open(out / "launch.log", "wb")
     started = time.monotonic()
     launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission), "--exit-with-parent"], cwd=out,
@@ -397,7 +391,28 @@ def main(argv: list[str] | None = None) -> int:
             except subprocess.TimeoutExpired:
                 launch.kill()
         launch_log.close()
-    wall = time.monotonic() - started
+    return completed, time.monotonic() - started, view
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.vehicles is not None:
+        from auvplume import fleet
+
+        return fleet.demo(args)
+    out = args.out.resolve()
+    moos_port, ping_port = free_port(), free_port()
+    try:
+        defines, seep, real_helm = _mission_defines(args, out, moos_port, ping_port)
+    except _UsageError as error:
+        print(f"auvplume demo: {error}", file=sys.stderr)
+        return 2
+    if (out / "logs").exists():
+        shutil.rmtree(out / "logs")
+    mission = expand_mission(out, defines)
+    if not args.quiet:
+        print(f"auvplume demo: mission in {out}, MOOSDB on 127.0.0.1:{moos_port}, warp {args.warp:g}")
+    completed, wall, view = _fly(mission, out, args, moos_port, real_helm)
     alogs = sorted((out / "logs").rglob("*.alog"))
     if not alogs:
         print(f"auvplume demo: no .alog was written; see {out / 'launch.log'}", file=sys.stderr)
@@ -413,6 +428,8 @@ def main(argv: list[str] | None = None) -> int:
                            f"log:                 {alogs[-1]}",
                            f"picture:             {out / 'mission.png'}"]))
     if view is not None:
+        from auvplume.view import cli as view_cli
+
         view_cli.serve_until_interrupted(view)
     if not completed:
         print(f"auvplume demo: the mission did not complete within {args.timeout:g} s; "

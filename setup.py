@@ -8,7 +8,7 @@ from Cython.Build import cythonize
 from setuptools import Extension, find_packages, setup
 
 APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper", "pNavXY",
-        "uSimAUV", "uSimUviLux", "uSimPing360", "uProcessWatch"]
+        "uSimAUV", "uSimUviLux", "uSimPing360", "uProcessWatch", "pNodeReporter"]
 
 extensions = [
     Extension(

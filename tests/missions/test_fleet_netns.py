@@ -48,9 +48,11 @@ CLIENT = textwrap.dedent("""
         while time.monotonic() < deadline and any(len(w.messages(v)) < count for v in wanted):
             w.poke(); time.sleep(0.2)
         status = w.wait_for("PSHARE_STATUS", timeout=10, since=len(w.mail) - 1).text
-        json.dump({"got": {v: [m.text for m in w.messages(v)] for v in wanted},
-                   "community": {v: sorted({m.community for m in w.messages(v)}) for v in wanted},
-                   "status": status}, open(out, "w"))
+        with open(out + ".part", "w") as f:
+            json.dump({"got": {v: [m.text for m in w.messages(v)] for v in wanted},
+                       "community": {v: sorted({m.community for m in w.messages(v)}) for v in wanted},
+                       "status": status}, f)
+        __import__("os").replace(out + ".part", out)   # whole, or not there
 """)
 
 
@@ -97,7 +99,7 @@ def wait_file(path, procs, timeout=90.0):
     deadline = time.monotonic() + timeout
     while not os.path.exists(path):
         for proc in procs:
-            if not proc.alive():
+            if not proc.alive() and not os.path.exists(path):
                 raise RuntimeError(f"{proc.cmd[-7:]} exited:\n{proc.output()[-3000:]}")
         if time.monotonic() > deadline:
             raise TimeoutError(f"{path} not written within {timeout:g} s")
@@ -116,13 +118,13 @@ def test_a_mission_s_shared_variables_cross_a_veth_pair_with_nothing_lost(tmp_pa
             run_process(in_ns(vehicle_ns, *launch, vehicle_moos, "MOOSDB,pShare", "--exit-with-parent")) as v, \
             client(shore_ns, SHORE_PORT, "operator", list(DOWN), list(UP.values()), up_out) as shore_client, \
             client(vehicle_ns, VEHICLE_PORT, "apps", list(UP), list(DOWN.values()), down_out) as vehicle_client:
-        procs = [s, v, shore_client, vehicle_client]
-        wait_file(up_out + ".ready", procs)
-        wait_file(down_out + ".ready", procs)
+        # each client is waited for with the communities; a client done with its file exits
+        wait_file(up_out + ".ready", [s, v, shore_client])
+        wait_file(down_out + ".ready", [s, v, vehicle_client])
         open(up_out + ".go", "w").close()
         open(down_out + ".go", "w").close()
-        wait_file(up_out, procs)
-        wait_file(down_out, procs)
+        wait_file(up_out, [s, v, shore_client])
+        wait_file(down_out, [s, v, vehicle_client])
     up, down = json.load(open(up_out)), json.load(open(down_out))
     print(f"shoreside pShare: {up['status']}\nvehicle pShare: {down['status']}")
     for posted, seen in UP.items():

@@ -23,7 +23,8 @@ def planner(tmp_path, request):
         mission = tmp_path / "alpha.moos"
         mission.write_text(f"ServerHost = 127.0.0.1\nServerPort = {db.port}\nCommunity = alpha\n\n"
                            "ProcessConfig = pSurveyPlanner\n{\n  AppTick = 10\n  CommsTick = 10\n"
-                           f"  peer_radius = 20\n  survey_on_confirmation = {str(on_confirmation).lower()}\n}}\n")
+                           f"  plan_from = confirmed\n  peer_radius = 20\n"
+                           f"  survey_on_confirmation = {str(on_confirmation).lower()}\n}}\n")
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pSurveyPlanner.app", mission]
             with run_process(cmd, log_path=tmp_path / "pSurveyPlanner.log"):
@@ -61,7 +62,8 @@ def test_its_own_first_confirmation_ends_the_search_and_a_later_peer_report_chan
     w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40")  # seen second here: theirs
     w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40:70.00,8.00,2.00,3,0.40")
     assert w.wait_for("SEARCH_COMPLETE", timeout=TIMEOUT).text == "true"
-    assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = 71,9 : 71,9"
+    # planned from its confirmed plumes (plan_from = confirmed): the peer's is left out
+    assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = 70,8 : 70,8"
     w.notify("PEER_CONFIRMED_LIST", "70.50,8.50,2.00,3,0.40")            # the peer saw ours later
     w.notify("SEARCH_COMPLETE", "true")
     assert len(w.messages("SEARCH_COMPLETE")) >= 1 and len(w.messages("SURVEY_UPDATES")) == 1

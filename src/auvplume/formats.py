@@ -414,3 +414,13 @@ def view_colour(value: float, lo: float, hi: float, colours: tuple[str, ...] = V
         return colours[0]
     share = min(max((value - lo) / (hi - lo), 0.0), 1.0)
     return colours[min(int(share * len(colours)), len(colours) - 1)]
+
+
+def parse_optional_points(spec: str) -> list[Point]:
+    """A point list that may be left empty (a parameter such as ``extra_seeps``): [] for blank text,
+    else ``parse_point_list``'s points (PointSpecError for bad ones).
+
+    >>> parse_optional_points(""), parse_optional_points("110,30 : 20,-5")
+    ([], [(110.0, 30.0), (20.0, -5.0)])
+    """
+    return parse_point_list(spec) if spec.strip() else []

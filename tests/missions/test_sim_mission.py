@@ -94,6 +94,7 @@ def test_search_survey_sample_finds_the_seep(full_run):
             assert re.fullmatch(r"-?\d+\.\d\d,-?\d+\.\d\d,\d+\.\d\d", item)
 
 
+@pytest.mark.long   # a whole mission of its own: -m long (.ci/run)
 def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
     _, alog = run_demo(tmp_path, "--no-sonar-target")
     log = entries(alog)
@@ -109,6 +110,7 @@ def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
                 and e.time < search_complete.time]
 
 
+@pytest.mark.long   # a whole mission of its own: -m long (.ci/run)
 def test_no_signal_at_all_returns_home(tmp_path):
     _, alog = run_demo(tmp_path, "--no-sonar-target", "--no-fluorescence")
     log = entries(alog)

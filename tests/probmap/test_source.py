@@ -25,6 +25,8 @@ from auvplume.probmap import (
 
 BACKGROUND, NOISE = 1.0, 0.15
 
+LONG = pytest.mark.long   # more seeds and places of the same case: -m long (.ci/run)
+
 
 def track(points, step):
     """Positions every ``step`` metres along a polyline."""
@@ -96,7 +98,7 @@ def test_the_answer_does_not_depend_on_how_densely_or_how_often_a_place_was_samp
     assert len(decluster(dense, np.zeros(len(dense)), 2.0)) < 1.2 * len(decluster(sparse, np.zeros(len(sparse)), 2.0))
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", [0] + [pytest.param(s, marks=LONG) for s in (1, 2, 3)])
 def test_a_flat_field_gives_no_waypoint(seed):
     rng = np.random.default_rng(10 + seed)
     xy = mission((0.0, 0.0))
@@ -133,7 +135,8 @@ def test_two_seeps_the_stronger_is_the_estimate_and_the_map_shows_both():
     assert likelihood_near((45.0, 15.0)) < 0.01 and likelihood_near((72.0, 5.0)) < 0.01  # no source there
 
 
-@pytest.mark.parametrize("peak", [(0.0, 0.0), (60.0, -40.0), (2.5, 2.5), (3.0, 0.0), (4.4, 1.1), (-1.7, 5.2)])
+@pytest.mark.parametrize("peak", [(0.0, 0.0), (2.5, 2.5)] + [pytest.param(p, marks=LONG) for p in
+                                  ((60.0, -40.0), (3.0, 0.0), (4.4, 1.1), (-1.7, 5.2))])
 def test_the_round_peak_of_issue_12_wherever_it_lies_relative_to_the_cells(peak):
     """40 QSU above 5, sigma 12 m, noise 1, a regular 6 m grid of readings: the old cell map put the
     waypoint 7-11 m off; a round patch is the no-current case of the forward model."""

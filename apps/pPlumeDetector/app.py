@@ -34,7 +34,8 @@ STATUSES = {"GOOD": 1, "DB_REGISTRATION_ERROR": -1, "TIMEOUT": -2, "PROCESSING_E
 # Sonar variables, named [PREFIX_]<suffix> like iPing360Device's (Appendix C.5.3).
 SONAR_SUFFIXES = ("NUMBER_OF_SAMPLES", "NUM_STEPS", "START_ANGLE_GRADS", "STOP_ANGLE_GRADS",
                   "RANGE", "PING_DATA", "TRANSMIT_ENABLE", "SPEED_OF_SOUND")
-TRACKING = TrackerConfig()  # the library's defaults, from benchmarks/detection.py
+CONFIRM_PARAMS = {"confirm_hits": "confirm_hits", "confirm_window": "window",   # -> TrackerConfig
+                  "confirm_gate": "gate_m"}   # (its defaults are benchmarks/detection.py's)
 MAX_BACKLOG = 3           # queued sweeps before a run warning says processing is behind
 # ProcessConfig key -> DetectorConfig field (thesis Table 3.1): defaults, bounds, descriptions
 DETECTOR_PARAMS = {"segmentation_threshold": "segmentation_threshold_percent",
@@ -63,14 +64,7 @@ class PlumeDetector(MOOSApp):
         Param("log_dir", "string", None, "Where the plume_detector_data_<time> directory is "
               "created (default: /log if it exists, else the working directory)"),
         Param("view_circles", "bool", True, "Post VIEW_CIRCLE so pMarineViewer draws the detections"),
-        Param("confirm_hits", "int", TRACKING.confirm_hits, "Cross-sweep confirmation: a plume is "
-              "confirmed once seen in confirm_hits of the last confirm_window sweeps", lo=1, hi=100),
-        Param("confirm_window", "int", TRACKING.window, "Sweeps the confirmation looks back over", lo=1, hi=100),
-        Param("confirm_gate", "double", TRACKING.gate_m, "A cluster joins a plume seen before when "
-              f"within this distance of its refined centre, m, plus {TRACKING.gate_radius_fraction:g} x "
-              f"the radius it was seen with (the cluster's or the plume's widest sighting's) and "
-              f"{TRACKING.gate_range_fraction:g} x its range from the sonar (a wide or distant plume's "
-              "centre scatters more)", lo=0.01),
+        *params_from(TrackerConfig, CONFIRM_PARAMS),
     ]
 
     SUBSCRIBES = [
@@ -135,8 +129,7 @@ class PlumeDetector(MOOSApp):
         self.products = ProductWriter.in_log_dir(log_dir, save_images=self.param("save_images"))
         self.worker = SweepWorker(self.products)
         try:
-            confirmation = TrackerConfig(confirm_hits=self.param("confirm_hits"),
-                                         window=self.param("confirm_window"), gate_m=self.param("confirm_gate"))
+            confirmation = TrackerConfig(**{name: self.param(key) for key, name in CONFIRM_PARAMS.items()})
         except ValueError as exc:
             raise ConfigError(f"parameters confirm_hits/confirm_window: {exc} ({config.source})") from None
         # Its waits are for mail in transit, which a time warp does not speed up: wall seconds.

@@ -89,7 +89,8 @@ def bounds_text(lo: float | None, hi: float | None, choices: tuple[str, ...] = (
 def tunable(default, doc: str, *, lo: float | None = None, hi: float | None = None,
             choices: tuple[str, ...] = ()):
     """A dataclass field with its default, inclusive bounds (or the strings it may be) and the
-    one-line description the apps' tables and ``--help`` show."""
+    one-line description the apps' tables and ``--help`` show (``{field}`` in it is replaced by
+    that field's default)."""
     return dataclasses.field(default=default, metadata={
         "tunable": {"doc": doc, "lo": lo, "hi": hi, "choices": tuple(choices)}})
 
@@ -98,14 +99,15 @@ def tunables(cls) -> dict[str, Tunable]:
     """The fields of a dataclass (class or instance) declared with :func:`tunable`, in order."""
     cls = cls if isinstance(cls, type) else type(cls)
     hints = typing.get_type_hints(cls)
+    defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
     out = {}
     for f in dataclasses.fields(cls):
         meta = f.metadata.get("tunable")
         if meta is None:
             continue
         kind, optional = _kind(hints[f.name])
-        out[f.name] = Tunable(f.name, kind, f.default, meta["doc"], meta["lo"], meta["hi"],
-                              meta["choices"], optional)
+        doc = meta["doc"].format_map(defaults)     # "{other_field:g}": another field's default
+        out[f.name] = Tunable(f.name, kind, f.default, doc, meta["lo"], meta["hi"], meta["choices"], optional)
     return out
 
 

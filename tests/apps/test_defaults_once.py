@@ -13,6 +13,7 @@ import pytest
 
 from auvplume.detection import DetectorConfig
 from auvplume.detection.offline import DETECTOR_OPTIONS, build_parser
+from auvplume.detection.tracking import TrackerConfig
 from auvplume.formats import WaypointFormat
 from auvplume.moos.interface import REQUIRED
 from auvplume.ping360.device import Timeouts
@@ -26,7 +27,8 @@ from auvplume.tunable import tunables
 from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
-                                         VehicleLimits, WaypointFormat, Timeouts, SonarMount, MapConfig)}
+                                         VehicleLimits, WaypointFormat, Timeouts, SonarMount, MapConfig,
+                                         TrackerConfig)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 

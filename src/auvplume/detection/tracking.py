@@ -46,6 +46,7 @@ from typing import Iterable
 import numpy as np
 
 from auvplume.formats import format_confirmed_list
+from auvplume.tunable import check_tunables, tunable
 
 
 @dataclass(frozen=True)
@@ -73,15 +74,21 @@ class TrackerConfig:
         Tracks kept at most; the least recently seen go first.
     """
 
-    confirm_hits: int = 3
-    window: int = 4
-    gate_m: float = 1.0
+    confirm_hits: int = tunable(3, "Cross-sweep confirmation: a plume is confirmed once seen in "
+                                "confirm_hits of the last confirm_window sweeps", lo=1, hi=100)
+    window: int = tunable(4, "Sweeps the confirmation looks back over", lo=1, hi=100)
+    gate_m: float = tunable(
+        1.0, "A cluster joins a plume seen before when within this distance of its refined centre, m, "
+        "plus {gate_radius_fraction:g} x the radius it was seen with (the cluster's or the plume's widest "
+        "sighting's) and {gate_range_fraction:g} x its range from the sonar (a wide or distant plume's "
+        "centre scatters more)", lo=0.01)
     gate_radius_fraction: float = 0.75
     gate_range_fraction: float = 0.035
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 
     def __post_init__(self):
+        check_tunables(self)
         for name in ("confirm_hits", "window", "max_tracks"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:

@@ -20,8 +20,9 @@ from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_fl
                                on_text, run_app)
 from auvplume.moos.interface import params_from
 from auvplume.moos.mail import message_number
-from auvplume.probmap import (ALL_BITS, NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
+from auvplume.probmap import (NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
+from auvplume.probmap.quality import FlagRule
 from auvplume.formats import WaypointFormat, format_polygon, parse_cluster_list
 from auvplume.survey import preload_grouping
 
@@ -46,10 +47,7 @@ class ProbMapper(MOOSApp):
     PARAMETERS = [
         *params_from(SourceConfig, SOURCE_PARAMS),
         *params_from(MapConfig, {"min_background_readings": "min_background_readings"}),
-        Param("quality_flag_tolerance", "double", 0.5, "A reading takes the quality flag stamped "
-              "nearest to it within this many seconds (else the last one before it)", lo=0.0, hi=60.0),
-        Param("quality_flag_mask", "int", ALL_BITS, "Quality flag bits that reject a reading "
-              "(decimal or 0x hex; default all bits)", lo=0),
+        *params_from(FlagRule, {"quality_flag_tolerance": "tolerance_s", "quality_flag_mask": "mask"}),
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
               ".csv); default: /log if it exists, else the working directory"),

@@ -15,7 +15,19 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from auvplume.tunable import tunable
+
 ALL_BITS = 0xFFFFFFFF
+
+
+@dataclass(frozen=True)
+class FlagRule:
+    """Which quality flag a reading takes and which of its bits reject it (QualityGate's
+    defaults; pProbMapper's quality_flag_tolerance and quality_flag_mask)."""
+    tolerance_s: float = tunable(0.5, "A reading takes the quality flag stamped nearest to it within "
+                                 "this many seconds (else the last one before it)", lo=0.0, hi=60.0)
+    mask: int = tunable(ALL_BITS, "Quality flag bits that reject a reading (decimal or 0x hex; default "
+                        "all bits)", lo=0)
 
 
 @dataclass(order=True)
@@ -26,7 +38,7 @@ class _Pending:
 
 
 class QualityGate:
-    def __init__(self, tolerance_s: float = 0.5, mask: int = ALL_BITS):
+    def __init__(self, tolerance_s: float = FlagRule.tolerance_s, mask: int = FlagRule.mask):
         if tolerance_s < 0:
             raise ValueError("tolerance_s must be >= 0")
         self.tolerance_s = tolerance_s

@@ -10,6 +10,7 @@ from auvplume.geodesy import LocalGrid
 from auvplume.moos.app import REQUIRED, ConfigError, MOOSApp, Param, Var, on_message, run_app
 from auvplume.moos.bhv import BehaviorFile
 from auvplume.moos.interface import params_from
+from auvplume.ping360.scene import Scene
 from auvplume.sim.helm import Helm, Nav
 from auvplume.sim.vehicle import KinematicVehicle, VehicleLimits
 
@@ -21,7 +22,7 @@ class USimAUV(MOOSApp):
         Param("behaviors", "string", REQUIRED, "The .bhv file to fly (relative to the mission file)"),
         Param("start_pos", "string", "0,0", "Start position x,y in local metres"),
         Param("start_heading", "double", 0.0, "Start heading, compass degrees"),
-        Param("water_depth", "double", 60.0, "Water depth for NAV_ALTITUDE, metres", lo=0),
+        *params_from(Scene, {"water_depth": "water_depth"}),   # the seabed the sonar sees too
         Param("deploy_delay", "double", 2.0, "Seconds before DEPLOY=true / MOOS_MANUAL_OVERRIDE=false", lo=0),
         *params_from(VehicleLimits, {"max_turn_rate": "max_turn_rate_dps"}),
         Param("ownship", "string", None, "Name used for $[OWNSHIP] in flags (default: the community)"),

@@ -27,11 +27,9 @@ class USimPing360(MOOSApp):
         # where iPing360Device looks for the sonar by default, and the seep the fluorometers see
         *params_from(LinkConfig, {"udp_port": "udp_port"}),
         *params_from(SeaConfig, {"seep_x": "seep_x", "seep_y": "seep_y"}),
-        Param("plume_radius", "double", 3.0, "Plume radius, metres", lo=0.1),
-        Param("plume_density", "double", 0.8, "Mean echo where the plume fills the beam (0 = no plume)",
-              lo=0, hi=1),
-        Param("plume_top_depth", "double", 5.0, "Depth the bubbles rise to, metres", lo=0),
-        Param("water_depth", "double", 60.0, "Flat seabed depth, metres", lo=1),
+        *params_from(Plume, {"plume_radius": "radius", "plume_density": "density",
+                             "plume_top_depth": "top_depth"}),
+        *params_from(Scene, {"water_depth": "water_depth"}),
         Param("firmware", "string", "3.1.1", "Firmware version the device reports (that of the recorded "
               "Ping360s: one transducer message per ping; newer than 3.3.0: auto-transmit)"),
         Param("seed", "int", 1, "Random seed of the scene's speckle and noise"),

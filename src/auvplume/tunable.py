@@ -22,6 +22,7 @@ ValueError: Echo.gain = 11 is outside 0..10
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from dataclasses import dataclass
@@ -97,7 +98,11 @@ def tunable(default, doc: str, *, lo: float | None = None, hi: float | None = No
 
 def tunables(cls) -> dict[str, Tunable]:
     """The fields of a dataclass (class or instance) declared with :func:`tunable`, in order."""
-    cls = cls if isinstance(cls, type) else type(cls)
+    return dict(_class_tunables(cls if isinstance(cls, type) else type(cls)))
+
+
+@functools.cache
+def _class_tunables(cls) -> dict[str, Tunable]:     # a dataclass's fields are fixed: read once
     hints = typing.get_type_hints(cls)
     defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
     out = {}

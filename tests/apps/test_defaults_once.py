@@ -18,6 +18,7 @@ from auvplume.formats import WaypointFormat
 from auvplume.moos.interface import REQUIRED
 from auvplume.ping360.device import Timeouts
 from auvplume.ping360.link import LINK_KEYS, LinkConfig
+from auvplume.ping360.scene import Plume, Scene
 from auvplume.ping360.settings import SonarSettings
 from auvplume.ping360.units import SonarMount
 from auvplume.probmap import MapConfig, SourceConfig
@@ -28,7 +29,7 @@ from .test_every_app import APPS, app_class
 
 LIBRARY = {cls.__name__: cls for cls in (SonarSettings, LinkConfig, DetectorConfig, SourceConfig,
                                          VehicleLimits, WaypointFormat, Timeouts, SonarMount, MapConfig,
-                                         TrackerConfig)}
+                                         TrackerConfig, Plume, Scene)}
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 
 
@@ -76,6 +77,8 @@ def test_no_app_types_a_library_default_again(name):
     params = {p.name: p for p in app_class(name).PARAMETERS}
     for key, origin in library_keywords(APPS_DIR / name / "app.py").items():
         cls_name, field = origin.split(".")
+        if field not in tunables(LIBRARY[cls_name]):
+            continue        # a field the library does not declare (Scene.seed: unseeded by default)
         wanted = dataclasses.replace(tunables(LIBRARY[cls_name])[field], name="")
         assert params[key].origin, f"{name}.{key} is typed again: make it params_from({origin})"
         source_cls, source_field = origin_class(params[key])   # the same declaration (same_as)
@@ -130,3 +133,10 @@ def test_the_waypoint_strings_have_one_precision():
     for name in ("pSurveyPlanner", "pProbMapper"):
         (p,) = [p for p in app_class(name).PARAMETERS if p.name == "waypoint_decimals"]
         assert p.origin.endswith(":WaypointFormat.decimals"), name
+
+
+def test_the_simulators_share_one_seabed():
+    """uSimAUV's NAV_ALTITUDE and uSimPing360's echoes come from the same water depth."""
+    depths = [next(p for p in app_class(name).PARAMETERS if p.name == "water_depth")
+              for name in ("uSimAUV", "uSimPing360")]
+    assert {p.origin for p in depths} == {"auvplume.ping360.scene:Scene.water_depth"}

@@ -31,6 +31,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from auvplume.tunable import problems, tunable
+
 from . import units
 from .units import SonarMount
 
@@ -64,15 +66,14 @@ class Plume:
     """
     x: float
     y: float
-    radius: float = 2.0
-    density: float = 0.8
-    top_depth: float = 0.0
+    radius: float = tunable(2.0, "Plume radius, metres", lo=0.1)
+    density: float = tunable(0.8, "Mean echo where the plume fills the beam (0 = no plume)", lo=0, hi=1)
+    top_depth: float = tunable(0.0, "Depth the bubbles rise to, metres", lo=0)
     bottom_depth: float | None = None
 
     def __post_init__(self) -> None:
-        _check(self.radius > 0, "radius", self.radius, "must be > 0")
-        _check(0 <= self.density <= 1, "density", self.density, "must be within 0..1")
-        _check(self.top_depth >= 0, "top_depth", self.top_depth, "must be >= 0")
+        for name, problem in problems(self)[:1]:
+            raise SceneError(f"{name} = {getattr(self, name)!r} {problem}")
         if self.bottom_depth is not None:
             _check(self.bottom_depth > self.top_depth, "bottom_depth", self.bottom_depth,
                    "must be deeper than top_depth")
@@ -202,7 +203,7 @@ class Scene:
     plumes: Sequence[Plume] = ()
     schools: Sequence[FishSchool] = ()
     walls: Sequence[Wall] = ()
-    water_depth: float = 25.0           # flat seabed, metres below the surface
+    water_depth: float = tunable(25.0, "Flat seabed depth, metres", lo=1)
     speed_of_sound: float = 1500.0      # true sound speed in the water (m/s)
     background: float = 0.03            # volume reverberation floor (fraction of full scale)
     seabed_strength: float = 0.1        # peak of the seabed ring
@@ -222,7 +223,8 @@ class Scene:
         self.plumes = tuple(self.plumes)
         self.schools = tuple(self.schools)
         self.walls = tuple(self.walls)
-        _check(self.water_depth > 0, "water_depth", self.water_depth, "must be > 0")
+        for name, problem in problems(self)[:1]:
+            raise SceneError(f"{name} = {getattr(self, name)!r} {problem}")
         _check(1000 <= self.speed_of_sound <= 2000, "speed_of_sound", self.speed_of_sound,
                "must be within 1000..2000 m/s")
         for name in ("background", "seabed_strength", "surface_strength", "speckle",

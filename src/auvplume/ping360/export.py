@@ -14,8 +14,8 @@ order, and the nav at a ping needs the fix after it, so a ping waits in a look-a
 (``NavAtPings``) until every nav variable has a fix at or after its time, at most
 ``BLOCK_PINGS`` pings; the nav equals interpolating over the whole log's fixes unless a nav
 variable falls silent for longer than that (then NaN there). benchmarks/ping360_export.py: a
-mission log 40 times longer exports at the same pings/s in the same peak memory (figures in
-benchmarks/README.md).
+mission log of 5,050 or of 20,200 pings (94 MB with its ``.blog``) exports at about 1,000-1,500
+pings/s in the same peak memory, 7.2 MiB for CSV, where ``read_alog`` holds 93 and 371 MiB.
 
 The netCDF file follows the ICES SONAR-netCDF4 (1.0) layout where it fits: a ``Sonar/Beam_group1``
 group with an unlimited ``ping_time`` dimension, ``backscatter_r``, ``sample_interval``,

@@ -10,8 +10,10 @@ machine. Scenes (thesis §4.4.2):
     0.25 m to 10 m on the 400-pixel image, until everything is one cluster;
 (c) the same scan gridded at 2000x2000.
 
-It also times the detector's whole per-sweep processing (grid conversion + clustering + centres
-+ georeferencing, ``Detector.process``) at 400 and 2000 pixels.
+It also times the detector's whole per-sweep processing at 400 and 2000 pixels: grid conversion,
+clustering, the extended-return rejection, centres and georeferencing (``Detector.process``) and
+the cross-sweep confirmation (``PlumeTracker.update``, with the plume already seen in every
+earlier repetition), beside the same process's Algorithm-1 reference kernel on that grid.
 
     python benchmarks/clustering.py [--log FILE] [--quick] [--threads N]
 """
@@ -27,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from auvplume.detection import (Detector, DetectorConfig, NavState, block_cluster,
+from auvplume.detection import (Detector, DetectorConfig, NavState, PlumeTracker, block_cluster,
                                 dbscan_cluster)
 from auvplume.detection._reference import reference_block_cluster
 
@@ -163,15 +165,22 @@ def header(title):
 
 
 def per_scan(pings, width, reps):
+    """Medians of the whole per-sweep processing, of Detector.process alone and of its
+    clustering, and the number of clusters."""
     detector, sweep = make_sweep(pings, range_m=RANGE_M, block_width_m=0.25, noise_range_m=0.5,
                                  image_width_px=width, instrument_offset_x_m=0.0)
     detector.process(sweep)  # builds the cached remap tables
-    totals, clustering = [], []
+    tracker = PlumeTracker()
+    wholes, totals, clustering = [], [], []
     for _ in range(reps):
+        started = time.perf_counter()
         result = detector.process(sweep)
+        tracker.update(result.clusters)
+        wholes.append(time.perf_counter() - started)
         totals.append(result.total_secs)
         clustering.append(result.clustering_secs)
-    return statistics.median(totals), statistics.median(clustering), len(result.clusters)
+    return (statistics.median(wholes), statistics.median(totals), statistics.median(clustering),
+            len(result.clusters))
 
 
 def main(argv=None) -> int:
@@ -191,7 +200,8 @@ def main(argv=None) -> int:
     pool = Detector(DetectorConfig(range_m=RANGE_M, noise_range_m=0.5))
     grid_400 = pool.process(pool_sweep).grid
     header("(a) realistic 400x400 scan, 30 % threshold, 0.25 m block, 30 % fill")
-    print_row("400x400", compare(grid_400, RANGE_M, 0.25, 30.0, args.quick))
+    row_400 = compare(grid_400, RANGE_M, 0.25, 30.0, args.quick)
+    print_row("400x400", row_400)
 
     header("(b) degenerate sweep, 400x400, 10 % threshold, 1 % fill")
     degenerate = Detector(DetectorConfig(range_m=RANGE_M, noise_range_m=0.5,
@@ -212,20 +222,24 @@ def main(argv=None) -> int:
     big = Detector(DetectorConfig(range_m=RANGE_M, noise_range_m=0.5, image_width_px=2000))
     grid_2000 = big.process(make_sweep(pings, range_m=RANGE_M, noise_range_m=0.5,
                                        image_width_px=2000)[1]).grid
-    print_row("2000x2000", compare(grid_2000, RANGE_M, 0.25, 30.0, True, kernel_reps=10))
+    row_2000 = compare(grid_2000, RANGE_M, 0.25, 30.0, True, kernel_reps=10)
+    print_row("2000x2000", row_2000)
 
-    print("\nper-sweep processing (Detector.process: grid + clustering + centres + georef)")
-    scan_400, clus_400, n400 = per_scan(pings, 400, 200)
-    scan_2000, clus_2000, n2000 = per_scan(pings, 2000, 20)
-    print(f"  400x400:   {scan_400 * 1e3:7.2f} ms median ({clus_400 * 1e3:.2f} ms clustering, "
-          f"{n400} clusters)")
-    print(f"  2000x2000: {scan_2000 * 1e3:7.2f} ms median ({clus_2000 * 1e3:.2f} ms clustering, "
-          f"{n2000} clusters)")
+    print("\nwhole per-sweep processing (grid + clustering + extended-return rejection + centres + "
+          "georeferencing + confirmation), medians, beside the Algorithm-1 reference kernel on the same grid")
+    scan_400, process_400, clus_400, n400 = per_scan(pings, 400, 200)
+    scan_2000, process_2000, clus_2000, n2000 = per_scan(pings, 2000, 20)
+    for label, whole, process, clus, n, row in (("400x400", scan_400, process_400, clus_400, n400, row_400),
+                                                 ("2000x2000", scan_2000, process_2000, clus_2000, n2000, row_2000)):
+        print(f"  {label:10s} {whole * 1e3:7.2f} ms (Detector.process {process * 1e3:.2f} ms, of which "
+              f"clustering {clus * 1e3:.2f} ms; confirmation {(whole - process) * 1e3:.3f} ms; {n} clusters); "
+              f"Algorithm-1 reference kernel alone {row['reference'] * 1e3:.1f} ms: "
+              f"{row['reference'] / whole:.0f}x the whole")
 
     two = rows[2.0]
     checks = [
-        ("per-sweep processing at 400x400 <= 1.5 ms", scan_400 <= 1.5e-3),
-        ("per-sweep processing at 2000x2000 <= 30 ms", scan_2000 <= 30e-3),
+        (f"whole per-sweep processing at 400x400 {scan_400 * 1e3:.2f} ms <= 1 ms (issue 21)", scan_400 <= 1e-3),
+        (f"whole per-sweep processing at 2000x2000 {scan_2000 * 1e3:.1f} ms <= 15 ms (issue 21)", scan_2000 <= 15e-3),
         ("reference / kernel at the 2 m degenerate point >= 100x",
          two["reference"] / two["kernel"] >= 100),
         ("DBSCAN / kernel at the 2 m degenerate point >= 100x",

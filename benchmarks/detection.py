@@ -28,7 +28,7 @@ recommends for them.
 The scenarios are drawn in order and then run on ``--jobs`` processes (default: one per CPU);
 every scene has its own seed, so the figures do not depend on the number of processes.
 
-It exits 1 when a done-when figure of issue 13 is missed (the table says which).
+It exits 1 when a done-when figure of issues 13 and 21 is missed (the table says which).
 """
 from __future__ import annotations
 
@@ -51,6 +51,7 @@ from auvplume.detection import (Detector, DetectorConfig, NavState, PlumeTracker
 from auvplume.ping360.scene import FishSchool, Mount, Plume, Pose, Scene, Wall
 from auvplume.ping360.settings import SectorScan, in_sector, samples_and_period, sector_angles
 from auvplume.ping360.sim import Timing
+from auvplume.survey import Detection, plan_survey
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("AUVPLUME_SHARED", REPO.parent / "shared")) / "data" / "ping360"
@@ -73,12 +74,25 @@ METHODS = ("block", "dbscan")
 # "alg1" is the thesis' Algorithm 1 alone, without the extended-return rejection that follows
 # clustering by default (auvplume.detection.clutter): what that stage removes, and costs
 CONFIG_NAMES = ("block thesis", "dbscan thesis", "block thesis alg1", "block spill", "block fine")
-# N of M sweeps, association gate (m)
-CONFIRMATIONS = ((1, 1, 1.0), (2, 3, 0.5), (2, 3, 1.0), (2, 3, 2.0), (3, 4, 0.5), (3, 4, 1.0),
-                 (3, 5, 1.0), (4, 5, 0.5), (4, 5, 1.0), (4, 6, 1.0))
-DEFAULT_CONFIRMATION = (TrackerConfig().confirm_hits, TrackerConfig().window, TrackerConfig().gate_m)
+DEFAULT_TRACKING = TrackerConfig()
+FIXED_GATE = dict(gate_radius_fraction=0.0, gate_range_fraction=0.0)
+CONFIRMATIONS = {  # name -> cross-sweep confirmation
+    "every cluster (1 of 1)": TrackerConfig(1, 1, **FIXED_GATE),
+    "3 of 4, fixed 1 m gate (before)": TrackerConfig(3, 4, 1.0, **FIXED_GATE),
+    "3 of 4, fixed 2 m gate": TrackerConfig(3, 4, 2.0, **FIXED_GATE),
+    "2 of 2, fixed 1 m gate": TrackerConfig(2, 2, 1.0, **FIXED_GATE),
+    "default": DEFAULT_TRACKING,
+    "default gate, 3 of 4": replace(DEFAULT_TRACKING, confirm_hits=3, window=4),
+    "default, gate 0.5 x radius": replace(DEFAULT_TRACKING, gate_radius_fraction=0.5),
+    "default, gate 1 x radius": replace(DEFAULT_TRACKING, gate_radius_fraction=1.0),
+    "default, no range term": replace(DEFAULT_TRACKING, gate_range_fraction=0.0),
+    "default gate, 2 of 3": replace(DEFAULT_TRACKING, confirm_hits=2, window=3),
+}
+FISH_METRES_PER_SWEEP = (0.2, 2.0)
+CONFIRM_WITHIN = 4      # issue 21: confirmed within 4 sweeps of the first sight
+SURVEY_WIDTH_M = 40.0   # the simulated mission's survey area
 TIMING = Timing()
-PLUME_SWEEPS, CLUTTER_SWEEPS = 6, 6
+PLUME_SWEEPS, CLUTTER_SWEEPS = 6, 12
 
 
 # -- scenarios -----------------------------------------------------------------------------------
@@ -150,10 +164,7 @@ def plume_scenario(rng) -> Scenario:
                         num_steps=num_steps, sweeps=PLUME_SWEEPS)
     # placed from where the vehicle is in the middle of the run, so that it moves and turns
     # about the plume rather than away from it
-    n, period = samples_and_period(range_m, SAMPLES)
-    sweep_s = len(sector_angles(start, stop, num_steps)) * (
-        TIMING.motor_s(0, num_steps) + TIMING.ping_s(period, n))
-    pose = scenario.pose_at(PLUME_SWEEPS / 2 * sweep_s)
+    pose = scenario.pose_at(PLUME_SWEEPS / 2 * sweep_secs(range_m, start, stop, num_steps))
     mount = Mount()
     bearing = math.radians(mount.bearing_deg(pose.heading, device))
     sx, sy = mount.sonar_position(pose.x, pose.y, pose.heading)
@@ -181,7 +192,7 @@ def clutter_scenario(rng, kind: str) -> Scenario:
         for _ in range(int(rng.integers(1, 3))):
             x, y = ahead(float(rng.uniform(5, range_m - 2)), float(rng.uniform(-0.7, 0.7)))
             swim = float(rng.uniform(0, 2 * math.pi))
-            v = float(rng.uniform(0.3, 1.5))
+            v = float(rng.uniform(*FISH_METRES_PER_SWEEP))  # per sweep: made m/s below
             radius = float(rng.uniform(1, 4))
             schools.append(FishSchool(x, y, depth=depth + float(rng.uniform(-2, 2)),
                                       radius=radius, thickness=float(rng.uniform(0.5, 3)),
@@ -214,10 +225,22 @@ def clutter_scenario(rng, kind: str) -> Scenario:
                       noise_line_level=float(rng.uniform(0.1, 0.22)))  # seen at 10 %, not 30 %
     start, stop = _sector(rng)
     turning = kind != "wall" and rng.random() < 0.33
-    return Scenario(kind, Scene(seed=int(rng.integers(1 << 31)), **values), pose, speed=speed,
-                    turn_rate=float(rng.uniform(2, 8) * rng.choice([-1, 1])) if turning else 0.0,
-                    range_m=range_m, gain=int(rng.choice([0, 1, 1, 2])), sector=(start, stop),
-                    num_steps=int(rng.choice([1, 1, 2, 3, 4])), sweeps=CLUTTER_SWEEPS)
+    scene_seed = int(rng.integers(1 << 31))   # drawn in the order of the earlier runs
+    turn_rate = float(rng.uniform(2, 8) * rng.choice([-1, 1])) if turning else 0.0
+    gain, num_steps = int(rng.choice([0, 1, 1, 2])), int(rng.choice([1, 1, 2, 3, 4]))
+    if kind == "fish":  # swimming so many metres between two sweeps
+        per_sweep = sweep_secs(range_m, start, stop, num_steps)
+        values["schools"] = [replace(school, vx=school.vx / per_sweep, vy=school.vy / per_sweep)
+                             for school in values["schools"]]
+    return Scenario(kind, Scene(seed=scene_seed, **values), pose, speed=speed,
+                    turn_rate=turn_rate, range_m=range_m, gain=gain, sector=(start, stop),
+                    num_steps=num_steps, sweeps=CLUTTER_SWEEPS)
+
+
+def sweep_secs(range_m: float, start: int, stop: int, num_steps: int) -> float:
+    """How long the device takes to scan the sector once (``auvplume.ping360.sim.Timing``)."""
+    n, period = samples_and_period(range_m, SAMPLES)
+    return len(sector_angles(start, stop, num_steps)) * (TIMING.motor_s(0, num_steps) + TIMING.ping_s(period, n))
 
 
 # -- running the detectors -----------------------------------------------------------------------
@@ -356,29 +379,63 @@ def score_plume_sweep(scenario: Scenario, outcome: SweepOutcome) -> Score:
     return Score(1, int(bool(near)), [min(near)] if near else [], false, [outcome.secs])
 
 
-def confirmations(scenario: Scenario, sweeps: list[SweepOutcome], n: int, m: int, gate: float):
-    """(false confirmed plumes, plume confirmed?, sweeps to confirm, refined error) for N of M."""
-    tracker = PlumeTracker(TrackerConfig(confirm_hits=n, window=m, gate_m=gate))
-    for outcome in sweeps:
+@dataclass
+class Confirmation:
+    """What one tracker made of one scenario's sweeps."""
+    false: int                  # confirmed plumes away from the truth
+    hit: bool                   # the plume confirmed
+    latency: int | None         # sweeps from the first sweep that found it to its confirmation
+    error: float | None         # refined centre error of the confirmed plume, m
+    found_sweeps: int           # sweeps with a cluster on the plume
+    waypoints_all: int          # survey waypoints from every cluster (the thesis' pSurveyPlanner) ...
+    false_waypoints_all: int    # ... of them farther than half a survey area from the plume
+    false_waypoints_confirmed: int  # the same, planning from the confirmed plumes
+    plume_waypoint_confirmed: bool  # a waypoint within half a survey area of the plume (confirmed)
+
+
+def on_plume(plume, x, y) -> bool:
+    return plume is not None and math.hypot(x - plume.x, y - plume.y) <= max(1.0, plume.radius)
+
+
+def confirmations(scenario: Scenario, sweeps: list[SweepOutcome], config: TrackerConfig) -> Confirmation:
+    """One tracker over the scenario's sweeps, judged against the truth (the scene's plume), and
+    the survey waypoints pSurveyPlanner would plan from every cluster or from the confirmed."""
+    tracker = PlumeTracker(config)
+    plume, first, found = scenario.plume, None, 0
+    for number, outcome in enumerate(sweeps, start=1):
         tracker.update(outcome.clusters)
-    plume = scenario.plume
+        if any(on_plume(plume, c.x_m, c.y_m) for c in outcome.clusters):
+            found += 1
+            first = first or number
     false, hit = 0, None
     for p in tracker.confirmed:
-        if plume is not None and math.hypot(p.x - plume.x, p.y - plume.y) <= max(1.0, plume.radius):
+        if on_plume(plume, p.x, p.y):
             if hit is None or p.sightings > hit.sightings:
                 hit = p
         elif plume is None or math.hypot(p.x - plume.x, p.y - plume.y) > plume.radius + 1.0:
             false += 1
+
+    def far(points):
+        return sum(plume is None or math.hypot(x - plume.x, y - plume.y) > SURVEY_WIDTH_M / 2 for x, y in points)
+
+    every = [Detection(c.x_m, c.y_m, c.radius_m) for o in sweeps for c in o.clusters]
+    planned_all = plan_survey(every, SURVEY_WIDTH_M, (0.0, 0.0)) if every else np.zeros((0, 2))
+    planned = plan_survey([Detection(p.x, p.y, p.radius) for p in tracker.confirmed], SURVEY_WIDTH_M,
+                          (0.0, 0.0)) if tracker.confirmed else np.zeros((0, 2))
+    waypoints = dict(waypoints_all=len(planned_all), false_waypoints_all=far(planned_all),
+                     false_waypoints_confirmed=far(planned),
+                     plume_waypoint_confirmed=len(planned) > far(planned))
     if hit is None:
-        return false, False, None, None
-    return false, True, hit.confirmed_scan, math.hypot(hit.x - plume.x, hit.y - plume.y)
+        return Confirmation(false, False, None, None, found, **waypoints)
+    return Confirmation(false, True, hit.confirmed_scan - first, math.hypot(hit.x - plume.x, hit.y - plume.y),
+                        found, **waypoints)
 
 
 def evaluate(scenario: Scenario, detector_configs: dict):
     """One scenario: every configuration's sweeps, and their confirmations at every N of M."""
     outcomes = run_scenario(scenario, detector_configs)
-    confirmed = {name: {(n, m, gate): confirmations(scenario, sweeps, n, m, gate)
-                        for n, m, gate in CONFIRMATIONS} for name, sweeps in outcomes.items()}
+    confirmed = {name: {label: confirmations(scenario, sweeps, config)
+                        for label, config in CONFIRMATIONS.items()} for name, sweeps in outcomes.items()}
     return outcomes, confirmed
 
 
@@ -388,6 +445,134 @@ def run_all(scenarios: list, detector_configs: dict, jobs: int) -> list:
         return [evaluate(s, detector_configs) for s in scenarios]
     with multiprocessing.get_context("fork").Pool(jobs) as pool:
         return pool.map(partial(evaluate, detector_configs=detector_configs), scenarios, chunksize=1)
+
+
+# -- nav jumps ------------------------------------------------------------------------------------
+
+JUMP_M = (20.0, 400.0)
+JUMP_STOPS, JUMP_SWEEPS_PER_STOP = 4, 3
+NAV_RATE_HZ = 10.0
+
+
+@dataclass
+class JumpScenario:
+    """A vehicle whose nav jumps (a reset, a teleport in the simulator) between and within
+    sweeps: ``offsets[k]`` is added to its pose from ``jump_times[k - 1]`` on; one plume in view
+    at every stop, whole (well inside the sector and the range, the vehicle slow enough not to
+    reach it), so that what is measured is where the jump puts it, not a partial view."""
+    base: Scenario
+    jump_times: list
+    offsets: list
+    plumes: list
+
+    def pose_at(self, t: float) -> Pose:
+        pose = self.base.pose_at(t)
+        k = sum(t >= j for j in self.jump_times)
+        dx, dy = self.offsets[k]
+        return Pose(pose.x + dx, pose.y + dy, pose.heading, pose.depth)
+
+
+def jump_scenario(rng) -> JumpScenario:
+    range_m = 20.0
+    start, stop = _sector(rng)
+    while (stop - start) % GRADS and (stop - start) % GRADS < 100:  # the plume well inside, whole
+        start, stop = _sector(rng)
+    num_steps = int(rng.choice([1, 1, 2]))
+    base = Scenario("jumps", None, Pose(0.0, 0.0, float(rng.uniform(0, 360)), 15.0),
+                    speed=float(rng.uniform(0, 0.6)), turn_rate=0.0, range_m=range_m, gain=1,
+                    sector=(start, stop), num_steps=num_steps, sweeps=JUMP_STOPS * JUMP_SWEEPS_PER_STOP)
+    sweep_s = sweep_secs(range_m, start, stop, num_steps)
+    # a jump every few sweeps, at any point of a sweep (between two sweeps or within one)
+    jump_times = [(k + 1) * JUMP_SWEEPS_PER_STOP * sweep_s + float(rng.uniform(-0.5, 0.5)) * sweep_s
+                  for k in range(JUMP_STOPS - 1)]
+    offsets = [(0.0, 0.0)]
+    for _ in jump_times:
+        distance, direction = float(rng.uniform(*JUMP_M)), float(rng.uniform(0, 2 * math.pi))
+        offsets.append((offsets[-1][0] + distance * math.sin(direction),
+                        offsets[-1][1] + distance * math.cos(direction)))
+    scenario = JumpScenario(base, jump_times, offsets, [])
+    width = (stop - start) % GRADS or GRADS
+    mount = Mount()
+    edges = [0.0] + jump_times + [JUMP_STOPS * JUMP_SWEEPS_PER_STOP * sweep_s]
+    for t0, t1 in zip(edges, edges[1:]):   # a plume in view from the middle of every stop
+        pose = scenario.pose_at((t0 + t1) / 2)
+        device = start + float(rng.uniform(0.4, 0.6)) * width
+        bearing = math.radians(mount.bearing_deg(pose.heading, device))
+        sx, sy = mount.sonar_position(pose.x, pose.y, pose.heading)
+        distance = float(rng.uniform(7, 12))
+        scenario.plumes.append(Plume(sx + distance * math.sin(bearing), sy + distance * math.cos(bearing),
+                                     radius=float(rng.uniform(0.7, 2.0)), density=float(rng.uniform(0.6, 0.9)),
+                                     top_depth=5.0))
+    base.scene = Scene(plumes=scenario.plumes, water_depth=40.0, seed=int(rng.integers(1 << 31)),
+                       **_scene_noise(rng))
+    return scenario
+
+
+def run_jumps(scenario: JumpScenario, jump_aware: bool = True) -> dict:
+    """Ping the scene and publish the nav at 10 Hz, each stamped with its own time, through the
+    sweep pipeline pPlumeDetector runs; every published cluster's distance to the nearest plume.
+    ``jump_aware=False``: the pipeline's nav interpolated across jumps as if they were motion."""
+    from auvplume.detection.navigation import NavHistory
+    from auvplume.detection.pipeline import SweepPipeline
+
+    base = scenario.base
+    pipeline = SweepPipeline(DetectorConfig(range_m=base.range_m), confirmation=DEFAULT_TRACKING)
+    if not jump_aware:
+        pipeline.nav = NavHistory(max_speed=math.inf)
+    pipeline.set_sector(*base.sector, base.num_steps)
+    pipeline.set_sonar("RANGE", base.range_m)
+    pipeline.set_sonar("TRANSMIT_ENABLE", 1)
+    n, period = samples_and_period(base.range_m, SAMPLES)
+    scan = SectorScan(*base.sector, base.num_steps)
+    t, head, next_nav = 0.0, base.sector[0], 0.0
+    distances, finished_sweeps = [], 0
+    end = JUMP_STOPS * JUMP_SWEEPS_PER_STOP * sweep_secs(base.range_m, *base.sector, base.num_steps)
+    while t < end:
+        angle = next(scan)
+        t += TIMING.motor_s(head, angle) + TIMING.ping_s(period, n)
+        head = angle
+        while next_nav <= t:
+            pose = scenario.pose_at(next_nav)
+            for field, value in (("x", pose.x), ("y", pose.y), ("heading", pose.heading)):
+                pipeline.add_nav(field, value, next_nav)
+            next_nav += 1.0 / NAV_RATE_HZ
+        pose = scenario.pose_at(t)
+        pipeline.add_ping(Ping(angle, base.scene.beam(pose, angle, n, period, gain=base.gain, time=t), period), t)
+        for finished in pipeline.poll():
+            finished_sweeps += 1
+            for c in finished.process().clusters:
+                distances.append(min(math.hypot(c.x_m - p.x, c.y_m - p.y) for p in scenario.plumes))
+    return dict(distances=distances, sweeps=finished_sweeps, cut=pipeline.cut_sweeps,
+                dropped=pipeline.dropped_sweeps)
+
+
+def nav_jumps(out, count: int, seed: int, jobs: int) -> list[str]:
+    """The nav-jump figures of issue 21; the done-when misses."""
+    rng = np.random.default_rng(seed + 1)
+    scenarios = [jump_scenario(rng) for _ in range(count)]
+    runs = [(s, aware) for s in scenarios for aware in (True, False)]
+    if jobs <= 1:
+        results = [run_jumps(s, aware) for s, aware in runs]
+    else:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            results = pool.starmap(run_jumps, runs, chunksize=1)
+    out(f"\n== nav jumps: {count} scenarios, {JUMP_STOPS - 1} jumps of {JUMP_M[0]:g}-{JUMP_M[1]:g} m each "
+        f"(between and within sweeps), nav at {NAV_RATE_HZ:g} Hz, through SweepPipeline ==")
+    misses = []
+    for aware in (True, False):
+        got = [r for (s, a), r in zip(runs, results) if a is aware]
+        d = np.array([x for r in got for x in r["distances"]])
+        within = int(np.sum(d <= 0.5))
+        label = "jumps handled (default)" if aware else "interpolated across jumps (no jump handling)"
+        out(f"  {label}: {len(d)} clusters published, {within} within 0.5 m of a plume "
+            f"({100 * within / max(1, len(d)):.1f} %), farthest {d.max() if len(d) else 0:.2f} m, "
+            f"median {np.median(d) if len(d) else 0:.2f} m; {sum(r['sweeps'] for r in got)} sweeps "
+            f"published; {sum(r['cut'] for r in got)} straddled a jump: "
+            f"{sum(r['cut'] - r['dropped'] for r in got)} processed without the few beams on the other side, "
+            f"{sum(r['dropped'] for r in got)} dropped")
+        if aware and within < len(d):
+            misses.append(f"nav jumps: {len(d) - within} of {len(d)} clusters farther than 0.5 m from a plume")
+    return misses
 
 
 # -- the real recordings -------------------------------------------------------------------------
@@ -467,6 +652,10 @@ def real_recordings(out) -> list[str]:
 
 # -- report --------------------------------------------------------------------------------------
 
+def pct(flags) -> str:
+    return f"{100 * np.mean(flags):.0f}%" if len(flags) else "-"
+
+
 def table(out, title, rows, names):
     out(f"\n{title}")
     head = f"{'':22s}" + "".join(f"| {n:^34s}" for n in names)
@@ -531,15 +720,24 @@ def main(argv=None) -> int:
                     groups.append("SEEP echo>=0.4" if echo >= 0.4 else "SEEP echo<0.4")
                 for g in groups:
                     plume_scores[g][name].add(s)
-            if counted >= 4:  # enough looks for every N of M below to be possible
-                for (n, m, gate), (false, hit, at, err) in confirmed[name].items():
-                    key = confirm[(name, n, m, gate)]
-                    key["plume false"].append(false)
-                    key["plume sweeps"].append(len(sweeps))
-                    key["hit"].append(hit)
-                    if hit:
-                        key["at"].append(at)
-                        key["err"].append(err)
+            moving = scenario.speed >= 0.3 or scenario.turn_rate != 0
+            for label, c in confirmed[name].items():
+                key = confirm[(name, label)]
+                key["plume false"].append(c.false)
+                key["plume sweeps"].append(len(sweeps))
+                key["false waypoints all"].append(c.false_waypoints_all)
+                key["false waypoints confirmed"].append(c.false_waypoints_confirmed)
+                # a true plume: the detector found it in enough sweeps for the default to confirm
+                if c.found_sweeps < DEFAULT_TRACKING.confirm_hits:
+                    continue
+                key["plume waypoint confirmed"].append(c.plume_waypoint_confirmed)
+                key["plume waypoint all"].append(c.waypoints_all > c.false_waypoints_all)
+                for group in ("all", "moving" if moving else "still"):
+                    key[f"{group} hit"].append(c.hit)
+                    key[f"{group} in time"].append(c.hit and c.latency <= CONFIRM_WITHIN)
+                    if c.hit:
+                        key[f"{group} latency"].append(c.latency)
+                        key[f"{group} err"].append(c.error)
 
     clutter_scores = defaultdict(lambda: defaultdict(Score))
     for (kind, scenario), (outcomes, confirmed) in zip(clutter_scenarios,
@@ -552,11 +750,14 @@ def main(argv=None) -> int:
                           f"gain {scenario.gain}", "gain<=1 <=30m" if mild else "gain 2 or 50m",
                           "still" if scenario.speed < 0.3 and not scenario.turn_rate else "moving"):
                     clutter_scores[g][name].add(s)
-            for (n, m, gate), (false, _, _, _) in confirmed[name].items():
-                key = confirm[(name, n, m, gate)]
-                key[f"clutter {kind}"].append(false)
-                key["clutter"].append(false)
+            for label, c in confirmed[name].items():
+                key = confirm[(name, label)]
+                key[f"clutter {kind}"].append(c.false)
+                key[f"clutter sweeps {kind}"].append(len(sweeps))
+                key["clutter"].append(c.false)
                 key["clutter sweeps"].append(len(sweeps))
+                key["false waypoints all"].append(c.false_waypoints_all)
+                key["false waypoints confirmed"].append(c.false_waypoints_confirmed)
     total_secs = time.perf_counter() - started
 
     cpu = time.process_time() + sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2])
@@ -584,27 +785,44 @@ def main(argv=None) -> int:
                 + ("gain 0", "gain 1", "gain 2", "gain<=1 <=30m", "gain 2 or 50m", "still", "moving")]
         table(out, "clutter scenes (no plume): false = clusters per sweep", rows, chunk)
 
-    out("\ncross-sweep confirmation (auvplume.detection.tracking), N of the last M sweeps:")
-    out(f"{'config':16s}{'N/M gate':>9s} {'plume confirmed':>16s} {'by sweep':>9s} {'refined err med/p90':>20s}"
-        f" {'false/sweep plume':>18s} {'false/sweep clutter':>20s}  per clutter kind")
+    out(f"\ncross-sweep confirmation (auvplume.detection.tracking) per configuration; plumes are the "
+        f"true plumes the detector found in at least N sweeps, moving = >= 0.3 m/s or turning; "
+        f"latency = sweeps from the first that found it to its confirmation; fish swim "
+        f"{FISH_METRES_PER_SWEEP[0]:g}-{FISH_METRES_PER_SWEEP[1]:g} m between sweeps")
+    out(f"{'config':18s}{'confirmation':33s} {'moving conf':>11s} {'<=4 sw':>7s} {'lat med/max':>11s} "
+        f"{'still conf':>10s} {'err med/p90':>11s} {'false/sw plume':>14s} {'clutter':>8s}  per clutter kind")
     for name in names:
-        for n, m, gate in CONFIRMATIONS:
-            key = confirm[(name, n, m, gate)]
-            if not key["hit"]:
+        for label in CONFIRMATIONS if name == names[0] else ("every cluster (1 of 1)", "default"):
+            key = confirm[(name, label)]
+            if not key["plume sweeps"]:
                 continue
-            err = key["err"]
-            kinds = " ".join(f"{k[:4]} {sum(key[f'clutter {k}']) / max(1, args.clutter * CLUTTER_SWEEPS):.3f}"
+            latency, err = key["moving latency"], key["all err"]
+            kinds = " ".join(f"{k[:4]} {sum(key[f'clutter {k}']) / max(1, sum(key[f'clutter sweeps {k}'])):.3f}"
                              for k in CLUTTER_KINDS)
-            out(f"{name:16s}{n:>3d}/{m:<1d} {gate:3.1f}m {100 * np.mean(key['hit']):15.0f}% "
-                f"{np.median(key['at']) if key['at'] else math.nan:9.1f} "
-                f"{(np.median(err) if err else math.nan):10.2f}/{(np.percentile(err, 90) if err else math.nan):<9.2f}"
-                f"{sum(key['plume false']) / max(1, sum(key['plume sweeps'])):18.3f} "
-                f"{sum(key['clutter']) / max(1, sum(key['clutter sweeps'])):20.3f}  {kinds}")
+            out(f"{name:18s}{label:33s} {pct(key['moving hit']):>11s} {pct(key['moving in time']):>7s} "
+                f"{(f'{np.median(latency):.0f}/{max(latency)}' if latency else '-'):>11s} "
+                f"{pct(key['still hit']):>10s} "
+                f"{(f'{np.median(err):.2f}/{np.percentile(err, 90):.2f}' if err else '-'):>11s} "
+                f"{sum(key['plume false']) / max(1, sum(key['plume sweeps'])):14.3f} "
+                f"{sum(key['clutter']) / max(1, sum(key['clutter sweeps'])):8.3f}  {kinds}")
 
+    out(f"\nsurvey planning (pSurveyPlanner, {SURVEY_WIDTH_M:g} m areas), block thesis: waypoints "
+        f"farther than {SURVEY_WIDTH_M / 2:g} m from any plume per scenario, and scenarios with a "
+        f"waypoint on their plume")
+    for label in ("every cluster (1 of 1)", "default"):
+        key = confirm[("block thesis", label)]
+        scenarios_all = len(key["false waypoints all"])
+        out(f"  plan_from = {'all' if label.startswith('every') else 'confirmed'}: "
+            f"{sum(key['false waypoints ' + ('all' if label.startswith('every') else 'confirmed')]) / max(1, scenarios_all):.3f} "
+            f"false waypoints per scenario ({scenarios_all} scenarios, clutter and plume); true plumes "
+            f"(found in >= {DEFAULT_TRACKING.confirm_hits} sweeps) with a waypoint on them: "
+            f"{pct(key['plume waypoint all'] if label.startswith('every') else key['plume waypoint confirmed'])}")
+
+    jump_misses = nav_jumps(out, max(2, args.scenarios // 6), args.seed, args.jobs)
     misses = real_recordings(out)
 
     # issue 13's done-when, thesis settings
-    out("\ndone-when (issue 13; thesis settings, block and dbscan):")
+    out("\ndone-when (issues 13 and 21; thesis settings, block and dbscan):")
     failed = []
     for name in ("block thesis", "dbscan thesis"):
         seep = plume_scores["SEEP <=30m <=1.5"][name]
@@ -613,22 +831,27 @@ def main(argv=None) -> int:
         p90 = float(np.percentile(seep.errors, 90)) if seep.errors else math.inf
         clutter = clutter_scores["all clutter"][name]
         false = clutter.false / max(1, clutter.sweeps)
-        key = confirm[(name, *DEFAULT_CONFIRMATION)]
-        confirmed = sum(key["clutter"]) / max(1, sum(key["clutter sweeps"]))
+        key = confirm[(name, "default")]
+        worst_kind, confirmed = max(((k, sum(key[f"clutter {k}"]) / max(1, sum(key[f"clutter sweeps {k}"])))
+                                     for k in CLUTTER_KINDS), key=lambda kv: kv[1])
+        in_time = float(np.mean(key["moving in time"])) if key["moving in time"] else 0.0
         checks = [(f"seep detection {100 * rate:.1f} % >= 95 %", rate >= 0.95),
                   (f"centre error median {med:.2f} m <= 0.5 m", med <= 0.5),
                   (f"centre error p90 {p90:.2f} m <= 1.5 m", p90 <= 1.5),
                   (f"clutter false clusters {false:.3f}/sweep <= 0.1", false <= 0.1),
-                  (f"confirmed false plumes ({DEFAULT_CONFIRMATION[0]} of {DEFAULT_CONFIRMATION[1]}, "
-                   f"gate {DEFAULT_CONFIRMATION[2]} m) "
-                   f"{confirmed:.4f}/sweep <= 0.01", confirmed <= 0.01)]
+                  (f"moving plumes confirmed within {CONFIRM_WITHIN} sweeps {100 * in_time:.1f} % >= 95 %",
+                   in_time >= 0.95),
+                  (f"confirmed false plumes {confirmed:.4f}/sweep <= 0.01 on every clutter kind "
+                   f"(worst: {worst_kind})", confirmed <= 0.01)]
         for text, ok in checks:
             out(f"  [{'ok' if ok else 'MISS'}] {name}: {text}")
             if not ok and "thesis" in name:
                 failed.append(f"{name}: {text}")
+    out(f"  [{'MISS' if jump_misses else 'ok'}] nav jumps of {JUMP_M[0]:g}-{JUMP_M[1]:g} m: every "
+        f"published cluster within 0.5 m of a plume" + (f" ({jump_misses[0]})" if jump_misses else ""))
     for text in misses:
         out(f"  [MISS] {text}")
-    return 1 if failed or misses else 0
+    return 1 if failed or misses or jump_misses else 0
 
 
 if __name__ == "__main__":

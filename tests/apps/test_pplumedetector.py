@@ -334,8 +334,8 @@ def test_simulated_plume_is_georeferenced_and_products_are_written(tmp_path):
     assert (root / "track_detections.png").stat().st_size > 1000
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("firmware, prefix", [("3.3.1", "SONAR"), ("3.1.1", "PING360")])
+@pytest.mark.slow
 def test_simulator_recordings_place_the_plume(tmp_path, repo_dir, firmware, prefix):
     """iPing360Device's recordings of the simulator (2301 and 2300 pings, sector 190-210 in
     steps of 2, 25 m): the default scene's plume is 20 m north of the vehicle at the origin."""
@@ -661,8 +661,8 @@ def active_detector(tmp_path_factory):
         yield client, app, iter(pings)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name,value", BAD_MAIL, ids=[f"{n}={v}" for n, v in BAD_MAIL])
+@pytest.mark.slow
 def test_unusable_mail_is_a_processing_error_naming_the_variable(active_detector, name, value):
     client, app, pings = active_detector
     mark = len(client.mail)
@@ -753,11 +753,14 @@ def test_a_restarted_detector_ignores_the_stale_ping_and_nav_the_db_hands_it(tmp
     plumes = [Plume(PLUME.x + dx, PLUME.y + dy, PLUME.radius, PLUME.density) for dx, dy in JUMP_STOPS[:2]]
     scene = Scene(plumes=plumes, seed=12)
     with MoosDB() as db, Watcher(db.port, subscribe=OUTPUTS) as client:
+        launched = client.moos_time()
         with start(tmp_path, db, save_images="false") as first:
             client.wait_for("PLUME_DETECTOR_STATE_STRING", timeout=STARTUP)
             configure(client, 150, 250, SIM_SAMPLES, SIM_RANGE)
             client.wait_for("PLUME_DETECTOR_STATE_STRING", lambda m: text(m) == "ACTIVE", timeout=30)
-            before = jump_pings(scene, JUMP_STOPS[:1], [], 201, client.moos_time())
+            while client.moos_time() < launched + 2.5:   # stamps after the first start, all past
+                time.sleep(0.1)
+            before = jump_pings(scene, JUMP_STOPS[:1], [], 201, client.moos_time() - 2.05)
             for t, pose, frame in before:
                 publish_at(client, t, pose, frame)
             wait_for_scans(client, 2)

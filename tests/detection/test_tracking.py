@@ -97,14 +97,14 @@ def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
     ({"window": 2.5}, "window"),
 ])
 def test_bad_configuration_names_the_field(kwargs, word):
-    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (3, 4)  # benchmarks/detection.py
+    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (2, 2)  # benchmarks/detection.py
     with pytest.raises(ValueError, match=word):
         TrackerConfig(**kwargs)
 
 
 @pytest.mark.parametrize("sightings", [DEMO_SEEP, DEMO_SEEP_SLIVER])
 def test_the_gate_grows_with_the_radius_and_range_so_the_passing_seep_is_confirmed_in_three_sweeps(sightings):
-    fixed, default = PlumeTracker(TrackerConfig(**FIXED_GATE)), PlumeTracker()
+    fixed, default = PlumeTracker(TrackerConfig(3, 4, **FIXED_GATE)), PlumeTracker(TrackerConfig(3, 4))
     for sighting in sightings:
         fixed.update([sighting])
         confirmed = default.update([sighting])
@@ -122,7 +122,7 @@ def test_a_return_that_travels_with_the_sonar_is_not_confirmed_and_stays_when_th
     def ring(sonar_x):   # the surface ring 16 m ahead of a sonar heading east
         return Cluster(x_m=sonar_x + 16.0, y_m=0.0, radius_m=4.0, lat=None, lon=None, row=0.0, col=0.0,
                        radius_px=1.0, sonar_range_m=16.0, sonar_x_m=sonar_x, sonar_y_m=0.0)
-    moving, still = PlumeTracker(), PlumeTracker()
+    moving, still = PlumeTracker(TrackerConfig(3, 4)), PlumeTracker(TrackerConfig(3, 4))
     for scan in range(6):
         moving.update([ring(0.8 * scan)])
         still.update([ring(0.0)])

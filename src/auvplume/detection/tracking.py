@@ -54,7 +54,8 @@ class TrackerConfig:
     """How sightings become confirmed plumes.
 
     The defaults are ``benchmarks/detection.py``'s and the simulated mission's (see the
-    pPlumeDetector README, "Tuning"): 3 of 4 sweeps, a gate of 1 m + 0.75 x radius + 3.5 % of
+    pPlumeDetector README, "Tuning"): 2 of 2 sweeps (two in a row: at 5 s a sweep the simulated
+    mission's vehicle passes the seep in two or three), a gate of 1 m + 0.75 x radius + 3.5 % of
     the range.
 
     Attributes
@@ -74,9 +75,9 @@ class TrackerConfig:
         Tracks kept at most; the least recently seen go first.
     """
 
-    confirm_hits: int = tunable(3, "Cross-sweep confirmation: a plume is confirmed once seen in "
+    confirm_hits: int = tunable(2, "Cross-sweep confirmation: a plume is confirmed once seen in "
                                 "confirm_hits of the last confirm_window sweeps", lo=1, hi=100)
-    window: int = tunable(4, "Sweeps the confirmation looks back over", lo=1, hi=100)
+    window: int = tunable(2, "Sweeps the confirmation looks back over", lo=1, hi=100)
     gate_m: float = tunable(
         1.0, "A cluster joins a plume seen before when within this distance of its refined centre, m, "
         "plus {gate_radius_fraction:g} x the radius it was seen with (the cluster's or the plume's widest "

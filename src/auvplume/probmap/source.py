@@ -9,7 +9,9 @@ Model (documented for users in apps/pProbMapper/README.md):
   distance over which successive readings are correlated by the sensor's response and the
   plume's patchiness). Each bin is one observation whatever the number of readings in it, so
   a place crossed five times weighs as much as one crossed once, and the same field sampled
-  twice as densely gives the same answer.
+  twice as densely gives the same answer. Given the readings' times, each is first placed where
+  the vehicle was ``sensor_lag_s`` earlier (``auvplume.probmap.track.undo_lag``: the mean delay
+  of the fluorometer's first-order response).
 * **Nuisance parameters.** ``b`` and ``A`` are profiled (least squares, ``A >= 0``, weighted by
   the variances below) at every candidate source. The current direction is marginalised over
   ``directions`` directions when no current is given (the plume's own asymmetry tells where the
@@ -29,13 +31,25 @@ Model (documented for users in apps/pProbMapper/README.md):
   target loses to the PAH's own only beyond ``VUONG_Z`` standard errors of the per-observation
   log likelihood differences (Vuong's test for misspecified models).
 * **Posterior** ``p(s | readings, sonar) ~ prior(s) * likelihood(s)``; the estimate is its mode
-  (sub-cell, from the fit), the uncertainty the radius of the circle around it that holds
-  ``confidence`` (90 %) of the posterior mass with the shape held, combined in quadrature with
-  the spread the shape's and current's uncertainty adds (law of total variance, Laplace).
+  (sub-cell, from the fit), with two rules for real plumes (puffs, bursts, meanders: the
+  brightest readings lie downstream, never upstream, of the seep). An acoustic target is the
+  source when the chosen fit is held at it, or the PAH's source lies downstream of it with
+  raised readings near it: the waypoint is the target, which the PAH confirms and does not move
+  (``_acoustic_source``); a target with much PAH well upstream of it is not. Otherwise the
+  fit's source is moved up the current to the upstream edge of the raised readings its plume
+  does not explain (``_upstream_edge``, at most ``EDGE_MAX_MOVE_M``).
+* **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target,
+  ``sqrt(-2 ln(1 - confidence))`` times its standard deviation; from the PAH, the radius of the
+  circle around the fit that holds ``confidence`` (90 %) of the posterior mass with the shape
+  held, combined in quadrature with the spread the shape's and current's uncertainty adds (law
+  of total variance, Laplace) and the move to the edge. Each is scaled by ``RADIUS_SCALE``,
+  calibrated over ``benchmarks/localisation.py`` (seed 0, checked on seed 1): the model's
+  radius is honest only where the field is the model's.
 * **Is there a source at all?** ``P = logistic(logit(prior) + log B)``, ``prior`` the
   ``prior_probability`` of a seep in the area, or ``target_probability`` when the sonar saw a
   target (the detector reports bubble columns; few are fish or seabed), ``B`` the
-  Laplace approximation of the Bayes factor of a plume against a flat field (the source,
+  Laplace approximation of the Bayes factor of a plume against a field without one (flat, or a
+  background plane at the BIC's price of its gradient: a trend is not a seep; the source,
   current, shape and strength integrated over their priors, the sonar prior among them; the
   patchiness by BIC). A sonar target without PAH never gives a sample: its odds are a few
   hundred and its prior four to one, the Occam factor of a plume fitted to noise far more
@@ -288,7 +302,7 @@ class SourceMap:
 class SourceEstimate:
     x: float
     y: float
-    radius_m: float  # around (x, y), holding ``confidence`` of the posterior
+    radius_m: float  # around (x, y), holding ``confidence`` of the seep's positions (calibrated per regime)
     probability: float  # P(a source in the surveyed area) from the PAH
     detected: bool  # probability >= min_probability: worth a sample
     fit: PlumeFit

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import gzip
 import io
 import math
 import subprocess
@@ -202,6 +203,12 @@ def test_a_real_log_with_real_pings_streams_to_the_nav_of_the_whole_log(shared_f
             else:
                 assert np.allclose(npz[column], whole, rtol=1e-12, atol=1e-9, equal_nan=True), column
             assert np.isfinite(npz[column]).sum() >= len(pings) - 2, column
+        packed = tmp_path / "dive.alog.gz"                 # CompressAlogs: the same, streamed
+        packed.write_bytes(gzip.compress(alog.read_bytes()))
+        assert export(packed, "--npz", tmp_path / "z.npz", "--no-progress").returncode == 0
+        with np.load(tmp_path / "z.npz") as again:
+            assert all(np.array_equal(again[name], npz[name], equal_nan=npz[name].dtype.kind == "f")
+                       for name in npz.files)
 
 
 def test_a_ping_waits_for_the_next_fix_in_a_bounded_window():

@@ -136,6 +136,20 @@ class PlumeTrack:
     sonar: list = field(default_factory=list)   # (x, y) of the sonar at each sighting (0, 0: unknown)
     confirmed: bool = False
     confirmed_scan: int | None = None
+    # running sums of x, y, radius, x^2, y^2 and the largest radius: a seep watched for an hour
+    # has thousands of sightings, and every sweep asks for its centre
+    _sums: list = field(default_factory=lambda: [0.0] * 5, repr=False)
+    _widest: float = field(default=0.0, repr=False)
+
+    def add(self, scan: int, point: tuple, sonar: tuple) -> None:
+        """One more sighting: (x, y, radius) and where the sonar was."""
+        self.scans.append(scan)
+        self.points.append(point)
+        self.sonar.append(sonar)
+        x, y, radius = point[:3]
+        for i, value in enumerate((x, y, radius, x * x, y * y)):
+            self._sums[i] += value
+        self._widest = max(self._widest, radius)
 
     @property
     def sightings(self) -> int:
@@ -143,20 +157,20 @@ class PlumeTrack:
 
     @property
     def x(self) -> float:
-        return float(np.mean([p[0] for p in self.points]))
+        return self._sums[0] / len(self.points)
 
     @property
     def y(self) -> float:
-        return float(np.mean([p[1] for p in self.points]))
+        return self._sums[1] / len(self.points)
 
     @property
     def radius(self) -> float:
-        return float(np.mean([p[2] for p in self.points]))
+        return self._sums[2] / len(self.points)
 
     @property
     def widest(self) -> float:
         """The largest radius it was seen with: how far apart the parts of it a sweep sees can be."""
-        return max(p[2] for p in self.points)
+        return self._widest
 
     def drift(self) -> float:
         """How far a straight line fitted to the sightings against the sweeps moved from the
@@ -170,11 +184,13 @@ class PlumeTrack:
     def uncertainty(self, min_sigma_m: float) -> float:
         """1-sigma radial uncertainty of the mean centre, metres: sqrt((sx^2 + sy^2) / n), each
         sighting's scatter at least ``min_sigma_m`` per axis."""
-        xy = np.asarray(self.points, float)[:, :2]
-        n = len(xy)
-        variance = xy.var(axis=0, ddof=1) if n > 1 else np.zeros(2)
-        variance = np.maximum(variance, min_sigma_m ** 2)
-        return float(math.sqrt(variance.sum() / n))
+        n = len(self.points)
+        floor = min_sigma_m ** 2
+        if n < 2:
+            return math.sqrt(2 * floor / n)
+        sx, sy, _, sxx, syy = self._sums
+        variances = ((sxx - sx * sx / n) / (n - 1), (syy - sy * sy / n) / (n - 1))
+        return math.sqrt(sum(max(v, floor) for v in variances) / n)
 
 
 @dataclass(frozen=True)
@@ -224,12 +240,10 @@ class PlumeTracker:
             else:
                 fresh[group].append(point)
         for index, found in members.items():
-            track = self.tracks[index]
-            track.scans.append(self.scan)
-            track.points.append(_mean(found))
-            track.sonar.append(_sonar(found))
+            self.tracks[index].add(self.scan, _mean(found), _sonar(found))
         for group in fresh:
-            track = PlumeTrack(self._next_id, [self.scan], [_mean(group)], [_sonar(group)])
+            track = PlumeTrack(self._next_id)
+            track.add(self.scan, _mean(group), _sonar(group))
             self._next_id += 1
             self.tracks.append(track)
         oldest = self.scan - config.window + 1

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from auvplume.moos import codec
-from auvplume.moos.alog import ALogWriter, read_alog
+from auvplume.moos.alog import ALogWriter, UnreadableLog, read_alog
 from auvplume.moos.codec import Message, ProtocolError
 from auvplume.ping360.log import LogFormatError, LogWriter, format_timestamp, read_log
 from auvplume.ping360.messages import (AUTO_DEVICE_DATA, DEVICE_DATA, FrameParser, MalformedPing, Ping,
@@ -264,7 +264,11 @@ def test_fuzz_alog_lines_and_placeholders_read_without_raising(tmp_path_factory,
         text = data.draw(mutated(gzip.compress(text)))
     path.write_bytes(text)
     with memory_bound(8 * MB):
-        log = read_alog(path, report=False)
+        try:
+            log = read_alog(path, report=False)
+        except UnreadableLog as error:   # nothing decompresses: one error naming the file
+            assert compressed and str(path) in str(error)
+            return
     for entry in log.entries:
         if isinstance(entry.value, bytes):
             assert entry.value in blog and entry.value != b"outside"

@@ -443,6 +443,7 @@ def run_all(scenarios: list, detector_configs: dict, jobs: int) -> list:
     """:func:`evaluate` for every scenario, in order, on ``jobs`` processes (1: in this one)."""
     if jobs <= 1:
         return [evaluate(s, detector_configs) for s in scenarios]
+    sys.stdout.flush()
     with multiprocessing.get_context("fork").Pool(jobs) as pool:
         return pool.map(partial(evaluate, detector_configs=detector_configs), scenarios, chunksize=1)
 
@@ -554,6 +555,7 @@ def nav_jumps(out, count: int, seed: int, jobs: int) -> list[str]:
     if jobs <= 1:
         results = [run_jumps(s, aware) for s, aware in runs]
     else:
+        sys.stdout.flush()  # a forked worker must not inherit, and write again, what is buffered
         with multiprocessing.get_context("fork").Pool(jobs) as pool:
             results = pool.starmap(run_jumps, runs, chunksize=1)
     out(f"\n== nav jumps: {count} scenarios, {JUMP_STOPS - 1} jumps of {JUMP_M[0]:g}-{JUMP_M[1]:g} m each "

@@ -6,7 +6,11 @@ chosen phase: ``kill -9`` of each app in turn (without and with ``Restart = true
 line), the MOOSDB killed and restarted, the sonar's UDP link cut and restored (a proxy between
 iPing360Device and uSimPing360), the fluorometer silent (its simulator stopped) or sending NaN,
 a nav fix 20 or 200 m off, pLogger's disk full (its log folder on a small tmpfs, filled at the
-fault; needs root) and the wall clock stepped (not done: see ``CLOCK_STEP``).
+fault; needs root) and the wall clock stepped 30 s of MOOS time forward and back. The machine's
+clock is shared with other people's processes, so it is never touched: every process of the
+mission runs under libfaketime (``LD_PRELOAD``; Debian's ``libfaketime``, the case is skipped
+without it) reading one offset file, which the step rewrites; monotonic clocks are left alone,
+as an NTP step leaves them.
 
 For each case it prints how the mission ended, judged from what an independent client (not
 the mission's logger) saw:
@@ -60,9 +64,7 @@ WATCHED = ("MODE", "MISSION", "RETURN_REQ", "RETURN_REASON", "SAMPLE_COMPLETE", 
 # what the lost-line count compares with the logs: frequent variables from several writers
 CHECKED = ("NAV_X", "NAV_Y", "NAV_DEPTH", "UVILUX_PAH_FLUORESCENCE", "SONAR_TRANSMIT_ANGLE_GRADS",
            "PLUME_DETECTOR_NUM_SCANS", "MODE", "PROC_WATCH_SUMMARY")
-CLOCK_STEP = ("stepping CLOCK_REALTIME here would step it for the seven other engineers' processes "
-              "and tests on this shared machine (time namespaces virtualise only the monotonic and "
-              "boot clocks), and libfaketime is not installed: not run")
+FAKETIME = Path("/usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1")
 TMPFS_SIZE = "64m"
 VEHICLE_GONE = 30.0        # wall s without a nav fix after the fault: the flight is over
 
@@ -75,7 +77,7 @@ class Case:
     app: str = ""
     restart: bool = False
     delay: float = 3.0                  # wall s after the phase begins
-    amount: float = 0.0                 # nav jump, m; sonar cut, wall s
+    amount: float = 0.0                 # nav jump, m; sonar cut, wall s; clock step, MOOS s
 
 
 def all_cases() -> list[Case]:
@@ -88,7 +90,8 @@ def all_cases() -> list[Case]:
               Case("nav-jump-20m", "SURVEY", "nav-jump", amount=20.0),
               Case("nav-jump-200m", "SURVEY", "nav-jump", amount=200.0),
               Case("disk-full-pLogger", "SURVEY", "disk-full", "pLogger"),
-              Case("wall-clock-stepped", "SURVEY", "clock")]
+              Case("wall-clock-forward-30s", "SURVEY", "clock", amount=30.0),
+              Case("wall-clock-back-30s", "SURVEY", "clock", amount=-30.0)]
     return cases
 
 
@@ -225,30 +228,22 @@ def child_pid(launch_log: Path, app: str) -> int | None:
 
 def fill_disk(folder: Path) -> None:
     """Write a filler file until the file system holding ``folder`` is full."""
-    with open(folder / "filler", "wb") as f:
-        block = b"\0" * (1 << 20)
-        try:
-            while True:
-                f.write(block)
-                f.flush()
-        except OSError:
-            pass
-        try:
-            while True:
-                f.write(b"\0" * 4096)
-                f.flush()
-        except OSError:
-            pass
+    fd = os.open(folder / "filler", os.O_WRONLY | os.O_CREAT)
+    try:
+        for size in (1 << 20, 4096, 1):
+            try:
+                while os.write(fd, b"\0" * size):
+                    pass
+            except OSError:
+                continue
+    finally:
+        os.close(fd)
 
 
 # -- one flight -----------------------------------------------------------------------------
 
 def fly(case: Case, root: Path, warp: float, search_points: str, timeout: float, quiet: bool) -> Result:
     result = Result(case)
-    if case.kind == "clock":
-        result.outcome, result.safe = "skipped", True
-        result.warnings = [CLOCK_STEP]
-        return result
     out = root / case.name
     moos_port, sim_port = free_port(), free_port()
     defines = {"MOOS_PORT": str(moos_port), "PING_PORT": str(sim_port), "WARP": f"{warp:g}",
@@ -272,11 +267,16 @@ def fly(case: Case, root: Path, warp: float, search_points: str, timeout: float,
     mission.write_text(text)
     polygon = parse_point_list(defines["OPREGION"])
     launch_log = out / "launch.log"
+    env = dict(os.environ)
+    if case.kind == "clock":  # the mission's own wall clock: an offset file every process reads
+        (out / "faketime").write_text("+0\n")
+        env.update(LD_PRELOAD=str(FAKETIME), FAKETIME_TIMESTAMP_FILE=str(out / "faketime"),
+                   FAKETIME_CACHE_DURATION="1", FAKETIME_DONT_FAKE_MONOTONIC="1")
     started = time.monotonic()
     with open(launch_log, "wb") as log:
         launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission), "--exit-with-parent"],
                                   cwd=out, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  start_new_session=True)
+                                  start_new_session=True, env=env)
     monitor = Monitor(moos_port, warp)
     stopped: list[int] = []
     fault_wall = fault_moos = None
@@ -345,6 +345,8 @@ def inject(case: Case, out: Path, launch_log: Path, monitor: Monitor, link, stop
         monitor.notify("NAV_Y", nav["NAV_Y"], stamp)
     elif case.kind == "disk-full":
         fill_disk(out / "tmpfs")
+    elif case.kind == "clock":
+        (out / "faketime").write_text(f"{case.amount / monitor.warp:+g}\n")   # wall s: MOOS s / warp
     return None
 
 
@@ -465,24 +467,37 @@ def main(argv=None) -> int:
                    help="the search waypoints (the demo's by default)")
     p.add_argument("--timeout", type=float, default=400.0, help="wall s per flight before it counts as 'other'")
     p.add_argument("--out", type=Path, default=Path(tempfile.gettempdir()) / "auvplume_faults")
+    p.add_argument("--budget", type=float, default=math.inf,
+                   help="wall s after which no further case is started (they are listed as not run)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.cases:
         unknown = set(args.cases) - {c.name for c in cases}
         if unknown:
             p.error(f"unknown cases: {', '.join(sorted(unknown))}")
-        cases = [c for c in cases if c.name in args.cases]
+        by_name = {c.name: c for c in cases}
+        cases = [by_name[name] for name in dict.fromkeys(args.cases)]      # in the order given
     if os.nice(0) < 5:
         os.nice(5 - os.nice(0))      # the CPU is shared: never above nice 5
     results = []
+    begun = time.monotonic()
     for case in cases:
         if case.kind == "disk-full" and os.geteuid() != 0:
             results.append(Result(case, outcome="skipped (needs root for the tmpfs)", safe=True))
             continue
+        if case.kind == "clock" and not FAKETIME.exists():
+            results.append(Result(case, outcome=f"skipped (no {FAKETIME})", safe=True))
+            continue
+        if time.monotonic() - begun > args.budget:
+            results.append(Result(case, outcome="not run (over --budget)"))
+            continue
         say(args.quiet, f"{case.name} ...")
-        result = fly(case, args.out, args.warp, args.search_points, args.timeout, args.quiet)
+        try:
+            result = fly(case, args.out, args.warp, args.search_points, args.timeout, args.quiet)
+        except Exception as error:  # a harness failure is that case's result, not the run's end
+            result = Result(case, outcome=f"other (harness error: {type(error).__name__}: {error})")
         results.append(result)
-        say(args.quiet, f"  -> {result.outcome} in {result.wall:.0f} s of wall time")
+        say(args.quiet, table([result]).splitlines()[-1])
     print(table(results))
     unsafe = [r.case.name for r in results if not r.safe]
     print(f"\n{len(results) - len(unsafe)} of {len(results)} cases ended safely"

@@ -81,7 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
                    default=(tracking.confirm_hits, tracking.window),
                    help="a plume is confirmed once seen in N of the last M sweeps (default: %(default)s)")
     c.add_argument("--gate", type=float, metavar="M", default=tracking.gate_m,
-                   help="a cluster joins a plume seen before within this distance, m (default: %(default)s)")
+                   help="a cluster joins a plume seen before within this distance, m, plus "
+                        f"{tracking.gate_radius_fraction:g} x its radius and {tracking.gate_range_fraction:g} x "
+                        "its range (default: %(default)s)")
     v = p.add_argument_group("vehicle")
     v.add_argument("--nav", nargs=3, type=float, metavar=("X", "Y", "HEADING"),
                    default=(0.0, 0.0, 0.0), help="for a .bin log: fixed vehicle position (local m) and "

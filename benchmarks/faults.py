@@ -365,10 +365,13 @@ def judge(result: Result, monitor: Monitor, out: Path, mount: Path | None, fault
     reasons = [m.text for _, m in monitor.values("RETURN_REASON")]
     return_req = monitor.first("RETURN_REQ", lambda m: m.text == "true")
     breach = monitor.values("OPREGION_BREACH")
+    halted = monitor.first("IVPHELM_ALLSTOP", lambda m: m.text == "BehaviorError")
     if fault_wall is None:
         result.outcome = "other (the phase was never reached)"
     elif breach:
         result.outcome = f"other (OpRegion breach: {breach[0][1].text})"
+    elif halted:
+        result.outcome = "other (the helm halted: BehaviorError)"
     elif done is None:
         result.outcome = "other (no MISSION = complete in time)"
     elif sampled is not None and not reasons:

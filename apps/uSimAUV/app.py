@@ -76,6 +76,7 @@ class USimAUV(MOOSApp):
         self.deployed = False
         for message in self.helm.warnings:
             self.report_config_warning(message)
+        self.publish_nav(self.vehicle.nav)  # the helm knows the vehicle's nav before it first drives
 
     def mail_table(self):
         # MOOS_MANUAL_OVERRIDE too, as pHelmIvP: a shoreside lifts it (missions/fleet)

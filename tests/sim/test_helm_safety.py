@@ -180,3 +180,23 @@ def test_a_planner_gone_longer_than_the_grace_sends_the_mission_home():
     reasons = [(t, v) for t, n, v in log if n == "RETURN_REASON"]
     # 39.5 s counted in the first absence (its first iteration starts the clock), 20.5 in the second
     assert reasons == [(220.5, "planner_lost")] and helm.vars["MISSION"] == "complete"
+
+
+def test_a_halted_helm_runs_no_behaviour_after_the_op_region(tmp_path):
+    """HelmEngine stops at a behaviour that is not OK: the flags of the ones after it never post."""
+    helm = helm_for(REGION + """
+Behavior = BHV_Timer
+{
+  name = later
+  condition = MODE == ACTIVE
+  duration = 2
+  endflag = LATER = done
+}
+""", tmp_path)
+    posts = [p for step, _ in run(helm, [Nav(0, 0)] + [Nav(50, 0)] * 12) for p in step]  # 3 s
+    assert ("BREACH", "poly") in posts and ("LATER", "done") not in posts    # breached at 1.25 s
+    helm = helm_for(REGION.replace("Behavior = BHV_OpRegion", "Behavior = BHV_Timer\n{\n  name = later\n"
+                                   "  condition = MODE == ACTIVE\n  duration = 2\n  endflag = LATER = done\n}\n"
+                                   "Behavior = BHV_OpRegion"), tmp_path)
+    posts = [p for step, _ in run(helm, [Nav(0, 0)] + [Nav(50, 0)] * 12) for p in step]
+    assert ("LATER", "done") in posts                                          # the ones before it run

@@ -120,6 +120,7 @@ class _Region:
     secs_out: float = 0.0
     entry_made: bool = False
     posted: set = field(default_factory=set)
+    failed: bool = False             # a breach: the behaviour is not OK for good
 
 
 def polygon_contains(points: list[tuple[float, float]], x: float, y: float) -> tuple[bool, float]:
@@ -204,6 +205,8 @@ class Helm:
                     pwt = state.number("pwt", 100)
                     if variable not in decisions or pwt > decisions[variable][0]:
                         decisions[variable] = (pwt, value, state.behavior.name)
+            if state.region is not None and state.region.failed:
+                break  # HelmEngine stops at a behaviour that is not OK: the ones after it never run
         self.desired_depth = decisions["depth"][1] if "depth" in decisions else None
         if self.halted is not None:  # HelmEngine: a behaviour not OK halts the helm
             self.desired_depth = None
@@ -402,6 +405,7 @@ class Helm:
             state.region.posted.add(kind)
             self._flags(state, (f"breached_{kind}_flag",), nav)
         error = f"{OPREGION_DESCRIPTOR}: {message}"
+        state.region.failed = True
         if self.halted is None:
             self.halted = error
         self._emit("BHV_ERROR", error)

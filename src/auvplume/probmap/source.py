@@ -98,10 +98,10 @@ CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target
 CONFIRM_NEAR_M = 12.0  # if EDGE_RANK raised observations lie this close to it, downstream
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
-PATCHY = 0.5  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
-PATCHY_INFLATION = 3.0  # the plume is not the model's: the "pah-patchy" regime
+PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
+PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
-RADIUS_SCALE = {"target": 0.68, "pah": 5.7, "pah-patchy": 7.4}  # seed 0: 83, 20 and 8 waypoints
+RADIUS_SCALE = {"target": 0.68, "pah": 1.8, "pah-patchy": 6.85}  # seed 0: 83, 12 and 17 waypoints
 
 
 @dataclass(frozen=True)

@@ -106,6 +106,9 @@ class Cluster:
         Distance of the centre from the sonar.
     device_angle : int
         The scanned beam nearest the centre, whose navigation placed it.
+    sonar_x_m, sonar_y_m : float
+        Where the sonar was at that beam, local metres: the cross-sweep confirmation tells a
+        return that moves with the vehicle (a surface or seabed ring) from one that stays.
     """
 
     x_m: float
@@ -118,6 +121,8 @@ class Cluster:
     radius_px: float
     sonar_range_m: float = math.nan
     device_angle: int = -1
+    sonar_x_m: float = math.nan
+    sonar_y_m: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -499,6 +504,7 @@ class Detector:
         nav = sweep.nav_at(beam)
         east, north = body_to_local(forward + config.instrument_offset_x_m,
                                     starboard + config.instrument_offset_y_m, nav)
+        sonar_east, sonar_north = body_to_local(config.instrument_offset_x_m, config.instrument_offset_y_m, nav)
         lat = lon = None
         if self._local_grid is not None:
             lat, lon = (float(v) for v in self._local_grid.to_latlon(east, north))
@@ -507,4 +513,5 @@ class Detector:
             x_m=float(east), y_m=float(north), radius_m=float(radius_px * k), lat=lat, lon=lon,
             row=float(row), col=float(col), radius_px=float(radius_px),
             sonar_range_m=float(math.hypot(forward, starboard)), device_angle=beam,
+            sonar_x_m=float(sonar_east), sonar_y_m=float(sonar_north),
         )

@@ -108,3 +108,54 @@ def test_launch_makes_the_real_ploggers_folder(tmp_path):
         launch.wait(20)
     assert list(logs.rglob("logtest*/*.alog")), "the real pLogger did not log into its PATH"
     assert not list(tmp_path.glob("logtest*"))  # nothing fell back into the current directory
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("folder, moos, bhv", [("scott_inlet", "scott_inlet.moos", "scott_inlet.bhv"),
+                                                ("sim", "plume_sim.moos", "plume_sim.bhv")])
+def test_the_real_helm_loads_the_mission_with_its_op_region_running(tmp_path, folder, moos, bhv):
+    """pHelmIvP 24.8 on each mission's expanded .bhv, driving with the vehicle inside its region:
+    no BHV_ERROR, and op_region and the watchdogs among the running behaviours."""
+    from auvplume.moos.mission import preprocess
+    from auvplume.testing import Watcher, wait_for_port
+
+    env = moos_ivp_env("pHelmIvP", "MOOSDB")
+    port = free_port()
+    missions = Path(__file__).resolve().parents[2] / "missions" / folder
+    behaviours = tmp_path / f"targ_{bhv}"
+    behaviours.write_text(preprocess(missions / bhv, {}))
+    mission = tmp_path / "helm.moos"
+    mission.write_text(f"ServerHost = localhost\nServerPort = {port}\nCommunity = helmtest\nMOOSTimeWarp = 1\n"
+                       "LatOrigin = 71.376\nLongOrigin = -70.077\n\n"
+                       "ProcessConfig = pHelmIvP\n{\n  AppTick = 4\n  CommsTick = 4\n"
+                       f"  behaviors = {behaviours}\n  domain = course:0:359:360\n  domain = speed:0:2:21\n"
+                       "  domain = depth:0:100:101\n  park_on_allstop = false\n}\n")
+    db = subprocess.Popen([moos_ivp_program("MOOSDB"), str(mission)], env=env, cwd=tmp_path,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    helm = None
+    try:
+        wait_for_port(port, timeout=20)
+        helm = subprocess.Popen([moos_ivp_program("pHelmIvP"), str(mission), "pHelmIvP"], env=env, cwd=tmp_path,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        with Watcher(port, ["BHV_ERROR", "IVPHELM_BHV_RUNNING", "IVPHELM_STATE", "MODE", "OPREG_TIME_REMAINING"],
+                     name="uPokeHelm") as watcher:
+            watcher.wait_for("IVPHELM_STATE", timeout=30)
+            deadline = time.monotonic() + 40
+            running = ""
+            while time.monotonic() < deadline and "op_region" not in running:
+                for name, value in (("NAV_X", 0.0), ("NAV_Y", -20.0), ("NAV_HEADING", 0.0), ("NAV_SPEED", 0.0),
+                                    ("NAV_DEPTH", 0.0), ("NAV_ALTITUDE", 60.0), ("DEPLOY", "true"),
+                                    ("MOOS_MANUAL_OVERRIDE", "false")):
+                    watcher.notify(name, value)
+                time.sleep(0.5)
+                latest = watcher.latest("IVPHELM_BHV_RUNNING")
+                running = latest.text if latest else ""
+            assert "op_region" in running, running
+            assert "ACTIVE" in watcher.latest("MODE").text
+            assert watcher.wait_for("OPREG_TIME_REMAINING", timeout=10)
+            assert not watcher.messages("BHV_ERROR"), [m.text for m in watcher.messages("BHV_ERROR")]
+    finally:
+        for proc in (helm, db):
+            if proc is not None:
+                os.killpg(proc.pid, signal.SIGTERM)
+                proc.wait(10)

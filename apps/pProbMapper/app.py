@@ -24,6 +24,7 @@ from auvplume.probmap import (NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConf
                               SourceConfig, locate_source, save_csv, save_png)
 from auvplume.probmap.quality import FlagRule
 from auvplume.formats import WaypointFormat, format_polygon, parse_cluster_list
+from auvplume.formats import view_circle, view_colour, view_point
 from auvplume.survey import preload_grouping
 
 PAH = "UVILUX_PAH_FLUORESCENCE"
@@ -49,6 +50,8 @@ class ProbMapper(MOOSApp):
         *params_from(MapConfig, {"min_background_readings": "min_background_readings"}),
         *params_from(FlagRule, {"quality_flag_tolerance": "tolerance_s", "quality_flag_mask": "mask"}),
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
+        Param("post_view", "bool", True, "Also post the sample waypoint (VIEW_POINT), its 90 % region "
+              "(VIEW_CIRCLE) and each PAH reading coloured low to high (VIEW_POINT), for pMarineViewer"),
         Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
               ".csv); default: /log if it exists, else the working directory"),
     ]
@@ -83,6 +86,10 @@ class ProbMapper(MOOSApp):
         Var("SAMPLE_REQ", "string", "'true' with a sample waypoint, 'false' when the PAH does not make a "
             "seep min_probability probable"),
         Var("RETURN_REQ", "string", "'true' when there is no survey or sample waypoint"),
+        Var("VIEW_POINT", "string", "(new) The sample waypoint, label=<vehicle>_sample, and each PAH "
+            "reading, label=<vehicle>_pah_<n>, vertex_color dodger_blue..red low to high (post_view)"),
+        Var("VIEW_CIRCLE", "string", "(new) The sample waypoint's 90 % region: x=..,y=..,radius=..,"
+            "label=<vehicle>_sample_90 (post_view)"),
         Var("PROB_MAP_FILE", "string", "Path of the saved map's CSV (prob_map_<time>.csv, the PNG "
             "beside it), posted when it is saved: auvplume view draws it"),
     ]
@@ -101,6 +108,8 @@ class ProbMapper(MOOSApp):
         except OSError as exc:
             raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r}: {exc} ({config.source})") from None
         self.log_dir = log_dir
+        self.post_view = self.param("post_view")
+        self.pah_seen: list[float] = []     # readings drawn so far (their range colours them)
         self.map = FluorescenceMap(self.map_config)
         self.gates = {PAH: QualityGate(tolerance, mask), CDOM: QualityGate(tolerance, mask)}
         self.flag_of = {PAH_FLAG: PAH, CDOM_FLAG: CDOM}
@@ -169,6 +178,11 @@ class ProbMapper(MOOSApp):
         """Move readings whose quality flag is settled into the map (all of them when now is None)."""
         for t, value, (x, y, phase) in self.gates[PAH].release(now):
             self.map.add_pah(x, y, value, phase, t)
+            if self.post_view:
+                self.pah_seen.append(value)
+                colour = view_colour(value, min(self.pah_seen), max(self.pah_seen))
+                self.notify("VIEW_POINT", view_point(x, y, f"{self.community}_pah_{len(self.pah_seen)}",
+                                                     vertex_color=colour, vertex_size=4))
         for _, value, (x, y, phase) in self.gates[CDOM].release(now):
             self.map.add_cdom(x, y, value, phase)
 
@@ -214,6 +228,11 @@ class ProbMapper(MOOSApp):
             update = format_polygon([(estimate.x, estimate.y)], self.decimals)
             self.notify("SAMPLE_WAYPOINT_UNCERTAINTY", round(estimate.radius_m, 3))
             self.notify("FLUORESCENCE_WAYPOINTS", update)
+            if self.post_view:
+                self.notify("VIEW_POINT", view_point(estimate.x, estimate.y, f"{self.community}_sample",
+                                                     vertex_color="green", vertex_size=8))
+                self.notify("VIEW_CIRCLE", view_circle(estimate.x, estimate.y, estimate.radius_m,
+                                                       f"{self.community}_sample_90", edge_color="green"))
             self.notify("SAMPLE_REQ", "true")
             sonar = ("near an acoustic target" if estimate.sonar_target is not None
                      else "no acoustic target near" if self.detections else "no acoustic target")

@@ -24,6 +24,7 @@ import sys
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.app import MOOSApp, Param, Var, nav_into, on_flag, on_number, on_text, run_app
 from auvplume.formats import CONFIRMED_FIELDS, Detection, WaypointFormat, format_polygon, parse_cluster_list
+from auvplume.formats import view_point, view_polygon
 from auvplume.moos.interface import params_from
 from auvplume.survey import PeerClaims, plan_survey, preload_grouping
 
@@ -45,6 +46,8 @@ class SurveyPlanner(MOOSApp):
               "PLUME_DETECTOR_CLUSTER_CENTERS_LIST (the thesis)", choices=("confirmed", "all")),
         Param("peer_radius", "double", 20.0, "A peer's confirmed plume within this distance of one of "
               "this vehicle's is the same plume, m (PEER_CONFIRMED_LIST)", lo=0),
+        Param("post_view", "bool", True, "Also post the survey areas (VIEW_POLYGON) and waypoints "
+              "(VIEW_POINT) in MOOS-IvP's spec format, for pMarineViewer"),
         Param("survey_on_confirmation", "bool", False, "End the search (SEARCH_COMPLETE) at the first "
               "plume this vehicle confirms that no peer has claimed (a fleet's vehicles)"),
     ]
@@ -73,6 +76,9 @@ class SurveyPlanner(MOOSApp):
         Var("SURVEY_REQ", "string", "'true' once the survey waypoints are published"),
         Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true' when the search recorded no "
             "cluster: pProbMapper makes the survey waypoint"),
+        Var("VIEW_POLYGON", "string", "(new) Each survey area: pts={x,y:x,y:x,y:x,y},label=<vehicle>_survey_area_<i> "
+            "(post_view)"),
+        Var("VIEW_POINT", "string", "(new) Each survey waypoint: x=..,y=..,label=<vehicle>_survey_<i> (post_view)"),
         Var("SEARCH_COMPLETE", "string", "(fleet) 'true' with survey_on_confirmation, at this "
             "vehicle's first confirmed plume no peer has claimed"),
         Var("RETURN_REQ", "string", "(fleet) 'true' when every detection of the search was a plume "
@@ -97,6 +103,7 @@ class SurveyPlanner(MOOSApp):
         self.result = "waiting for SEARCH_COMPLETE"
         self.claims = PeerClaims(self.param("peer_radius"))
         self.survey_on_confirmation = self.param("survey_on_confirmation")
+        self.post_view = self.param("post_view")
         preload_grouping()   # so that SEARCH_COMPLETE is answered at once
 
     def on_connect(self) -> None:
@@ -204,6 +211,12 @@ class SurveyPlanner(MOOSApp):
             return
         self.waypoints = [tuple(p) for p in waypoints.tolist()]
         self.notify("SURVEY_UPDATES", update)
+        if self.post_view:
+            half = self.survey_area_width / 2
+            for i, (x, y) in enumerate(self.waypoints, 1):
+                area = [(x - half, y - half), (x + half, y - half), (x + half, y + half), (x - half, y + half)]
+                self.notify("VIEW_POLYGON", view_polygon(area, f"{self.community}_survey_area_{i}", edge_color="orange"))
+                self.notify("VIEW_POINT", view_point(x, y, f"{self.community}_survey_{i}", vertex_color="orange"))
         self.notify("NUM_SURVEY_WAYPOINTS", len(self.waypoints))
         self.notify("SURVEY_REQ", "true")
         what = "confirmed plumes" if self.plan_from == "confirmed" and self.confirmed_lists else "clusters"

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from functools import partial
 
-from auvplume.moos.app import MOOSApp, Param, Var, on_number, run_app
+from auvplume.formats import PointSpecError, parse_optional_points
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, on_number, run_app
 from auvplume.moos.interface import params_from
 from auvplume.ping360.link import LinkConfig
 from auvplume.ping360.scene import FishSchool, Plume, Scene
@@ -27,6 +28,7 @@ class USimPing360(MOOSApp):
         # where iPing360Device looks for the sonar by default, and the seep the fluorometers see
         *params_from(LinkConfig, {"udp_port": "udp_port"}),
         *params_from(SeaConfig, {"seep_x": "seep_x", "seep_y": "seep_y"}),
+        Param("extra_seeps", "string", "", "More seeps like the first, 'x,y : x,y' in local metres (a field of several; none by default)"),
         *params_from(Plume, {"plume_radius": "radius", "plume_density": "density",
                              "plume_top_depth": "top_depth"}),
         *params_from(Scene, {"water_depth": "water_depth"}),
@@ -47,10 +49,15 @@ class USimPing360(MOOSApp):
 
     def on_startup(self, config, mission):
         density = self.param("plume_density")
+        try:
+            extra = parse_optional_points(self.param("extra_seeps"))
+        except PointSpecError as exc:
+            raise ConfigError(f"extra_seeps in ProcessConfig = {config.name} of {config.source}: {exc}") from None
         plumes = []
         if density > 0:
-            plumes.append(Plume(x=self.param("seep_x"), y=self.param("seep_y"), radius=self.param("plume_radius"),
-                                density=density, top_depth=self.param("plume_top_depth")))
+            for x, y in [(self.param("seep_x"), self.param("seep_y")), *extra]:
+                plumes.append(Plume(x=x, y=y, radius=self.param("plume_radius"), density=density,
+                                    top_depth=self.param("plume_top_depth")))
         schools = []
         if self.param("fish_school_count"):
             schools.append(FishSchool(self.param("fish_school_x"), self.param("fish_school_y"),

@@ -8,7 +8,10 @@ estimator's own forward model, for comparison). Parameters and bounds are the li
 """
 from __future__ import annotations
 
-from auvplume.moos.app import MOOSApp, Param, Var, nav_into, run_app
+from dataclasses import replace
+
+from auvplume.formats import PointSpecError, parse_optional_points
+from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, nav_into, run_app
 from auvplume.moos.interface import params_from
 from auvplume.sim.fluorometer import PlumeField, UviLuxSimulator
 from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig
@@ -43,6 +46,7 @@ class USimUviLux(MOOSApp):
         *params_from(SeaConfig, SEA_PARAMS),
         *params_from(PlumeField, STEADY_PARAMS),
         *params_from(LaggedFluorometer, SENSOR_PARAMS),
+        Param("extra_seeps", "string", "", "More seeps like the first, 'x,y : x,y' in local metres (a field of several; none by default); their PAH adds up (plume = puffs)"),
         Param("sample_rate", "double", 1.0, "Readings per second of MOOS time", lo=0.01),
         Param("seed", "int", 0, "Random seed", lo=0),
     ]
@@ -58,9 +62,18 @@ class USimUviLux(MOOSApp):
         seed = self.param("seed")
         shared = {attr: self.param(key) for key, attr in SHARED_PARAMS.items()}
         self.kind = self.param("plume")
+        try:
+            extra = parse_optional_points(self.param("extra_seeps"))
+        except PointSpecError as exc:
+            raise ConfigError(f"extra_seeps in ProcessConfig = {config.name} of {config.source}: {exc}") from None
+        if extra and self.kind != "puffs":
+            raise ConfigError(f"extra_seeps needs plume = puffs (ProcessConfig = {config.name} of {config.source})")
+        self.more = []
         if self.kind == "puffs":
             self.sea = SeaConfig(**shared, **{attr: self.param(key) for key, attr in SEA_PARAMS.items()})
             self.plume = PuffPlume(self.sea, seed=seed)
+            self.more = [PuffPlume(replace(self.sea, seep_x=x, seep_y=y), seed=seed + k)
+                         for k, (x, y) in enumerate(extra, start=1)]
             sensor = {attr: self.param(key) for key, attr in SENSOR_PARAMS.items()}
             self.pah = LaggedFluorometer(**sensor, seed=(seed, 1))
             self.cdom = LaggedFluorometer(**sensor, seed=(seed, 2))
@@ -101,6 +114,9 @@ class USimUviLux(MOOSApp):
             return r.pah_qsu, r.cdom_qsu, r.pah_flag, r.cdom_flag
         self.plume.advance(max(t, self.plume.time))
         excess = float(self.plume.excess(x, y, depth))
+        for plume in self.more:   # further seeps: their own puffs in the same sea
+            plume.advance(max(t, plume.time))
+            excess += float(plume.excess(x, y, depth))
         pah, pah_flag = self.pah.read(float(self.plume.background(x, y)) + excess, self.plume.time)
         cdom, cdom_flag = self.cdom.read(self.sea.cdom_background_qsu + self.sea.cdom_fraction * excess,
                                          self.plume.time)

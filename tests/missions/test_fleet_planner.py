@@ -67,3 +67,16 @@ def test_its_own_first_confirmation_ends_the_search_and_a_later_peer_report_chan
     w.notify("PEER_CONFIRMED_LIST", "70.50,8.50,2.00,3,0.40")            # the peer saw ours later
     w.notify("SEARCH_COMPLETE", "true")
     assert len(w.messages("SEARCH_COMPLETE")) >= 1 and len(w.messages("SURVEY_UPDATES")) == 1
+
+
+def test_the_survey_areas_and_waypoints_are_drawn_for_pmarineviewer(planner):
+    w = planner
+    w.register("VIEW_POLYGON")
+    w.register("VIEW_POINT")
+    w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "70.00,8.00,1.00")
+    w.notify("SEARCH_COMPLETE", "true")
+    assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = 70,8 : 70,8"
+    # survey_area_width 40: the area is the waypoint +- 20 m, in XYPolygon's and XYPoint's spec
+    assert w.wait_for("VIEW_POLYGON", timeout=TIMEOUT).text == \
+        "pts={50,-12:90,-12:90,28:50,28},label=alpha_survey_area_1,edge_color=orange"
+    assert w.wait_for("VIEW_POINT", timeout=TIMEOUT).text == "x=70,y=8,label=alpha_survey_1,vertex_color=orange"

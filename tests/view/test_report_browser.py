@@ -78,12 +78,15 @@ def test_the_page_over_a_log_says_how_old_each_appcast_is(dive_log, browser, wai
         browser.get(url)
         wait_until(browser, "document.querySelector('.app[data-proc=\"pPlumeDetector\"] .appcast-age')",
                    what="the appcast's age at the end of the log")
-        card = browser.find_element("css selector", '.app[data-proc="pPlumeDetector"]')
-        head = card.find_element("css selector", ".appcast-head").text
+        # one read of the card: the page redraws it as events arrive (an element found before a
+        # redraw is stale after it)
+        head, age, text = browser.execute_script(
+            "const card = document.querySelector('.app[data-proc=\"pPlumeDetector\"]');"
+            "return [card.querySelector('.appcast-head').innerText,"
+            "        card.querySelector('.appcast-age').innerText, card.innerText];")
         assert "(iter 1, posted at 0:03)" in head
-        age = card.find_element("css selector", ".appcast-age").text
         assert age.startswith("posted 2:17 before 2:20")       # the log ends at 2:20
-        assert "PLUME_DETECTOR_STATE_STRING" in card.text
+        assert "PLUME_DETECTOR_STATE_STRING" in text
         browser.save_screenshot(str(tmp_path / "view_appcast_age.png"))
         # early in the log the appcast is fresh: no age is called out
         browser.execute_script("const s = document.getElementById('slider'); s.value = 30;"

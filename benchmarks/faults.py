@@ -8,9 +8,11 @@ iPing360Device and uSimPing360), the fluorometer silent (its simulator stopped) 
 a nav fix 20 or 200 m off, pLogger's disk full (its log folder on a small tmpfs, filled at the
 fault; needs root) and the wall clock stepped 30 s of MOOS time forward and back. The machine's
 clock is shared with other people's processes, so it is never touched: every process of the
-mission runs under libfaketime (``LD_PRELOAD``; Debian's ``libfaketime``, the case is skipped
-without it) reading one offset file, which the step rewrites; monotonic clocks are left alone,
-as an NTP step leaves them.
+mission would run under libfaketime (``LD_PRELOAD``) reading one offset file that the step
+rewrites, but that cannot be done here either: with libfaketime 0.9.10 faking the wall clock
+alone makes Python's ``time.sleep`` fail (EINVAL), and faking the monotonic clock too makes the
+MOOSDB drop every client "after 5 seconds of silence" before any step. So the case is listed
+and skipped, saying why (``CLOCK_STEP``).
 
 For each case it prints how the mission ended, judged from what an independent client (not
 the mission's logger) saw:
@@ -64,7 +66,9 @@ WATCHED = ("MODE", "MISSION", "RETURN_REQ", "RETURN_REASON", "SAMPLE_COMPLETE", 
 # what the lost-line count compares with the logs: frequent variables from several writers
 CHECKED = ("NAV_X", "NAV_Y", "NAV_DEPTH", "UVILUX_PAH_FLUORESCENCE", "SONAR_TRANSMIT_ANGLE_GRADS",
            "PLUME_DETECTOR_NUM_SCANS", "MODE", "PROC_WATCH_SUMMARY")
-FAKETIME = Path("/usr/lib/x86_64-linux-gnu/faketime/libfaketimeMT.so.1")
+CLOCK_STEP = ("not run: stepping this machine's clock would step it for other people's processes, "
+              "and under libfaketime 0.9.10 the mission does not run (sleep fails, or the DB drops "
+              "every client)")
 TMPFS_SIZE = "64m"
 VEHICLE_GONE = 30.0        # wall s without a nav fix after the fault: the flight is over
 
@@ -77,7 +81,7 @@ class Case:
     app: str = ""
     restart: bool = False
     delay: float = 3.0                  # wall s after the phase begins
-    amount: float = 0.0                 # nav jump, m; sonar cut, wall s; clock step, MOOS s
+    amount: float = 0.0                 # nav jump, m; sonar cut, wall s
 
 
 def all_cases() -> list[Case]:
@@ -90,8 +94,7 @@ def all_cases() -> list[Case]:
               Case("nav-jump-20m", "SURVEY", "nav-jump", amount=20.0),
               Case("nav-jump-200m", "SURVEY", "nav-jump", amount=200.0),
               Case("disk-full-pLogger", "SURVEY", "disk-full", "pLogger"),
-              Case("wall-clock-forward-30s", "SURVEY", "clock", amount=30.0),
-              Case("wall-clock-back-30s", "SURVEY", "clock", amount=-30.0)]
+              Case("wall-clock-stepped", "SURVEY", "clock")]
     return cases
 
 
@@ -267,16 +270,11 @@ def fly(case: Case, root: Path, warp: float, search_points: str, timeout: float,
     mission.write_text(text)
     polygon = parse_point_list(defines["OPREGION"])
     launch_log = out / "launch.log"
-    env = dict(os.environ)
-    if case.kind == "clock":  # the mission's own wall clock: an offset file every process reads
-        (out / "faketime").write_text("+0\n")
-        env.update(LD_PRELOAD=str(FAKETIME), FAKETIME_TIMESTAMP_FILE=str(out / "faketime"),
-                   FAKETIME_CACHE_DURATION="1", FAKETIME_DONT_FAKE_MONOTONIC="1")
     started = time.monotonic()
     with open(launch_log, "wb") as log:
         launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission), "--exit-with-parent"],
                                   cwd=out, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  start_new_session=True, env=env)
+                                  start_new_session=True)
     monitor = Monitor(moos_port, warp)
     stopped: list[int] = []
     fault_wall = fault_moos = None
@@ -345,8 +343,6 @@ def inject(case: Case, out: Path, launch_log: Path, monitor: Monitor, link, stop
         monitor.notify("NAV_Y", nav["NAV_Y"], stamp)
     elif case.kind == "disk-full":
         fill_disk(out / "tmpfs")
-    elif case.kind == "clock":
-        (out / "faketime").write_text(f"{case.amount / monitor.warp:+g}\n")   # wall s: MOOS s / warp
     return None
 
 
@@ -488,8 +484,8 @@ def main(argv=None) -> int:
         if case.kind == "disk-full" and os.geteuid() != 0:
             results.append(Result(case, outcome="skipped (needs root for the tmpfs)", safe=True))
             continue
-        if case.kind == "clock" and not FAKETIME.exists():
-            results.append(Result(case, outcome=f"skipped (no {FAKETIME})", safe=True))
+        if case.kind == "clock":
+            results.append(Result(case, outcome="skipped (see CLOCK_STEP)", safe=True, warnings=[CLOCK_STEP]))
             continue
         if time.monotonic() - begun > args.budget:
             results.append(Result(case, outcome="not run (over --budget)"))

@@ -475,7 +475,9 @@ def _signal_group(popen: subprocess.Popen, sig: int) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description=(
         "Launch the processes of a mission's ProcessConfig = ANTLER block, as pAntler does. "
-        "Run = MOOSDB starts the embedded DB unless a real MOOSDB is found. Ctrl-C or SIGTERM "
+        "Run = MOOSDB starts the embedded DB unless a real MOOSDB is found. A process that dies is "
+        "reported and posted (ANTLER_STATUS) and the others keep running; 'Restart = true' (or a count) "
+        "among a Run line's options starts it again. Ctrl-C or SIGTERM "
         "stops every child. Arguments --NAME=value overload mission lines (children get mission.moos++); "
         "arguments NAME=value expand the mission as an nsplug template first (children get "
         "./targ_<mission>)."))

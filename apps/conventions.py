@@ -19,6 +19,14 @@ ORIGIN_VARS = [  # the mission origin as mail (pPlumeDetector, pNavXY): it moves
     Var("LONG_ORIGIN", "double", "Local frame origin longitude (else the LongOrigin global)"),
 ]
 
+# the vehicle's water-current estimate (a DVL's or ADCP's): uSimUviLux publishes the sea's, pProbMapper
+# bounds the plume's direction with it
+CURRENT_VARS = [
+    Var("WATER_CURRENT_X", "double", "The vehicle's estimate of the water current, m/s east"),
+    Var("WATER_CURRENT_Y", "double", "The vehicle's estimate of the water current, m/s north"),
+]
+MAX_CURRENT_M_S = 5.0  # a current estimate beyond this is refused (reported, skipped)
+
 
 def on_origin(set_origin) -> dict:
     """LAT_ORIGIN/LONG_ORIGIN mail entries: ``set_origin(lat=...)`` or ``set_origin(lon=...)``

@@ -33,6 +33,11 @@ for the 25 % missed) and ``sea-no-seep`` (a gradient, sometimes a false target: 
 "no sample"). Beside the methods, two baselines: the sonar's target alone and the highest
 reading.
 
+Half the missions (``CURRENT_MISSIONS``) are flown by a vehicle with a water-current estimate
+(``auvplume.sim.sea.CurrentMeter``: the sea's flow where the vehicle is, with a DVL's noise, bias
+and compass error), averaged over the mission and given to the estimator; ``--no-current``
+withholds it (the same missions).
+
 Success is a waypoint within 5 m of the (stronger) seep, or no waypoint where there is no seep.
 Printed per kind and overall: the error distribution, success, how often the fused 90 % radius
 holds the seep, the Brier score of P(seep), and P(seep)'s reliability table; ``--calibration``
@@ -55,7 +60,7 @@ import numpy as np
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
-from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig, sample_along
+from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 from auvplume.sim.waypoints import parse_points
 from auvplume.survey import group_detections
 
@@ -79,7 +84,9 @@ SAMPLE_S = 1.0           # uSimUviLux's sample_rate
 SPIN_UP_S = 1200.0       # the plume is established before the vehicle arrives
 SURVEY_SPEC = "format=lawnmower, x={x}, y={y}, width=40, height=40, lane_width=10, rows=north-south"  # plume_sim.bhv
 DETECTOR_ERROR_M = 0.7   # per axis: the sonar's bubble column is about 1 m (rms) from the seep
+DETECTION_SCATTER_M = 1.2  # per axis: one detection about the column (the live detector's in the 15 demo missions)
 SUCCESS_M = 5.0
+CURRENT_MISSIONS = 0.5   # the share of the time-varying missions flown by a vehicle with a current estimate
 METHODS = ("cell map (baseline)", "PAH-only source", "fused PAH + sonar")
 BASELINES = ("sonar target alone", "highest reading")
 
@@ -97,6 +104,7 @@ class Scenario:
     notes: dict = field(default_factory=dict)
     times: np.ndarray | None = None  # when each reading was taken (the time-varying kinds)
     lag_s: float = 0.0               # the fluorometer's response time
+    current: tuple[float, float] | None = None  # the vehicle's mean current estimate (m/s east, north)
 
 
 def _lines(points, step):
@@ -121,11 +129,12 @@ def _lawnmower(centre, size, lane, step, north_south):
 
 
 def _bubble_column(rng, at) -> list[tuple[float, float, float]]:
-    """The sonar's detections of a seep's bubble column: 3-30 clusters scattered 0.7 m about a
-    place offset from the seep by the detector's error (0.7 m a side, 1 m rms)."""
+    """The sonar's detections of a seep's bubble column: 3-30 clusters scattered DETECTION_SCATTER_M
+    about a place offset from the seep by the detector's error (0.7 m a side, 1 m rms)."""
     bias = rng.normal(0, DETECTOR_ERROR_M, 2)
     count = int(rng.integers(3, 30))
-    return [(*(np.asarray(at) + bias + rng.normal(0, 0.7, 2)), rng.uniform(0.5, 2)) for _ in range(count)]
+    return [(*(np.asarray(at) + bias + rng.normal(0, DETECTION_SCATTER_M, 2)), rng.uniform(0.5, 2))
+            for _ in range(count)]
 
 
 def _random_field(rng, scale_m):
@@ -276,6 +285,7 @@ def make_sea_scenario(rng: np.random.Generator) -> Scenario:
     if rng.random() < 0.5:
         search_points = [(2 * seep[0] - x, y) for x, y in search_points]
     times, xy = _fly(search_points, SPIN_UP_S)
+    flows = [plume.flow(times)]  # before sampling: the sea forgets the flow before its time
     values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
     phases = [SEARCH] * len(times)
     if len(detections):  # pSurveyPlanner: a lawnmower at each group of detections
@@ -288,15 +298,23 @@ def make_sea_scenario(rng: np.random.Generator) -> Scenario:
         pattern = parse_points(SURVEY_SPEC.format(x=f"{centre[0]:.2f}", y=f"{centre[1]:.2f}"))
         transit = math.dist(parts[-1][1][-1], pattern[0]) / SPEED_M_S
         t, p = _fly(pattern, parts[-1][0][-1] + transit)
+        flows.append(plume.flow(t))
         v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
         parts.append((t, p, v, f))
         phases += [SURVEY] * len(t)
     times, xy, values, flags = (np.concatenate(a) for a in zip(*parts))
     good = flags == 0  # pProbMapper's quality gate (every bit rejects)
+    # the vehicle's current estimate, averaged over the mission, in some missions (drawn apart, so
+    # the fields are those of the runs without it)
+    meter_rng = np.random.default_rng([plume_seed, 1])
+    current = None
+    if meter_rng.random() < CURRENT_MISSIONS:
+        meter = CurrentMeter(seed=meter_rng.integers(0, 2**31))
+        current = tuple(float(v) for v in meter.measure(np.concatenate(flows)).mean(axis=0))
     answer = (float(seep[0]), float(seep[1])) if has_seep else None
     return Scenario(kind, answer, xy[good], values[good], [ph for ph, g in zip(phases, good) if g], detections,
                     missed, strength_sigmas, {"false_target": false_target, "gradient": gradient,
-                     "towards": config.current_towards_deg}, times[good], lag)
+                     "towards": config.current_towards_deg}, times[good], lag, current)
 
 
 def baseline(scenario: Scenario) -> tuple[float, float] | None:
@@ -321,7 +339,7 @@ def highest_reading(scenario: Scenario) -> tuple[float, float]:
     return float(scenario.xy[i, 0]), float(scenario.xy[i, 1])
 
 
-def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig):
+def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig, use_current: bool = True):
     fmap = FluorescenceMap()
     times = scenario.times if scenario.times is not None else np.full(len(scenario.values), math.nan)
     for (x, y), value, phase, t in zip(scenario.xy, scenario.values, scenario.phases, times):
@@ -329,7 +347,8 @@ def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig):
     sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
     xy, values = fmap.pah_readings()
     estimate = locate_source(xy, values, config, sonar, noise=fmap.background().noise,
-                             times=fmap.pah_times() if scenario.times is not None else None)
+                             times=fmap.pah_times() if scenario.times is not None else None,
+                             current=scenario.current if use_current else None)
     if estimate is None or not estimate.detected:
         return None, estimate
     return (estimate.x, estimate.y), estimate
@@ -463,11 +482,16 @@ def main(argv=None) -> int:
                         help="worker processes (the figures are the same for any number)")
     parser.add_argument("--verbose", action="store_true", help="one line per scenario")
     parser.add_argument("--calibration", action="store_true", help="the radius factors per evidence regime")
+    parser.add_argument("--no-current", action="store_true",
+                        help="the estimator ignores the vehicles' current estimates (the same missions)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     scenarios = [make_scenario(rng) for _ in range(args.scenarios)]
     sea_rng = np.random.default_rng([args.seed, 20])
     scenarios += [make_sea_scenario(sea_rng) for _ in range(args.sea_scenarios)]
+    if args.no_current:
+        for scenario in scenarios:
+            scenario.current = None
     started = time.perf_counter()
     results = []
     with multiprocessing.Pool(args.jobs) if args.jobs > 1 else contextlib.nullcontext() as pool:
@@ -501,6 +525,16 @@ def main(argv=None) -> int:
             outcomes = [chosen_results[i][METHODS[2]] for i in without_target]
             print(f"{'no true target':18s} {'fused PAH + sonar':24s} "
                   f"{Figures.of([chosen[i] for i in without_target], outcomes).row()}  ({len(without_target)})")
+        for label, given in (("current estimate", True), ("no current estimate", False)):
+            picks_current = [i for i, s in enumerate(chosen) if (s.current is not None) == given]
+            if picks_current and any(s.current is not None for s in chosen):
+                for method in METHODS[1:]:
+                    outcomes = [chosen_results[i][method] for i in picks_current]
+                    subset = [chosen[i] for i in picks_current]
+                    held, total = coverage(subset, outcomes)
+                    print(f"{label if method == METHODS[1] else '':18s} {method:24s} "
+                          f"{Figures.of(subset, outcomes).row()} {100 * held / max(total, 1):8.0f} %  "
+                          f"({len(picks_current)})")
         for method in METHODS[1:]:
             print(f"P(seep) reliability, {method}, {title}:")
             print("\n".join(reliability(chosen, [r[method] for r in chosen_results])))

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from auvplume import moos as pymoos
-from auvplume.apps.conventions import default_log_dir
+from auvplume.apps.conventions import CURRENT_VARS, MAX_CURRENT_M_S, default_log_dir
 from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number,
                                on_text, run_app)
 from auvplume.moos.interface import params_from
@@ -72,6 +72,8 @@ class ProbMapper(MOOSApp):
             "or SURVEY_ACTIVE is 'true': the acoustic targets, a prior on the seep's position"),
         Var("NAV_X", "double", "Vehicle easting in the local frame, m (where readings are placed)"),
         Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
+        *(Var(v.name, v.type, v.description + f" (optional; |value| <= {MAX_CURRENT_M_S:g}), averaged while "
+              "SEARCH_ACTIVE or SURVEY_ACTIVE is 'true': bounds the plume's direction") for v in CURRENT_VARS),
     ]
 
     PUBLISHES = [
@@ -120,6 +122,7 @@ class ProbMapper(MOOSApp):
         self.survey_active = False
         self.nav: dict[str, float] = {}
         self.detections: list[tuple[float, float, float]] = []
+        self.current_sums = {v.name: [0.0, 0] for v in CURRENT_VARS}  # sum and count per axis
         self.sonar = NO_SONAR
         self.survey_done = False
         self.sample_done = False
@@ -142,6 +145,8 @@ class ProbMapper(MOOSApp):
             "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": on_flag(self._on_survey_command),
             "SURVEY_COMPLETE": on_flag(self._on_survey_complete),
             **nav_into(self.nav, ("x", "y")),
+            **{v.name: on_number(lambda value, name=v.name: self._on_current(name, value), -MAX_CURRENT_M_S,
+                                 MAX_CURRENT_M_S) for v in CURRENT_VARS},
         }
 
     def on_bad_mail(self, name: str, text: str) -> None:
@@ -165,6 +170,18 @@ class ProbMapper(MOOSApp):
             return
         phase = SEARCH if self.search_active else SURVEY
         self.gates[sensor].add_reading(time, value, (self.nav["x"], self.nav["y"], phase))
+
+    def _on_current(self, name: str, value: float) -> None:
+        if self.search_active or self.survey_active:
+            self.current_sums[name][0] += value
+            self.current_sums[name][1] += 1
+
+    def _current(self) -> tuple[float, float] | None:
+        """The mean current estimate (m/s east, north) of the mission, or None without one."""
+        if not all(count for _, count in self.current_sums.values()):
+            return None
+        east, north = (total / count for total, count in self.current_sums.values())
+        return east, north
 
     def _on_clusters(self, text: str) -> None:
         if not (self.search_active or self.survey_active):
@@ -251,7 +268,7 @@ class ProbMapper(MOOSApp):
         self.sonar = SonarPrior.from_detections(self.detections, self.source_config)
         xy, values = self.map.pah_readings()
         return locate_source(xy, values, self.source_config, self.sonar, noise=background.noise,
-                             times=self.map.pah_times())
+                             times=self.map.pah_times(), current=self._current())
 
     def _save(self, estimate) -> None:
         stem = self.log_dir / time.strftime("prob_map_%Y%m%d_%H%M%S")
@@ -298,6 +315,10 @@ class ProbMapper(MOOSApp):
                          f"outside search/survey {self.ignored_inactive[sensor]}, "
                          f"no position {self.ignored_no_position[sensor]}, invalid {self.invalid[sensor]}")
         lines.append(f"Sonar detections recorded: {len(self.detections)}")
+        current = self._current()
+        lines.append("Current estimate: " + ("none" if current is None else
+                     f"{current[0]:+.3f}, {current[1]:+.3f} m/s east, north (mean of "
+                     f"{min(count for _, count in self.current_sums.values())} estimates)"))
         lines += [f"Survey waypoint: {self.survey_result}", f"Sample waypoint: {self.sample_result}"]
         if self.saved:
             lines.append(f"Map: {self.saved[0]}")

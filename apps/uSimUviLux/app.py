@@ -10,11 +10,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from auvplume.apps.conventions import CURRENT_VARS
 from auvplume.formats import PointSpecError, parse_optional_points
 from auvplume.moos.app import ConfigError, MOOSApp, Param, Var, nav_into, run_app
 from auvplume.moos.interface import params_from
 from auvplume.sim.fluorometer import PlumeField, UviLuxSimulator
-from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig
+from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig
 
 SHARED_PARAMS = {  # ProcessConfig key -> field of both SeaConfig and PlumeField
     "seep_x": "seep_x", "seep_y": "seep_y", "current_towards": "current_towards_deg",
@@ -34,6 +35,7 @@ STEADY_PARAMS = {  # ProcessConfig key -> PlumeField field (plume = steady)
     "spread_per_m": "spread_per_m",
 }
 SENSOR_PARAMS = {"response_time": "response_s", "noise": "noise_qsu", "error_rate": "error_rate"}
+METER_PARAMS = {"current_noise": "noise_m_s", "current_bias": "bias_m_s", "compass_error": "heading_error_deg"}
 
 
 class USimUviLux(MOOSApp):
@@ -46,6 +48,9 @@ class USimUviLux(MOOSApp):
         *params_from(SeaConfig, SEA_PARAMS),
         *params_from(PlumeField, STEADY_PARAMS),
         *params_from(LaggedFluorometer, SENSOR_PARAMS),
+        Param("publish_current", "bool", True, "plume = puffs: publish the vehicle's estimate of the sea's "
+              "current with each reading (as a DVL-equipped AUV makes it)"),
+        *params_from(CurrentMeter, METER_PARAMS),
         Param("extra_seeps", "string", "", "More seeps like the first, 'x,y : x,y' in local metres (a field of several; none by default); their PAH adds up (plume = puffs)"),
         Param("sample_rate", "double", 1.0, "Readings per second of MOOS time", lo=0.01),
         Param("seed", "int", 0, "Random seed", lo=0),
@@ -56,6 +61,7 @@ class USimUviLux(MOOSApp):
         Var("UVILUX_CDOM_FLUORESCENCE", "double", "QSU"),
         Var("UVILUX_PAH_QUALITY_FLAG", "double", "Bit-packed quality flags (0 = good)"),
         Var("UVILUX_CDOM_QUALITY_FLAG", "double", "Bit-packed quality flags (0 = good)"),
+        *CURRENT_VARS,  # plume = puffs and publish_current: the sea's flow where the vehicle is, noisy
     ]
 
     def on_startup(self, config, mission):
@@ -77,6 +83,8 @@ class USimUviLux(MOOSApp):
             sensor = {attr: self.param(key) for key, attr in SENSOR_PARAMS.items()}
             self.pah = LaggedFluorometer(**sensor, seed=(seed, 1))
             self.cdom = LaggedFluorometer(**sensor, seed=(seed, 2))
+            self.meter = CurrentMeter(**{attr: self.param(key) for key, attr in METER_PARAMS.items()},
+                                      seed=(seed, 3)) if self.param("publish_current") else None
         else:
             field = PlumeField(**shared, peak_qsu=self.param("peak"),
                                **{attr: self.param(key) for key, attr in STEADY_PARAMS.items()})
@@ -105,6 +113,10 @@ class USimUviLux(MOOSApp):
         self.notify("UVILUX_CDOM_FLUORESCENCE", cdom)
         self.notify("UVILUX_PAH_QUALITY_FLAG", pah_flag)
         self.notify("UVILUX_CDOM_QUALITY_FLAG", cdom_flag)
+        if self.kind == "puffs" and self.meter is not None:
+            east, north = self.meter.measure(self.plume.flow(self.plume.time))
+            for var, value in zip(CURRENT_VARS, (east, north)):
+                self.notify(var.name, float(value))
         self.readings += 1
 
     def _read(self, t: float) -> tuple[float, float, int, int]:

@@ -228,6 +228,23 @@ def test_flat_field_sends_the_vehicle_home(mapper):
     assert app.alive()
 
 
+@pytest.mark.slow
+def test_the_current_estimate_is_averaged_while_recording_and_bad_values_are_reported(mapper):
+    vehicle, w, app, _ = mapper
+    w.notify("WATER_CURRENT_X", 1.0)  # before any phase: not recorded
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    for east, north in ((0.1, -0.05), (0.3, 0.05)):
+        w.notify("WATER_CURRENT_X", east)
+        w.notify("WATER_CURRENT_Y", north)
+    w.notify("WATER_CURRENT_Y", 99.0)  # beyond 5 m/s: reported, skipped
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "WATER_CURRENT_Y = 99 is out of range -5..5" in m.text, timeout=TIMEOUT,
+                      since=since)
+    assert "Current estimate: +0.200, +0.000 m/s east, north (mean of 2 estimates)" in cast.text
+    assert app.alive()
+
+
 def _wait_for_files(directory, pattern, timeout=TIMEOUT):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

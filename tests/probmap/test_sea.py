@@ -1,6 +1,7 @@
 """The source estimate in the time-varying sea of ``auvplume.sim.sea`` (written apart from the
 estimator): the sensor's lag undone along the track, a background gradient without a seep, and
-an acoustic target that the PAH downstream confirms rather than moves."""
+an acoustic target that the PAH downstream confirms rather than moves, and the vehicle's
+current estimate bounding the plume's direction."""
 from __future__ import annotations
 
 import math
@@ -8,8 +9,9 @@ import math
 import numpy as np
 
 from auvplume.probmap import NO_SONAR, SonarPrior, SourceConfig, locate_source
+from auvplume.probmap.source import CURRENT_WINDOW_DEG
 from auvplume.probmap.track import undo_lag
-from auvplume.sim.sea import LaggedFluorometer, PuffPlume, SeaConfig, sample_along
+from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 
 SPEED = 1.5
 
@@ -104,3 +106,34 @@ def test_a_false_target_with_pah_far_upstream_of_it_is_not_the_source():
     fused = locate_source(xy, values, SourceConfig(current_towards_deg=90.0), sonar, times=times)
     assert fused.detected and fused.regime != "target"
     assert math.dist((fused.x, fused.y), seep) < 15.0
+
+
+def _angle(a, b):
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def test_a_current_estimate_bounds_the_plumes_direction():
+    """The vehicle's current estimate (the sea's flow through a DVL's errors, averaged over the
+    mission) keeps the fitted plume within CURRENT_WINDOW_DEG of it, even an estimate pointing
+    against the plume (it is trusted); one too slow to have a direction, or not finite, is none."""
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    plume = PuffPlume(config, seed=2)
+    plume.advance(1200.0)
+    times, xy = mission(seep, 1200.0)
+    measured = CurrentMeter(seed=2).measure(plume.flow(times)).mean(axis=0)  # before the sea moves on
+    values, flags = sample_along(plume, LaggedFluorometer(seed=2), times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    times, xy, values = times[flags == 0], xy[flags == 0], values[flags == 0]
+    bearing = math.degrees(math.atan2(*measured))
+
+    def estimate(current):
+        return locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=current)
+
+    along = estimate(measured)
+    assert along.detected and _angle(along.fit.towards_deg, bearing) <= CURRENT_WINDOW_DEG + 1e-3
+    against = estimate(-measured)
+    assert _angle(against.fit.towards_deg, bearing + 180.0) <= CURRENT_WINDOW_DEG + 1e-3
+    free = estimate(None)
+    for no_estimate in ((0.001, 0.0), (math.nan, 0.1)):
+        same = estimate(no_estimate)
+        assert (same.x, same.y, same.fit.towards_deg) == (free.x, free.y, free.fit.towards_deg)

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from auvplume.sim.sea import (ADC_CLIPPING, LOW_SIGNAL, SAMPLING_ERROR, LaggedFluorometer, PuffPlume, SeaConfig,
-                              sample_along)
+from auvplume.sim.sea import (ADC_CLIPPING, LOW_SIGNAL, SAMPLING_ERROR, CurrentMeter, LaggedFluorometer, PuffPlume,
+                              SeaConfig, sample_along)
 
 CALM = dict(current_turn_deg_per_h=0.0, meander_speed=0.0, puff_diffusivity_m2_s=0.0, burst_off_s=0.0, heave_m=0.0)
 
@@ -225,3 +225,17 @@ def test_the_flow_is_the_mean_current_plus_a_meander_of_its_rms():
     field = plume.excess(xs, ys, cfg.layer_depth_m)
     centroid = np.array([(field * (xs - cfg.seep_x)).sum(), (field * (ys - cfg.seep_y)).sum()]) / field.sum()
     assert math.degrees(math.atan2(*centroid)) == pytest.approx(30.0, abs=30.0)
+
+
+def test_the_current_meter_turns_biases_and_blurs_the_flow_by_its_spreads():
+    flow = np.tile([0.0, 0.2], (4000, 1))  # north at 0.2 m/s
+    plain = CurrentMeter(noise_m_s=0.03, bias_m_s=0.0, heading_error_deg=0.0, seed=1).measure(flow)
+    np.testing.assert_allclose(plain.mean(axis=0), [0.0, 0.2], atol=0.003)
+    assert plain.std(axis=0) == pytest.approx([0.03, 0.03], rel=0.1)
+    # per mission: a compass error turns the whole flow, a bias shifts it
+    bearings = [math.degrees(math.atan2(*CurrentMeter(noise_m_s=0.0, bias_m_s=0.0, heading_error_deg=10.0,
+                                                      seed=s).measure(flow[:1])[0])) for s in range(400)]
+    assert np.std(bearings) == pytest.approx(10.0, rel=0.15)
+    shifts = [CurrentMeter(noise_m_s=0.0, bias_m_s=0.01, heading_error_deg=0.0, seed=s).measure(flow[:1])[0]
+              - flow[0] for s in range(400)]
+    assert np.std(shifts, axis=0) == pytest.approx([0.01, 0.01], rel=0.15)

@@ -37,7 +37,10 @@ Model (documented for users in apps/pProbMapper/README.md):
   raised readings near it: the waypoint is the target, which the PAH confirms and does not move
   (``_acoustic_source``); a target with much PAH well upstream of it is not. Otherwise the
   fit's source is moved up the current to the upstream edge of the raised readings its plume
-  does not explain (``_upstream_edge``, at most ``EDGE_MAX_MOVE_M``).
+  does not explain or, when the fit is patchy (a puff plume, which starts at its source), of all
+  raised readings, those its upstream tail explains included (``_upstream_edge``, at most
+  ``EDGE_MAX_MOVE_M``). A water-current estimate, where the vehicle
+  has one, bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it.
 * **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target,
   ``sqrt(-2 ln(1 - confidence))`` times its standard deviation; from the PAH, the radius of the
   circle around the fit that holds ``confidence`` (90 %) of the posterior mass with the shape
@@ -95,13 +98,19 @@ UPSTREAM_REACH_M = 6.0  # how far upstream of its source a plume's readings are 
 UPSTREAM_FRACTION = 0.2  # an acoustic target with more of the raised readings that far upstream is not the source
 CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and its widening per metre
 CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
-CONFIRM_NEAR_M = 12.0  # if EDGE_RANK raised observations lie this close to it, downstream
+CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, downstream (a puff
+# plume's narrow start is often missed between lanes 10 m apart; seed 0: 12 m gave a fused p90 of 11.2 m, 25 m 9.2 m)
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
+# a water-current estimate (a DVL's or ADCP's, averaged over the mission) bounds the plume's direction
+# to within CURRENT_WINDOW_DEG of it (the meander and the estimate's error), unless it is slower than
+# MIN_CURRENT_M_S (its direction then means nothing)
+CURRENT_WINDOW_DEG = 30.0
+MIN_CURRENT_M_S = 0.02
 PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
 PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
-RADIUS_SCALE = {"target": 0.68, "pah": 1.8, "pah-patchy": 6.85}  # seed 0: 83, 12 and 17 waypoints
+RADIUS_SCALE = {"target": 0.72, "pah": 3.3, "pah-patchy": 2.9}  # seed 0: 97, 12 and 19 waypoints
 
 
 @dataclass(frozen=True)
@@ -126,7 +135,8 @@ class SourceConfig:
                                 "position, m (navigation, bubble drift)", lo=0.01)
     sonar_miss: float = tunable(0.2, "Prior weight of a seep away from every acoustic target (missed by "
                                 "the sonar); the rest is shared by the targets", lo=1e-6, hi=1.0)
-    sonar_group_m: float = tunable(5.0, "Detections within this distance are one acoustic target, m",
+    # the live detector scatters one bubble column's detections up to 3.5 m from it (demo missions)
+    sonar_group_m: float = tunable(8.0, "Detections within this distance are one acoustic target, m",
                                    lo=0.1)
     confidence: float = 0.9
     sensor_lag_s: float = tunable(3.0, "Mean delay of a PAH reading behind the position it was taken at: the "
@@ -368,12 +378,12 @@ def _unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
 
 
 def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, noise: NoiseModel,
-         box: tuple[float, float, float, float], current_known: bool, min_noise: float,
+         box: tuple[float, float, float, float], current: tuple[float, float] | None, min_noise: float,
          target: SonarTarget | None = None) -> PlumeFit:
     """Maximum a posteriori source (within ``box`` = x_lo, y_lo, x_hi, y_hi), current, shape and
     noise (sigma, patchiness), background and strength profiled inside; the log likelihood is
-    tempered by ``noise.inflation``. With an acoustic ``target``: its Gaussian as two more
-    residuals."""
+    tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
+    None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
                    math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
@@ -381,8 +391,10 @@ def _fit(obs: Observations, start: tuple[float, float, float], shape: PlumeShape
                                                                                  math.log(min_noise), 0.0]
     hi = [box[2], box[3], np.inf] + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1],
                                                                                  np.inf, MAX_PATCHINESS]
-    if current_known:  # the direction is held (a tiny box: least_squares needs lo < hi)
-        lo[2], hi[2] = x0[2] - 1e-6, x0[2] + 1e-6
+    if current is not None:  # the direction within its bounds (held: a tiny box, least_squares needs lo < hi)
+        centre = (current[0] + current[1]) / 2.0
+        x0[2] = math.radians(centre + (start[2] - centre + 180.0) % 360.0 - 180.0)
+        lo[2], hi[2] = math.radians(current[0]) - 1e-6, math.radians(current[1]) + 1e-6
     x0 = np.clip(x0, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
     log_floor = 2 * math.log(0.5 * min_noise)  # ln v - log_floor > 0: a residual's square root
     temper = 1.0 / math.sqrt(noise.inflation)
@@ -485,11 +497,14 @@ def _marginal(log_ratio: np.ndarray, span_deg: float) -> np.ndarray:
 
 
 def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPrior = NO_SONAR,
-                  noise: float | None = None, times=None) -> SourceEstimate | None:
+                  noise: float | None = None, times=None, current=None) -> SourceEstimate | None:
     """The source estimate from PAH readings at positions xy (n, 2), or None with too few readings
     to fit the model. ``noise`` is the background noise of one reading if known (it only seeds
     the search; the fit's residual error is the one used). ``times``: when each reading was
-    taken, so the sensor's lag (``sensor_lag_s``) is undone along the track."""
+    taken, so the sensor's lag (``sensor_lag_s``) is undone along the track. ``current``: the
+    vehicle's estimate of the water current (m/s east, north; averaged over the mission), which
+    bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it; a held
+    ``current_towards_deg`` wins."""
     cfg = config or SourceConfig()
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     if times is not None:
@@ -507,10 +522,19 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     grid = np.column_stack([gx.ravel(), gy.ravel()])
     near, _ = cKDTree(obs.xy).query(grid, distance_upper_bound=cfg.margin_m)
     area = np.isfinite(near).sum() * step**2  # the surveyed area: the sonar prior's floor spreads over it
-    known = cfg.current_towards_deg is not None
-    directions = (np.array([cfg.current_towards_deg % 360.0]) if known
-                  else np.arange(cfg.directions) * 360.0 / cfg.directions)
-    span = 360.0 / cfg.directions if known else 360.0
+    known = cfg.current_towards_deg is not None  # the direction held
+    measured = _measured_direction(current)
+    if known:
+        directions, span = np.array([cfg.current_towards_deg % 360.0]), 360.0 / cfg.directions
+        bounds = (float(directions[0]),) * 2
+    elif measured is not None:  # the plume within CURRENT_WINDOW_DEG of the measured current
+        directions = measured + np.linspace(-CURRENT_WINDOW_DEG, CURRENT_WINDOW_DEG, 5)
+        span = 2.0 * CURRENT_WINDOW_DEG
+        bounds = (measured - CURRENT_WINDOW_DEG, measured + CURRENT_WINDOW_DEG)
+    else:
+        directions, span = np.arange(cfg.directions) * 360.0 / cfg.directions, 360.0
+        bounds = None
+    direction_log_width = 0.0 if known else math.log(math.radians(span))  # the direction's uniform prior
     level, robust_noise = estimate_background(obs.values, cfg.min_noise)
     sigma0 = max(noise or robust_noise, cfg.min_noise)
     # a source has raised readings within margin_m of it: elsewhere the posterior is negligible
@@ -541,7 +565,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     pah_box = (*(candidates.min(axis=0) - step), *(candidates.max(axis=0) + step))
     for i in sorted(starts):
         towards = float(directions[int(np.argmax(gains[:, i]))])
-        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, NoiseModel(sigma0), pah_box, known, cfg.min_noise))
+        fits.append(_fit(obs, (*coarse[i], towards), cfg.shape, NoiseModel(sigma0), pah_box, bounds, cfg.min_noise))
     pah_fit = min(fits, key=lambda f: f.nll + f.shape_cost)
     # where the PAH is: the model's excess above sigma, or a reading 2 sigma above the background
     in_plume = np.maximum(pah_fit.residual + obs.values, 0.5 * (obs.values + pah_fit.background)) - pah_fit.background \
@@ -561,7 +585,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         if abs((own - nearest.towards_deg + 180) % 360 - 180) > 45:
             currents.append(own)
         for towards in currents:
-            fits.append(_fit(obs, (target.x, target.y, towards), nearest.shape, start_noise, box, known,
+            fits.append(_fit(obs, (target.x, target.y, towards), nearest.shape, start_noise, box, bounds,
                              cfg.min_noise, target))
             held_at.append(target)
     flat_nll = _no_plume_nll(obs, cfg.min_noise)
@@ -593,7 +617,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         integrated over their priors (Laplace approximation; uniform priors on the current and on the
         strength up to the range of the readings; the Occam factor at most 1), the patchiness by BIC."""
         log_prior = (float(sonar.log_density(np.array([f.x, f.y]), area)) - f.shape_cost - SHAPE_LOG_NORMALISER
-                     - (0.0 if known else math.log(2 * math.pi)) - math.log(strength_range))
+                     - direction_log_width - math.log(strength_range))
         covariance = f.covariance(whole_inflation, _free_parameters(known))[:len(free), :len(free)]
         sign, log_det = np.linalg.slogdet(2 * math.pi * covariance)
         strength_sd = math.sqrt(whole_inflation / max(f.strength_information, 1e-300))
@@ -651,12 +675,26 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
         x, y, regime = target.x, target.y, "target"
         radius = RADIUS_SCALE[regime] * math.sqrt(-2 * math.log(1 - cfg.confidence)) * target.sd_m
     else:
-        (x, y) = _upstream_edge(best, _raised(obs, best, unexplained=True))
+        # a fit is trusted for the upstream tail it explains unless its errors grow with the plume
+        # (a puff plume, which starts at its source): then the source goes to the upstream edge of
+        # all raised readings
+        (x, y) = _upstream_edge(best, _raised(obs, best, unexplained=best.noise.patchiness <= PATCHY))
         patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
         regime = "pah-patchy" if patchy else "pah"
         radius = RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y)))
     return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, n, target,
                           source_map, regime)
+
+
+def _measured_direction(current) -> float | None:
+    """The direction (degrees true) a measured current (m/s east, north) flows to, or None when
+    there is none, it is not finite, or it is slower than MIN_CURRENT_M_S."""
+    if current is None:
+        return None
+    east, north = (float(v) for v in current)
+    if not (math.isfinite(east) and math.isfinite(north)) or math.hypot(east, north) < MIN_CURRENT_M_S:
+        return None
+    return math.degrees(math.atan2(east, north)) % 360.0
 
 
 def _raised(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
@@ -704,9 +742,9 @@ def _acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray
 
 def _upstream_edge(fit: PlumeFit, raised: np.ndarray) -> tuple[float, float]:
     """The source at or upstream of the most upstream raised readings (a puff plume's brightest
-    readings are often well downstream): the fit's source, moved up the current to the edge
-    (the EDGE_RANK-th most upstream of the ``raised`` readings its plume does not explain, within
-    the cone) when it lies below it."""
+    readings are often well downstream, and a patchy fit may explain the upstream ones with a
+    long upstream tail): the fit's source, moved up the current to the edge (the EDGE_RANK-th
+    most upstream of the ``raised`` readings within the cone) when it lies below it."""
     if len(raised) < EDGE_RANK:
         return fit.x, fit.y
     along, across = _along_across(raised, (fit.x, fit.y), fit.towards_deg)

@@ -400,6 +400,30 @@ class LaggedFluorometer:
         return readings, quality_flags(readings, self.rng, self.clip_qsu, self.low_signal_qsu, self.error_rate)
 
 
+@dataclass
+class CurrentMeter:
+    """A vehicle's estimate of the water current, as a DVL-equipped AUV makes it (water track less
+    bottom track, or an ADCP's cells): the flow it is in plus noise on each estimate, a bias and a
+    compass error fixed for the mission."""
+    noise_m_s: float = tunable(0.03, "noise of one estimate, m/s per axis (1 sigma)", lo=0.0, hi=1.0)
+    bias_m_s: float = tunable(0.01, "bias for the mission, m/s per axis (1 sigma)", lo=0.0, hi=1.0)
+    heading_error_deg: float = tunable(3.0, "compass error for the mission, deg (1 sigma)", lo=0.0, hi=45.0)
+    seed: object = field(default=0, metadata={"doc": "random seed (anything numpy's default_rng takes)"})
+
+    def __post_init__(self):
+        check_tunables(self)
+        self.rng = np.random.default_rng(self.seed)
+        self.bias = self.rng.normal(0.0, self.bias_m_s, 2)
+        self.turn = math.radians(self.rng.normal(0.0, self.heading_error_deg))
+
+    def measure(self, flow) -> np.ndarray:
+        """Estimates (..., 2: m/s east, north) of the true flows (..., 2), e.g. ``PuffPlume.flow(t)``."""
+        flow = np.asarray(flow, float)
+        cos, sin = math.cos(self.turn), math.sin(self.turn)  # a bearing turned by the compass error
+        turned = np.stack([flow[..., 0] * cos + flow[..., 1] * sin, flow[..., 1] * cos - flow[..., 0] * sin], -1)
+        return turned + self.bias + self.rng.normal(0.0, self.noise_m_s, flow.shape)
+
+
 def sample_along(plume: PuffPlume, sensor: LaggedFluorometer, t, x, y, depth) -> tuple[np.ndarray, np.ndarray]:
     """The sensor's readings (QSU) and flags along a track: arrays of time (non-decreasing, not
     before ``plume.time``), x, y and depth. The plume is advanced to the last time."""

@@ -110,7 +110,7 @@ MIN_CURRENT_M_S = 0.02
 PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
 PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
-RADIUS_SCALE = {"target": 0.72, "pah": 3.3, "pah-patchy": 2.9}  # seed 0: 97, 12 and 19 waypoints
+RADIUS_SCALE = {"target": 0.72, "pah": 1.8, "pah-patchy": 2.9}  # seed 0 (sea): 97, -, 19 waypoints; "pah": the static fields' (sea: too few)
 
 
 @dataclass(frozen=True)

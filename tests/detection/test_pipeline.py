@@ -297,14 +297,24 @@ def _feed(pipeline, ping, angles, t0, x_of):
         pipeline.add_ping(ping(angle), t)
 
 
-def test_mail_stamped_before_not_before_is_not_used_for_sweeps():
+def test_the_stale_ping_and_nav_a_db_hands_over_are_not_used_for_sweeps():
     pipeline, ping = _still_pipeline(not_before=100.0)
-    _feed(pipeline, ping, range(150, 200), 50.0, lambda step: 500.0)   # the DB's stale values
+    _feed(pipeline, ping, [199], 50.0, lambda step: 500.0)   # the DB's last values, long ago
     _feed(pipeline, ping, range(150, 251), 100.0, lambda step: 0.0)
     (finished,) = pipeline.poll() + pipeline.flush()
-    assert pipeline.stale_entries == 50 * 4
+    assert pipeline.stale_entries == 4          # one ping, one x, one y, one heading
     assert finished.sweep.angles == tuple(range(150, 251))
     assert np.all(finished.sweep.nav[150:251, 0] == 0.0)
+
+
+def test_a_log_replayed_with_its_old_stamps_is_processed_after_the_handover():
+    """A player publishes a log with its logged times, all before the app started: only the first
+    of each kind can be the DB's handover; the rest is fresh mail."""
+    pipeline, ping = _still_pipeline(not_before=1000.0)
+    _feed(pipeline, ping, range(149, 251), 10.0, lambda step: 0.0)
+    (finished,) = pipeline.poll() + pipeline.flush()
+    assert pipeline.stale_entries == 4
+    assert finished.sweep.angles == tuple(range(150, 251))
 
 
 @pytest.mark.parametrize("jump_at, kept", [(50, None), (98, tuple(range(150, 248)))])

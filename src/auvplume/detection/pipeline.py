@@ -12,8 +12,10 @@ give the same sweeps and the same clusters. It
   side, or between the nav samples either side of it, where the pose is unknown) is processed
   without them, each beam with its own nav; one straddling it further in is dropped, since a
   cluster cut by the jump would be placed by the part of it left; both are counted and described,
-* ignores pings and nav stamped before ``not_before`` (a restarted app: a MOOSDB hands a
-  registering client the last value of each variable, which may be minutes old),
+* ignores the first ping and the first sample of each nav field when stamped before
+  ``not_before``: that is what a MOOSDB hands a registering client (the last value of each
+  variable, maybe minutes old, for a restarted app); everything after it is fresh mail, whatever
+  its stamp, so a log replayed with its logged times is processed whole,
 * rebuilds the detector when the range, the speed of sound or the origin change,
 * and confirms plumes across sweeps (:meth:`SweepPipeline.confirm`, a
   :class:`~auvplume.detection.tracking.PlumeTracker`), once each sweep is processed.
@@ -220,8 +222,8 @@ class SweepPipeline:
     confirmation : TrackerConfig, optional
         How :meth:`confirm` associates and confirms plumes across sweeps.
     not_before : float
-        Pings and nav stamped earlier are ignored (counted in :attr:`stale_entries`): an app
-        gives its start time.
+        The first ping and the first sample of each nav field stamped earlier are ignored
+        (counted in :attr:`stale_entries`): an app gives its start time.
 
     Feed it with :meth:`add_ping`, :meth:`add_nav`, :meth:`set_sonar` and :meth:`set_origin`;
     take finished sweeps from :meth:`poll` (call it after feeding and from time to time) and, at
@@ -257,7 +259,8 @@ class SweepPipeline:
         self.dropped_pings = 0  # pings refused when placed (after add_ping accepted them)
         self.last_drop = ""
         self.not_before = not_before
-        self.stale_entries = 0    # pings and nav stamped before not_before
+        self.stale_entries = 0    # handed-over pings and nav stamped before not_before
+        self._kinds_seen: set[str] = set()   # entry kinds past their first (the DB's handover)
         self.cut_sweeps = 0       # sweeps that straddled a nav jump: cut to one side of it, or dropped
         self.dropped_sweeps = 0   # ... of them dropped
         self.last_cut = ""
@@ -337,7 +340,9 @@ class SweepPipeline:
         return self._clock() if self._clock is not None else self._newest_stamp
 
     def _queue(self, stamp: float, kind: str, item) -> None:
-        if stamp < self.not_before:
+        first = kind not in self._kinds_seen
+        self._kinds_seen.add(kind)
+        if first and stamp < self.not_before:
             self.stale_entries += 1
             return
         self._newest_stamp = max(self._newest_stamp, stamp)

@@ -32,6 +32,9 @@ VEHICLE_READS = {"pMoosCrossing": {"WATER_SAMPLER_TRIGGER", "MISSION", "AUV_BSD_
 # optional inputs for the operator (pMarineViewer buttons, uPokeDB), never needed by the mission
 OPERATOR_COMMANDS = {"LAT_ORIGIN", "LONG_ORIGIN", "PLUME_DETECTOR_CSV_WRITE_CMD",
                      "SONAR_LOG_ENABLE", "SONAR_DEBUG_ENABLE", "DEPTH_UPDATE"}
+# optional inputs the one-vehicle mission runs without: the other vehicles' confirmed plumes
+# (pShare, missions/fleet) and a current estimate (a DVL's; uSimUviLux in simulation)
+OPTIONAL_INPUTS = {"PEER_CONFIRMED_LIST", "WATER_CURRENT_X", "WATER_CURRENT_Y"}
 # written for the operator and the logs only: the helm's mode and phase status, the count the
 # planners attach to SURVEY_UPDATES (C.5.5 lists it; no behaviour needs it)
 STATUS_ONLY = {"MODE", "SAMPLE_ACTIVE", "NUM_SURVEY_WAYPOINTS", "SEARCH_ACTIVE_TIME",
@@ -62,7 +65,7 @@ def test_every_flag_read_is_written(bhv):
         | set().union(*VEHICLE_WRITES.values())
     for reader, reads in [("scott_inlet.bhv", bhv.variables_read())] + \
             [(name, subs) for name, (subs, _) in apps.items()]:
-        missing = reads - written - OPERATOR_COMMANDS
+        missing = reads - written - OPERATOR_COMMANDS - OPTIONAL_INPUTS
         assert not missing, f"{reader} reads {sorted(missing)}, which nothing writes"
 
 

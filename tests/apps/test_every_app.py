@@ -12,6 +12,7 @@ import pytest
 from auvplume.apps.conventions import StateVars
 from auvplume.moos.interface import REQUIRED, read_params
 from auvplume.moos.mission import MissionFile
+from auvplume.moos.launcher import STAND_INS
 
 APPS_DIR = Path(__file__).resolve().parents[2] / "apps"
 APPS = sorted(p.parent.name for p in APPS_DIR.glob("*/app.py"))
@@ -57,7 +58,10 @@ def test_every_app_is_packaged_with_its_console_script(repo_dir):
     scripts = (repo_dir / "pyproject.toml").read_text()
     for name in APPS:
         assert f'"{name}"' in setup, name
-        assert f'{name} = "auvplume.apps.{name}.app:main"' in scripts, name
+        if name in STAND_INS:   # MOOS-IvP's own name: a console script would shadow the real one
+            assert f'{name} = "' not in scripts, name
+        else:
+            assert f'{name} = "auvplume.apps.{name}.app:main"' in scripts, name
 
 
 @pytest.mark.parametrize("name", APPS)

@@ -137,6 +137,17 @@ class Child:
         return f"{self.spec.program} ~ {self.spec.alias}"
 
 
+# MOOS programs run from auvplume when the real one is not found (MOOSDB, with its host
+# arguments, is the launch's own case). None is a console script: on a machine with MOOS-IvP, a
+# pip install must not shadow the real program on PATH.
+STAND_INS = {
+    "pLogger": ("-m", "auvplume", "log"),
+    "pShare": ("-m", "auvplume", "share"),
+    "pNodeReporter": ("-m", "auvplume.apps.pNodeReporter.app"),
+    "uProcessWatch": ("-m", "auvplume.apps.uProcessWatch.app"),
+}
+
+
 def _find_program(program: str, spec: RunSpec, block: ProcessConfig) -> str | None:
     where = spec.option("Path")
     if where is None or where.upper() == "SYSTEM":
@@ -189,14 +200,8 @@ def build_children(mission: MissionFile, mission_arg: str, only: set[str] | None
             host_args = [] if local else ["--host", "0.0.0.0"]
             argv = [sys.executable, "-m", "auvplume", "db", *moos_params, "--exit-with-parent", *host_args, *extra]
             is_db = True
-        elif spec.program == "pLogger" and found is None:
-            argv = [sys.executable, "-m", "auvplume", "log", *moos_params, *extra]
-        elif spec.program == "pShare" and found is None:
-            argv = [sys.executable, "-m", "auvplume", "share", *moos_params, *extra]
-        elif spec.program == "pNodeReporter" and found is None:
-            argv = [sys.executable, "-m", "auvplume.apps.pNodeReporter.app", *moos_params, *extra]
-        elif spec.program == "uProcessWatch" and found is None:
-            argv = [sys.executable, "-m", "auvplume.apps.uProcessWatch.app", *moos_params, *extra]
+        elif found is None and spec.program in STAND_INS:
+            argv = [sys.executable, *STAND_INS[spec.program], *moos_params, *extra]
         elif found is None and spec.program in _own_programs():
             argv = [sys.executable, "-c", _own_programs()[spec.program], *moos_params, *extra]
         elif found is None:

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from auvplume.moos.codec import DataType, Message, MsgType, encode_message, encode_packet
-from auvplume.moos.share import Address, RouteError, RoutingTable, check_datagram
+from auvplume.moos.share_routes import Address, RouteError, RoutingTable, check_datagram
 from auvplume.testing import MoosDB, Watcher, auvplume_command, moos_ivp_program, run_process
 
 # --- routes, as pShare's help and example describe them (no sockets) ----------------------------

@@ -23,7 +23,10 @@ from auvplume.detection.geometry import NavState
 FIELDS = ("x", "y", "heading")
 POSITION_FIELDS = ("x", "y")
 MAX_SPEED_MPS = 10.0   # faster than any AUV: a step beyond it is a nav jump
-JUMP_M = 2.0           # a step within this is never a jump (nav noise, a fix's small correction)
+# A step within this is never a jump: nav noise, a fix's small correction, or a simulator's step
+# (uSimAUV stepped 2.1 m in 17 ms in one demo log; a player that delivers a 10 ms tick at one
+# stamp made that a 'jump' and dropped the sweep). The jumps that matter are tens of metres.
+JUMP_M = 5.0
 
 
 class NavHistory:

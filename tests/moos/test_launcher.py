@@ -343,8 +343,11 @@ ProcessConfig = pLogger
         assert launcher.wait(20) == 0, launcher.output()
     log = read_alog(alog)
     assert not log.malformed
+    # the planner's own entries came through the DB to the logger (planner_logged); which
+    # DB_EVENTs the logger saw depends on whether the planner connected before its wildcard
+    # registration (then only the latest is handed over): at least one, from this stack
     events = {e.value for e in log.entries if e.name == "DB_EVENT"}
-    assert "connected=pSurveyPlanner_1" in events and "connected=pLogger" in events
+    assert events & {"connected=pSurveyPlanner_1", "connected=pLogger"}, events
 
 
 @pytest.mark.slow

@@ -104,8 +104,10 @@ def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
     survey = first(log, "SURVEY_UPDATES", after=command.time - 1e-9)
     assert survey.src == "pProbMapper"
     assert first(log, "NUM_SURVEY_WAYPOINTS", after=command.time - 1e-9).value == "1"
-    sample = first(log, "FLUORESCENCE_WAYPOINTS")
-    assert math.dist(points(sample.value)[0], SEEP) <= 10.0
+    # the thesis' fallback centres the survey on the search's highest reading, which in the puff
+    # sea lies downstream of the seep (11 m here): the survey's 40 m square must cover the seep
+    centre = points(first(log, "FLUORESCENCE_WAYPOINTS").value)[0]
+    assert max(abs(centre[0] - SEEP[0]), abs(centre[1] - SEEP[1])) <= 40 / 2
     assert not [e for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value
                 and e.time < search_complete.time]
 

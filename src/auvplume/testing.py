@@ -6,6 +6,7 @@
 * ``write_mission(path, port, process, params)`` - a one-block mission file for an app.
 * ``run_process(cmd)`` - any subprocess with its output in a log file, killed (with its process
   group) on exit.
+* ``run_cli(*argv)`` - ``auvplume ARGV`` in this process: a ``CompletedProcess`` with its output.
 * ``moos_ivp_program(name)`` - a real MOOS-IvP program (nsplug, pHelmIvP, ...) from
   ``AUVPLUME_MOOS_BIN`` or PATH, or None: tests comparing with the real thing skip without it.
 * ``Watcher(port, subscribe=[...])`` - a small embedded MOOS client that records every mail and
@@ -479,3 +480,18 @@ class Watcher:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def run_cli(*argv) -> subprocess.CompletedProcess:
+    """``auvplume ARGV`` in this process: (returncode, stdout, stderr), argparse's exits included."""
+    import io
+
+    from auvplume import cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main([str(arg) for arg in argv])
+        except SystemExit as exit:
+            code = exit.code
+    return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())

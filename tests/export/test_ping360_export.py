@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import gzip
-import io
 import math
 import subprocess
 
@@ -16,7 +15,7 @@ import numpy as np
 import pytest
 from brping import PingParser
 
-from auvplume import cli
+from auvplume.testing import run_cli
 from auvplume.moos.alog import ALogWriter, read_alog
 from auvplume.ping360.export import NavAtPings
 from auvplume.ping360.log import iter_pings, read_log
@@ -51,13 +50,7 @@ def _same(ping: dict, original: Ping) -> bool:
 
 def export(*args) -> subprocess.CompletedProcess:
     """``auvplume ping360 export ARGS`` in this process: (returncode, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = cli.main(["ping360", "export", *map(str, args)])
-        except SystemExit as exit:          # argparse's errors
-            code = exit.code
-    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+    return run_cli("ping360", "export", *args)
 
 
 @pytest.mark.parametrize("recording", RECORDINGS)

@@ -2,8 +2,6 @@
 counts the log holds, at the places its local metres give by the geodesic from the origin."""
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import subprocess
@@ -13,7 +11,7 @@ import pytest
 from pyproj import Geod
 from shapely.geometry import shape
 
-from auvplume import cli
+from auvplume.testing import run_cli
 from auvplume.geodesy import LocalGrid
 from auvplume.report import scripted
 from auvplume.report.scripted import write_dive_log
@@ -24,13 +22,7 @@ LAT0, LON0 = scripted.ORIGIN
 
 def export(*args) -> subprocess.CompletedProcess:
     """``auvplume export ARGS`` in this process: (returncode, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = cli.main(["export", *map(str, args)])
-        except SystemExit as exit:          # argparse's errors
-            code = exit.code
-    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+    return run_cli("export", *args)
 
 
 def geodesic_offset(lon: float, lat: float) -> tuple[float, float]:

@@ -2,8 +2,6 @@
 (``auvplume.report.scripted``) as its log has it, with the apps summarised at the end."""
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import re
 import subprocess
@@ -12,7 +10,7 @@ from html.parser import HTMLParser
 import pytest
 from pyproj import Geod
 
-from auvplume import cli
+from auvplume.testing import run_cli
 from auvplume.report import scripted
 from auvplume.report.scripted import write_dive_log
 
@@ -42,13 +40,7 @@ class Elements(HTMLParser):
 
 def report(*args) -> subprocess.CompletedProcess:
     """``auvplume report ARGS`` in this process: (returncode, stdout, stderr)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = cli.main(["report", *map(str, args)])
-        except SystemExit as exit:          # argparse's errors
-            code = exit.code
-    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+    return run_cli("report", *args)
 
 
 @pytest.fixture(scope="module")

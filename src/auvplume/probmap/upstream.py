@@ -1,0 +1,87 @@
+"""The source and the raised readings: a plume drifts downstream of its source, so the source is
+at or upstream of the most upstream raised readings, and PAH far upstream of an acoustic target
+is not its plume. The rules ``auvplume.probmap.source`` applies to a fit for real plumes (puffs,
+bursts, meanders: the brightest readings lie downstream, never upstream, of the seep).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auvplume.probmap.fit import Observations, PlumeFit
+from auvplume.probmap.plume import current_frame
+from auvplume.probmap.sonar import SonarPrior, SonarTarget
+
+RAISED_SIGMAS = 3.0  # an observation this many noise levels above the background is raised
+UPSTREAM_REACH_M = 6.0  # how far upstream of its source a plume's readings are raised (diffusion, meander)
+UPSTREAM_FRACTION = 0.2  # an acoustic target with more of the raised readings that far upstream is not the source
+CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and its widening per metre
+CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
+CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, downstream (a puff
+# plume's narrow start is often missed between lanes 10 m apart; seed 0: 12 m gave a fused p90 of 11.2 m, 25 m 9.2 m)
+EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
+EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
+
+
+def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
+    """Positions (k, 2) of the observations clearly above the fit's background (RAISED_SIGMAS);
+    with ``unexplained``, only those of which the fit's plume explains less than half."""
+    excess = obs.values - fit.background
+    raised = excess > RAISED_SIGMAS * fit.noise.sigma
+    if unexplained:
+        raised &= fit.residual + excess < 0.5 * excess
+    return obs.xy[raised]
+
+
+def along_across(points: np.ndarray, origin, towards_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    return current_frame(points[:, 0] - origin[0], points[:, 1] - origin[1], towards_deg)
+
+
+def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
+                     sonar: SonarPrior) -> SonarTarget | None:
+    """The acoustic target that is the source: the one the chosen fit is held at, or one the PAH
+    source lies downstream of (in the fit's current, within the plume's cone) with raised readings
+    near it downstream; either way not one with raised readings well upstream of it (the PAH then
+    comes from further up)."""
+    def plume_from(t: SonarTarget, towards: float) -> bool:
+        along, across = along_across(raised, (t.x, t.y), towards)
+        near = (along >= -3 * t.sd_m) & (np.hypot(along, across) <= CONFIRM_NEAR_M) \
+            & (np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.maximum(along, 0.0))
+        return int(near.sum()) >= EDGE_RANK
+
+    def upstream_pah(t: SonarTarget, towards: float) -> bool:
+        along, across = along_across(raised, (t.x, t.y), towards)
+        up = (along < -(UPSTREAM_REACH_M + 3 * t.sd_m)) & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)
+        return len(raised) > 0 and up.sum() > UPSTREAM_FRACTION * len(raised)
+
+    if held is not None:
+        return None if upstream_pah(held, fit.towards_deg) else held
+    towards = fit.towards_deg
+    for t in sorted(sonar.targets, key=lambda t: math.hypot(t.x - fit.x, t.y - fit.y)):
+        along, across = current_frame(fit.x - t.x, fit.y - t.y, towards)
+        downstream = -3 * t.sd_m <= along <= CONFIRM_REACH_M
+        if downstream and abs(across) <= CONE_BASE_M + CONE_SLOPE * max(along, 0.0) \
+                and plume_from(t, towards) and not upstream_pah(t, towards):
+            return t
+    return None
+
+
+def upstream_edge(fit: PlumeFit, raised: np.ndarray) -> tuple[float, float]:
+    """The source at or upstream of the most upstream raised readings (a puff plume's brightest
+    readings are often well downstream, and a patchy fit may explain the upstream ones with a
+    long upstream tail): the fit's source, moved up the current to the edge (the EDGE_RANK-th
+    most upstream of the ``raised`` readings within the cone) when it lies below it."""
+    if len(raised) < EDGE_RANK:
+        return fit.x, fit.y
+    along, across = along_across(raised, (fit.x, fit.y), fit.towards_deg)
+    inside = np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along)
+    if inside.sum() < EDGE_RANK:
+        return fit.x, fit.y
+    edge = float(np.sort(along[inside])[EDGE_RANK - 1])
+    if edge >= 0:
+        return fit.x, fit.y
+    edge = max(edge, -EDGE_MAX_MOVE_M)
+    rad = math.radians(fit.towards_deg)
+    return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad)
+

@@ -14,8 +14,9 @@ In a fleet (``missions/fleet``), PEER_CONFIRMED_LIST carries the plumes the othe
 confirmed: one a peer confirmed first is theirs (``auvplume.survey.PeerClaims``), and this vehicle
 plans only from the detections no peer has claimed; when all it saw was claimed, it asks to
 return (RETURN_REQ) instead of falling back to the fluorescence survey. With
-``survey_on_confirmation``, the first plume this vehicle confirms that no peer has claimed ends its
-search at once (SEARCH_COMPLETE), so it surveys and samples while the others finish their strips.
+``survey_on_confirmation``, the first plume this vehicle confirms that no peer has claimed asks the
+helm to end its search at once (SEARCH_END_REQ; missions/fleet/vehicle.bhv ends it as the search's
+own end does, SEARCH_COMPLETE), so it surveys and samples while the others finish their strips.
 """
 from __future__ import annotations
 
@@ -48,8 +49,8 @@ class SurveyPlanner(MOOSApp):
               "this vehicle's is the same plume, m (PEER_CONFIRMED_LIST)", lo=0),
         Param("post_view", "bool", True, "Also post the survey areas (VIEW_POLYGON) and waypoints "
               "(VIEW_POINT) in MOOS-IvP's spec format, for pMarineViewer"),
-        Param("survey_on_confirmation", "bool", False, "End the search (SEARCH_COMPLETE) at the first "
-              "plume this vehicle confirms that no peer has claimed (a fleet's vehicles)"),
+        Param("survey_on_confirmation", "bool", False, "Ask the helm to end the search (SEARCH_END_REQ) at "
+              "the first plume this vehicle confirms that no peer has claimed (a fleet's vehicles)"),
     ]
 
     SUBSCRIBES = [
@@ -79,8 +80,9 @@ class SurveyPlanner(MOOSApp):
         Var("VIEW_POLYGON", "string", "(new) Each survey area: pts={x,y:x,y:x,y:x,y},label=<vehicle>_survey_area_<i> "
             "(post_view)"),
         Var("VIEW_POINT", "string", "(new) Each survey waypoint: x=..,y=..,label=<vehicle>_survey_<i> (post_view)"),
-        Var("SEARCH_COMPLETE", "string", "(fleet) 'true' with survey_on_confirmation, at this "
-            "vehicle's first confirmed plume no peer has claimed"),
+        Var("SEARCH_END_REQ", "string", "(new, fleet) 'true' with survey_on_confirmation, at this "
+            "vehicle's first confirmed plume no peer has claimed: the helm ends the search (SEARCH_COMPLETE) "
+            "and the survey is planned then"),
         Var("RETURN_REQ", "string", "(fleet) 'true' when every detection of the search was a plume "
             "a peer vehicle confirmed first"),
         *StateVars.variables("SURVEY_PLANNER", STATES, STATUSES),
@@ -103,6 +105,7 @@ class SurveyPlanner(MOOSApp):
         self.result = "waiting for SEARCH_COMPLETE"
         self.claims = PeerClaims(self.param("peer_radius"))
         self.survey_on_confirmation = self.param("survey_on_confirmation")
+        self.end_requested = False
         self.post_view = self.param("post_view")
         preload_grouping()   # so that SEARCH_COMPLETE is answered at once
 
@@ -148,11 +151,12 @@ class SurveyPlanner(MOOSApp):
             if not errors:
                 self.detections = []
             self._record("PLUME_DETECTOR_CONFIRMED_LIST", detections, errors)
-        if self.survey_on_confirmation and not self.completed and self.claims.new_own():
+        # the helm ends the search (its lawnmower request reset with it) before the survey is planned
+        if self.survey_on_confirmation and not self.end_requested and self.claims.new_own():
+            self.end_requested = True
             self.report_event(f"confirmed a plume no peer has claimed at {self.claims.new_own()[0]}: "
-                              "ending the search to survey it")
-            self.notify("SEARCH_COMPLETE", "true")
-            self._on_search_complete(True)
+                              "SEARCH_END_REQ = true, to survey it")
+            self.notify("SEARCH_END_REQ", "true")
 
     def _on_peer_list(self, text: str) -> None:
         plumes, errors = parse_cluster_list(text, CONFIRMED_FIELDS)

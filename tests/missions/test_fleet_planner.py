@@ -1,9 +1,10 @@
 """pSurveyPlanner in a fleet, as a real process: plumes a peer confirmed first are left to it
-(PEER_CONFIRMED_LIST), and with survey_on_confirmation a vehicle's first plume of its own ends
-its search. The expected waypoints are written out by hand from the posted lists."""
+(PEER_CONFIRMED_LIST), and with survey_on_confirmation a vehicle's first plume of its own asks
+the helm to end its search (SEARCH_END_REQ), and the survey is planned once it has. The expected waypoints are written out by hand from the posted lists."""
 from __future__ import annotations
 
 import sys
+import time
 
 import pytest
 
@@ -11,8 +12,8 @@ from auvplume.testing import MoosDB, Watcher, run_process
 
 pytestmark = pytest.mark.slow
 
-OUTPUTS = ["SURVEY_UPDATES", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "RETURN_REQ", "SEARCH_COMPLETE",
-           "SURVEY_PLANNER_STATE_STRING"]
+OUTPUTS = ["SURVEY_UPDATES", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "RETURN_REQ", "SEARCH_END_REQ",
+           "SURVEY_PLANNER_STATE_STRING", "SURVEY_PLANNER_STATUS_STRING"]
 TIMEOUT, STARTUP = 20.0, 60.0
 
 
@@ -54,6 +55,16 @@ def test_a_vehicle_whose_every_detection_a_peer_claimed_returns(planner):
     assert w.messages("SURVEY_UPDATES") == [] and w.messages("GEN_FLUOR_SURVEY_WAYPOINTS_CMD") == []
 
 
+def _handled(w, errors: int) -> None:
+    """A barrier: a malformed PEER_CONFIRMED_LIST makes the planner post PROCESSING_ERROR after
+    handling every message sent before it (``errors``: how many such posts that makes)."""
+    w.notify("PEER_CONFIRMED_LIST", "not a plume")
+    deadline = time.monotonic() + TIMEOUT
+    while sum(m.text == "PROCESSING_ERROR" for m in w.messages("SURVEY_PLANNER_STATUS_STRING")) < errors:
+        assert time.monotonic() < deadline, "the planner did not report the malformed PEER_CONFIRMED_LIST"
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize("planner", [True], indirect=True)
 def test_its_own_first_confirmation_ends_the_search_and_a_later_peer_report_changes_nothing(planner):
     w = planner
@@ -61,12 +72,18 @@ def test_its_own_first_confirmation_ends_the_search_and_a_later_peer_report_chan
     w.notify("PEER_CONFIRMED_LIST", "-30.00,40.00,2.00,3,0.40")          # theirs, far away
     w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40")  # seen second here: theirs
     w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "-29.00,41.00,2.00,3,0.40:70.00,8.00,2.00,3,0.40")
-    assert w.wait_for("SEARCH_COMPLETE", timeout=TIMEOUT).text == "true"
+    assert w.wait_for("SEARCH_END_REQ", timeout=TIMEOUT).text == "true"
+    # nothing is planned until the helm has ended the search (its lawnmower request withdrawn)
+    _handled(w, 1)
+    assert w.messages("SURVEY_UPDATES") == []
+    w.notify("SEARCH_COMPLETE", "true")                                  # the helm's search_end
     # planned from its confirmed plumes (plan_from = confirmed): the peer's is left out
     assert w.wait_for("SURVEY_UPDATES", timeout=TIMEOUT).text == "polygon = 70,8 : 70,8"
     w.notify("PEER_CONFIRMED_LIST", "70.50,8.50,2.00,3,0.40")            # the peer saw ours later
     w.notify("SEARCH_COMPLETE", "true")
-    assert len(w.messages("SEARCH_COMPLETE")) >= 1 and len(w.messages("SURVEY_UPDATES")) == 1
+    w.notify("PLUME_DETECTOR_CONFIRMED_LIST", "70.00,8.00,2.00,5,0.30")  # a good list: status GOOD again
+    _handled(w, 2)
+    assert len(w.messages("SEARCH_END_REQ")) == 1 and len(w.messages("SURVEY_UPDATES")) == 1
 
 
 def test_the_survey_areas_and_waypoints_are_drawn_for_pmarineviewer(planner):

@@ -76,17 +76,20 @@ METHODS = ("block", "dbscan")
 CONFIG_NAMES = ("block thesis", "dbscan thesis", "block thesis alg1", "block spill", "block fine")
 DEFAULT_TRACKING = TrackerConfig()
 FIXED_GATE = dict(gate_radius_fraction=0.0, gate_range_fraction=0.0)
+NO_BOUNDARY_RULE = dict(boundary_ratio=math.inf)   # every sighting counts, beside a boundary or not
 CONFIRMATIONS = {  # name -> cross-sweep confirmation
-    "every cluster (1 of 1)": TrackerConfig(1, 1, **FIXED_GATE),
-    "3 of 4, fixed 1 m gate (before)": TrackerConfig(3, 4, 1.0, **FIXED_GATE),
-    "3 of 4, fixed 2 m gate": TrackerConfig(3, 4, 2.0, **FIXED_GATE),
-    "2 of 2, fixed 1 m gate": TrackerConfig(2, 2, 1.0, **FIXED_GATE),
+    "every cluster (1 of 1)": TrackerConfig(1, 1, **FIXED_GATE, **NO_BOUNDARY_RULE),
+    "3 of 4, fixed 1 m gate (round 1)": TrackerConfig(3, 4, 1.0, **FIXED_GATE, **NO_BOUNDARY_RULE),
+    "2 of 2, no boundary rule (round 2)": replace(DEFAULT_TRACKING, window=2, **NO_BOUNDARY_RULE),
+    "2 of 3, no boundary rule": replace(DEFAULT_TRACKING, **NO_BOUNDARY_RULE),
     "default": DEFAULT_TRACKING,
-    "default gate, 3 of 4": replace(DEFAULT_TRACKING, confirm_hits=3, window=4),
-    "default, gate 0.5 x radius": replace(DEFAULT_TRACKING, gate_radius_fraction=0.5),
-    "default, gate 1 x radius": replace(DEFAULT_TRACKING, gate_radius_fraction=1.0),
-    "default, no range term": replace(DEFAULT_TRACKING, gate_range_fraction=0.0),
-    "default gate, 2 of 3": replace(DEFAULT_TRACKING, confirm_hits=2, window=3),
+    "default, 2 of 2": replace(DEFAULT_TRACKING, window=2),
+    "default, 3 of 4": replace(DEFAULT_TRACKING, confirm_hits=3, window=4),
+    "default, boundary ratio 0.4": replace(DEFAULT_TRACKING, boundary_ratio=0.4),
+    "default, boundary ratio 0.2": replace(DEFAULT_TRACKING, boundary_ratio=0.2),
+    "default, steady 0.3 m": replace(DEFAULT_TRACKING, steady_m=0.3),
+    "default, never steady": replace(DEFAULT_TRACKING, steady_m=0.0),
+    "default, fixed 1 m gate": replace(DEFAULT_TRACKING, **FIXED_GATE),
 }
 FISH_METRES_PER_SWEEP = (0.2, 2.0)
 CONFIRM_WITHIN = 4      # issue 21: confirmed within 4 sweeps of the first sight

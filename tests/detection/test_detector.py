@@ -397,3 +397,27 @@ def test_extended_returns_are_rejected_and_a_plume_beside_them_is_kept():
     thesis.set_sector(150, 250)
     (result,) = run(thesis, pings)
     assert len(result.clusters) == 5 and result.rejected == []
+
+
+def test_a_piece_of_a_broken_wall_is_kept_but_says_the_wall_is_beside_it():
+    """Speckle leaves one piece of a faint wall whole; the rest, every other sample, is too thin
+    to cluster: the piece is kept (the beams beside it are not as dense as it is) with its beside
+    ratio near 0.5, while a plume in open water has nothing beside it."""
+    pings = []
+    for a in range(150, 251):
+        data = np.zeros(N, np.uint8)
+        if 197 <= a <= 203:
+            data[600:640] = 200               # the piece, 2.5 m out
+        elif a <= 192 or a >= 208:
+            data[600:640:2] = 200             # the rest of the wall, broken up
+        if 160 <= a <= 166:
+            data[150:230] = 200               # a plume 0.6-1 m out
+        pings.append(FakePing(a, data))
+    detector = Detector(config())
+    detector.set_sector(150, 250)
+    (result,) = run(detector, pings)
+    by_angle = {c.device_angle: c for c in result.clusters}
+    assert set(by_angle) == {163, 200}
+    assert 0.3 <= by_angle[200].beside_ratio < 0.7     # kept, below the "continues" share
+    assert by_angle[163].beside_ratio < 0.1
+    assert all(why == "continues" for _, why in result.rejected)

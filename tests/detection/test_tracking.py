@@ -94,10 +94,11 @@ def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
 @pytest.mark.parametrize("kwargs, word", [
     ({"confirm_hits": 0}, "confirm_hits"), ({"window": 2, "confirm_hits": 3}, "exceed"),
     ({"gate_m": -1.0}, "gate_m"), ({"min_sigma_m": float("nan")}, "min_sigma_m"),
-    ({"window": 2.5}, "window"),
+    ({"window": 2.5}, "window"), ({"boundary_ratio": float("nan")}, "boundary_ratio"),
+    ({"steady_m": -0.1}, "steady_m"),
 ])
 def test_bad_configuration_names_the_field(kwargs, word):
-    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (2, 2)  # benchmarks/detection.py
+    assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (2, 3)  # benchmarks/detection.py
     with pytest.raises(ValueError, match=word):
         TrackerConfig(**kwargs)
 
@@ -128,3 +129,27 @@ def test_a_return_that_travels_with_the_sonar_is_not_confirmed_and_stays_when_th
         still.update([ring(0.0)])
     assert moving.confirmed == []
     assert len(still.confirmed) == 1   # static as a seep: nothing tells them apart
+
+
+def test_pieces_of_a_wall_are_not_confirmed_unless_one_holds_its_place():
+    """Sightings with a boundary lined up beside them (beside ratio >= 0.3) count only when they
+    hold their track's place: a wall's pieces land a metre or two apart along it, sweep after
+    sweep, and are never confirmed; the same sightings with nothing beside them are."""
+    def piece(y, beside):
+        return Cluster(x_m=-24.0, y_m=y, radius_m=1.0, lat=None, lon=None, row=0.0, col=0.0,
+                       radius_px=1.0, sonar_range_m=30.0, beside_ratio=beside)
+    along = [0.0, 1.4, -0.2, 1.1, 2.3, 0.9]     # metres along the wall
+    wall, plume = PlumeTracker(), PlumeTracker()
+    for y in along:
+        wall.update([piece(y, 0.5)])
+        plume.update([piece(y, 0.0)])
+    assert wall.confirmed == []
+    assert len(plume.confirmed) == 1 and plume.confirmed[0].confirmed_scan == 2
+    steady = PlumeTracker()              # beside the seabed ring, but it stays where it is
+    assert steady.update([piece(0.0, 0.5)]) == []
+    assert steady.update([piece(0.3, 0.5)]) == []   # the first sighting did not count
+    (confirmed,) = steady.update([piece(0.1, 0.5)])
+    assert confirmed.confirmed_scan == 3
+    unmeasured = PlumeTracker()          # no ratio (tuples, NaN): every sighting counts
+    unmeasured.update([(-24.0, 0.0, 1.0)])
+    assert len(unmeasured.update([(-24.0, 1.4, 1.0)])) == 1

@@ -64,7 +64,9 @@ class _Beams:
 
     def verdict(self, beams: np.ndarray, samples: np.ndarray):
         """Why the pixels (their beams and samples, sorted by beam then sample) are an extended
-        return, or None; and the median radial extent per beam, in samples."""
+        return, or None; their beams, the radial extent in each and its median, in samples; and
+        the beside ratio: how dense the beams beside them are near their range, as a share of
+        their own density (NaN when there are no beams beside to look at)."""
         own, first = np.unique(beams, return_index=True)
         last = np.r_[first[1:], len(beams)] - 1
         extent = samples[last] - samples[first] + 1
@@ -73,7 +75,7 @@ class _Beams:
         counts, n = self.counts, self.n
         density = float(np.mean((counts[own, hi + 1] - counts[own, lo]) / (hi - lo + 1)))
         if density <= 0:
-            return None, own, extent, thick
+            return None, own, extent, thick, math.nan
         steps = self.num_steps
         gaps = np.diff(np.r_[own, own[0] + FULL_TURN])
         span = FULL_TURN - int(gaps.max()) + steps if len(own) > 1 else steps
@@ -88,25 +90,29 @@ class _Beams:
         window = max(2, int(round(thick)))
         shift = int(SHIFT_PER_M * mean_range / self.metres_per_sample) + (hi - lo)
         a, z = max(self.first_sample, lo - shift), min(n - window, hi + shift)
+        beside_ratio = math.nan
         if len(beside) and z >= a:
             positions = np.arange(a, z + 1)
             windows = counts[beside][:, positions + window] - counts[beside][:, positions]
-            if float(np.median(windows.max(axis=1))) / window >= CONTINUATION * density:
-                return "continues", own, extent, thick
+            beside_ratio = float(np.median(windows.max(axis=1))) / window / density
+            if beside_ratio >= CONTINUATION:
+                return "continues", own, extent, thick, beside_ratio
         if len(own) >= SECTOR_SHARE * len(received) and ratio >= SECTOR_RATIO:
-            return "sector", own, extent, thick
+            return "sector", own, extent, thick, beside_ratio
         if ratio >= THIN_RATIO:
-            return "thin", own, extent, thick
-        return None, own, extent, thick
+            return "thin", own, extent, thick, beside_ratio
+        return None, own, extent, thick, beside_ratio
 
 
 def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndarray,
                      clustering: ClusterResult, range_m: float, noise_range_m: float,
-                     num_steps: int, mount) -> tuple[list, dict]:
+                     num_steps: int, mount) -> tuple[list, dict, list]:
     """For each cluster of ``clustering`` (index i: label i + 1), the reason it is
     an extended return (``"continues"``, ``"thin"``, ``"sector"``), or None for a plume-like
-    one; and for the rejected clusters that hold a plume-like core, the core's centre (row,
-    column) and radius in pixels, by cluster index.
+    one; for the rejected clusters that hold a plume-like core, the core's centre (row,
+    column), radius in pixels and beside ratio, by cluster index; and each cluster's beside
+    ratio (see ``_Beams.verdict``; NaN where not measured): below ``CONTINUATION`` for a kept
+    one, and the higher, the likelier a piece of a boundary that speckle broke up.
 
     A plume that touches a boundary (a seep rising through the seabed ring, one just beyond the
     ring-down) is clustered with it. Its beams are then much deeper in range than the boundary's:
@@ -117,9 +123,9 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
     for each device angle (-1: none), as :meth:`Detector.process` grids them.
     """
     num_clusters = clustering.num_clusters
-    reasons, cores = [None] * num_clusters, {}
+    reasons, cores, beside = [None] * num_clusters, {}, [math.nan] * num_clusters
     if num_clusters == 0:
-        return reasons, cores
+        return reasons, cores, beside
     n = segmented.shape[1]
     clusters = clustering.clusters
     width = clusters.shape[1]
@@ -150,7 +156,7 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
         part = slice(starts[i], starts[i + 1])
         if part.start == part.stop:
             continue
-        reason, own, extent, thick = sweep.verdict(beams[part], samples[part])
+        reason, own, extent, thick, beside[i] = sweep.verdict(beams[part], samples[part])
         reasons[i] = reason
         if reason is None:
             continue
@@ -158,8 +164,10 @@ def extended_returns(segmented: np.ndarray, present: np.ndarray, source: np.ndar
         if not 2 <= len(deep) <= len(own) // 2:
             continue
         inside = np.isin(beams[part], deep)
-        if sweep.verdict(beams[part][inside], samples[part][inside])[0] is None:
+        core_reason, *_, core_beside = sweep.verdict(beams[part][inside], samples[part][inside])
+        if core_reason is None:
             r, k = rows[part][inside].astype(float), cols[part][inside].astype(float)
             centre = (r.mean(), k.mean())
-            cores[i] = (*centre, float(np.sqrt(((r - centre[0]) ** 2 + (k - centre[1]) ** 2).max())))
-    return reasons, cores
+            cores[i] = (*centre, float(np.sqrt(((r - centre[0]) ** 2 + (k - centre[1]) ** 2).max())),
+                        core_beside)
+    return reasons, cores, beside

@@ -109,6 +109,10 @@ class Cluster:
     sonar_x_m, sonar_y_m : float
         Where the sonar was at that beam, local metres: the cross-sweep confirmation tells a
         return that moves with the vehicle (a surface or seabed ring) from one that stays.
+    beside_ratio : float
+        How dense the beams just beside it are near its range, as a share of its own density
+        (:func:`~auvplume.detection.clutter.extended_returns`; NaN when not measured): about 0
+        beside a plume, higher beside a piece of a wall that speckle broke off.
     """
 
     x_m: float
@@ -123,6 +127,7 @@ class Cluster:
     device_angle: int = -1
     sonar_x_m: float = math.nan
     sonar_y_m: float = math.nan
+    beside_ratio: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -464,13 +469,13 @@ class Detector:
                          config.clustering_method)
         clustering_secs = time.perf_counter() - clustering_started
 
-        found = [self._georeference(sweep, source, row, col, radius)
-                 for (row, col), radius in zip(result.centers, result.radii)]
-        reasons, cores = [None] * len(found), {}
+        reasons, cores, beside = [None] * result.num_clusters, {}, [math.nan] * result.num_clusters
         if config.reject_extended:
-            reasons, cores = extended_returns(sweep.segmented, sweep.present, source, result,
-                                              sweep.range_m, config.noise_range_m,
-                                              sweep.num_steps, config.mount)
+            reasons, cores, beside = extended_returns(sweep.segmented, sweep.present, source, result,
+                                                      sweep.range_m, config.noise_range_m,
+                                                      sweep.num_steps, config.mount)
+        found = [self._georeference(sweep, source, row, col, radius, ratio)
+                 for (row, col), radius, ratio in zip(result.centers, result.radii, beside)]
         clusters = [c for c, why in zip(found, reasons) if why is None]
         clusters += [self._georeference(sweep, source, *core) for core in cores.values()]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)
@@ -490,7 +495,8 @@ class Detector:
             _intensity_grid=intensity_grid,
         )
 
-    def _georeference(self, sweep: Sweep, source: np.ndarray, row, col, radius_px) -> Cluster:
+    def _georeference(self, sweep: Sweep, source: np.ndarray, row, col, radius_px,
+                      beside_ratio: float = math.nan) -> Cluster:
         config = self.config
         width = config.image_width_px
         forward, starboard = image_to_instrument(row, col, width, sweep.range_m)
@@ -514,4 +520,5 @@ class Detector:
             row=float(row), col=float(col), radius_px=float(radius_px),
             sonar_range_m=float(math.hypot(forward, starboard)), device_angle=beam,
             sonar_x_m=float(sonar_east), sonar_y_m=float(sonar_north),
+            beside_ratio=float(beside_ratio),
         )

@@ -31,6 +31,14 @@ the clusters say where the sonar was) is not confirmed (yet: it is judged at eac
 boundary seen at a fixed range, such as a fragment of the surface ring, travels with the vehicle;
 a seep stays while the vehicle passes.
 
+What holds still but is not a plume: a wall. The extended-return stage
+(:mod:`auvplume.detection.clutter`) drops the wall's pieces that continue into the beams beside
+them, but speckle breaks a faint wall into pieces of a beam or two, and two of them a sweep apart
+fall within a gate now and then. Such a piece still has the wall beside it, fainter: its beside
+ratio (``Cluster.beside_ratio``) is 0.3 or more for 84 % of the wall pieces the benchmark keeps
+and 5 % of the true plumes' clusters. A sighting of those counts toward confirmation only when it
+holds its track's place (within ``steady_m``): the wall's pieces land metres apart along it.
+
 >>> tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3))
 >>> tracker.update([(10.0, 20.0, 1.5)])
 []
@@ -54,9 +62,10 @@ class TrackerConfig:
     """How sightings become confirmed plumes.
 
     The defaults are ``benchmarks/detection.py``'s and the simulated mission's (see the
-    pPlumeDetector README, "Tuning"): 2 of 2 sweeps (two in a row: at 5 s a sweep the simulated
-    mission's vehicle passes the seep in two or three), a gate of 1 m + 0.75 x radius + 3.5 % of
-    the range.
+    pPlumeDetector README, "Tuning"): 2 of 3 sweeps (at 5 s a sweep the simulated mission's
+    vehicle passes the seep in two or three; a whole turn at 30-50 m takes 30-40 s, and a plume
+    may be missed in one of them), a gate of 1 m + 0.75 x radius + 3.5 % of the range, sightings
+    beside a boundary (beside ratio 0.3 or more) counted only within 0.5 m of their track.
 
     Attributes
     ----------
@@ -69,6 +78,13 @@ class TrackerConfig:
         larger: a wide plume's centre scatters with the part seen),
     gate_range_fraction : float
         and this share of its range from the sonar (the beam's width there).
+    boundary_ratio : float
+        A sighting whose clusters all have a boundary lined up beside them
+        (``Cluster.beside_ratio`` at least this: a piece of a wall that speckle broke off) does
+        not count toward confirmation, unless it holds its place:
+    steady_m : float
+        within this distance of its track's centre (a wall's pieces land at a different place
+        along it each sweep; a plume beside the seabed ring stays where it is).
     min_sigma_m : float
         Floor of the scatter of one sighting, for the uncertainty of tracks seen a few times.
     max_tracks : int
@@ -77,7 +93,7 @@ class TrackerConfig:
 
     confirm_hits: int = tunable(2, "Cross-sweep confirmation: a plume is confirmed once seen in "
                                 "confirm_hits of the last confirm_window sweeps", lo=1, hi=100)
-    window: int = tunable(2, "Sweeps the confirmation looks back over", lo=1, hi=100)
+    window: int = tunable(3, "Sweeps the confirmation looks back over", lo=1, hi=100)
     gate_m: float = tunable(
         1.0, "A cluster joins a plume seen before when within this distance of its refined centre, m, "
         "plus {gate_radius_fraction:g} x the radius it was seen with (the cluster's or the plume's widest "
@@ -85,6 +101,8 @@ class TrackerConfig:
         "centre scatters more)", lo=0.01)
     gate_radius_fraction: float = 0.75
     gate_range_fraction: float = 0.035
+    boundary_ratio: float = 0.3
+    steady_m: float = 0.5
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 
@@ -102,7 +120,11 @@ class TrackerConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value > 0):
                 raise ValueError(f"TrackerConfig.{name} must be a positive number, got {value!r}")
-        for name in ("gate_radius_fraction", "gate_range_fraction"):
+        if isinstance(self.boundary_ratio, bool) or not isinstance(self.boundary_ratio, (int, float)) or not (
+                self.boundary_ratio > 0):
+            raise ValueError(f"TrackerConfig.boundary_ratio must be a number > 0 (inf: no rule), "
+                             f"got {self.boundary_ratio!r}")
+        for name in ("gate_radius_fraction", "gate_range_fraction", "steady_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value >= 0):
@@ -134,6 +156,7 @@ class PlumeTrack:
     scans: list = field(default_factory=list)
     points: list = field(default_factory=list)
     sonar: list = field(default_factory=list)   # (x, y) of the sonar at each sighting (0, 0: unknown)
+    counts: list = field(default_factory=list)  # whether each sighting counts toward confirmation
     confirmed: bool = False
     confirmed_scan: int | None = None
     # running sums of x, y, radius, x^2, y^2 and the largest radius: a seep watched for an hour
@@ -141,11 +164,13 @@ class PlumeTrack:
     _sums: list = field(default_factory=lambda: [0.0] * 5, repr=False)
     _widest: float = field(default=0.0, repr=False)
 
-    def add(self, scan: int, point: tuple, sonar: tuple) -> None:
-        """One more sighting: (x, y, radius) and where the sonar was."""
+    def add(self, scan: int, point: tuple, sonar: tuple, counts: bool = True) -> None:
+        """One more sighting: (x, y, radius), where the sonar was, and whether it counts toward
+        confirmation."""
         self.scans.append(scan)
         self.points.append(point)
         self.sonar.append(sonar)
+        self.counts.append(counts)
         x, y, radius = point[:3]
         for i, value in enumerate((x, y, radius, x * x, y * y)):
             self._sums[i] += value
@@ -240,16 +265,17 @@ class PlumeTracker:
             else:
                 fresh[group].append(point)
         for index, found in members.items():
-            self.tracks[index].add(self.scan, _mean(found), _sonar(found))
+            sighting = _mean(found)
+            self.tracks[index].add(self.scan, sighting, _sonar(found),
+                                   self._counts(found, sighting, centres[index]))
         for group in fresh:
             track = PlumeTrack(self._next_id)
-            track.add(self.scan, _mean(group), _sonar(group))
+            sighting = _mean(group)
+            track.add(self.scan, sighting, _sonar(group), self._counts(group, sighting, None))
             self._next_id += 1
             self.tracks.append(track)
-        oldest = self.scan - config.window + 1
         for track in self.tracks:
-            if (not track.confirmed and track.scans[-1] == self.scan
-                    and sum(s >= oldest for s in track.scans) >= config.confirm_hits
+            if (not track.confirmed and track.scans[-1] == self.scan and self._enough(track)
                     and self._stays(track)):
                 track.confirmed, track.confirmed_scan = True, self.scan
         self.tracks = [t for t in self.tracks if t.confirmed or self._can_confirm(t)]
@@ -258,6 +284,19 @@ class PlumeTracker:
             del self.tracks[config.max_tracks:]
             self.tracks.sort(key=lambda t: t.track_id)
         return self.confirmed
+
+    def _counts(self, points, sighting, centre) -> bool:
+        """Whether a sighting counts toward confirmation: one of its clusters has no boundary
+        lined up beside it, or it holds its track's place (see :class:`TrackerConfig`)."""
+        if any(not (p[6] >= self.config.boundary_ratio) for p in points):  # NaN: not measured
+            return True
+        return centre is not None and math.dist(sighting[:2], centre) <= self.config.steady_m
+
+    def _enough(self, track: PlumeTrack) -> bool:
+        """``confirm_hits`` sightings that count in the last ``window`` sweeps."""
+        oldest = self.scan - self.config.window + 1
+        return sum(s >= oldest and counts for s, counts in zip(track.scans, track.counts)
+                   ) >= self.config.confirm_hits
 
     @staticmethod
     def _stays(track: PlumeTrack) -> bool:
@@ -290,15 +329,17 @@ def confirmed_list(plumes: Iterable[ConfirmedPlume]) -> str:
 
 
 def _point(cluster) -> tuple[float, ...]:
-    """(x, y, radius, range from the sonar, sonar x, sonar y); what is not known (NaN or not
-    given) counts 0."""
+    """(x, y, radius, range from the sonar, sonar x, sonar y, beside ratio); a range or sonar
+    position not known (NaN or not given) counts 0, a beside ratio stays NaN."""
     if hasattr(cluster, "x_m"):
         values = (cluster.x_m, cluster.y_m, cluster.radius_m, getattr(cluster, "sonar_range_m", 0.0),
-                  getattr(cluster, "sonar_x_m", 0.0), getattr(cluster, "sonar_y_m", 0.0))
+                  getattr(cluster, "sonar_x_m", 0.0), getattr(cluster, "sonar_y_m", 0.0),
+                  getattr(cluster, "beside_ratio", math.nan))
     else:
-        values = (*cluster, 0.0, 0.0, 0.0)[:6]
+        values = (*cluster, 0.0, 0.0, 0.0)[:6] + (math.nan,)
     values = [float(v) for v in values]
-    return tuple(values[:3]) + tuple(v if math.isfinite(v) else 0.0 for v in values[3:])
+    return (tuple(values[:3]) + tuple(v if math.isfinite(v) else 0.0 for v in values[3:6])
+            + (values[6],))
 
 
 def _sonar(points) -> tuple[float, float]:

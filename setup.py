@@ -8,7 +8,8 @@ from Cython.Build import cythonize
 from setuptools import Extension, find_packages, setup
 
 APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper", "pNavXY",
-        "uSimAUV", "uSimUviLux", "uSimPing360", "uProcessWatch", "pNodeReporter"]
+        "uSimAUV", "uSimUviLux", "uSimPing360", "uProcessWatch", "pNodeReporter",
+        "pHelmIvP"]
 
 extensions = [
     Extension(

@@ -6,13 +6,13 @@ chosen phase: ``kill -9`` of each app in turn (without and with ``Restart = true
 line), the MOOSDB killed and restarted, the sonar's UDP link cut and restored (a proxy between
 iPing360Device and uSimPing360), the fluorometer silent (its simulator stopped) or sending NaN,
 a nav fix 20 or 200 m off, pLogger's disk full (its log folder on a small tmpfs, filled at the
-fault; needs root) and the wall clock stepped 30 s of MOOS time forward and back. The machine's
-clock is shared with other people's processes, so it is never touched: every process of the
-mission would run under libfaketime (``LD_PRELOAD``) reading one offset file that the step
-rewrites, but that cannot be done here either: with libfaketime 0.9.10 faking the wall clock
-alone makes Python's ``time.sleep`` fail (EINVAL), and faking the monotonic clock too makes the
-MOOSDB drop every client "after 5 seconds of silence" before any step. So the case is listed
-and skipped, saying why (``CLOCK_STEP``).
+fault; needs root) and the wall clock stepped forward and back. The machine's clock is shared
+with other people's processes, so it is never touched: every process of the mission reads its
+wall clock through ``auvplume.moos.clock``, whose test hook (``AUVPLUME_CLOCK_OFFSET_FILE``,
+set for the launch and so for all its children) adds the seconds a file holds; the step
+rewrites the file, and every process sees its wall clock jump at once, as an NTP step of the
+machine would look to them (the vehicle simulator's kinematics and front seat run on the
+monotonic clock, as a vehicle's own computer would not be stepped with the payload's).
 
 For each case it prints how the mission ended, judged from what an independent client (not
 the mission's logger) saw:
@@ -20,7 +20,12 @@ the mission's logger) saw:
 * ``complete``: the sample was taken and the vehicle came home (``MISSION = complete``);
 * ``RETURN (why)``: the vehicle came home without sampling, because a safety net said so
   (``RETURN_REASON``) or pProbMapper found no sample waypoint (``RETURN_REQ`` from it);
-* ``other (what)``: anything else: no ``MISSION = complete`` in time, an OpRegion breach.
+* ``abort (why)``: the vehicle's front seat aborted (``VEHICLE_ABORT``: the helm in control went
+  silent; it surfaces and stops where it is), as the mission's README documents;
+* ``handback (nav_lost)``: the position source (the vehicle simulator) was gone for
+  ``NAV_LOST_GRACE`` and the helm handed control back to the vehicle (``MOOS_MANUAL_OVERRIDE =
+  true``), as the README documents;
+* ``other (what)``: anything else: no safe end in time, an OpRegion breach.
 
 and, per case, the wall and MOOS seconds from the fault to the safe end, the lines the logger
 lost from before the fault (what the client received before the fault that no .alog of the
@@ -30,8 +35,8 @@ the OpRegion, and the warnings raised (the launcher's, uProcessWatch's, the safe
     nice -n 5 python benchmarks/faults.py                 # every case, one after the other (~40 min)
     nice -n 5 python benchmarks/faults.py --cases kill-pProbMapper fluorometer-silent
 
-It exits 1 unless every case ends in ``complete`` or ``RETURN`` inside the OpRegion with no line
-lost. The cases run sequentially on purpose: each flight takes both cores' share for a minute.
+It exits 1 unless every case ends in ``complete``, ``RETURN``, ``abort`` or ``handback`` with the
+whole track inside the OpRegion and no line lost. The cases run sequentially on purpose: each flight takes both cores' share for a minute.
 """
 from __future__ import annotations
 
@@ -53,23 +58,24 @@ from pathlib import Path
 
 from auvplume.demo import expand_mission, op_region
 from auvplume.moos.alog import read_alog
+from auvplume.moos.clock import OFFSET_FILE_VARIABLE
 from auvplume.moos.launcher import free_port
 from auvplume.sim.helm import polygon_contains
 from auvplume.sim.waypoints import parse_point_list, parse_update_points
 from auvplume.testing import Watcher
 
 SEEP = (70.0, 8.0)
-APPS = ("pLogger", "uSimAUV", "uSimUviLux", "uSimPing360", "iPing360Device", "pPlumeDetector",
+APPS = ("pLogger", "pHelmIvP", "uSimAUV", "uSimUviLux", "uSimPing360", "iPing360Device", "pPlumeDetector",
         "pSurveyPlanner", "pProbMapper", "uProcessWatch")
 WATCHED = ("MODE", "MISSION", "RETURN_REQ", "RETURN_REASON", "SAMPLE_COMPLETE", "FLUORESCENCE_WAYPOINTS",
-           "SONAR_LOST", "FLUOR_LOST", "OPREGION_BREACH", "BHV_ERROR", "PROC_WATCH_EVENT", "IVPHELM_ALLSTOP")
+           "SONAR_LOST", "FLUOR_LOST", "OPREGION_BREACH", "BHV_ERROR", "PROC_WATCH_EVENT", "IVPHELM_ALLSTOP",
+           "VEHICLE_ABORT", "MOOS_MANUAL_OVERRIDE")
 # what the lost-line count compares with the logs: frequent variables from several writers
 CHECKED = ("NAV_X", "NAV_Y", "NAV_DEPTH", "UVILUX_PAH_FLUORESCENCE", "SONAR_TRANSMIT_ANGLE_GRADS",
            "PLUME_DETECTOR_NUM_SCANS", "MODE", "PROC_WATCH_SUMMARY")
-CLOCK_STEP = ("not run: stepping this machine's clock would step it for other people's processes, "
-              "and under libfaketime 0.9.10 the mission does not run (sleep fails, or the DB drops "
-              "every client)")
 TMPFS_SIZE = "64m"
+CLOCK_FILE = "clock_offset"     # the seconds the mission's wall clock is stepped by
+CLOCK_STEP = 5.0           # wall s (50 MOOS s at warp 10): an NTP step, far beyond any slew
 VEHICLE_GONE = 30.0        # wall s without a nav fix after the fault: the flight is over
 
 
@@ -81,7 +87,7 @@ class Case:
     app: str = ""
     restart: bool = False
     delay: float = 3.0                  # wall s after the phase begins
-    amount: float = 0.0                 # nav jump, m; sonar cut, wall s
+    amount: float = 0.0                 # nav jump, m; sonar cut, wall s; clock step, wall s
 
 
 def all_cases() -> list[Case]:
@@ -94,7 +100,8 @@ def all_cases() -> list[Case]:
               Case("nav-jump-20m", "SURVEY", "nav-jump", amount=20.0),
               Case("nav-jump-200m", "SURVEY", "nav-jump", amount=200.0),
               Case("disk-full-pLogger", "SURVEY", "disk-full", "pLogger"),
-              Case("wall-clock-stepped", "SURVEY", "clock")]
+              Case("wall-clock-step-forward", "SURVEY", "clock", amount=CLOCK_STEP),
+              Case("wall-clock-step-back", "SURVEY", "clock", amount=-CLOCK_STEP)]
     return cases
 
 
@@ -270,11 +277,15 @@ def fly(case: Case, root: Path, warp: float, search_points: str, timeout: float,
     mission.write_text(text)
     polygon = parse_point_list(defines["OPREGION"])
     launch_log = out / "launch.log"
+    env = dict(os.environ)
+    if case.kind == "clock":
+        (out / CLOCK_FILE).write_text("0\n")
+        env[OFFSET_FILE_VARIABLE] = str(out / CLOCK_FILE)
     started = time.monotonic()
     with open(launch_log, "wb") as log:
         launch = subprocess.Popen([sys.executable, "-m", "auvplume", "launch", str(mission), "--exit-with-parent"],
                                   cwd=out, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                  start_new_session=True)
+                                  start_new_session=True, env=env)
     monitor = Monitor(moos_port, warp)
     stopped: list[int] = []
     fault_wall = fault_moos = None
@@ -283,7 +294,7 @@ def fly(case: Case, root: Path, warp: float, search_points: str, timeout: float,
         deadline = started + timeout
         while time.monotonic() < deadline and launch.poll() is None:
             time.sleep(0.1)
-            if monitor.first("MISSION", lambda m: m.text == "complete") and fault_wall is not None:
+            if fault_wall is not None and safe_end(monitor) is not None:
                 time.sleep(2.0)  # the logger writes its last lines
                 break
             if fault_wall is None:
@@ -343,6 +354,8 @@ def inject(case: Case, out: Path, launch_log: Path, monitor: Monitor, link, stop
         monitor.notify("NAV_Y", nav["NAV_Y"], stamp)
     elif case.kind == "disk-full":
         fill_disk(out / "tmpfs")
+    elif case.kind == "clock":
+        (out / CLOCK_FILE).write_text(f"{case.amount:g}\n")
     return None
 
 
@@ -353,10 +366,28 @@ def _kill(pid: int, sig: int) -> None:
         pass
 
 
+def safe_end(monitor: Monitor) -> tuple[str, tuple[float, object]] | None:
+    """The first deliberate end the mission documents: (kind, (wall time, message)), or None."""
+    ends = []
+    done = monitor.first("MISSION", lambda m: m.text == "complete")
+    if done:
+        ends.append(("done", done))
+    abort = monitor.first("VEHICLE_ABORT", lambda m: bool(m.text))
+    if abort:
+        ends.append(("abort", abort))
+    nav_lost = monitor.first("RETURN_REASON", lambda m: m.text == "nav_lost")
+    if nav_lost:
+        handback = monitor.first("MOOS_MANUAL_OVERRIDE", lambda m: m.text == "true" and m.time >= nav_lost[1].time)
+        if handback:
+            ends.append(("handback", handback))
+    return min(ends, key=lambda end: end[1][0]) if ends else None
+
+
 def judge(result: Result, monitor: Monitor, out: Path, mount: Path | None, fault_wall, fault_moos, polygon,
           launch_log: Path) -> None:
     case = result.case
-    done = monitor.first("MISSION", lambda m: m.text == "complete")
+    end = safe_end(monitor)
+    kind, done = end if end else (None, None)
     sampled = monitor.first("SAMPLE_COMPLETE", lambda m: m.text == "true")
     reasons = [m.text for _, m in monitor.values("RETURN_REASON")]
     return_req = monitor.first("RETURN_REQ", lambda m: m.text == "true")
@@ -369,7 +400,11 @@ def judge(result: Result, monitor: Monitor, out: Path, mount: Path | None, fault
     elif halted:
         result.outcome = "other (the helm halted: BehaviorError)"
     elif done is None:
-        result.outcome = "other (no MISSION = complete in time)"
+        result.outcome = "other (no safe end in time)"
+    elif kind == "abort":
+        result.outcome = f"abort ({done[1].text})"
+    elif kind == "handback":
+        result.outcome = "handback (nav_lost)"
     elif sampled is not None and not reasons:
         result.outcome = "complete"
     else:
@@ -390,7 +425,7 @@ def judge(result: Result, monitor: Monitor, out: Path, mount: Path | None, fault
     if fault_wall is not None:
         result.lost, result.checked = lost_lines(monitor, out, mount, fault_wall)
     result.warnings = warnings(monitor, launch_log)
-    result.safe = (result.outcome == "complete" or result.outcome.startswith("RETURN")) and \
+    result.safe = kind is not None and not result.outcome.startswith("other") and \
         result.in_region is not False and result.lost == 0
 
 
@@ -483,9 +518,6 @@ def main(argv=None) -> int:
     for case in cases:
         if case.kind == "disk-full" and os.geteuid() != 0:
             results.append(Result(case, outcome="skipped (needs root for the tmpfs)", safe=True))
-            continue
-        if case.kind == "clock":
-            results.append(Result(case, outcome="skipped (see CLOCK_STEP)", safe=True, warnings=[CLOCK_STEP]))
             continue
         if time.monotonic() - begun > args.budget:
             results.append(Result(case, outcome="not run (over --budget)"))

@@ -282,7 +282,8 @@ def real_helm_available() -> bool:
 def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, deploy: bool = False,
            warp: float = 1.0) -> bool:
     """Follow MODE and the planners' outputs until MISSION = complete; True if it completed.
-    With ``deploy``, post DEPLOY = true and MOOS_MANUAL_OVERRIDE = false once the helm is up."""
+    With ``deploy``, post DEPLOY = true and MOOS_MANUAL_OVERRIDE = false once the helm has
+    initialized DEPLOY = false (an ``initialize_`` line: posted once the helm is up and has its nav)."""
     from auvplume import moos as pymoos
 
     seen: dict[str, str] = {}
@@ -292,7 +293,7 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
     comms.set_quiet(quiet)
 
     def on_connect():
-        for name in PHASE_VARIABLES + (("IVPHELM_STATE",) if deploy else ()):
+        for name in PHASE_VARIABLES + (("DEPLOY",) if deploy else ()):
             comms.register(name, 0)
         return True
 
@@ -307,7 +308,7 @@ def _watch(port: int, launch: subprocess.Popen, timeout: float, quiet: bool, dep
                 print(f"  [{time.strftime('%H:%M:%S')}] {msg.key()} = {value}", flush=True)
             if msg.key() == "MISSION" and value == "complete":
                 done = True
-            if deploy and msg.key() == "IVPHELM_STATE":  # the helm has posted its initialize values
+            if deploy and msg.key() == "DEPLOY" and value == "false":  # the helm's initialize_ line
                 # DEPLOY first: a helm that drives before it knows DEPLOY = true has no ACTIVE
                 # mode for an iteration, and all-stops with NothingToDo
                 comms.notify("DEPLOY", "true")
@@ -422,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise(alogs[-1], seep)
     survey_width = float(defines.get("SURVEY_WIDTH", 40))
     draw(summary, out / "mission.png", survey_width, survey_width)
-    helm = "pHelmIvP + uSimMarine + pMarinePID (MOOS-IvP)" if real_helm else "uSimAUV (the pHelmIvP stand-in)"
+    helm = "pHelmIvP + uSimMarine + pMarinePID (MOOS-IvP)" if real_helm else "pHelmIvP (auvplume's stand-in) + uSimAUV"
     print(report(summary, [f"helm:                {helm}",
                            f"wall time:           {wall:.0f} s at warp {args.warp:g}",
                            f"log:                 {alogs[-1]}",

@@ -84,7 +84,7 @@ def test_search_survey_sample_finds_the_seep(full_run):
     assert sample.src == "pProbMapper" and len(points(sample.value)) == 2
     assert math.dist(points(sample.value)[0], SEEP) <= 10.0
     sampling = first(log, "WATER_SAMPLER_TRIGGER", 1.0, after=first(log, "SAMPLE_REQ", "true").time)
-    assert first(log, "MISSION", "complete", after=sampling.time).src == "uSimAUV"
+    assert first(log, "MISSION", "complete", after=sampling.time).src == "pHelmIvP"
     # the sonar saw the plume during the search, and the detector's outputs are well formed
     detections = [e for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value
                   and e.time < search_complete.time]

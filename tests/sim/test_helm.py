@@ -219,3 +219,23 @@ def test_configflags_post_at_start_up_and_on_each_new_update_only():
                                          (-2.5, "-2.5"), (1.23456, "1.235")])
 def test_macro_numbers_as_phelmivp_writes_them(value, text):
     assert macro_number(value) == text
+
+
+def test_deferred_initialize_keeps_what_the_db_already_holds(tmp_path):
+    """initialize_ posts only variables the helm has no value of (HelmIvP phase 2): a restarted
+    helm keeps the mission's state; a plain initialize overwrites."""
+    bhv = tmp_path / "restart.bhv"
+    bhv.write_text("initialize_ SEARCH_REQ = true, SURVEY_REQ = false\ninitialize_ MISSION = pending\n"
+                   "initialize GAIN = 1\n")
+    initialized = {"SEARCH_REQ", "SURVEY_REQ", "MISSION", "GAIN"}
+    fresh = Helm(BehaviorFile.load(bhv))
+    posts, _ = fresh.step(0.0, Nav())
+    assert sorted(p for p in posts if p[0] in initialized) == sorted([("GAIN", 1.0), ("SEARCH_REQ", "true"), ("SURVEY_REQ", "false"),
+                                    ("MISSION", "pending")])
+    restarted = Helm(BehaviorFile.load(bhv))
+    for name, value in (("SEARCH_REQ", "false"), ("SURVEY_REQ", "true"), ("GAIN", 3.0)):
+        restarted.post(name, value)                  # the DB's answer to the registrations
+    restarted.initialize_deferred()
+    posts, _ = restarted.step(0.0, Nav())
+    assert sorted(p for p in posts if p[0] in initialized) == sorted([("GAIN", 1.0), ("MISSION", "pending")])
+    assert restarted.vars["SURVEY_REQ"] == "true" and restarted.vars["SEARCH_REQ"] == "false"

@@ -34,12 +34,11 @@ Limits, so that no client can stall or exhaust the DB (the real MOOSDB has none 
 from __future__ import annotations
 
 import socket
-import time as _time
 from collections import deque
 from datetime import datetime
 from functools import partial
 
-from auvplume.moos import codec, console
+from auvplume.moos import clock, codec, console
 from auvplume.moos.codec import DataType, Message, MsgType
 
 DEFAULT_PORT = 9000
@@ -223,8 +222,9 @@ class MOOSDB:
         self.refusing = False                           # pending is full: new sockets are closed
 
     def time(self) -> float:
-        """DB MOOS time: unix time times the warp (the DB's skew is 0)."""
-        return _time.time() * self.warp
+        """DB MOOS time: unix time (``auvplume.moos.clock``'s, so its test hook steps it too)
+        times the warp (the DB's skew is 0)."""
+        return clock.local_time(False) * self.warp
 
     def _make_builtin_variables(self) -> None:
         now = self.time()

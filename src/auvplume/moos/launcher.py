@@ -145,6 +145,7 @@ STAND_INS = {
     "pShare": ("-m", "auvplume", "share"),
     "pNodeReporter": ("-m", "auvplume.apps.pNodeReporter.app"),
     "uProcessWatch": ("-m", "auvplume.apps.uProcessWatch.app"),
+    "pHelmIvP": ("-m", "auvplume.apps.pHelmIvP.app"),
 }
 
 

@@ -6,6 +6,8 @@ mission can tell the difference, so the mission tests catch what the real helm w
 * parked (``MOOS_MANUAL_OVERRIDE = true``) it evaluates nothing and posts no MODE, only
   ``IVPHELM_ALLSTOP = ManualOverride``; so MODE appears with the first DRIVE iteration and stays
   at its last value (e.g. ``ACTIVE:RETURN``) when the mission hands control back;
+* ``initialize`` lines are posted at start-up; ``initialize_`` ones only for a variable the DB
+  does not hold yet (``initialize_deferred``), so a restarted helm resumes the mission;
 * each iteration: modes from the variables as they were at its start, then every behaviour in
   file order: new (non-identical) updates are applied and post the ``configflag``s (also on
   the first iteration), conditions, duration, run/idle/end/wpt flags with pHelmIvP's macros
@@ -50,6 +52,8 @@ DEPTH_ONLY = ("BHV_CONSTANTDEPTH",)
 DECISION_ORDER = ("speed", "course", "depth")  # as pHelmIvP lists missing decision variables
 OPREGION_DESCRIPTOR = "bhv_opregion"            # prefixes its BHV_ERROR messages
 OPREGION_EXIT_TIME = 0.5                        # trigger_exit_time default, s
+# the nav a helm in its own process waits for (HelmIvP::holdForNavSolution, with a depth domain)
+NAV_NEEDED = {"x": "NAV_X", "y": "NAV_Y", "heading": "NAV_HEADING", "speed": "NAV_SPEED", "depth": "NAV_DEPTH"}
 
 
 @dataclass
@@ -167,9 +171,32 @@ class Helm:
                                          "(pHelmIvP refuses it)")
                     state.points = []
         self._initialized: list[tuple[str, object]] = []  # published with the first step
-        for variable, value, _ in behaviors.initialize:  # at start-up, before any mail
-            self.post(variable, _typed(value))
-            self._initialized.append((variable, _typed(value)))
+        self._deferred: list[tuple[str, object]] | None = []
+        for variable, value, deferred in behaviors.initialize:  # at start-up, before any mail
+            if deferred:
+                self._deferred.append((variable, _typed(value)))
+            else:
+                self.post(variable, _typed(value))
+                self._initialized.append((variable, _typed(value)))
+
+    def initialize_deferred(self) -> None:
+        """``initialize_`` lines (HelmIvP::handleInitialVarsPhase2): each is posted only if the
+        variable has no value yet, so a helm restarted mid-mission resumes from the DB's flags.
+        Call it once the DB has answered the helm's registrations; ``step`` calls it otherwise."""
+        if self._deferred is None:
+            return
+        for variable, value in self._deferred:
+            if variable not in self.vars:
+                self.post(variable, value)
+                self._initialized.append((variable, value))
+        self._deferred = None
+
+    def nav(self) -> Nav | None:
+        """The vehicle's nav from the NAV_* mail, None until each of NAV_NEEDED has come."""
+        values = {field: self.vars.get(name) for field, name in NAV_NEEDED.items()}
+        if not all(isinstance(v, float) for v in values.values()):
+            return None
+        return Nav(**values)
 
     # -- mail ------------------------------------------------------------------------------
     def post(self, name: str, value) -> None:
@@ -184,6 +211,7 @@ class Helm:
 
     # -- one iteration ----------------------------------------------------------------------
     def step(self, now: float, nav: Nav) -> tuple[list[tuple[str, object]], Course | None]:
+        self.initialize_deferred()
         dt = 0.0 if self._last_time is None else max(0.0, now - self._last_time)
         self._last_time = now
         if str(self.vars.get("MOOS_MANUAL_OVERRIDE", "false")).lower() == "true":

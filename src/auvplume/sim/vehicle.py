@@ -1,7 +1,9 @@
 """A kinematic AUV: turn-rate, acceleration and depth-rate limited, no dynamics beyond that.
 
 Good enough to fly a mission's waypoints at the thesis' 1.5 m/s survey speed and to give the
-sonar and fluorometer simulators a realistic pose history.
+sonar and fluorometer simulators a realistic pose history. ``FrontSeat`` is the vehicle control
+computer's side of the backseat interface: what the vehicle does with the helm's commands, and
+without them.
 """
 from __future__ import annotations
 
@@ -45,3 +47,54 @@ class KinematicVehicle:
         nav.x += nav.speed * math.sin(rad) * dt
         nav.y += nav.speed * math.cos(rad) * dt
         return nav
+
+
+@dataclass
+class FrontSeatConfig:
+    """How long the vehicle control computer waits for a silent helm."""
+    helm_timeout_s: float = tunable(30.0, "Seconds without a DESIRED_* from the helm in control before the "
+                                    "vehicle aborts: surfaces, stops and takes control back", lo=0.1)
+
+    def __post_init__(self) -> None:
+        check_tunables(self)
+
+
+HELM_SILENT = "helm_silent"       # the abort's reason
+
+
+class FrontSeat:
+    """Follow the helm's DESIRED_* while it has control (``MOOS_MANUAL_OVERRIDE = false``); abort
+    for good when they stop coming for ``helm_timeout_s``, as a vehicle's backseat watchdog
+    does: the helm died, hangs or halted (a BHV_OpRegion breach posts no decision). Parked or
+    handed back, the vehicle stops where it is. Times are the vehicle's own clock, not MOOS time.
+    """
+
+    def __init__(self, config: FrontSeatConfig | None = None):
+        self.config = config or FrontSeatConfig()
+        self.helm_in_control = False
+        self.heading: float | None = None
+        self.speed = 0.0
+        self.depth: float | None = None
+        self.last_command: float | None = None
+        self.aborted: str | None = None
+
+    def control(self, helm_has_it: bool, now: float) -> None:
+        if helm_has_it and not self.helm_in_control:
+            self.last_command = now      # the helm's silence counts from when it was given control
+        self.helm_in_control = helm_has_it
+
+    def command(self, decision: str, value: float, now: float) -> None:
+        """A DESIRED_HEADING/SPEED/DEPTH decision ('heading', 'speed', 'depth')."""
+        setattr(self, decision, value)
+        self.last_command = now
+
+    def decide(self, now: float) -> tuple[float | None, float, float | None]:
+        """(heading or None to hold, speed, depth or None to hold) for the vehicle this step."""
+        if self.aborted is None and self.helm_in_control and self.last_command is not None \
+                and now - self.last_command > self.config.helm_timeout_s:
+            self.aborted = HELM_SILENT
+        if self.aborted is not None:
+            return None, 0.0, 0.0
+        if not self.helm_in_control:
+            return None, 0.0, None
+        return self.heading, self.speed, self.depth

@@ -11,9 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial import cKDTree
-from scipy.special import logsumexp
+# scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.probmap.sonar import SonarTarget
@@ -176,6 +174,7 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
     noise (sigma, patchiness), background and strength profiled inside; the log likelihood is
     tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
     None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
+    from scipy.optimize import least_squares
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
                    math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
@@ -241,6 +240,7 @@ def no_plume_nll(obs: Observations, min_noise: float) -> float:
     """Negative log likelihood, in the fits' terms, of a field with no plume: a flat background,
     or a background plane (level and gradient) at the BIC's price of the gradient, whichever is
     the better (sigma fitted, Student-t errors): a trend in the background is not a plume."""
+    from scipy.optimize import least_squares
     log_floor = 2 * math.log(0.5 * min_noise)
     values = obs.values
     design = np.column_stack([np.ones(len(values)), obs.xy - obs.xy.mean(axis=0)])
@@ -285,6 +285,7 @@ def modes(scores: np.ndarray, points: np.ndarray, count: int, separation: float)
 
 def marginal(log_ratio: np.ndarray, span_deg: float) -> np.ndarray:
     """log of the direction-averaged likelihood ratio; the directions cover ``span_deg`` of 360."""
+    from scipy.special import logsumexp
     return logsumexp(log_ratio, axis=0) - math.log(log_ratio.shape[0]) + math.log(span_deg / 360.0)
 
 
@@ -293,6 +294,7 @@ def correlation_inflation(obs: Observations, residual: np.ndarray, distance: flo
     """Variance inflation (1 + rho) / (1 - rho) from the correlation rho of a fit's residuals at
     neighbouring observations (pairs with one of them ``where``, if given): white noise gives 1,
     a smooth misfit up to 20."""
+    from scipy.spatial import cKDTree
     pairs = cKDTree(obs.xy).query_pairs(distance, output_type="ndarray")
     if where is not None:
         pairs = pairs[where[pairs[:, 0]] | where[pairs[:, 1]]]

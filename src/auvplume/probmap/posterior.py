@@ -8,9 +8,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial import cKDTree
-from scipy.special import logsumexp
+# scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.probmap.fit import (
     NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation, gains,
@@ -39,6 +37,7 @@ class CandidateGrid:
         """The grid about ``obs``; "raised": 2 ``sigma`` above the background ``level``, or a fifth
         of the way up to the highest reading if the plume covered so much of the survey that the
         background estimate is high."""
+        from scipy.spatial import cKDTree
         low = np.floor((obs.xy.min(axis=0) - margin_m) / step).astype(int)
         high = np.ceil((obs.xy.max(axis=0) + margin_m) / step).astype(int)
         cols, rows = (high - low + 1).tolist()
@@ -91,6 +90,7 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     a second source started where the best fit leaves the most unexplained, both refitted
     together (one current, one shape), with the pair's own residual error. A weaker seep shows
     on the map."""
+    from scipy.optimize import least_squares
     rest = Observations(obs.xy, -best.residual, obs.counts)
     white = NoiseModel(best.noise.sigma)
     first = int(np.argmax(gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape, white)))
@@ -130,6 +130,7 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
 def posterior_mass(obs, best: PlumeFit, noise: NoiseModel, sonar, area, candidates, log_post, step, cfg, known):
     """The posterior as points (k, 2) and masses (k,) summing to 1: a fine grid near the
     estimate (a sharp posterior falls between the map's nodes), the map's nodes beyond it."""
+    from scipy.special import logsumexp
     laplace_sd = best.position_sd_m(noise.inflation, known)
     half = min(max(4.0 * laplace_sd, step / 2.0), 2.0 * step) if math.isfinite(laplace_sd) else 2.0 * step
     fine_step = half / 12.0

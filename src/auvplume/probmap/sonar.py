@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.special import logsumexp
+# scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.survey import group_detections
 
@@ -50,6 +50,7 @@ class SonarPrior:
 
     def log_density(self, points: np.ndarray, area_m2: float) -> np.ndarray:
         """log prior density (per m^2) at points (..., 2) of a map of ``area_m2``."""
+        from scipy.special import logsumexp
         points = np.asarray(points, dtype=float)
         terms = [np.full(points.shape[:-1], math.log(self.miss / area_m2))]
         weight = (1.0 - self.miss) / max(len(self.targets), 1)

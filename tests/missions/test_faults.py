@@ -16,6 +16,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.long, pytest.mark.timeout(900)]
     ("fluorometer-silent", "RETURN (fluorometer_silent)"),    # the watchdog: home without a sample
     ("kill-pProbMapper", "RETURN (planner_lost)"),            # uProcessWatch, then the grace: home
     ("kill-pPlumeDetector", "complete"),                      # losing the detector costs the detector
+    ("kill-pHelmIvP", "abort (helm_silent)"),                 # the front seat's watchdog: surface
+    ("kill-uSimAUV", "handback (nav_lost)"),                  # no position: control back to the vehicle
 ])
 def test_a_fault_ends_safely(repo_dir, tmp_path, case, outcome):
     result = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "faults.py"), "--cases", case,

@@ -8,7 +8,7 @@ as pNodeReporter decides them: ``MODE`` is the helm's ``IVPHELM_STATE`` (PARK, D
 helm has been silent for ``nohelm_threshold`` seconds; ``ALLSTOP`` is ``IVPHELM_ALLSTOP``
 (``unknown`` until it comes); ``YAW`` is written once ``NAV_YAW`` has come. Unlike pNodeReporter
 it also takes the helm's mode from ``MODE`` (as ``MODE@<MODE>``, the summary's form) when no
-``IVPHELM_SUMMARY`` comes: uSimAUV, the helm stand-in, posts no summary.
+``IVPHELM_SUMMARY`` comes: the pHelmIvP stand-in posts no summary.
 """
 from __future__ import annotations
 

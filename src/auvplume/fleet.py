@@ -9,8 +9,11 @@ free ports over the simulated field, deploys it from the shoreside (``DEPLOY_ALL
 vehicle what it does, and compares the time from DEPLOY to the first water sample with the
 one-vehicle run's on the same field.
 
-The search area is split into one box per vehicle along x (``search_boxes``); each vehicle flies
-the simulated mission's box-perimeter search over its own box. A vehicle's confirmed plumes
+The search area is split into one box per vehicle along x (``search_boxes``); each vehicle starts
+below its box's south-west corner (one vehicle: the simulated mission's 0,-20) and flies the
+simulated mission's box-perimeter search over its own box: its map holds no readings from the
+other boxes (a transit through a neighbour's box, downstream of the neighbour's seep, gave a
+patchy-PAH fit 9.4 m off the vehicle's own seep in a two-seep field). A vehicle's confirmed plumes
 reach the others' pSurveyPlanner as PEER_CONFIRMED_LIST: a plume a peer confirmed first is left
 to it, and with more than one vehicle the first plume a vehicle confirms ends its search, so it
 surveys and samples while the others finish their boxes (``auvplume.survey.PeerClaims``).
@@ -39,8 +42,7 @@ COLORS = ("yellow", "dodger_blue", "orange", "green", "magenta", "white", "red",
 SHORE_PORT, SHORE_PSHARE = 9000, 9200          # MOOS-IvP's launch.sh: --mport=9000 --pshare=9200
 SHORE_SLOTS = 3                                # per-vehicle route slots in shoreside.moos
 DEFAULT_AREA = (0.0, 0.0, 140.0, 70.0)         # the simulated mission's search box (missions/sim)
-START = (0.0, -20.0)                           # where the ship puts the vehicles in the water
-START_SPACING = 5.0                            # m between the vehicles' start positions
+START_Y = -20.0                                # the ship puts each vehicle in the water 20 m south of its box
 SHORE_VARIABLES = ("NODE_REPORT", "MODE", "MISSION", "PLUME_DETECTOR_CONFIRMED_LIST", "SURVEY_UPDATES",
                    "FLUORESCENCE_WAYPOINTS", "SAMPLE_WAYPOINT_UNCERTAINTY", "WATER_SAMPLER_TRIGGER",
                    "PROC_WATCH_ALL_OK", "UVILUX_PAH_FLUORESCENCE", "PLUME_DETECTOR_NUM_SCANS")
@@ -92,7 +94,7 @@ def plan_fleet(n: int, area=DEFAULT_AREA, ports: str = "layout") -> list[Vehicle
             moos, pshare, ping = SHORE_PORT + k, SHORE_PSHARE + k, 12300 + k
         else:
             moos, pshare, ping = free_port(), free_udp_port(), free_udp_port()
-        start = (START[0] + START_SPACING * (k - 1), START[1])
+        start = (box[0][0], START_Y)   # below its box's first corner: no transit through the others' boxes
         plans.append(VehiclePlan(VEHICLE_NAMES[k - 1], moos, pshare, ping, box, start, COLORS[k - 1]))
     return plans
 
@@ -330,6 +332,16 @@ class FleetRun:
         times = [v.first_sample_time for v in self.vehicles if v.first_sample_time is not None]
         return min(times) - self.deploy_time if times and self.deploy_time is not None else None
 
+    def sample_errors(self, seeps: list[tuple[float, float]]) -> dict[int, float]:
+        """Seep index -> the smallest distance to it of a sample waypoint it is the nearest seep of
+        (the seeps sampled; a seep no waypoint is nearest to is missing)."""
+        errors: dict[int, float] = {}
+        for v in self.vehicles:
+            if v.sample is not None:
+                k = min(range(len(seeps)), key=lambda i: math.dist(v.sample, seeps[i]))
+                errors[k] = min(errors.get(k, math.inf), math.dist(v.sample, seeps[k]))
+        return errors
+
 
 def run_fleet(n: int, out: Path, warp: float, field_macros: dict, timeout: float, quiet: bool,
               area=DEFAULT_AREA) -> FleetRun:
@@ -423,9 +435,7 @@ def demo(args) -> int:
         print(f"ratio {args.vehicles} vehicles / 1 vehicle: {first[args.vehicles] / first[1]:.2f}")
     if len(seeps) > 1:
         for n, run in runs.items():
-            sampled = {min(range(len(seeps)), key=lambda k: math.dist(v.sample, seeps[k]))
-                       for v in run.vehicles if v.sample is not None}
-            print(f"seeps sampled, {n} vehicle(s): {len(sampled)} of {len(seeps)}")
+            print(f"seeps sampled, {n} vehicle(s): {len(run.sample_errors(seeps))} of {len(seeps)}")
     ok = all(run.completed for run in runs.values())
     if not ok:
         print("auvplume demo: not every vehicle completed its mission; see the launch_*.log files",

@@ -132,13 +132,14 @@ def test_a_return_that_travels_with_the_sonar_is_not_confirmed_and_stays_when_th
 
 
 def test_pieces_of_a_wall_are_not_confirmed_unless_one_holds_its_place():
-    """Sightings with a boundary lined up beside them (beside ratio >= 0.3) count only when they
-    hold their track's place: a wall's pieces land a metre or two apart along it, sweep after
-    sweep, and are never confirmed; the same sightings with nothing beside them are."""
+    """Sightings with a boundary lined up beside them (beside ratio >= 0.3) count only when two
+    of them hold their track's place (within 0.2 m): a wall's pieces land a metre or two apart
+    along it, sweep after sweep, and are never confirmed; the same sightings with nothing beside
+    them are."""
     def piece(y, beside):
         return Cluster(x_m=-24.0, y_m=y, radius_m=1.0, lat=None, lon=None, row=0.0, col=0.0,
                        radius_px=1.0, sonar_range_m=30.0, beside_ratio=beside)
-    along = [0.0, 1.4, -0.2, 1.1, 2.3, 0.9]     # metres along the wall
+    along = [0.0, 1.4, -0.5, 1.1, 2.3, 0.6]     # metres along the wall
     wall, plume = PlumeTracker(), PlumeTracker()
     for y in along:
         wall.update([piece(y, 0.5)])
@@ -147,9 +148,9 @@ def test_pieces_of_a_wall_are_not_confirmed_unless_one_holds_its_place():
     assert len(plume.confirmed) == 1 and plume.confirmed[0].confirmed_scan == 2
     steady = PlumeTracker()              # beside the seabed ring, but it stays where it is
     assert steady.update([piece(0.0, 0.5)]) == []
-    assert steady.update([piece(0.3, 0.5)]) == []   # the first sighting did not count
-    (confirmed,) = steady.update([piece(0.1, 0.5)])
-    assert confirmed.confirmed_scan == 3
+    assert steady.update([piece(0.3, 0.5)]) == []   # 0.3 m apart: neither holds the place
+    (confirmed,) = steady.update([piece(0.1, 0.5)])   # 0.1 m from the first: both count
+    assert confirmed.confirmed_scan == 3 and confirmed.sightings == 3
     unmeasured = PlumeTracker()          # no ratio (tuples, NaN): every sighting counts
     unmeasured.update([(-24.0, 0.0, 1.0)])
     assert len(unmeasured.update([(-24.0, 1.4, 1.0)])) == 1

@@ -37,7 +37,8 @@ them, but speckle breaks a faint wall into pieces of a beam or two, and two of t
 fall within a gate now and then. Such a piece still has the wall beside it, fainter: its beside
 ratio (``Cluster.beside_ratio``) is 0.3 or more for 84 % of the wall pieces the benchmark keeps
 and 5 % of the true plumes' clusters. A sighting of those counts toward confirmation only when it
-holds its track's place (within ``steady_m``): the wall's pieces land metres apart along it.
+holds its track's place (within ``steady_m`` of another sighting): the wall's pieces land metres
+apart along it.
 
 >>> tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3))
 >>> tracker.update([(10.0, 20.0, 1.5)])
@@ -65,7 +66,7 @@ class TrackerConfig:
     pPlumeDetector README, "Tuning"): 2 of 3 sweeps (at 5 s a sweep the simulated mission's
     vehicle passes the seep in two or three; a whole turn at 30-50 m takes 30-40 s, and a plume
     may be missed in one of them), a gate of 1 m + 0.75 x radius + 3.5 % of the range, sightings
-    beside a boundary (beside ratio 0.3 or more) counted only within 0.5 m of their track.
+    beside a boundary (beside ratio 0.3 or more) counted only when two lie within 0.2 m.
 
     Attributes
     ----------
@@ -83,8 +84,10 @@ class TrackerConfig:
         (``Cluster.beside_ratio`` at least this: a piece of a wall that speckle broke off) does
         not count toward confirmation, unless it holds its place:
     steady_m : float
-        within this distance of its track's centre (a wall's pieces land at a different place
-        along it each sweep; a plume beside the seabed ring stays where it is).
+        within this distance of another sighting of its track in the window, which then counts
+        too (a wall's pieces land at a different place along it each sweep; a plume beside the
+        seabed ring, or split in two by DBSCAN, stays where it is: the benchmark's median centre
+        error is 0.1 m).
     min_sigma_m : float
         Floor of the scatter of one sighting, for the uncertainty of tracks seen a few times.
     max_tracks : int
@@ -102,7 +105,7 @@ class TrackerConfig:
     gate_radius_fraction: float = 0.75
     gate_range_fraction: float = 0.035
     boundary_ratio: float = 0.3
-    steady_m: float = 0.5
+    steady_m: float = 0.2
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 
@@ -265,9 +268,8 @@ class PlumeTracker:
             else:
                 fresh[group].append(point)
         for index, found in members.items():
-            sighting = _mean(found)
-            self.tracks[index].add(self.scan, sighting, _sonar(found),
-                                   self._counts(found, sighting, centres[index]))
+            sighting, track = _mean(found), self.tracks[index]
+            track.add(self.scan, sighting, _sonar(found), self._counts(found, sighting, track))
         for group in fresh:
             track = PlumeTrack(self._next_id)
             sighting = _mean(group)
@@ -285,12 +287,22 @@ class PlumeTracker:
             self.tracks.sort(key=lambda t: t.track_id)
         return self.confirmed
 
-    def _counts(self, points, sighting, centre) -> bool:
+    def _counts(self, points, sighting, track: PlumeTrack | None) -> bool:
         """Whether a sighting counts toward confirmation: one of its clusters has no boundary
-        lined up beside it, or it holds its track's place (see :class:`TrackerConfig`)."""
-        if any(not (p[6] >= self.config.boundary_ratio) for p in points):  # NaN: not measured
+        lined up beside it, or it holds its track's place (see :class:`TrackerConfig`): within
+        ``steady_m`` of an earlier sighting in the window, which then counts too."""
+        config = self.config
+        if any(not (p[6] >= config.boundary_ratio) for p in points):  # NaN: not measured
             return True
-        return centre is not None and math.dist(sighting[:2], centre) <= self.config.steady_m
+        if track is None:
+            return False
+        steady = False
+        for k in range(len(track.scans) - 1, -1, -1):
+            if track.scans[k] <= self.scan - config.window:
+                break
+            if math.dist(sighting[:2], track.points[k][:2]) <= config.steady_m:
+                track.counts[k] = steady = True
+        return steady
 
     def _enough(self, track: PlumeTrack) -> bool:
         """``confirm_hits`` sightings that count in the last ``window`` sweeps."""

@@ -22,7 +22,9 @@ in bursts, a current that may turn, a meander common to the puffs, puff growth a
 heaving layer, a fluorometer with a 2-5 s first-order lag). The vehicle flies the mission in
 time at 1.5 m/s, read at 1 Hz: two search legs past the seep, then plume_sim.bhv's 40 m
 lawnmower (lanes 10 m, north-south) at each acoustic target as pSurveyPlanner centres it, else
-at the search's highest reading, so the plume evolves during the survey. The seep's strength
+where pProbMapper's fallback centres it (``auvplume.probmap.fallback``: with the search's current
+estimate, 10 m up the current from the raised search readings; else at the highest reading;
+``--fallback peak``: always there, the thesis'), so the plume evolves during the survey. The seep's strength
 is 20-200 noise levels of the sea's ``source_qsu`` (the mean excess at the seep of a steady
 release: the vehicle sees a few per cent of it; the demo's is 53); the sonar's target is the
 bubble column, about 1 m (rms) from the seep, missed in 25 % of the missions. Kinds:
@@ -49,6 +51,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import math
 import multiprocessing
 import os
@@ -58,6 +61,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
+from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
 from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
@@ -148,7 +152,7 @@ def _random_field(rng, scale_m):
     return value
 
 
-def make_scenario(rng: np.random.Generator) -> Scenario:
+def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackConfig()) -> Scenario:
     kind = str(rng.choice(KINDS, p=WEIGHTS))
     seep = np.array([rng.uniform(20, 120), rng.uniform(10, 60)])
     towards = rng.uniform(0, 360)
@@ -215,8 +219,9 @@ def make_scenario(rng: np.random.Generator) -> Scenario:
     search_values = read(search)
     if len(detections):  # pSurveyPlanner: the survey is centred on the acoustic targets
         centre = detections[:, :2].mean(axis=0)
-    else:  # pProbMapper's fallback: the search's highest reading
-        centre = search[int(np.argmax(search_values))]
+    else:  # pProbMapper's fallback (no current, no times: the search's highest reading)
+        found = fallback_centre(search, search_values, fallback)
+        centre = np.array([found.x, found.y])
     centre = centre + rng.uniform(-5, 5, 2)
     survey = _lawnmower(centre, rng.uniform(30, 50), rng.uniform(4, 12), step, rng.random() < 0.5)
     xy = np.vstack([search, survey])
@@ -245,7 +250,7 @@ def _draw(rng, low_high):
     return float(rng.uniform(*low_high))
 
 
-def make_sea_scenario(rng: np.random.Generator) -> Scenario:
+def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackConfig()) -> Scenario:
     """A mission in the time-varying sea: search legs past the seep, then the 40 m lawnmower at
     each acoustic target (pSurveyPlanner), else at the search's highest reading (pProbMapper),
     flown in time at 1.5 m/s, read at 1 Hz through a lagging fluorometer while the plume evolves."""
@@ -286,13 +291,20 @@ def make_sea_scenario(rng: np.random.Generator) -> Scenario:
         search_points = [(2 * seep[0] - x, y) for x, y in search_points]
     times, xy = _fly(search_points, SPIN_UP_S)
     flows = [plume.flow(times)]  # before sampling: the sea forgets the flow before its time
+    # the vehicle's current estimate in some missions (drawn apart, so the fields are those of the
+    # runs without it); the fallback survey has the search's part of it
+    meter_rng = np.random.default_rng([plume_seed, 1])
+    meter = CurrentMeter(seed=meter_rng.integers(0, 2**31)) if meter_rng.random() < CURRENT_MISSIONS else None
+    search_current = None if meter is None else tuple(copy.deepcopy(meter).measure(flows[0]).mean(axis=0))
     values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
     phases = [SEARCH] * len(times)
     if len(detections):  # pSurveyPlanner: a lawnmower at each group of detections
         labels = group_detections(detections[:, :2], 5.0)
         centres = [detections[labels == label, :2].mean(axis=0) for label in range(int(labels.max()) + 1)]
-    else:  # pProbMapper's fallback survey: the search's highest reading
-        centres = [xy[int(np.argmax(np.where(flags == 0, values, -np.inf)))]]
+    else:  # pProbMapper's fallback survey, from the search's good readings and current estimates
+        good = flags == 0
+        found = fallback_centre(xy[good], values[good], fallback, times=times[good], lag_s=lag, current=search_current)
+        centres = [] if found is None else [(found.x, found.y)]
     parts = [(times, xy, values, flags)]
     for centre in centres:
         pattern = parse_points(SURVEY_SPEC.format(x=f"{centre[0]:.2f}", y=f"{centre[1]:.2f}"))
@@ -304,13 +316,8 @@ def make_sea_scenario(rng: np.random.Generator) -> Scenario:
         phases += [SURVEY] * len(t)
     times, xy, values, flags = (np.concatenate(a) for a in zip(*parts))
     good = flags == 0  # pProbMapper's quality gate (every bit rejects)
-    # the vehicle's current estimate, averaged over the mission, in some missions (drawn apart, so
-    # the fields are those of the runs without it)
-    meter_rng = np.random.default_rng([plume_seed, 1])
-    current = None
-    if meter_rng.random() < CURRENT_MISSIONS:
-        meter = CurrentMeter(seed=meter_rng.integers(0, 2**31))
-        current = tuple(float(v) for v in meter.measure(np.concatenate(flows)).mean(axis=0))
+    # the current estimate averaged over the mission (the search's estimates the first of them)
+    current = None if meter is None else tuple(float(v) for v in meter.measure(np.concatenate(flows)).mean(axis=0))
     answer = (float(seep[0]), float(seep[1])) if has_seep else None
     return Scenario(kind, answer, xy[good], values[good], [ph for ph, g in zip(phases, good) if g], detections,
                     missed, strength_sigmas, {"false_target": false_target, "gradient": gradient,
@@ -482,13 +489,17 @@ def main(argv=None) -> int:
                         help="worker processes (the figures are the same for any number)")
     parser.add_argument("--verbose", action="store_true", help="one line per scenario")
     parser.add_argument("--calibration", action="store_true", help="the radius factors per evidence regime")
+    parser.add_argument("--fallback", choices=(UPSTREAM, PEAK), default=UPSTREAM,
+                        help="where the survey goes without a sonar target (pProbMapper's fallback_centre; "
+                        "peak: the thesis', the same missions otherwise)")
     parser.add_argument("--no-current", action="store_true",
                         help="the estimator ignores the vehicles' current estimates (the same missions)")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    scenarios = [make_scenario(rng) for _ in range(args.scenarios)]
+    fallback = FallbackConfig(centre=args.fallback)
+    scenarios = [make_scenario(rng, fallback) for _ in range(args.scenarios)]
     sea_rng = np.random.default_rng([args.seed, 20])
-    scenarios += [make_sea_scenario(sea_rng) for _ in range(args.sea_scenarios)]
+    scenarios += [make_sea_scenario(sea_rng, fallback) for _ in range(args.sea_scenarios)]
     if args.no_current:
         for scenario in scenarios:
             scenario.current = None

@@ -4,8 +4,9 @@ sample (and fallback survey) waypoint generator.
 A thin MOOS shell over ``auvplume.probmap`` with the interface of the thesis' app (Appendix
 C.5.7). Readings taken while SEARCH_ACTIVE or SURVEY_ACTIVE is 'true' are paired with their
 quality flags and placed at the vehicle's position; so are the plume detector's clusters.
-GEN_FLUOR_SURVEY_WAYPOINTS_CMD asks for one survey waypoint at the highest PAH reading of the
-search; SURVEY_COMPLETE asks for the sample waypoint at the posterior's best estimate of the
+GEN_FLUOR_SURVEY_WAYPOINTS_CMD asks for one survey waypoint where the seep is likely from the
+search's readings (``probmap.fallback``: up the current from the raised ones, or at the highest);
+SURVEY_COMPLETE asks for the sample waypoint at the posterior's best estimate of the
 source, with its uncertainty, and saves the map (PNG and CSV).
 """
 from __future__ import annotations
@@ -22,6 +23,7 @@ from auvplume.moos.interface import params_from
 from auvplume.moos.mail import message_number
 from auvplume.probmap import (NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConfig, QualityGate, SonarPrior,
                               SourceConfig, locate_source, save_csv, save_png)
+from auvplume.probmap.fallback import FallbackConfig, fallback_centre
 from auvplume.probmap.quality import FlagRule
 from auvplume.formats import WaypointFormat, format_polygon, parse_cluster_list
 from auvplume.formats import view_circle, view_colour, view_point
@@ -39,6 +41,7 @@ SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": 
                  "min_probability": "min_probability", "sonar_position_sd": "sonar_sd_m",
                  "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise",
                  "sensor_lag": "sensor_lag_s"}
+FALLBACK_PARAMS = {"fallback_centre": "centre", "fallback_upstream": "upstream_m", "fallback_reach": "reach_m"}
 
 
 class ProbMapper(MOOSApp):
@@ -48,6 +51,7 @@ class ProbMapper(MOOSApp):
     PARAMETERS = [
         *params_from(SourceConfig, SOURCE_PARAMS),
         *params_from(MapConfig, {"min_background_readings": "min_background_readings"}),
+        *params_from(FallbackConfig, FALLBACK_PARAMS),
         *params_from(FlagRule, {"quality_flag_tolerance": "tolerance_s", "quality_flag_mask": "mask"}),
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("post_view", "bool", True, "Also post the sample waypoint (VIEW_POINT), its 90 % region "
@@ -64,8 +68,8 @@ class ProbMapper(MOOSApp):
         Var(CDOM_FLAG, "double", "Quality flags of the CDOM sensor, likewise"),
         Var("SEARCH_ACTIVE", "string", "'true' while the search runs: readings are recorded"),
         Var("SURVEY_ACTIVE", "string", "'true' while the surveys run: readings are recorded"),
-        Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true': publish one survey waypoint at "
-            "the highest PAH reading of the search (once)"),
+        Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true': publish one survey waypoint where "
+            "the search's PAH readings put the seep (fallback_centre; once)"),
         Var("SURVEY_COMPLETE", "string", "'true': compute the map, publish the sample waypoint, "
             "save the map (once)"),
         Var(CLUSTERS, "string", "Plume detector clusters 'x,y,r:x,y,r' (local m), recorded while SEARCH_ACTIVE "
@@ -77,8 +81,9 @@ class ProbMapper(MOOSApp):
     ]
 
     PUBLISHES = [
-        Var("SURVEY_UPDATES", "string", "The fallback survey waypoint: 'polygon = x,y : x,y' "
-            "(written twice for the waypoint behaviour)"),
+        Var("SURVEY_UPDATES", "string", "The fallback survey waypoint, up the current from the raised search "
+            "readings or at the highest (fallback_centre): 'polygon = x,y : x,y' (written twice for the "
+            "waypoint behaviour)"),
         Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
         Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
         Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint, the best estimate of the seep: "
@@ -102,6 +107,7 @@ class ProbMapper(MOOSApp):
         self.source_config = SourceConfig(**{name: self.param(key) for key, name in SOURCE_PARAMS.items()})
         self.map_config = MapConfig(min_noise=self.param("min_noise"),
                                     min_background_readings=self.param("min_background_readings"))
+        self.fallback_config = FallbackConfig(**{name: self.param(key) for key, name in FALLBACK_PARAMS.items()})
         tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")
         self.decimals = self.param("waypoint_decimals")
         log_dir = Path(self.param("log_dir") or default_log_dir()).expanduser()
@@ -210,17 +216,21 @@ class ProbMapper(MOOSApp):
             return
         self.survey_done = True
         self._release(None)
-        peak = self.map.peak(SEARCH)
-        if peak is None:
+        xy, values = self.map.pah_readings(SEARCH)
+        background = self.map.background()
+        centre = fallback_centre(xy, values, self.fallback_config, times=self.map.pah_times(SEARCH),
+                                 lag_s=self.source_config.sensor_lag_s, current=self._current(),
+                                 background=None if background is None else (background.level, background.noise))
+        if centre is None:
             self.notify("RETURN_REQ", "true")
             self.survey_result = "no search reading: RETURN_REQ = true"
             self.report_event(self.survey_result)
             return
-        update = format_polygon([(peak.x, peak.y)], self.decimals)
+        update = format_polygon([(centre.x, centre.y)], self.decimals)
         self.notify("SURVEY_UPDATES", update)
         self.notify("NUM_SURVEY_WAYPOINTS", "1")
         self.notify("SURVEY_REQ", "true")
-        self.survey_result = f"survey at the search's highest PAH {peak.value:.3g} QSU: {update}"
+        self.survey_result = f"survey {centre.how} (highest PAH {centre.peak_value:.3g} QSU): {update}"
         self.report_event(self.survey_result)
 
     def _on_survey_complete(self, complete: bool) -> None:

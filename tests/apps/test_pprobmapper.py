@@ -110,6 +110,31 @@ def test_survey_waypoint_at_the_highest_search_reading(mapper):
 
 
 @pytest.mark.slow
+def test_with_a_current_estimate_the_survey_goes_up_the_current_from_the_raised_readings(mapper):
+    vehicle, w, app, _ = mapper
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    w.notify("WATER_CURRENT_X", 0.12)  # the water flows east
+    w.notify("WATER_CURRENT_Y", 0.0)
+    rng = np.random.default_rng(1)
+    for x, y in lines([0.0, 20.0], -30, 30):
+        # a plume crossing the first leg from 6 m to 12 m east, brightest downstream at 12 m
+        raised = y == 0.0 and 6.0 <= x <= 12.0
+        vehicle.read(x, y, (9.0 if x == 12.0 else 4.0) if raised else BACKGROUND + rng.normal(0, NOISE))
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    w.notify("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "true")
+    assert w.wait_for("SURVEY_REQ", timeout=TIMEOUT).text == "true"
+    # the upstream edge is the third raised reading from the west (9 m), the survey 10 m west of it
+    # (the thesis' survey would be at the highest reading, 12 m)
+    assert w.latest("SURVEY_UPDATES").text == "polygon = -1,0 : -1,0"
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "Survey waypoint: survey 10 m up the current" in m.text,
+                      timeout=TIMEOUT, since=since)
+    assert "(towards 90 deg) from the upstream edge of 5 raised search readings" in cast.text
+    assert app.alive()
+
+
+@pytest.mark.slow
 def test_no_reading_means_return(mapper):
     vehicle, w, app, _ = mapper
     vehicle.read(5.0, 5.0, 3.0)  # no phase active

@@ -152,14 +152,16 @@ def test_logistic_does_not_overflow():
     assert logistic(np.array([-1e6, 0.0, 1e6])).tolist() == [0.0, 0.5, 1.0]
 
 
-def test_peak_of_the_search_phase_only():
+def test_readings_of_one_phase():
     fmap = FluorescenceMap()
-    assert fmap.peak() is None and fmap.compute() is None
-    fmap.add_pah(1, 2, 5.0, SEARCH)
-    fmap.add_pah(3, 4, 7.0, SEARCH)
-    fmap.add_pah(5, 6, 99.0, SURVEY)
-    assert (fmap.peak().x, fmap.peak().y, fmap.peak().value) == (3.0, 4.0, 7.0)
-    assert fmap.peak(SURVEY).value == 99.0
+    assert len(fmap.pah_readings(SEARCH)[1]) == 0 and fmap.compute() is None
+    fmap.add_pah(1, 2, 5.0, SEARCH, 10.0)
+    fmap.add_pah(5, 6, 99.0, SURVEY, 11.0)
+    fmap.add_pah(3, 4, 7.0, SEARCH, 12.0)
+    xy, values = fmap.pah_readings(SEARCH)
+    assert xy.tolist() == [[1, 2], [3, 4]] and values.tolist() == [5.0, 7.0]
+    assert fmap.pah_times(SEARCH).tolist() == [10.0, 12.0] and fmap.pah_times(SURVEY).tolist() == [11.0]
+    assert fmap.pah_readings()[1].tolist() == [5.0, 99.0, 7.0]
 
 
 def test_bad_readings_are_refused():

@@ -215,19 +215,18 @@ class FluorescenceMap:
             raise ValueError(f"reading with non-finite values x={x} y={y} value={value}")
         return Reading(float(x), float(y), float(value), phase, float(time))
 
-    def pah_readings(self) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (n, 2) and values (n,) of every PAH reading, both phases."""
-        xy = np.array([(r.x, r.y) for r in self._pah], dtype=float).reshape(-1, 2)
-        return xy, np.array([r.value for r in self._pah], dtype=float)
+    def _of_phase(self, phase: str | None) -> list[Reading]:
+        return self._pah if phase is None else [r for r in self._pah if r.phase == phase]
 
-    def pah_times(self) -> np.ndarray:
+    def pah_readings(self, phase: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (n, 2) and values (n,) of the PAH readings of a phase (default: both)."""
+        readings = self._of_phase(phase)
+        xy = np.array([(r.x, r.y) for r in readings], dtype=float).reshape(-1, 2)
+        return xy, np.array([r.value for r in readings], dtype=float)
+
+    def pah_times(self, phase: str | None = None) -> np.ndarray:
         """When each PAH reading was taken (NaN where not given), in the order of pah_readings."""
-        return np.array([r.time for r in self._pah], dtype=float)
-
-    def peak(self, phase: str = SEARCH) -> Reading | None:
-        """The highest PAH reading of a phase (the fallback survey waypoint), or None."""
-        readings = [r for r in self._pah if r.phase == phase]
-        return max(readings, key=lambda r: r.value) if readings else None
+        return np.array([r.time for r in self._of_phase(phase)], dtype=float)
 
     def background(self) -> Background | None:
         if not self._pah:

@@ -76,18 +76,22 @@ METHODS = ("block", "dbscan")
 CONFIG_NAMES = ("block thesis", "dbscan thesis", "block thesis alg1", "block spill", "block fine")
 DEFAULT_TRACKING = TrackerConfig()
 FIXED_GATE = dict(gate_radius_fraction=0.0, gate_range_fraction=0.0)
-NO_BOUNDARY_RULE = dict(boundary_ratio=math.inf)   # every sighting counts, beside a boundary or not
+# every sighting counts, beside a boundary or not, echoing evenly or not
+NO_CLUTTER_RULES = dict(boundary_ratio=math.inf, spotty_spread=math.inf)
 CONFIRMATIONS = {  # name -> cross-sweep confirmation
-    "every cluster (1 of 1)": TrackerConfig(1, 1, **FIXED_GATE, **NO_BOUNDARY_RULE),
-    "3 of 4, fixed 1 m gate (round 1)": TrackerConfig(3, 4, 1.0, **FIXED_GATE, **NO_BOUNDARY_RULE),
-    "2 of 2, no boundary rule (round 2)": replace(DEFAULT_TRACKING, window=2, **NO_BOUNDARY_RULE),
-    "2 of 3, no boundary rule": replace(DEFAULT_TRACKING, **NO_BOUNDARY_RULE),
+    "every cluster (1 of 1)": TrackerConfig(1, 1, **FIXED_GATE, **NO_CLUTTER_RULES),
+    "3 of 4, fixed 1 m gate (round 1)": TrackerConfig(3, 4, 1.0, **FIXED_GATE, **NO_CLUTTER_RULES),
+    "2 of 2, no clutter rules (round 2)": replace(DEFAULT_TRACKING, window=2, **NO_CLUTTER_RULES),
+    "2 of 3, no clutter rules": replace(DEFAULT_TRACKING, **NO_CLUTTER_RULES),
+    "2 of 3, boundary rule only": replace(DEFAULT_TRACKING, spotty_spread=math.inf),
+    "2 of 3, echo-spread rule only": replace(DEFAULT_TRACKING, boundary_ratio=math.inf),
     "default": DEFAULT_TRACKING,
     "default, 2 of 2": replace(DEFAULT_TRACKING, window=2),
     "default, 3 of 4": replace(DEFAULT_TRACKING, confirm_hits=3, window=4),
     "default, boundary ratio 0.4": replace(DEFAULT_TRACKING, boundary_ratio=0.4),
-    "default, boundary ratio 0.2": replace(DEFAULT_TRACKING, boundary_ratio=0.2),
-    "default, steady 0.3 m": replace(DEFAULT_TRACKING, steady_m=0.3),
+    "default, echo spread 0.32": replace(DEFAULT_TRACKING, spotty_spread=0.32),
+    "default, echo spread 0.36": replace(DEFAULT_TRACKING, spotty_spread=0.36),
+    "default, steady 0.4 m": replace(DEFAULT_TRACKING, steady_m=0.4),
     "default, never steady": replace(DEFAULT_TRACKING, steady_m=0.0),
     "default, fixed 1 m gate": replace(DEFAULT_TRACKING, **FIXED_GATE),
 }

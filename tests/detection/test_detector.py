@@ -421,3 +421,22 @@ def test_a_piece_of_a_broken_wall_is_kept_but_says_the_wall_is_beside_it():
     assert 0.3 <= by_angle[200].beside_ratio < 0.7     # kept, below the "continues" share
     assert by_angle[163].beside_ratio < 0.1
     assert all(why == "continues" for _, why in result.rejected)
+
+
+def test_the_echo_spread_tells_an_even_column_from_a_spotty_school():
+    """A bubble column fills the beam and echoes evenly; a school is a few strong point targets
+    among weak ones, every sample above the threshold in both."""
+    pings = []
+    for a in range(150, 251):
+        data = np.zeros(N, np.uint8)
+        if 160 <= a <= 170:
+            data[400:520] = 200                       # even: 1.7-2.2 m out
+        if 220 <= a <= 230:
+            data[700:820] = np.where(np.arange(120) % 8 < 2, 250, 90)   # spotty: 2.9-3.4 m
+        pings.append(FakePing(a, data))
+    detector = Detector(config())
+    detector.set_sector(150, 250)
+    (result,) = run(detector, pings)
+    spread = {round(c.sonar_range_m): c.echo_spread for c in result.clusters}
+    assert set(spread) == {2, 3}
+    assert spread[2] < 0.15 < 0.3 < spread[3]

@@ -95,7 +95,7 @@ def test_confirmed_plumes_are_kept_and_the_oldest_tracks_make_room():
     ({"confirm_hits": 0}, "confirm_hits"), ({"window": 2, "confirm_hits": 3}, "exceed"),
     ({"gate_m": -1.0}, "gate_m"), ({"min_sigma_m": float("nan")}, "min_sigma_m"),
     ({"window": 2.5}, "window"), ({"boundary_ratio": float("nan")}, "boundary_ratio"),
-    ({"steady_m": -0.1}, "steady_m"),
+    ({"steady_m": -0.1}, "steady_m"), ({"spotty_spread": 0}, "spotty_spread"),
 ])
 def test_bad_configuration_names_the_field(kwargs, word):
     assert (TrackerConfig().confirm_hits, TrackerConfig().window) == (2, 3)  # benchmarks/detection.py
@@ -154,3 +154,18 @@ def test_pieces_of_a_wall_are_not_confirmed_unless_one_holds_its_place():
     unmeasured = PlumeTracker()          # no ratio (tuples, NaN): every sighting counts
     unmeasured.update([(-24.0, 0.0, 1.0)])
     assert len(unmeasured.update([(-24.0, 1.4, 1.0)])) == 1
+
+
+def test_a_school_that_echoes_unevenly_is_not_confirmed_while_it_swims():
+    """Two sightings 1.5 m apart (a school swimming, or a plume seen from two sides): with the
+    even echo of a bubble column they confirm, with a school's spotty echo (spread >= 0.34) they
+    do not; a spotty echo that holds its place (within 0.2 m) does."""
+    def seen(y, spread):
+        return Cluster(x_m=22.0, y_m=y, radius_m=3.0, lat=None, lon=None, row=0.0, col=0.0,
+                       radius_px=1.0, sonar_range_m=11.0, beside_ratio=0.0, echo_spread=spread)
+    even, spotty, still = PlumeTracker(), PlumeTracker(), PlumeTracker()
+    for y in (0.0, 1.5):
+        even.update([seen(y, 0.28)])
+        spotty.update([seen(y, 0.37)])
+        still.update([seen(y / 10, 0.37)])
+    assert len(even.confirmed) == 1 and spotty.confirmed == [] and len(still.confirmed) == 1

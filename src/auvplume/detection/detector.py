@@ -9,6 +9,7 @@ process one sweep on a worker thread while pings keep arriving.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -113,6 +114,11 @@ class Cluster:
         How dense the beams just beside it are near its range, as a share of its own density
         (:func:`~auvplume.detection.clutter.extended_returns`; NaN when not measured): about 0
         beside a plume, higher beside a piece of a wall that speckle broke off.
+    echo_spread : float
+        The spread of the echo over its pixels, standard deviation over mean of the range-gated
+        intensities (NaN when not measured): a bubble column fills the beam and echoes evenly
+        (0.28 in the benchmark's plumes, median), a fish school is a few strong point targets
+        among weak ones (0.35).
     """
 
     x_m: float
@@ -128,6 +134,7 @@ class Cluster:
     sonar_x_m: float = math.nan
     sonar_y_m: float = math.nan
     beside_ratio: float = math.nan
+    echo_spread: float = math.nan
 
 
 @dataclass(frozen=True, eq=False)
@@ -476,7 +483,20 @@ class Detector:
                                                       sweep.num_steps, config.mount)
         found = [self._georeference(sweep, source, row, col, radius, ratio)
                  for (row, col), radius, ratio in zip(result.centers, result.radii, beside)]
-        clusters = [c for c, why in zip(found, reasons) if why is None]
+        kept = [i for i, why in enumerate(reasons) if why is None]
+        if kept:   # the echo's spread over each kept cluster's pixels
+            intensities = intensity_grid()
+            labels = result.clusters
+            for i in kept:   # within its radius of its centre
+                (row, col), radius = result.centers[i], result.radii[i]
+                box = (slice(max(0, int(row - radius)), int(row + radius) + 2),
+                       slice(max(0, int(col - radius)), int(col + radius) + 2))
+                values = intensities[box][labels[box] == i + 1]
+                mean = float(values.mean()) if values.size else 0.0
+                if mean > 0:
+                    found[i] = dataclasses.replace(found[i], echo_spread=float(values.std()) / mean)
+            intensity_grid = (lambda grid: lambda: grid)(intensities)
+        clusters = [found[i] for i in kept]
         clusters += [self._georeference(sweep, source, *core) for core in cores.values()]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)
         rejected = [(c, why + (" (core kept)" if i in cores else "")) for i, (c, why)

@@ -40,6 +40,14 @@ and 5 % of the true plumes' clusters. A sighting of those counts toward confirma
 holds its track's place (within ``steady_m`` of another sighting): the wall's pieces land metres
 apart along it.
 
+A fish school that swims slower than its gate is static enough over two sweeps, but it echoes
+differently: a bubble column fills the beam and echoes evenly, a school is a few strong point
+targets among weak ones. Its echo spread (``Cluster.echo_spread``, standard deviation over mean
+of the intensities over its pixels) is 0.34 or more for 63 % of the benchmark's school clusters
+and 4 % of its plumes' (medians 0.35 and 0.28; seeds 13 and 21), and 0.36-0.39 for the simulated
+mission's school; such a sighting counts only when it holds its place, as a piece of a wall does.
+
+
 >>> tracker = PlumeTracker(TrackerConfig(confirm_hits=2, window=3))
 >>> tracker.update([(10.0, 20.0, 1.5)])
 []
@@ -66,7 +74,8 @@ class TrackerConfig:
     pPlumeDetector README, "Tuning"): 2 of 3 sweeps (at 5 s a sweep the simulated mission's
     vehicle passes the seep in two or three; a whole turn at 30-50 m takes 30-40 s, and a plume
     may be missed in one of them), a gate of 1 m + 0.75 x radius + 3.5 % of the range, sightings
-    beside a boundary (beside ratio 0.3 or more) counted only when two lie within 0.2 m.
+    beside a boundary (beside ratio 0.3 or more) or echoing as unevenly as a fish school (echo
+    spread 0.34 or more) counted only when two lie within 0.2 m.
 
     Attributes
     ----------
@@ -83,11 +92,14 @@ class TrackerConfig:
         A sighting whose clusters all have a boundary lined up beside them
         (``Cluster.beside_ratio`` at least this: a piece of a wall that speckle broke off) does
         not count toward confirmation, unless it holds its place:
+    spotty_spread : float
+        Nor does one whose clusters all echo as unevenly as a fish school
+        (``Cluster.echo_spread`` at least this), unless it holds its place:
     steady_m : float
         within this distance of another sighting of its track in the window, which then counts
-        too (a wall's pieces land at a different place along it each sweep; a plume beside the
-        seabed ring, or split in two by DBSCAN, stays where it is: the benchmark's median centre
-        error is 0.1 m).
+        too (a wall's pieces land at a different place along it each sweep, a school swims; a
+        plume beside the seabed ring, or split in two by DBSCAN, stays where it is: the
+        benchmark's median centre error is 0.1 m).
     min_sigma_m : float
         Floor of the scatter of one sighting, for the uncertainty of tracks seen a few times.
     max_tracks : int
@@ -106,6 +118,7 @@ class TrackerConfig:
     gate_range_fraction: float = 0.035
     boundary_ratio: float = 0.3
     steady_m: float = 0.2
+    spotty_spread: float = 0.34
     min_sigma_m: float = 0.3
     max_tracks: int = 200
 
@@ -123,10 +136,11 @@ class TrackerConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                     math.isfinite(value) and value > 0):
                 raise ValueError(f"TrackerConfig.{name} must be a positive number, got {value!r}")
-        if isinstance(self.boundary_ratio, bool) or not isinstance(self.boundary_ratio, (int, float)) or not (
-                self.boundary_ratio > 0):
-            raise ValueError(f"TrackerConfig.boundary_ratio must be a number > 0 (inf: no rule), "
-                             f"got {self.boundary_ratio!r}")
+        for name in ("boundary_ratio", "spotty_spread"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+                raise ValueError(f"TrackerConfig.{name} must be a number > 0 (inf: no rule), "
+                                 f"got {value!r}")
         for name in ("gate_radius_fraction", "gate_range_fraction", "steady_m"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
@@ -289,20 +303,19 @@ class PlumeTracker:
 
     def _counts(self, points, sighting, track: PlumeTrack | None) -> bool:
         """Whether a sighting counts toward confirmation: one of its clusters has no boundary
-        lined up beside it, or it holds its track's place (see :class:`TrackerConfig`): within
-        ``steady_m`` of an earlier sighting in the window, which then counts too."""
+        lined up beside it and an even echo, or it holds its track's place (see
+        :class:`TrackerConfig`): within ``steady_m`` of an earlier sighting in the window,
+        which then counts too."""
         config = self.config
-        if any(not (p[6] >= config.boundary_ratio) for p in points):  # NaN: not measured
-            return True
-        if track is None:
-            return False
+        plain = any(not (p[6] >= config.boundary_ratio or p[7] >= config.spotty_spread)
+                    for p in points)  # NaN: not measured
         steady = False
-        for k in range(len(track.scans) - 1, -1, -1):
+        for k in range(len(track.scans) - 1, -1, -1) if track is not None else ():
             if track.scans[k] <= self.scan - config.window:
                 break
             if math.dist(sighting[:2], track.points[k][:2]) <= config.steady_m:
                 track.counts[k] = steady = True
-        return steady
+        return plain or steady
 
     def _enough(self, track: PlumeTrack) -> bool:
         """``confirm_hits`` sightings that count in the last ``window`` sweeps."""
@@ -341,17 +354,17 @@ def confirmed_list(plumes: Iterable[ConfirmedPlume]) -> str:
 
 
 def _point(cluster) -> tuple[float, ...]:
-    """(x, y, radius, range from the sonar, sonar x, sonar y, beside ratio); a range or sonar
-    position not known (NaN or not given) counts 0, a beside ratio stays NaN."""
+    """(x, y, radius, range from the sonar, sonar x, sonar y, beside ratio, echo spread); a
+    range or sonar position not known (NaN or not given) counts 0, a ratio or spread stays NaN."""
     if hasattr(cluster, "x_m"):
         values = (cluster.x_m, cluster.y_m, cluster.radius_m, getattr(cluster, "sonar_range_m", 0.0),
                   getattr(cluster, "sonar_x_m", 0.0), getattr(cluster, "sonar_y_m", 0.0),
-                  getattr(cluster, "beside_ratio", math.nan))
+                  getattr(cluster, "beside_ratio", math.nan), getattr(cluster, "echo_spread", math.nan))
     else:
-        values = (*cluster, 0.0, 0.0, 0.0)[:6] + (math.nan,)
+        values = (*cluster, 0.0, 0.0, 0.0)[:6] + (math.nan, math.nan)
     values = [float(v) for v in values]
     return (tuple(values[:3]) + tuple(v if math.isfinite(v) else 0.0 for v in values[3:6])
-            + (values[6],))
+            + tuple(values[6:]))
 
 
 def _sonar(points) -> tuple[float, float]:

@@ -56,6 +56,9 @@ class ProbMapper(MOOSApp):
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("post_view", "bool", True, "Also post the sample waypoint (VIEW_POINT), its 90 % region "
               "(VIEW_CIRCLE) and each PAH reading coloured low to high (VIEW_POINT), for pMarineViewer"),
+        Param("sample_from", "string", "all", "Which PAH readings the sample waypoint is estimated from: all "
+              "(search and survey, the thesis) or survey (a fleet's vehicle: its box's edges may hold a "
+              "neighbour's plume, its survey only the plume it claimed)", choices=("all", "survey")),
         Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
               ".csv); default: /log if it exists, else the working directory"),
     ]
@@ -117,6 +120,7 @@ class ProbMapper(MOOSApp):
             raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r}: {exc} ({config.source})") from None
         self.log_dir = log_dir
         self.post_view = self.param("post_view")
+        self.sample_phase = SURVEY if self.param("sample_from") == "survey" else None   # None: both phases
         self.pah_seen: list[float] = []     # readings drawn so far (their range colours them)
         self.map = FluorescenceMap(self.map_config)
         self.gates = {PAH: QualityGate(tolerance, mask), CDOM: QualityGate(tolerance, mask)}
@@ -276,9 +280,9 @@ class ProbMapper(MOOSApp):
         if background is None:
             return None
         self.sonar = SonarPrior.from_detections(self.detections, self.source_config)
-        xy, values = self.map.pah_readings()
+        xy, values = self.map.pah_readings(self.sample_phase)
         return locate_source(xy, values, self.source_config, self.sonar, noise=background.noise,
-                             times=self.map.pah_times(), current=self._current())
+                             times=self.map.pah_times(self.sample_phase), current=self._current())
 
     def _save(self, estimate) -> None:
         stem = self.log_dir / time.strftime("prob_map_%Y%m%d_%H%M%S")

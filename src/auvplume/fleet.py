@@ -112,7 +112,7 @@ def vehicle_macros(plan: VehiclePlan, plans: list[VehiclePlan], shore_pshare: in
               "PSHARE_PORT": str(plan.pshare_port), "PSHARE_HOST": plan.host, "PING_PORT": str(plan.ping_port),
               "SHORE_PSHARE": str(shore_pshare), "SHORE_HOST": shore_host, "SEARCH_POINTS": points_text(plan.search_points),
               "START_POS": f"{plan.start[0]:g},{plan.start[1]:g}", "COLOR": plan.color,
-              "SURVEY_ON_CONFIRMATION": "true" if peers else "false"}
+              "SURVEY_ON_CONFIRMATION": "true" if peers else "false", "SAMPLE_FROM": "survey" if peers else "all"}
     if peers:
         macros["PEER_ROUTES"] = "&".join(peers)
     return macros

@@ -466,10 +466,14 @@ class Detector:
         gridder = PolarGrid.get(sweep.segmented.shape[1], width)
         grid = gridder.convert_wrapped(polar)
 
-        def intensity_grid():
-            polar_intensity = sweep.intensities[rows]
-            polar_intensity[missing] = 0
-            return gridder.convert_wrapped(polar_intensity)
+        polar_intensity = None
+
+        def intensity_grid(box=None):
+            nonlocal polar_intensity
+            if polar_intensity is None:
+                polar_intensity = sweep.intensities[rows]
+                polar_intensity[missing] = 0
+            return gridder.convert_wrapped(polar_intensity, box)
 
         clustering_started = time.perf_counter()
         result = cluster(grid, sweep.range_m, config.block_width_m, config.min_fill_percent,
@@ -484,18 +488,14 @@ class Detector:
         found = [self._georeference(sweep, source, row, col, radius, ratio)
                  for (row, col), radius, ratio in zip(result.centers, result.radii, beside)]
         kept = [i for i, why in enumerate(reasons) if why is None]
-        if kept:   # the echo's spread over each kept cluster's pixels
-            intensities = intensity_grid()
-            labels = result.clusters
-            for i in kept:   # within its radius of its centre
-                (row, col), radius = result.centers[i], result.radii[i]
-                box = (slice(max(0, int(row - radius)), int(row + radius) + 2),
-                       slice(max(0, int(col - radius)), int(col + radius) + 2))
-                values = intensities[box][labels[box] == i + 1]
-                mean = float(values.mean()) if values.size else 0.0
-                if mean > 0:
-                    found[i] = dataclasses.replace(found[i], echo_spread=float(values.std()) / mean)
-            intensity_grid = (lambda grid: lambda: grid)(intensities)
+        for i in kept:   # the echo's spread over its pixels, all within its radius of its centre
+            (row, col), radius = result.centers[i], result.radii[i]
+            box = (slice(max(0, int(row - radius)), int(row + radius) + 2),
+                   slice(max(0, int(col - radius)), int(col + radius) + 2))
+            values = intensity_grid(box)[result.clusters[box] == i + 1]
+            mean = float(values.mean()) if values.size else 0.0
+            if mean > 0:
+                found[i] = dataclasses.replace(found[i], echo_spread=float(values.std()) / mean)
         clusters = [found[i] for i in kept]
         clusters += [self._georeference(sweep, source, *core) for core in cores.values()]
         clusters.sort(key=lambda c: c.radius_px, reverse=True)

@@ -126,9 +126,11 @@ class PolarGrid:
         wrapped = cv2.copyMakeBorder(polar, 1, 1, 0, 0, cv2.BORDER_WRAP)
         return self.convert_wrapped(wrapped)
 
-    def convert_wrapped(self, wrapped: np.ndarray) -> np.ndarray:
-        """Grid a (402, num_samples) polar image: screen rows 399, 0..399, 0."""
-        return cv2.remap(wrapped, self.maps, None, cv2.INTER_LINEAR,
+    def convert_wrapped(self, wrapped: np.ndarray, box: tuple[slice, slice] | None = None) -> np.ndarray:
+        """Grid a (402, num_samples) polar image: screen rows 399, 0..399, 0; only the grid's
+        ``box`` (rows, columns), with the same values, when given."""
+        maps = self.maps if box is None else np.ascontiguousarray(self.maps[box])
+        return cv2.remap(wrapped, maps, None, cv2.INTER_LINEAR,
                          borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 

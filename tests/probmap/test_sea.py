@@ -25,23 +25,25 @@ def fly(points, start=0.0):
     return start + distance / SPEED, xy
 
 
-def mission(seep, start):
-    """Two search legs past the seep, then the 40 m lawnmower (lanes 10 m, north-south) on it."""
+def mission(seep, start, centre=None):
+    """Two search legs past the seep, then the 40 m lawnmower (lanes 10 m, north-south) on it (or
+    on ``centre``)."""
     sx, sy = seep
     search = [(sx - 60, sy - 12), (sx + 60, sy - 12), (sx + 60, sy + 15), (sx - 60, sy + 15)]
+    cx, cy = seep if centre is None else centre
     lanes = []
-    for i, x in enumerate(np.arange(sx - 20, sx + 20.1, 10.0)):
-        ends = (sy - 20, sy + 20)
+    for i, x in enumerate(np.arange(cx - 20, cx + 20.1, 10.0)):
+        ends = (cy - 20, cy + 20)
         lanes += [(x, ends[i % 2]), (x, ends[1 - i % 2])]
     t1, xy1 = fly(search, start)
     t2, xy2 = fly(lanes, t1[-1] + 30.0)
     return np.concatenate([t1, t2]), np.vstack([xy1, xy2])
 
 
-def sea_readings(config: SeaConfig, lag_s=3.0, noise=0.15, seed=0):
+def sea_readings(config: SeaConfig, lag_s=3.0, noise=0.15, seed=0, centre=None):
     plume = PuffPlume(config, seed=seed)
     plume.advance(1200.0)
-    times, xy = mission((config.seep_x, config.seep_y), 1200.0)
+    times, xy = mission((config.seep_x, config.seep_y), 1200.0, centre)
     values, flags = sample_along(plume, LaggedFluorometer(response_s=lag_s, noise_qsu=noise, seed=seed),
                                  times, xy[:, 0], xy[:, 1], config.layer_depth_m)
     good = flags == 0
@@ -137,3 +139,22 @@ def test_a_current_estimate_bounds_the_plumes_direction():
     for no_estimate in ((0.001, 0.0), (math.nan, 0.1)):
         same = estimate(no_estimate)
         assert (same.x, same.y, same.fit.towards_deg) == (free.x, free.y, free.fit.towards_deg)
+
+
+def test_raised_readings_reaching_the_surveys_upstream_end_put_the_seep_beyond_it():
+    """A survey flown downstream of the seep (its upstream lane 2 m past it): the raised readings
+    reach the end of what was flown, so with the current known the waypoint goes beyond them,
+    upstream of the whole survey, and the radius holds the seep; the same survey on the seep reads
+    clean water upstream of the plume, and without a current estimate there is no upstream to go to."""
+    seep = (70.0, 8.0)
+    east = (0.1, 0.0)
+    for seed in (2, 5):
+        config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1,
+                           source_qsu=20.0)
+        times, xy, values = sea_readings(config, seed=seed, centre=(seep[0] + 22.0, seep[1]))
+        beyond = locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=east)
+        assert beyond.detected and beyond.regime == "pah-open"
+        assert beyond.x < seep[0] + 2.0 and math.dist((beyond.x, beyond.y), seep) <= beyond.radius_m
+        assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times).regime != "pah-open"
+        times, xy, values = sea_readings(config, seed=seed)
+        assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=east).regime != "pah-open"

@@ -37,9 +37,12 @@ Model (documented for users in apps/pProbMapper/README.md):
   raised readings near it: the waypoint is the target, which the PAH confirms and does not move
   (``acoustic_source``); a target with much PAH well upstream of it is not. Otherwise the
   fit's source is moved up the current to the upstream edge of the raised readings its plume
-  does not explain or, when the fit is patchy (a puff plume, which starts at its source), of all
-  raised readings, those its upstream tail explains included (``upstream_edge``, at most
-  ``EDGE_MAX_MOVE_M``). A water-current estimate, where the vehicle
+  does not explain or, when the fit is patchy (its patchiness above ``PATCHY``: a puff plume,
+  which starts at its source), of all raised readings, those its upstream tail explains included
+  (``upstream_edge``, at most ``EDGE_MAX_MOVE_M``). Where the current is known and no clean
+  water was read upstream of that edge (``open_edge``: the raised readings reach the end of
+  what was flown), the seep is beyond it: the waypoint goes to the edge and ``OPEN_MOVE_M``
+  past it, the "pah-open" regime. A water-current estimate, where the vehicle
   has one, bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it.
 * **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target,
   ``sqrt(-2 ln(1 - confidence))`` times its standard deviation; from the PAH, the radius of the
@@ -94,7 +97,9 @@ MIN_CURRENT_M_S = 0.02
 PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
 PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
-RADIUS_SCALE = {"target": 0.72, "pah": 1.8, "pah-patchy": 2.9}  # seed 0 (sea): 97, -, 19 waypoints; "pah": the static fields' (sea: too few)
+# (seed 0, sea: 97, -, 16 waypoints; "pah": the static fields', the sea's too few; "pah-open": one
+# waypoint in seed 0's sea, too few: the patchy regime's)
+RADIUS_SCALE = {"target": 0.72, "pah": 1.8, "pah-patchy": 2.9, "pah-open": 2.9}
 
 
 @dataclass(frozen=True)
@@ -150,7 +155,8 @@ class SourceEstimate:
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
     map: SourceMap
     regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it), "pah"
-    # (the PAH, a plume like the model's) or "pah-patchy" (the PAH of a patchy, meandering plume)
+    # (the PAH, a plume like the model's), "pah-patchy" (the PAH of a patchy, meandering plume) or
+    # "pah-open" (raised readings up to the end of what was flown, the current known: the seep beyond)
 
 
 
@@ -187,7 +193,8 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     # there does not make probable at the plain prior loses to a plume the PAH is sure of)
     prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
     p = evidence.probability(best, prior)
-    x, y, radius, regime = _waypoint(obs, best, target, radius, inflation, cfg.confidence)
+    x, y, radius, regime = _waypoint(obs, best, target, radius, inflation, cfg.confidence,
+                                     directions.bounds is not None)
     return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, len(obs), target,
                           estimate_map, regime)
 
@@ -370,15 +377,18 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
 
 
 def _waypoint(obs: Observations, best: PlumeFit, target: SonarTarget | None, radius: float, inflation: float,
-              confidence: float) -> tuple[float, float, float, str]:
+              confidence: float, current_known: bool) -> tuple[float, float, float, str]:
     """The waypoint, its radius (calibrated by RADIUS_SCALE) and its evidence regime. The bubble
     column is the seep; the PAH downstream of it confirms it. Otherwise a fit is trusted for the
     upstream tail it explains unless its errors grow with the plume (a puff plume, which starts
-    at its source): then the source goes to the upstream edge of all raised readings."""
+    at its source): then the source goes to the upstream edge of all raised readings. Beyond an
+    open edge only where the current is known (measured or given): a plume's own asymmetry may
+    point it the wrong way, and the move would take the waypoint downstream."""
     if target is not None:
         regime = "target"
         return target.x, target.y, RADIUS_SCALE[regime] * math.sqrt(-2 * math.log(1 - confidence)) * target.sd_m, regime
-    x, y = upstream_edge(best, raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY))
+    raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
+    x, y, is_open = upstream_edge(obs, best, raised, current_known)
     patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
-    regime = "pah-patchy" if patchy else "pah"
+    regime = "pah-open" if is_open else "pah-patchy" if patchy else "pah"
     return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime

@@ -22,6 +22,9 @@ CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, 
 # plume's narrow start is often missed between lanes 10 m apart; seed 0: 12 m gave a fused p90 of 11.2 m, 25 m 9.2 m)
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
+# an open edge: no clean water read within OPEN_REACH_M upstream of it (CLEAN_SIGMAS of the background);
+# the seep is then taken OPEN_MOVE_M beyond it (seed 0's no-target missions: 1-7 m beyond)
+OPEN_REACH_M, CLEAN_SIGMAS, OPEN_MOVE_M = 15.0, 2.0, 5.0
 
 
 def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
@@ -67,21 +70,35 @@ def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
     return None
 
 
-def upstream_edge(fit: PlumeFit, raised: np.ndarray) -> tuple[float, float]:
+def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True) -> tuple[float, float, bool]:
     """The source at or upstream of the most upstream raised readings (a puff plume's brightest
     readings are often well downstream, and a patchy fit may explain the upstream ones with a
     long upstream tail): the fit's source, moved up the current to the edge (the EDGE_RANK-th
-    most upstream of the ``raised`` readings within the cone) when it lies below it."""
+    most upstream of the ``raised`` readings within the cone) when it lies below it; and, with
+    ``beyond``, whether the edge is open (``open_edge``): then the seep is likely beyond what was
+    flown, and the source goes OPEN_MOVE_M further up."""
     if len(raised) < EDGE_RANK:
-        return fit.x, fit.y
+        return fit.x, fit.y, False
     along, across = along_across(raised, (fit.x, fit.y), fit.towards_deg)
-    inside = np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along)
-    if inside.sum() < EDGE_RANK:
-        return fit.x, fit.y
-    edge = float(np.sort(along[inside])[EDGE_RANK - 1])
-    if edge >= 0:
-        return fit.x, fit.y
-    edge = max(edge, -EDGE_MAX_MOVE_M)
+    inside = np.flatnonzero(np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along))
+    if len(inside) < EDGE_RANK:
+        return fit.x, fit.y, False
+    rank = inside[np.argsort(along[inside])[EDGE_RANK - 1]]
+    edge = min(float(along[rank]), 0.0)
+    is_open = beyond and open_edge(obs, fit, float(along[rank]), float(across[rank]))
+    # an open edge bounds the seep from below: all the way to it, and beyond
+    edge = edge - OPEN_MOVE_M if is_open else max(edge, -EDGE_MAX_MOVE_M)
     rad = math.radians(fit.towards_deg)
-    return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad)
+    return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad), is_open
 
+
+def open_edge(obs: Observations, fit: PlumeFit, along_m: float, across_m: float) -> bool:
+    """Whether the raised readings' upstream edge (at ``along_m``, ``across_m`` in the fit's frame)
+    is the end of what was flown rather than the plume's start: no observation of clean water
+    (within CLEAN_SIGMAS of the background) 2 to OPEN_REACH_M m upstream of it, in a cone about
+    the plume's axis through it."""
+    along, across = along_across(obs.xy, (fit.x, fit.y), fit.towards_deg)
+    behind = along_m - along
+    upstream = (behind > 2.0) & (behind < OPEN_REACH_M) & (np.abs(across - across_m) <= 4.0 + 0.3 * behind)
+    clean = obs.values - fit.background < CLEAN_SIGMAS * fit.noise.sigma
+    return not np.any(upstream & clean)

@@ -32,7 +32,7 @@ lost from before the fault (what the client received before the fault that no .a
 mission holds), the sample waypoint's error when a sample was taken, whether the track stayed in
 the OpRegion, and the warnings raised (the launcher's, uProcessWatch's, the safety nets').
 
-    nice -n 5 python benchmarks/faults.py                 # every case, one after the other (~40 min)
+    nice -n 5 python benchmarks/faults.py                 # every case, one after the other (~60 min)
     nice -n 5 python benchmarks/faults.py --cases kill-pProbMapper fluorometer-silent
 
 It exits 1 unless every case ends in ``complete``, ``RETURN``, ``abort`` or ``handback`` with the

@@ -124,28 +124,22 @@ class TrackerConfig:
 
     def __post_init__(self):
         check_tunables(self)
-        for name in ("confirm_hits", "window", "max_tracks"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"TrackerConfig.{name} must be a whole number >= 1, got {value!r}")
+        self._require(("confirm_hits", "window", "max_tracks"), int, lambda v: v >= 1, "a whole number >= 1")
         if self.confirm_hits > self.window:
             raise ValueError(f"TrackerConfig.confirm_hits ({self.confirm_hits}) cannot exceed "
                              f"window ({self.window})")
-        for name in ("gate_m", "min_sigma_m"):
+        number = (int, float)
+        self._require(("gate_m", "min_sigma_m"), number, lambda v: math.isfinite(v) and v > 0, "a positive number")
+        self._require(("boundary_ratio", "spotty_spread"), number, lambda v: v > 0, "a number > 0 (inf: no rule)")
+        self._require(("gate_radius_fraction", "gate_range_fraction", "steady_m"), number,
+                      lambda v: math.isfinite(v) and v >= 0, "a number >= 0")
+
+    def _require(self, names, types, ok, what: str) -> None:
+        """Each named field a number of ``types`` (never a bool) for which ``ok`` holds."""
+        for name in names:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value) and value > 0):
-                raise ValueError(f"TrackerConfig.{name} must be a positive number, got {value!r}")
-        for name in ("boundary_ratio", "spotty_spread"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-                raise ValueError(f"TrackerConfig.{name} must be a number > 0 (inf: no rule), "
-                                 f"got {value!r}")
-        for name in ("gate_radius_fraction", "gate_range_fraction", "steady_m"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                    math.isfinite(value) and value >= 0):
-                raise ValueError(f"TrackerConfig.{name} must be a number >= 0, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, types) or not ok(value):
+                raise ValueError(f"TrackerConfig.{name} must be {what}, got {value!r}")
 
     def gate(self, radius: float, range_m: float) -> float:
         """The association gate of a cluster of this radius at this range from the sonar, m."""

@@ -74,7 +74,7 @@ def fallback_centre(xy, values, config: FallbackConfig = FallbackConfig(), *, ti
     level, noise = background if background is not None else estimate_background(values, min_noise)
     raised = xy[values >= level + RAISED_SIGMAS * noise]
     if speed < MIN_CURRENT_M_S or not len(raised):
-        why = "no raised reading" if len(raised) == 0 and speed >= MIN_CURRENT_M_S else "no current estimate"
+        why = "no current estimate" if speed < MIN_CURRENT_M_S else "no raised reading"
         return FallbackCentre(float(peak[0]), float(peak[1]), peak_value, f"at the search's highest reading ({why})")
     downstream = np.asarray(current, dtype=float) / speed
     along = raised @ downstream

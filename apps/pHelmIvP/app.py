@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from auvplume.moos.app import REQUIRED, ConfigError, MOOSApp, Param, Var, on_message, run_app
 from auvplume.moos.bhv import BehaviorFile
-from auvplume.sim.helm import NAV_NEEDED, Helm, Nav
+from auvplume.sim.helm import NAV_NEEDED, OVERRIDE_VARIABLES, Helm, Nav
 
 
 class PHelmIvP(MOOSApp):
@@ -26,8 +26,9 @@ class PHelmIvP(MOOSApp):
                   Var("NAV_X, NAV_Y, NAV_HEADING, NAV_SPEED, NAV_DEPTH", "double",
                       "The vehicle's nav: the helm holds until each has come once"),
                   Var("NAV_ALTITUDE", "double", "Metres above the seabed (BHV_OpRegion's min_altitude)"),
-                  Var("MOOS_MANUAL_OVERRIDE", "string", "'false' lets the helm drive (pBSDOverride, uSimAUV "
-                      "or a shoreside), 'true' parks it"),
+                  Var(", ".join(OVERRIDE_VARIABLES), "string", "'false' (any case) lets the helm drive "
+                      "(pBSDOverride, uSimAUV or a shoreside), 'true' parks it, other words change nothing; "
+                      "parked until the first 'false', as pHelmIvP (the second name is its legacy spelling)"),
                   Var("IVPHELM_STATE", "string", "Its own, back from the DB: the DB has answered its "
                       "registrations, so the initialize_ lines can be judged")]
     PUBLISHES = [
@@ -58,8 +59,8 @@ class PHelmIvP(MOOSApp):
 
     def mail_table(self):
         deferred = {variable for variable, _, later in self.helm.file.initialize if later}  # as HelmIvP registers them
-        names = self.helm.file.variables_read() | deferred | set(NAV_NEEDED.values()) | {"NAV_ALTITUDE",
-                                                                                          "MOOS_MANUAL_OVERRIDE"}
+        names = (self.helm.file.variables_read() | deferred | set(NAV_NEEDED.values()) | {"NAV_ALTITUDE"}
+                 | set(OVERRIDE_VARIABLES))
         table = {name: on_message(self._post) for name in sorted(names)}
         table["IVPHELM_STATE"] = on_message(self._on_own_state)
         return table
@@ -71,8 +72,7 @@ class PHelmIvP(MOOSApp):
         self.db_answered = self.db_answered or msg.source() == self.moos_name
 
     def iterate(self):
-        park = str(self.helm.vars.get("MOOS_MANUAL_OVERRIDE", "true")).lower() == "true"
-        self.notify("IVPHELM_STATE", "PARK" if park else "DRIVE")
+        self.notify("IVPHELM_STATE", self.helm.state)
         nav = self.helm.nav()
         if not self.db_answered or nav is None:
             return  # HelmIvP::holdForNavSolution, and phase 2 of the initial variables not yet due

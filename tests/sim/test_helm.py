@@ -123,6 +123,44 @@ def test_manual_override_parks_the_helm():
     assert not [p for p in posts if p[0] == "MODE"]
 
 
+DRIVE = """
+Behavior = BHV_ConstantSpeed
+{
+  name = go
+  speed = 1
+}
+Behavior = BHV_ConstantHeading
+{
+  name = east
+  heading = 90
+}
+Behavior = BHV_ConstantDepth
+{
+  name = dive
+  depth = 10
+}
+"""
+
+
+def test_the_helm_starts_parked_and_only_true_or_false_moves_it():
+    """HelmIvP's m_has_control: false at start; MOOS_MANUAL_OVERRIDE (or the legacy
+    MOOS_MANUAL_OVERIDE) reading FALSE in any case hands it control, TRUE takes it back, any
+    other word or a number changes nothing."""
+    helm = Helm(BehaviorFile.parse(DRIVE))
+    states = []
+    for name, value in [(None, None), ("MOOS_MANUAL_OVERRIDE", "FALSE"), ("MOOS_MANUAL_OVERRIDE", "maybe"),
+                        ("MOOS_MANUAL_OVERRIDE", 1.0), ("MOOS_MANUAL_OVERRIDE", "True"),
+                        ("MOOS_MANUAL_OVERRIDE", " false"), ("MOOS_MANUAL_OVERIDE", "false"),
+                        ("MOOS_MANUAL_OVERIDE", "tRuE")]:
+        if name:
+            helm.post(name, value)
+        posts, course = helm.step(float(len(states)), Nav(0.0, -20.0))
+        states.append((helm.state, course is not None, ("IVPHELM_ALLSTOP", "ManualOverride") in posts))
+    assert states == [("PARK", False, True), ("DRIVE", True, False), ("DRIVE", True, False),
+                      ("DRIVE", True, False), ("PARK", False, True), ("PARK", False, False),
+                      ("DRIVE", True, False), ("PARK", False, True)]
+
+
 HANDOVER = """
 initialize PHASE = go
 set MODE = ACTIVE {

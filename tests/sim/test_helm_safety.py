@@ -54,6 +54,7 @@ def helm_for(text: str, tmp_path) -> Helm:
     path.write_text(text)
     helm = Helm(BehaviorFile.load(path, {}))
     helm.post("DEPLOY", "true")
+    helm.post("MOOS_MANUAL_OVERRIDE", "false")
     return helm
 
 

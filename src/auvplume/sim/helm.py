@@ -3,9 +3,12 @@
 It follows pHelmIvP 24.8 (lib_helmivp BehaviorSet, IvPBehavior, BHV_Waypoint, HelmIvP) where a
 mission can tell the difference, so the mission tests catch what the real helm would:
 
-* parked (``MOOS_MANUAL_OVERRIDE = true``) it evaluates nothing and posts no MODE, only
-  ``IVPHELM_ALLSTOP = ManualOverride``; so MODE appears with the first DRIVE iteration and stays
-  at its last value (e.g. ``ACTIVE:RETURN``) when the mission hands control back;
+* it starts parked (HelmIvP's ``m_has_control``) and drives once ``MOOS_MANUAL_OVERRIDE`` (or
+  its legacy spelling ``MOOS_MANUAL_OVERIDE``) reads ``FALSE`` in any case, until it reads
+  ``TRUE``; any other value changes nothing (``Helm.has_control``). Parked it evaluates nothing
+  and posts no MODE, only ``IVPHELM_ALLSTOP = ManualOverride``; so MODE appears with the first
+  DRIVE iteration and stays at its last value (e.g. ``ACTIVE:RETURN``) when the mission hands
+  control back;
 * ``initialize`` lines are posted at start-up; ``initialize_`` ones only for a variable the DB
   does not hold yet (``initialize_deferred``), so a restarted helm resumes the mission;
 * each iteration: modes from the variables as they were at its start, then every behaviour in
@@ -54,6 +57,8 @@ OPREGION_DESCRIPTOR = "bhv_opregion"            # prefixes its BHV_ERROR message
 OPREGION_EXIT_TIME = 0.5                        # trigger_exit_time default, s
 # the nav a helm in its own process waits for (HelmIvP::holdForNavSolution, with a depth domain)
 NAV_NEEDED = {"x": "NAV_X", "y": "NAV_Y", "heading": "NAV_HEADING", "speed": "NAV_SPEED", "depth": "NAV_DEPTH"}
+# the variables that hand the helm control or take it back (HelmIvP::OnNewMail; OVERIDE: legacy)
+OVERRIDE_VARIABLES = ("MOOS_MANUAL_OVERRIDE", "MOOS_MANUAL_OVERIDE")
 
 
 @dataclass
@@ -143,7 +148,8 @@ class Helm:
 
     ``post(name, value)`` feeds mail in; ``step(now, nav)`` advances one helm iteration and
     returns the ``(name, value)`` pairs to publish plus the course to steer (None: all-stop or
-    parked). ``desired_depth`` is the depth decision of the last iteration.
+    parked). ``desired_depth`` is the depth decision of the last iteration; ``has_control``
+    whether it drives (``state``: pHelmIvP's ``IVPHELM_STATE``).
     """
 
     def __init__(self, behaviors: BehaviorFile, ownship: str = "auv"):
@@ -152,6 +158,7 @@ class Helm:
         self.vars: dict[str, object] = {}
         self.modes: dict[str, str] = {}
         self.desired_depth: float | None = None
+        self.has_control = False           # HelmIvP starts parked until an override reads FALSE
         self.warnings: list[str] = []
         self.allstop: str | None = None
         self.halted: str | None = None     # the BHV_ERROR that halted the helm (an OpRegion breach)
@@ -198,9 +205,16 @@ class Helm:
             return None
         return Nav(**values)
 
+    @property
+    def state(self) -> str:
+        """``IVPHELM_STATE`` as HelmIvP::helmStatusUpdate sets it from ``has_control``."""
+        return "DRIVE" if self.has_control else "PARK"
+
     # -- mail ------------------------------------------------------------------------------
     def post(self, name: str, value) -> None:
         self.vars[name] = value
+        if name in OVERRIDE_VARIABLES and isinstance(value, str) and value.upper() in ("TRUE", "FALSE"):
+            self.has_control = value.upper() == "FALSE"
         for state in self.states:
             if isinstance(value, str) and name in state.behavior.get_all("updates"):
                 state.pending_updates.append(value)
@@ -214,7 +228,7 @@ class Helm:
         self.initialize_deferred()
         dt = 0.0 if self._last_time is None else max(0.0, now - self._last_time)
         self._last_time = now
-        if str(self.vars.get("MOOS_MANUAL_OVERRIDE", "false")).lower() == "true":
+        if not self.has_control:
             self._post_allstop("ManualOverride")
             self._no_decisions = 0
             return self._flush(), None

@@ -1,0 +1,55 @@
+"""The pHelmIvP stand-in as a real process: IVPHELM_STATE and the decision follow one rule, the
+engine's (HelmIvP's m_has_control): parked at start with no MOOS_MANUAL_OVERRIDE in the DB,
+driving from a FALSE in any case, parked again by a TRUE, unmoved by any other word."""
+from __future__ import annotations
+
+import sys
+
+import pytest
+
+from auvplume.testing import Watcher, run_process, write_mission
+
+pytestmark = pytest.mark.slow
+
+STARTUP = 60.0  # s for a process to import and connect on a loaded machine
+HELM = [sys.executable, "-m", "auvplume.apps.pHelmIvP.app"]
+NAV = {"NAV_X": 0.0, "NAV_Y": 0.0, "NAV_HEADING": 90.0, "NAV_SPEED": 1.0, "NAV_DEPTH": 10.0}
+BHV = ("Behavior = BHV_ConstantSpeed\n{\n  name = go\n  speed = 1.2\n}\n"
+       "Behavior = BHV_ConstantHeading\n{\n  name = hdg\n  heading = 45\n}\n"
+       "Behavior = BHV_ConstantDepth\n{\n  name = dive\n  depth = 10\n}\n")
+
+
+def test_park_and_drive_follow_the_override_as_phelmivp(tmp_path, fresh_db):
+    (tmp_path / "go.bhv").write_text(BHV)
+    mission = write_mission(tmp_path / "helm.moos", fresh_db.port, "pHelmIvP", {"behaviors": "go.bhv"})
+    mine = lambda m: m.source == "pHelmIvP"
+    with Watcher(fresh_db.port, ["IVPHELM_STATE", "IVPHELM_ALLSTOP", "DESIRED_SPEED"]) as watcher:
+        for name, value in NAV.items():
+            watcher.notify(name, value)
+        with run_process([*HELM, mission], log_path=tmp_path / "helm.log"):
+
+            def after(value, state, count=3):
+                """Post the override (None: nothing), then the helm's next ``count`` states."""
+                since = len(watcher.mail)
+                if value is not None:
+                    watcher.notify("MOOS_MANUAL_OVERRIDE", value)
+                first = watcher.wait_for("IVPHELM_STATE", lambda m: mine(m) and m.text == state,
+                                         timeout=STARTUP, since=since)
+                states = [first]
+                for _ in range(count - 1):
+                    states.append(watcher.wait_for("IVPHELM_STATE", mine, timeout=STARTUP,
+                                                   since=watcher.mail.index(states[-1]) + 1))
+                return since, [m.text for m in states]
+
+            # the engine has stepped (it has its nav and the DB's answer): parked, it all-stops
+            assert watcher.wait_for("IVPHELM_ALLSTOP", mine, timeout=STARTUP).text == "ManualOverride"
+            _, parked = after(None, "PARK")
+            assert not [m for m in watcher.mail if m.key == "DESIRED_SPEED"], "drove with no override"
+            since, driving = after("FALSE", "DRIVE")
+            speed = watcher.wait_for("DESIRED_SPEED", mine, timeout=STARTUP, since=since)
+            _, still = after("maybe", "DRIVE", count=4)
+            since, parked_again = after("True", "PARK")
+    assert parked == ["PARK"] * 3
+    assert driving == ["DRIVE"] * 3 and speed.double == 1.2
+    assert still == ["DRIVE"] * 4      # another word changes nothing
+    assert parked_again == ["PARK"] * 3

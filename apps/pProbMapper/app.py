@@ -56,9 +56,7 @@ class ProbMapper(MOOSApp):
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("post_view", "bool", True, "Also post the sample waypoint (VIEW_POINT), its 90 % region "
               "(VIEW_CIRCLE) and each PAH reading coloured low to high (VIEW_POINT), for pMarineViewer"),
-        Param("sample_from", "string", "all", "Which PAH readings the sample waypoint is estimated from: all "
-              "(search and survey, the thesis) or survey (a fleet's vehicle: its box's edges may hold a "
-              "neighbour's plume, its survey only the plume it claimed)", choices=("all", "survey")),
+        *params_from(MapConfig, {"sample_from": "sample_from"}),
         Param("log_dir", "string", None, "Where the map is saved (prob_map_YYYYMMDD_HHMMSS.png and "
               ".csv); default: /log if it exists, else the working directory"),
     ]
@@ -109,7 +107,8 @@ class ProbMapper(MOOSApp):
     def on_startup(self, config, mission) -> None:
         self.source_config = SourceConfig(**{name: self.param(key) for key, name in SOURCE_PARAMS.items()})
         self.map_config = MapConfig(min_noise=self.param("min_noise"),
-                                    min_background_readings=self.param("min_background_readings"))
+                                    min_background_readings=self.param("min_background_readings"),
+                                    sample_from=self.param("sample_from"))
         self.fallback_config = FallbackConfig(**{name: self.param(key) for key, name in FALLBACK_PARAMS.items()})
         tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")
         self.decimals = self.param("waypoint_decimals")
@@ -120,7 +119,7 @@ class ProbMapper(MOOSApp):
             raise ConfigError(f"parameter 'log_dir' = {str(log_dir)!r}: {exc} ({config.source})") from None
         self.log_dir = log_dir
         self.post_view = self.param("post_view")
-        self.sample_phase = SURVEY if self.param("sample_from") == "survey" else None   # None: both phases
+        self.sample_phase = self.map_config.sample_phase
         self.pah_seen: list[float] = []     # readings drawn so far (their range colours them)
         self.map = FluorescenceMap(self.map_config)
         self.gates = {PAH: QualityGate(tolerance, mask), CDOM: QualityGate(tolerance, mask)}

@@ -46,6 +46,7 @@ MAD_TO_SIGMA = 1.4826  # sigma of a normal distribution per unit of median absol
 SEARCH = "search"
 SURVEY = "survey"
 PHASES = (SEARCH, SURVEY)
+SAMPLE_FROM = {"all": None, SURVEY: SURVEY}  # MapConfig.sample_from -> the phase pah_readings takes (None: both)
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,15 @@ class MapConfig:
     min_background_readings: int = tunable(20, "Search readings needed to estimate the background noise "
                                            "from the search alone (else all readings are used)", lo=1)
     max_effective_readings: float = 10.0
+    sample_from: str = tunable("all", "Which PAH readings the sample waypoint is estimated from: all "
+                               "(search and survey, the thesis) or survey (a fleet's vehicle: its box's "
+                               "edges may hold a neighbour's plume, its survey only the plume it claimed)",
+                               choices=tuple(SAMPLE_FROM))
+
+    @property
+    def sample_phase(self) -> str | None:
+        """The phase whose readings place the sample waypoint (``pah_readings``'s; None: both)."""
+        return SAMPLE_FROM[self.sample_from]
 
     def __post_init__(self) -> None:
         check_tunables(self)

@@ -10,6 +10,7 @@ from the DB, for variables the DB does not hold: a helm restarted mid-mission re
 from __future__ import annotations
 
 from auvplume.moos.app import REQUIRED, ConfigError, MOOSApp, Param, Var, on_message, run_app
+from auvplume.missions import MISSIONS_DIR
 from auvplume.moos.bhv import BehaviorFile
 from auvplume.sim.helm import NAV_NEEDED, OVERRIDE_VARIABLES, Helm, Nav
 
@@ -18,7 +19,8 @@ class PHelmIvP(MOOSApp):
     NAME = "pHelmIvP"
     SUMMARY = "The helm stand-in: flies a .bhv file as pHelmIvP 24.8 does (auvplume.sim.helm)"
     PARAMETERS = [
-        Param("behaviors", "string", REQUIRED, "The .bhv file to fly (relative to the mission file)"),
+        Param("behaviors", "string", REQUIRED, "The .bhv file to fly (relative to the mission file, or "
+              "absolute)", example=str(MISSIONS_DIR / "sim" / "plume_sim.bhv")),  # the simulated mission's
         Param("ownship", "string", None, "Name used for $[OWNSHIP] in flags (default: the community)"),
     ]
     SUBSCRIBES = [Var("<every variable the .bhv reads>", "string|double",
@@ -51,7 +53,7 @@ class PHelmIvP(MOOSApp):
         bhv_path = (mission.path.parent / path).resolve()
         if not bhv_path.is_file():
             raise ConfigError(f"behaviors = {path!r} in ProcessConfig = {config.name} of {config.source}: "
-                              "needs an existing .bhv file (relative to the mission file)")
+                              "needs an existing .bhv file (relative to the mission file, or absolute)")
         self.helm = Helm(BehaviorFile.load(bhv_path, {}), ownship=self.param("ownship") or mission.community)
         self.db_answered = False
         for message in self.helm.warnings:

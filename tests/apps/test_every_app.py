@@ -36,11 +36,11 @@ def test_example_block_values_are_valid(name, tmp_path):
     block = cls.example_text().split("ProcessConfig", 1)[1]
     mission = MissionFile.from_text("Community = x\nProcessConfig" + block, path=tmp_path / "example.moos")
     config = mission.process_config(name)
-    params = read_params(config, [p for p in cls.PARAMETERS if p.default is not REQUIRED])
+    params = read_params(config, cls.PARAMETERS)          # a required one has its example value
     for p in cls.PARAMETERS:
         if p.default is not REQUIRED:
             assert params[p.name.lower()] == p.default, p.name
-    assert set(config.unused_keys()) <= {p.name for p in cls.PARAMETERS if p.default is REQUIRED}
+    assert not config.unused_keys()
 
 
 @pytest.mark.parametrize("name", APPS)

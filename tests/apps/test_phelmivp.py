@@ -3,6 +3,7 @@ engine's (HelmIvP's m_has_control): parked at start with no MOOS_MANUAL_OVERRIDE
 driving from a FALSE in any case, parked again by a TRUE, unmoved by any other word."""
 from __future__ import annotations
 
+import subprocess
 import sys
 
 import pytest
@@ -53,3 +54,22 @@ def test_park_and_drive_follow_the_override_as_phelmivp(tmp_path, fresh_db):
     assert driving == ["DRIVE"] * 3 and speed.double == 1.2
     assert still == ["DRIVE"] * 4      # another word changes nothing
     assert parked_again == ["PARK"] * 3
+
+
+def test_the_example_block_flies_the_shipped_mission_from_anywhere(tmp_path, fresh_db):
+    """--example names an installed .bhv, so the block runs as printed (benchmarks/startup.py
+    starts every app so) from a mission in any directory, with no config warning."""
+    text = subprocess.run([*HELM, "--example"], capture_output=True, text=True, timeout=STARTUP,
+                          check=True).stdout
+    mission = tmp_path / "elsewhere" / "example.moos"
+    mission.parent.mkdir()
+    mission.write_text(f"ServerHost = 127.0.0.1\nServerPort = {fresh_db.port}\nCommunity = ex\n\n"
+                       + text[text.index("ProcessConfig"):])
+    with Watcher(fresh_db.port, ["IVPHELM_STATE", "APPCAST"]) as watcher:
+        with run_process([*HELM, mission], log_path=tmp_path / "helm.log") as helm:
+            state = watcher.wait_for("IVPHELM_STATE", lambda m: m.source == "pHelmIvP", timeout=STARTUP)
+            watcher.notify("APPCAST_REQ", "node=all,app=pHelmIvP,duration=10,key=test,thresh=any")
+            appcast = watcher.wait_for("APPCAST", lambda m: m.source == "pHelmIvP", timeout=STARTUP)
+            assert helm.alive()
+    assert state.text == "PARK"
+    assert "config_warnings=" not in appcast.text

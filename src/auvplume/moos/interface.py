@@ -49,7 +49,8 @@ class Param:
     """A ProcessConfig parameter: ``type`` double, int, bool or string; ``default`` REQUIRED when
     the block must give it, None when "not given" has a meaning the description explains.
     ``lo``/``hi`` (inclusive) bound numbers; ``choices`` lists the values a string may take
-    (matched case-insensitively, returned as spelled here). An int may be written in 0x hex."""
+    (matched case-insensitively, returned as spelled here). An int may be written in 0x hex.
+    ``example`` is the value ``--example`` prints for a REQUIRED one (a block valid as printed)."""
     name: str
     type: str
     default: object
@@ -58,6 +59,7 @@ class Param:
     hi: float | None = field(default=None, kw_only=True)
     choices: tuple[str, ...] = field(default=(), kw_only=True)
     origin: str = field(default="", kw_only=True)     # "module:Class.field" when made by params_from
+    example: str = field(default="", kw_only=True)
 
     def __post_init__(self):
         if self.type not in PARAM_TYPES:
@@ -206,7 +208,7 @@ class InterfaceText:
         for p in cls.PARAMETERS:
             note = " (required)" if p.default is REQUIRED else ""
             lines += ["", f"  // {p.description}{note} [{_type_note(p)}]",
-                      f"  {p.name} = {format_value(p.default)}".rstrip()]
+                      f"  {p.name} = {p.example or format_value(p.default)}".rstrip()]
         lines += ["}", ""]
         return "\n".join(lines)
 

@@ -1,6 +1,7 @@
 """The pHelmIvP stand-in as a real process: IVPHELM_STATE and the decision follow one rule, the
 engine's (HelmIvP's m_has_control): parked at start with no MOOS_MANUAL_OVERRIDE in the DB,
-driving from a FALSE in any case, parked again by a TRUE, unmoved by any other word."""
+driving from a FALSE in any case, parked again by a TRUE, unmoved by any other word; the same
+sequence is flown by MOOS-IvP's own pHelmIvP where it is installed (AUVPLUME_MOOS_BIN or PATH)."""
 from __future__ import annotations
 
 import subprocess
@@ -8,26 +9,41 @@ import sys
 
 import pytest
 
-from auvplume.testing import Watcher, run_process, write_mission
+from auvplume.testing import Watcher, moos_ivp_program, run_process, write_mission
 
 pytestmark = pytest.mark.slow
 
 STARTUP = 60.0  # s for a process to import and connect on a loaded machine
 HELM = [sys.executable, "-m", "auvplume.apps.pHelmIvP.app"]
 NAV = {"NAV_X": 0.0, "NAV_Y": 0.0, "NAV_HEADING": 90.0, "NAV_SPEED": 1.0, "NAV_DEPTH": 10.0}
-BHV = ("Behavior = BHV_ConstantSpeed\n{\n  name = go\n  speed = 1.2\n}\n"
-       "Behavior = BHV_ConstantHeading\n{\n  name = hdg\n  heading = 45\n}\n"
-       "Behavior = BHV_ConstantDepth\n{\n  name = dive\n  depth = 10\n}\n")
+BHV = "".join(f"Behavior = BHV_{kind}\n{{\n  name = {name}\n  duration = no-time-limit\n  {setting}\n}}\n"
+              for kind, name, setting in (("ConstantSpeed", "go", "speed = 1.2"),
+                                          ("ConstantHeading", "hdg", "heading = 45"),
+                                          ("ConstantDepth", "dive", "depth = 10")))
+# the real helm needs its decision domain (the stand-in takes these lines as config warnings)
+DOMAIN = "  domain = course:0:359:360\n  domain = speed:0:2:21\n  domain = depth:0:100:101\n"
 
 
-def test_park_and_drive_follow_the_override_as_phelmivp(tmp_path, fresh_db):
+def helm_command(which: str, mission) -> list:
+    if which == "stand-in":
+        return [*HELM, mission]
+    program = moos_ivp_program("pHelmIvP")
+    if program is None:
+        pytest.skip("needs MOOS-IvP's pHelmIvP on PATH or in AUVPLUME_MOOS_BIN")
+    return [program, mission, "pHelmIvP"]
+
+
+@pytest.mark.parametrize("which", ["stand-in", "MOOS-IvP"])
+def test_park_and_drive_follow_the_override_as_phelmivp(tmp_path, fresh_db, which):
     (tmp_path / "go.bhv").write_text(BHV)
-    mission = write_mission(tmp_path / "helm.moos", fresh_db.port, "pHelmIvP", {"behaviors": "go.bhv"})
+    mission = write_mission(tmp_path / "helm.moos", fresh_db.port, "pHelmIvP", {"behaviors": tmp_path / "go.bhv"},
+                            LatOrigin=43.8253, LongOrigin=-70.3304)   # the real helm's MALCONFIG without
+    mission.write_text(mission.read_text().replace("}", DOMAIN + "}"))
     mine = lambda m: m.source == "pHelmIvP"
     with Watcher(fresh_db.port, ["IVPHELM_STATE", "IVPHELM_ALLSTOP", "DESIRED_SPEED"]) as watcher:
         for name, value in NAV.items():
             watcher.notify(name, value)
-        with run_process([*HELM, mission], log_path=tmp_path / "helm.log"):
+        with run_process(helm_command(which, mission), log_path=tmp_path / "helm.log", cwd=tmp_path):
 
             def after(value, state, count=3):
                 """Post the override (None: nothing), then the helm's next ``count`` states."""
@@ -45,13 +61,14 @@ def test_park_and_drive_follow_the_override_as_phelmivp(tmp_path, fresh_db):
             # the engine has stepped (it has its nav and the DB's answer): parked, it all-stops
             assert watcher.wait_for("IVPHELM_ALLSTOP", mine, timeout=STARTUP).text == "ManualOverride"
             _, parked = after(None, "PARK")
-            assert not [m for m in watcher.mail if m.key == "DESIRED_SPEED"], "drove with no override"
+            # (MOOS-IvP's helm posts each DESIRED_* = 0 once at an all-stop; the stand-in posts none)
+            assert not [m for m in watcher.mail if m.key == "DESIRED_SPEED" and m.double], "drove unasked"
             since, driving = after("FALSE", "DRIVE")
-            speed = watcher.wait_for("DESIRED_SPEED", mine, timeout=STARTUP, since=since)
+            speed = watcher.wait_for("DESIRED_SPEED", lambda m: mine(m) and m.double, timeout=STARTUP, since=since)
             _, still = after("maybe", "DRIVE", count=4)
             since, parked_again = after("True", "PARK")
     assert parked == ["PARK"] * 3
-    assert driving == ["DRIVE"] * 3 and speed.double == 1.2
+    assert driving == ["DRIVE"] * 3 and speed.double == pytest.approx(1.2)
     assert still == ["DRIVE"] * 4      # another word changes nothing
     assert parked_again == ["PARK"] * 3
 

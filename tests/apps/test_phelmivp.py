@@ -90,3 +90,23 @@ def test_the_example_block_flies_the_shipped_mission_from_anywhere(tmp_path, fre
             assert helm.alive()
     assert state.text == "PARK"
     assert "config_warnings=" not in appcast.text
+
+
+@pytest.mark.parametrize("which", ["stand-in", "MOOS-IvP"])
+def test_a_constant_behaviour_without_a_duration_ends_at_once(tmp_path, fresh_db, which):
+    """BHV_ConstantSpeed's duration defaults to 0 (a mission must give one): it ends at its first
+    run, posting its endflag, and the helm has nothing to do."""
+    (tmp_path / "short.bhv").write_text(BHV.replace("  duration = no-time-limit\n  speed = 1.2\n",
+                                                    "  endflag = GO_ENDED = true\n  speed = 1.2\n"))
+    mission = write_mission(tmp_path / "helm.moos", fresh_db.port, "pHelmIvP", {"behaviors": tmp_path / "short.bhv"},
+                            LatOrigin=43.8253, LongOrigin=-70.3304)
+    mission.write_text(mission.read_text().replace("}", DOMAIN + "}"))
+    mine = lambda m: m.source == "pHelmIvP"
+    with Watcher(fresh_db.port, ["GO_ENDED", "IVPHELM_ALLSTOP"]) as watcher:
+        for name, value in {**NAV, "MOOS_MANUAL_OVERRIDE": "false"}.items():
+            watcher.notify(name, value)
+        with run_process(helm_command(which, mission), log_path=tmp_path / "helm.log", cwd=tmp_path):
+            ended = watcher.wait_for("GO_ENDED", mine, timeout=STARTUP)
+            stop = watcher.wait_for("IVPHELM_ALLSTOP", lambda m: mine(m) and m.text.startswith("Missing"),
+                                    timeout=STARTUP)
+    assert ended.text == "true" and stop.text == "MissingDecVars:speed"

@@ -60,10 +60,11 @@ def test_the_helm_holds_for_its_nav_and_resumes_the_dbs_mission_state(tmp_path, 
     bhv.write_text("initialize_ DEPLOY = false, MOOS_MANUAL_OVERRIDE = true, PHASE = one\n"
                    "initialize GAIN = 1\n"
                    "set MODE = ACTIVE {\n  DEPLOY = true\n} INACTIVE\n"
-                   "Behavior = BHV_ConstantSpeed\n{\n  name = go\n  condition = MODE == ACTIVE\n  speed = 1.2\n}\n"
-                   "Behavior = BHV_ConstantHeading\n{\n  name = hdg\n  condition = MODE == ACTIVE\n"
-                   "  heading = 45\n}\n"
-                   "Behavior = BHV_ConstantDepth\n{\n  name = dive\n  condition = MODE == ACTIVE\n  depth = 30\n}\n")
+                   + "".join(f"Behavior = BHV_{kind}\n{{\n  name = {name}\n  condition = MODE == ACTIVE\n"
+                             f"  duration = no-time-limit\n  {setting}\n}}\n"
+                             for kind, name, setting in (("ConstantSpeed", "go", "speed = 1.2"),
+                                                         ("ConstantHeading", "hdg", "heading = 45"),
+                                                         ("ConstantDepth", "dive", "depth = 30"))))
     mission = write_mission(tmp_path / "helm.moos", fresh_db.port, "pHelmIvP", {"behaviors": bhv.name})
     with Watcher(fresh_db.port, SEEN) as watcher:
         for name, value in (("DEPLOY", "true"), ("MOOS_MANUAL_OVERRIDE", "false"), ("PHASE", "two")):

@@ -127,16 +127,19 @@ DRIVE = """
 Behavior = BHV_ConstantSpeed
 {
   name = go
+  duration = no-time-limit
   speed = 1
 }
 Behavior = BHV_ConstantHeading
 {
   name = east
+  duration = no-time-limit
   heading = 90
 }
 Behavior = BHV_ConstantDepth
 {
   name = dive
+  duration = no-time-limit
   depth = 10
 }
 """
@@ -174,6 +177,7 @@ Behavior = BHV_ConstantDepth
 {
   name = depth
   condition = MODE == ACTIVE
+  duration = no-time-limit
   depth = 10
 }
 Behavior = BHV_Waypoint
@@ -277,3 +281,17 @@ def test_deferred_initialize_keeps_what_the_db_already_holds(tmp_path):
     posts, _ = restarted.step(0.0, Nav())
     assert sorted(p for p in posts if p[0] in initialized) == sorted([("GAIN", 1.0), ("MISSION", "pending")])
     assert restarted.vars["SURVEY_REQ"] == "true" and restarted.vars["SEARCH_REQ"] == "false"
+
+
+def test_a_constant_behaviour_needs_a_duration_as_in_phelmivp():
+    """BHV_ConstantSpeed/Heading/Depth and BHV_MaintainHeading default to duration 0: without
+    one they end at their first run (endflag); a waypoint has no time limit by default."""
+    text = DRIVE.replace("  name = go\n  duration = no-time-limit\n", "  name = go\n  endflag = GO_ENDED = true\n")
+    helm = Helm(BehaviorFile.parse(text))
+    helm.post("MOOS_MANUAL_OVERRIDE", "false")
+    posts, course = helm.step(0.0, Nav())
+    assert ("GO_ENDED", "true") in posts and ("IVPHELM_ALLSTOP", "MissingDecVars:speed") in posts
+    helm = Helm(BehaviorFile.parse(CONFIG.replace("condition = GO = true", "endflag = LEG_ENDED = true")))
+    helm.post("MOOS_MANUAL_OVERRIDE", "false")
+    posts = [p for t in range(20) for p in helm.step(t * 100.0, Nav(50.0, 50.0))[0]]
+    assert ("LEG_ENDED", "true") not in posts

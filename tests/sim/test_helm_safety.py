@@ -19,18 +19,21 @@ Behavior = BHV_ConstantSpeed
 {
   name = go
   condition = MODE == ACTIVE
+  duration = no-time-limit
   speed = 1
 }
 Behavior = BHV_ConstantDepth
 {
   name = depth
   condition = MODE == ACTIVE
+  duration = no-time-limit
   depth = 30
 }
 Behavior = BHV_ConstantHeading
 {
   name = east
   condition = MODE == ACTIVE
+  duration = no-time-limit
   heading = 90
 }
 Behavior = BHV_OpRegion

@@ -18,6 +18,9 @@ mission can tell the difference, so the mission tests catch what the real helm w
   vehicle), endflags before wptflags when the last point is captured, runflags after the
   behaviour's own flags;
 * a perpetual behaviour never completes: a waypoint list starts over, a duration restarts;
+* BHV_ConstantSpeed, BHV_ConstantHeading, BHV_ConstantDepth and BHV_MaintainHeading complete at
+  once without a ``duration`` (their constructors set it to 0 so that a mission must give one;
+  ``duration = no-time-limit`` keeps them), the others run without a time limit;
 * the decision: the highest-priority course and speed from the behaviours that produce them
   (BHV_Waypoint, BHV_Loiter: both; BHV_MaintainHeading, BHV_ConstantHeading: course;
   BHV_ConstantSpeed: speed; BHV_ConstantDepth: depth); with no objective function at all it is
@@ -52,6 +55,8 @@ COURSE_AND_SPEED = ("BHV_WAYPOINT", "BHV_LOITER")
 COURSE_ONLY = ("BHV_MAINTAINHEADING", "BHV_CONSTANTHEADING")
 SPEED_ONLY = ("BHV_CONSTANTSPEED",)
 DEPTH_ONLY = ("BHV_CONSTANTDEPTH",)
+# behaviours whose duration defaults to 0 (BHV_ConstantSpeed.cpp...): given none, they end at once
+DURATION_REQUIRED = ("BHV_CONSTANTSPEED", "BHV_CONSTANTHEADING", "BHV_CONSTANTDEPTH", "BHV_MAINTAINHEADING")
 DECISION_ORDER = ("speed", "course", "depth")  # as pHelmIvP lists missing decision variables
 OPREGION_DESCRIPTOR = "bhv_opregion"            # prefixes its BHV_ERROR messages
 OPREGION_EXIT_TIME = 0.5                        # trigger_exit_time default, s
@@ -303,7 +308,7 @@ class Helm:
         if not was_running:
             self._on_start(state, nav)
         functions = []
-        duration = state.param("duration", "no-time-limit")
+        duration = state.param("duration", "0" if state.kind in DURATION_REQUIRED else "no-time-limit")
         if duration.lower() != "no-time-limit" and state.elapsed >= _float(duration):
             self._complete(state, nav)
             if state.perpetual:

@@ -66,9 +66,9 @@ def test_recovers_a_known_source_from_its_own_forward_model(towards, seed):
     estimate = locate_source(xy, plume_readings(xy, seep, towards, rng))
     assert estimate.detected and estimate.probability > 0.999
     assert math.dist((estimate.x, estimate.y), seep) < 0.6
-    # the radius is calibrated over fields the model does not describe too (RADIUS_SCALE): on its
-    # own field it is wider than the error, but metres, not the map
-    assert 0 < estimate.radius_m < 3.0
+    # the radius is calibrated over the time-varying sea (RADIUS_SCALE): on the model's own field it
+    # is wider than the error, but metres, not the map
+    assert estimate.regime in ("pah", "pah-patchy") and 0 < estimate.radius_m < 12.0
     direction_error = (estimate.fit.towards_deg - towards + 180) % 360 - 180
     assert abs(direction_error) < 10  # the current is estimated from the plume itself
 

@@ -9,9 +9,13 @@ Model (documented for users in apps/pProbMapper/README.md):
   distance over which successive readings are correlated by the sensor's response and the
   plume's patchiness). Each bin is one observation whatever the number of readings in it, so
   a place crossed five times weighs as much as one crossed once, and the same field sampled
-  twice as densely gives the same answer. Given the readings' times, each is first placed where
-  the vehicle was ``sensor_lag_s`` earlier (``auvplume.probmap.track.undo_lag``: the mean delay
-  of the fluorometer's first-order response).
+  twice as densely gives the same answer. Given the readings' times, the fluorometer's
+  first-order response (time constant ``sensor_lag_s``) is undone twice: *where* the seep is
+  comes from the readings restored to what the sensor was reading (``track.undo_response``:
+  ``y + tau dy/dt`` along the track; the response drags a plume's sharp upstream start
+  downstream), *whether* there is one (P, ``detected``) from the readings as reported, placed
+  ``sensor_lag_s`` back along the track (``track.undo_lag``: the mean delay; restoring raises
+  the noise, which would hide a weak plume).
 * **Nuisance parameters.** ``b`` and ``A`` are profiled (least squares, ``A >= 0``, weighted by
   the variances below) at every candidate source. The current direction is marginalised over
   ``directions`` directions when no current is given (the plume's own asymmetry tells where the
@@ -81,7 +85,7 @@ from auvplume.probmap.model import MapConfig, check_all, estimate_background, lo
 from auvplume.probmap.plume import PlumeShape
 from auvplume.probmap.posterior import CandidateGrid, SourceMap, credible_radius, posterior_mass, second_source, source_map
 from auvplume.probmap.sonar import NO_SONAR, SonarPrior, SonarTarget
-from auvplume.probmap.track import undo_lag
+from auvplume.probmap.track import undo_lag, undo_response
 from auvplume.probmap.upstream import acoustic_source, raised_readings, upstream_edge
 from auvplume.tunable import check_tunables, same_as, tunable
 
@@ -96,10 +100,12 @@ CURRENT_WINDOW_DEG = 30.0
 MIN_CURRENT_M_S = 0.02
 PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
 PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
-# the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py (seed 0; checked on seed 1)
-# (seed 0, sea: 97, -, 16 waypoints; "pah": the static fields', the sea's too few; "pah-open": one
-# waypoint in seed 0's sea, too few: the patchy regime's)
-RADIUS_SCALE = {"target": 0.72, "pah": 1.8, "pah-patchy": 2.9, "pah-open": 2.9}
+# the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py's time-varying sea
+# (seed 0, 800 missions, both source estimates' waypoints: target 471, pah 312, pah-patchy 401,
+# pah-open 12, too few: the patchy regime's; checked on seed 1). The static fields' model-like
+# plumes need less ("pah" 1.8, the round-2 calibration): their pah waypoints are over-covered, as a
+# real sea's must not be under-covered
+RADIUS_SCALE = {"target": 0.8, "pah": 7.7, "pah-patchy": 2.4, "pah-open": 2.4}
 
 
 @dataclass(frozen=True)
@@ -171,32 +177,68 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     ``current_towards_deg`` wins."""
     cfg = config or SourceConfig()
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    if times is not None:
-        xy = undo_lag(times, xy, cfg.sensor_lag_s)
-    obs = decluster(xy, values, cfg.bin_m)
-    if len(obs) <= NUM_PARAMETERS + 2:
+    values = np.asarray(values, dtype=float)
+    if times is None or cfg.sensor_lag_s <= 0:
+        chosen = _Choice.of(xy, values, cfg, sonar, noise, current)
+        return None if chosen is None else chosen.estimate(cfg, sonar)
+    # where: the readings restored to what the sensor was reading, where it was (a first-order
+    # response drags a plume's sharp upstream start downstream along the track)
+    located = _Choice.of(xy, undo_response(times, values, cfg.sensor_lag_s), cfg, sonar, noise, current)
+    # whether: the readings as reported, at their mean delay back along the track (restoring
+    # them raises their noise, which would hide a weak plume)
+    reported = _Choice.of(undo_lag(times, xy, cfg.sensor_lag_s), values, cfg, sonar, noise, current)
+    if located is None or reported is None:
         return None
-    level, robust_noise = estimate_background(obs.values, cfg.min_noise)
-    sigma0 = max(noise or robust_noise, cfg.min_noise)
-    grid = CandidateGrid.around(obs, cfg.grid_m, cfg.margin_m, level, sigma0)
-    directions = _Directions.of(cfg, current)
-    pah_fits = _pah_fits(obs, grid, directions, sonar, cfg, sigma0)
-    pah_fit = min(pah_fits, key=lambda f: f.nll + f.shape_cost)
-    inflation = _plume_inflation(obs, pah_fit, cfg.bin_m)
-    held_fits = _target_fits(obs, pah_fits, directions, sonar, cfg, sigma0, inflation)
-    evidence = _Evidence(obs, pah_fit, inflation, sonar, grid.area_m2, directions, cfg)
-    best, target = _choose(obs, pah_fits, held_fits, evidence, sonar, cfg)
-    noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, inflation)
-    radius, estimate_map = _posterior(obs, grid, best, noise_model, directions.near(best.towards_deg), sonar, cfg)
-    # an acoustic target (bubbles, or a fish or the seabed) makes a seep in the area more probable:
-    # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
-    # there does not make probable at the plain prior loses to a plume the PAH is sure of)
-    prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
-    p = evidence.probability(best, prior)
-    x, y, radius, regime = _waypoint(obs, best, target, radius, inflation, cfg.confidence,
-                                     directions.bounds is not None)
-    return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, len(obs), target,
-                          estimate_map, regime)
+    estimate = located.estimate(cfg, sonar)
+    return replace(estimate, probability=reported.probability, detected=reported.probability >= cfg.min_probability)
+
+
+@dataclass(frozen=True)
+class _Choice:
+    """The fit an estimate stands on, chosen from readings already where (and what) the sensor
+    read, and P(seep) from it."""
+
+    obs: Observations
+    grid: CandidateGrid
+    directions: _Directions
+    best: PlumeFit
+    target: SonarTarget | None
+    inflation: float
+    probability: float
+
+    @classmethod
+    def of(cls, xy: np.ndarray, values: np.ndarray, cfg: SourceConfig, sonar: SonarPrior, noise: float | None,
+           current) -> _Choice | None:
+        obs = decluster(xy, values, cfg.bin_m)
+        if len(obs) <= NUM_PARAMETERS + 2:
+            return None
+        level, robust_noise = estimate_background(obs.values, cfg.min_noise)
+        sigma0 = max(noise or robust_noise, cfg.min_noise)
+        grid = CandidateGrid.around(obs, cfg.grid_m, cfg.margin_m, level, sigma0)
+        directions = _Directions.of(cfg, current)
+        pah_fits = _pah_fits(obs, grid, directions, sonar, cfg, sigma0)
+        pah_fit = min(pah_fits, key=lambda f: f.nll + f.shape_cost)
+        inflation = _plume_inflation(obs, pah_fit, cfg.bin_m)
+        held_fits = _target_fits(obs, pah_fits, directions, sonar, cfg, sigma0, inflation)
+        evidence = _Evidence(obs, pah_fit, inflation, sonar, grid.area_m2, directions, cfg)
+        best, target = _choose(obs, pah_fits, held_fits, evidence, sonar, cfg)
+        # an acoustic target (bubbles, or a fish or the seabed) makes a seep in the area more probable:
+        # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
+        # there does not make probable at the plain prior loses to a plume the PAH is sure of)
+        prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
+        return cls(obs, grid, directions, best, target, inflation, evidence.probability(best, prior))
+
+    def estimate(self, cfg: SourceConfig, sonar: SonarPrior) -> SourceEstimate:
+        """The waypoint, its radius and the map (the posterior: the costly part)."""
+        best = self.best
+        noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
+        radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
+                                          sonar, cfg)
+        x, y, radius, regime = _waypoint(self.obs, best, self.target, radius, self.inflation, cfg.confidence,
+                                         self.directions.bounds is not None)
+        p = self.probability
+        return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, len(self.obs),
+                              self.target, estimate_map, regime)
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 MAX_GAP_FACTOR = 3.0  # a lagged time in a gap of more than this many sampling intervals keeps its place
+# readings over which the response's derivative is fitted: 9 at 1 Hz raises the noise by 1.2 at a
+# 5 s response (5 readings: 1.9); benchmarks/localisation.py, seed 0 and 1, the sea's PAH-only median
+# 3.56 -> 3.28 and 4.14 -> 3.40 m (5 readings: 2.85 on seed 0, but the fused p90 8.18 against 7.43)
+RESPONSE_WINDOW = 9
 
 
 def undo_lag(times, xy, lag_s: float) -> np.ndarray:
@@ -43,4 +47,49 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
     before = np.clip(np.searchsorted(t, lagged, side="right") - 1, 0, len(t) - 1)
     use = gaps[np.arange(len(t))] == gaps[before]
     out[order[use]] = moved[use]
+    return out
+
+
+def _segments(t: np.ndarray) -> list[slice]:
+    """Runs of a time-ordered track without a gap of more than MAX_GAP_FACTOR sampling intervals."""
+    steps = np.diff(t)
+    interval = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
+    if interval <= 0:
+        return []
+    cuts = np.flatnonzero(steps > MAX_GAP_FACTOR * interval) + 1
+    edges = np.concatenate([[0], cuts, [len(t)]])
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) -> np.ndarray:
+    """The levels (n,) a first-order sensor of time constant ``lag_s`` was reading at ``times``
+    when it reported ``values``: ``c = y + tau dy/dt`` (the inverse of ``tau dy/dt = c - y``),
+    the derivative from a quadratic (Savitzky-Golay) fit over ``window`` readings of each run of
+    the track, so the noise grows far less than a difference's would. A reading then belongs
+    where it was taken: no shift (``undo_lag``). Readings without a time, and runs of the track
+    shorter than the window, keep their values.
+
+    The plume entered at t = 4 s; a 2 s sensor reads half of it at 6 s, restored at 5 s:
+
+    >>> t = np.arange(16.0); step = np.where(t >= 4, 1 - np.exp(-(t - 4) / 2.0), 0.0)
+    >>> int(t[np.argmax(step >= 0.5)]), int(t[np.argmax(undo_response(t, step, 2.0) >= 0.5)])
+    (6, 5)
+    """
+    from scipy.signal import savgol_filter  # lazily: scipy is slow to import (benchmarks/startup.py)
+
+    times = np.asarray(times, dtype=float)
+    values = np.asarray(values, dtype=float)
+    out = values.copy()
+    timed = np.flatnonzero(np.isfinite(times))
+    if lag_s <= 0 or len(timed) < window:
+        return out
+    order = timed[np.argsort(times[timed], kind="stable")]
+    t = times[order]
+    for run in _segments(t):
+        idx = order[run]
+        if len(idx) < window:
+            continue
+        dt = float(np.median(np.diff(t[run])))
+        slope = savgol_filter(values[idx], window, 2, deriv=1, delta=dt)
+        out[idx] = values[idx] + lag_s * slope
     return out

@@ -15,7 +15,11 @@ from auvplume.probmap.sonar import SonarPrior, SonarTarget
 
 RAISED_SIGMAS = 3.0  # an observation this many noise levels above the background is raised
 UPSTREAM_REACH_M = 6.0  # how far upstream of its source a plume's readings are raised (diffusion, meander)
-UPSTREAM_FRACTION = 0.2  # an acoustic target with more of the raised readings that far upstream is not the source
+# an acoustic target with more than UPSTREAM_FRACTION of the raised readings that far upstream, and
+# at least UPSTREAM_READINGS of them, is not the source (a few may be a meander's or a turning
+# current's: seed 0's 800 sea missions, of 493 held true targets 17 had more than 0.2 of them, 10
+# at least 5 readings)
+UPSTREAM_READINGS, UPSTREAM_FRACTION = 5, 0.2
 CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and its widening per metre
 CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
 CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, downstream (a puff
@@ -56,7 +60,7 @@ def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
     def upstream_pah(t: SonarTarget, towards: float) -> bool:
         along, across = along_across(raised, (t.x, t.y), towards)
         up = (along < -(UPSTREAM_REACH_M + 3 * t.sd_m)) & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)
-        return len(raised) > 0 and up.sum() > UPSTREAM_FRACTION * len(raised)
+        return up.sum() >= UPSTREAM_READINGS and up.sum() > UPSTREAM_FRACTION * len(raised)
 
     if held is not None:
         return None if upstream_pah(held, fit.towards_deg) else held

@@ -7,7 +7,8 @@ survey: two search lines past the seep, then a lawnmower (lane spacing, orientat
 step and offset drawn) centred where the mission would centre it (the sonar's target, else the
 search's highest reading). The field is one of:
 
-* ``model``     the estimator's own forward model, random shape;
+* ``model``     the estimator's own forward model, random shape (a self-consistency check: it
+  judges the estimator by its own formula; the figures print "all but model" beside it);
 * ``round``     a round Gaussian peak (no current);
 * ``meander``   a plume whose centreline swings across the current;
 * ``puffy``     a plume broken into patches (multiplicative random field);
@@ -45,7 +46,7 @@ Printed per kind and overall: the error distribution, success, how often the fus
 holds the seep, the Brier score of P(seep), and P(seep)'s reliability table; ``--calibration``
 adds, per evidence regime, the factor by which the radius would have to grow to hold 90 %.
 
-    python benchmarks/localisation.py [--scenarios 240] [--sea-scenarios 160] [--seed 0] [--jobs 2]
+    python benchmarks/localisation.py [--scenarios 240] [--sea-scenarios 800] [--seed 0] [--jobs 2]
 """
 from __future__ import annotations
 
@@ -468,14 +469,15 @@ def _table(title, scenarios, results, methods, kinds) -> None:
             print(f"{label:18s} {method:24s} {Figures.of(chosen, outcomes).row()} {holds} {score}")
 
 
-def calibration(scenarios, results, method) -> list[str]:
+def calibration(scenarios, results, methods) -> list[str]:
     """Per evidence regime, the factor by which the radius would have to grow to hold 90 % of
-    the seeps (the calibration, done on one seed and checked on another)."""
+    the seeps, over both source estimates' waypoints (the calibration, done on one seed and
+    checked on another)."""
     by_regime: dict[str, list[float]] = {}
     for scenario, result in zip(scenarios, results):
-        o = result[method]
-        if scenario.seep is not None and o.waypoint is not None and o.radius_m:
-            by_regime.setdefault(o.regime, []).append(math.dist(o.waypoint, scenario.seep) / o.radius_m)
+        for o in (result[method] for method in methods):
+            if scenario.seep is not None and o.waypoint is not None and o.radius_m:
+                by_regime.setdefault(o.regime, []).append(math.dist(o.waypoint, scenario.seep) / o.radius_m)
     return [f"  {regime:12s} {len(r):4d} waypoints: 90 % of error/radius {np.percentile(r, 90):.3f}"
             for regime, r in sorted(by_regime.items())]
 
@@ -483,7 +485,9 @@ def calibration(scenarios, results, method) -> list[str]:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", type=int, default=240, help="static fields")
-    parser.add_argument("--sea-scenarios", type=int, default=160, help="missions in the time-varying sea")
+    parser.add_argument("--sea-scenarios", type=int, default=800,
+                        help="missions in the time-varying sea (about 115 of each kind: at a true 90 %%, a kind's "
+                        "coverage then lies within 85-95 %% in 9 runs of 10; with 20 missions, in 3 of 4)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="worker processes (the figures are the same for any number)")
@@ -531,6 +535,12 @@ def main(argv=None) -> int:
             continue
         chosen, chosen_results = [scenarios[i] for i in picks], [results[i] for i in picks]
         _table(title, chosen, chosen_results, methods, kinds)
+        if title == "static fields":  # the model kind is drawn from the estimator's own formula
+            others = [i for i, s in enumerate(chosen) if s.kind != "model"]
+            for method in METHODS[1:]:
+                outcomes = [chosen_results[i][method] for i in others]
+                print(f"{'all but model':18s} {method:24s} {Figures.of([chosen[i] for i in others], outcomes).row()}"
+                      f"  ({len(others)}: the model kind is a self-consistency check)")
         without_target = [i for i, s in enumerate(chosen) if s.seep is not None and not _true_target(s)]
         if without_target:
             outcomes = [chosen_results[i][METHODS[2]] for i in without_target]
@@ -551,7 +561,7 @@ def main(argv=None) -> int:
             print("\n".join(reliability(chosen, [r[method] for r in chosen_results])))
         if args.calibration:
             print(f"radius calibration, {title}:")
-            print("\n".join(calibration(chosen, chosen_results, METHODS[2])))
+            print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))
     print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "
           "success: within 5 m, or no waypoint where there is no seep; '90% holds': the waypoints whose "

@@ -100,12 +100,13 @@ CURRENT_WINDOW_DEG = 30.0
 MIN_CURRENT_M_S = 0.02
 PATCHY = 0.25  # a fit's patchiness above which (or residual correlation inflation above PATCHY_INFLATION)
 PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
-# the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py's time-varying sea
-# (seed 0, 800 missions, both source estimates' waypoints: target 471, pah 312, pah-patchy 401,
-# pah-open 12, too few: the patchy regime's; checked on seed 1). The static fields' model-like
-# plumes need less ("pah" 1.8, the round-2 calibration): their pah waypoints are over-covered, as a
-# real sea's must not be under-covered
-RADIUS_SCALE = {"target": 0.8, "pah": 7.7, "pah-patchy": 2.4, "pah-open": 2.4}
+# the 90 % radius, calibrated per evidence regime over benchmarks/localisation.py's time-varying sea:
+# seed 0's 800 missions (both source estimates' waypoints: target 471, pah 312, pah-patchy 401;
+# pah-open 12, too few: the patchy regime's), then by the geometric mean of the factors seeds 0 and 1
+# still asked for (target 0.98 and 1.04, kept; pah 0.98 and 1.18; pah-patchy 0.95 and 1.28). The
+# static fields' model-like plumes need less ("pah" 1.8, the round-2 calibration): their pah
+# waypoints are over-covered, as a real sea's must not be under-covered
+RADIUS_SCALE = {"target": 0.8, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
 
 
 @dataclass(frozen=True)

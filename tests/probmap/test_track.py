@@ -56,3 +56,14 @@ def test_shift_and_restore_agree_on_the_edge_for_a_slow_sensor():
     shifted = _upstream_edge(undo_lag(t, xy, 4.0)[:, 0], values)
     restored = _upstream_edge(xy[:, 0], undo_response(t, values, 4.0))
     assert abs(shifted - restored) <= 2 * SPEED
+
+
+@pytest.mark.parametrize("window", [5, 9])
+def test_the_slope_is_scipys_savitzky_golay_derivative(window):
+    from scipy.signal import savgol_filter
+
+    from auvplume.probmap.track import _slope
+
+    t = np.arange(40.0) * 1.5
+    y = np.cumsum(np.random.default_rng(window).normal(size=40))
+    assert np.allclose(_slope(t, y, window), savgol_filter(y, window, 2, deriv=1, delta=1.5), atol=1e-12)

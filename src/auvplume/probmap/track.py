@@ -75,7 +75,6 @@ def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) ->
     >>> int(t[np.argmax(step >= 0.5)]), int(t[np.argmax(undo_response(t, step, 2.0) >= 0.5)])
     (6, 5)
     """
-    from scipy.signal import savgol_filter  # lazily: scipy is slow to import (benchmarks/startup.py)
 
     times = np.asarray(times, dtype=float)
     values = np.asarray(values, dtype=float)
@@ -89,7 +88,23 @@ def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) ->
         idx = order[run]
         if len(idx) < window:
             continue
-        dt = float(np.median(np.diff(t[run])))
-        slope = savgol_filter(values[idx], window, 2, deriv=1, delta=dt)
-        out[idx] = values[idx] + lag_s * slope
+        out[idx] = values[idx] + lag_s * _slope(t[run], values[idx], window)
     return out
+
+
+def _slope(t: np.ndarray, y: np.ndarray, window: int) -> np.ndarray:
+    """dy/dt from a quadratic least-squares fit over ``window`` (odd) readings about each one (the
+    Savitzky-Golay derivative, scipy.signal.savgol_filter's, without its import time at the
+    SURVEY_COMPLETE): in the interior, with even sampling, a difference filter; the first and
+    last ``window // 2`` readings from the fit over the first and last ``window``."""
+    half = window // 2
+    dt = float(np.median(np.diff(t)))
+    k = np.arange(-half, half + 1, dtype=float)
+    slope = np.empty(len(y))
+    slope[half:len(y) - half] = np.correlate(y, k / (k @ k * dt), mode="valid")
+    for ends in (slice(0, window), slice(len(y) - window, len(y))):
+        u = (t[ends] - t[ends].mean()) / dt
+        b, a = np.polyfit(u, y[ends], 2)[:2]
+        edge = slice(0, half) if ends.start == 0 else slice(len(y) - half, len(y))
+        slope[edge] = (2 * b * ((t[edge] - t[ends].mean()) / dt) + a) / dt
+    return slope

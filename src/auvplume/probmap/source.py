@@ -121,8 +121,10 @@ class SourceConfig:
         "(marginalised over all directions)", lo=0.0, hi=360.0)
     prior_probability: float = tunable(0.01, "Prior probability of a seep in the surveyed area",
                                        lo=1e-9, hi=1 - 1e-9)
+    # 0.8 until round 4: over benchmarks/localisation.py's sea (seeds 0 and 1) every fused estimate with
+    # P in 0.1-0.9 had a seep (30 and 28 missions), and no field without a seep reached P 0.12
     target_probability: float = tunable(
-        0.8, "Prior probability of a seep in the surveyed area when the sonar saw a target (bubbles, or a "
+        0.9, "Prior probability of a seep in the surveyed area when the sonar saw a target (bubbles, or a "
         "fish or the seabed)", lo=1e-9, hi=1 - 1e-9)
     min_probability: float = tunable(
         0.9, "A sample waypoint needs the PAH to make a seep at least this probable", lo=1e-9, hi=1 - 1e-9)

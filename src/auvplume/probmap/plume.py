@@ -45,15 +45,16 @@ def current_frame(dx, dy, towards_deg):
 
 def plume_shape(dx, dy, towards_deg, shape: PlumeShape):
     """Unit-peak excess at offsets (dx, dy) from the source (numpy-broadcastable; float32 offsets
-    give a float32 result, which the source estimate uses for speed)."""
+    save memory in the rotation, but the float64 constants make the result float64: the
+    likelihood's profile needs that precision where the shape is tiny, far from a candidate)."""
     dx, dy = np.asarray(dx), np.asarray(dy)
     if dx.dtype != np.float32:
         dx, dy = dx.astype(float), dy.astype(float)
-    real = dx.dtype.type  # the constants in the offsets' precision, or the whole sum turns float64
-    width, upstream_m, decay_m, spread = (real(v) for v in (shape.width_m, shape.upstream_m, shape.decay_m,
-                                                           shape.spread_per_m))
+    width, upstream_m, decay_m, spread = (float(v) for v in (shape.width_m, shape.upstream_m, shape.decay_m,
+                                                            shape.spread_per_m))
     along, across = current_frame(dx, dy, float(towards_deg))
-    inverse_width = real(1.0) / (width + spread * np.maximum(along, real(0.0)))
-    inverse_length = np.where(along >= 0, real(1.0) / decay_m, real(1.0) / upstream_m)
-    exponent = (width - np.hypot(along, width)) * inverse_length - real(0.5) * (across * inverse_width) ** 2
+    downstream = np.maximum(along, 0.0)
+    inverse_width = 1.0 / (width + spread * downstream)
+    length = np.where(along >= 0, decay_m, upstream_m)
+    exponent = -(np.hypot(along, width) - width) / length - 0.5 * (across * inverse_width) ** 2
     return width * inverse_width * np.exp(exponent)

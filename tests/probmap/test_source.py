@@ -265,9 +265,11 @@ def test_config_is_checked(field, value):
 
 
 @pytest.mark.long   # many fits over many seeds: -m long
-def test_the_90_percent_radius_holds_the_seep_about_nine_times_in_ten():
+def test_the_90_percent_radius_holds_the_seep_on_the_models_own_fields():
     """On the model's own fields (random seep, current, shape and strength) the published radius
-    is honest: neither a point nor the whole map."""
+    holds the seep at least nine times in ten, and is metres, not the whole map. It is calibrated
+    on the time-varying sea (RADIUS_SCALE), whose PAH-only waypoints need 4-5 times the radius the
+    model's own plumes do, so here it is wider than it needs to be (about 11 m, median)."""
     rng = np.random.default_rng(14)
     held, radii = 0, []
     for _ in range(20):
@@ -278,4 +280,4 @@ def test_the_90_percent_radius_holds_the_seep_about_nine_times_in_ten():
         estimate = locate_source(xy, values)
         held += math.dist((estimate.x, estimate.y), seep) <= estimate.radius_m
         radii.append(estimate.radius_m)
-    assert 15 <= held <= 20 and np.median(radii) < 3.0
+    assert held >= 18 and np.median(radii) < 15.0

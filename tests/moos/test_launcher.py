@@ -172,6 +172,11 @@ def test_restart_is_a_per_app_choice_with_a_limit(tmp_path):
         found = wait_for_files(tmp_path / "out", 2, proc)
         with Watcher(port, ["ANTLER_STATUS"], name="probe") as watcher:
             proc.wait_for_output("the others keep running without pCrash", timeout=30)
+            # the last notice is posted as the launcher prints; it reaches the probe a moment later
+            quit_notice = "Action=Quit,Process=pCrash,AntlerID=pAntler"
+            deadline = time.monotonic() + 10.0
+            while getattr(watcher.latest("ANTLER_STATUS"), "text", None) != quit_notice and time.monotonic() < deadline:
+                time.sleep(0.1)
             notices = [m.text for m in watcher.messages("ANTLER_STATUS")]
         out = proc.output()
         assert out.count("crasher ~ pCrash has quit: it died") == 3

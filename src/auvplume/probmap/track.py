@@ -35,30 +35,27 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
         return out
     order = timed[np.argsort(times[timed], kind="stable")]
     t, track = times[order], xy[order]
-    steps = np.diff(t)
-    interval = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
-    if interval <= 0:
+    runs = _runs(t)
+    if runs is None:
         return out
     lagged = t - lag_s
     moved = np.column_stack([np.interp(lagged, t, track[:, 0]), np.interp(lagged, t, track[:, 1])])
     # a gap between the lagged time and the reading's (a phase change, a dropout): the track
     # across it is not known, the reading keeps its place
-    gaps = np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)])
     before = np.clip(np.searchsorted(t, lagged, side="right") - 1, 0, len(t) - 1)
-    use = gaps[np.arange(len(t))] == gaps[before]
+    use = runs == runs[before]
     out[order[use]] = moved[use]
     return out
 
 
-def _segments(t: np.ndarray) -> list[slice]:
-    """Runs of a time-ordered track without a gap of more than MAX_GAP_FACTOR sampling intervals."""
+def _runs(t: np.ndarray) -> np.ndarray | None:
+    """Per reading of a time-ordered track, the number of its run: runs are parted by a gap of
+    more than MAX_GAP_FACTOR sampling intervals (the median step). None when time never moves."""
     steps = np.diff(t)
     interval = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
     if interval <= 0:
-        return []
-    cuts = np.flatnonzero(steps > MAX_GAP_FACTOR * interval) + 1
-    edges = np.concatenate([[0], cuts, [len(t)]])
-    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:])]
+        return None
+    return np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)])
 
 
 def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) -> np.ndarray:
@@ -84,11 +81,14 @@ def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) ->
         return out
     order = timed[np.argsort(times[timed], kind="stable")]
     t = times[order]
-    for run in _segments(t):
-        idx = order[run]
-        if len(idx) < window:
-            continue
-        out[idx] = values[idx] + lag_s * _slope(t[run], values[idx], window)
+    runs = _runs(t)
+    if runs is None:
+        return out
+    for run in np.unique(runs):
+        in_run = runs == run
+        idx = order[in_run]
+        if len(idx) >= window:
+            out[idx] = values[idx] + lag_s * _slope(t[in_run], values[idx], window)
     return out
 
 

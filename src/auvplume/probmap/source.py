@@ -183,7 +183,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     values = np.asarray(values, dtype=float)
     if times is None or cfg.sensor_lag_s <= 0:
         chosen = _Choice.of(xy, values, cfg, sonar, noise, current)
-        return None if chosen is None else chosen.estimate(cfg, sonar)
+        return None if chosen is None else chosen.estimate(cfg, sonar, chosen.probability)
     # where: the readings restored to what the sensor was reading, where it was (a first-order
     # response drags a plume's sharp upstream start downstream along the track)
     located = _Choice.of(xy, undo_response(times, values, cfg.sensor_lag_s), cfg, sonar, noise, current)
@@ -192,8 +192,7 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     reported = _Choice.of(undo_lag(times, xy, cfg.sensor_lag_s), values, cfg, sonar, noise, current)
     if located is None or reported is None:
         return None
-    estimate = located.estimate(cfg, sonar)
-    return replace(estimate, probability=reported.probability, detected=reported.probability >= cfg.min_probability)
+    return located.estimate(cfg, sonar, reported.probability)
 
 
 @dataclass(frozen=True)
@@ -231,17 +230,17 @@ class _Choice:
         prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
         return cls(obs, grid, directions, best, target, inflation, evidence.probability(best, prior))
 
-    def estimate(self, cfg: SourceConfig, sonar: SonarPrior) -> SourceEstimate:
-        """The waypoint, its radius and the map (the posterior: the costly part)."""
+    def estimate(self, cfg: SourceConfig, sonar: SonarPrior, probability: float) -> SourceEstimate:
+        """The waypoint, its radius and the map (the posterior: the costly part), with P(seep)
+        ``probability`` (this choice's own, or that of the readings as reported)."""
         best = self.best
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                           sonar, cfg)
         x, y, radius, regime = _waypoint(self.obs, best, self.target, radius, self.inflation, cfg.confidence,
                                          self.directions.bounds is not None)
-        p = self.probability
-        return SourceEstimate(x, y, radius, p, p >= cfg.min_probability, best, noise_model, len(self.obs),
-                              self.target, estimate_map, regime)
+        return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
+                              len(self.obs), self.target, estimate_map, regime)
 
 
 @dataclass(frozen=True)

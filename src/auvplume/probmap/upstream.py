@@ -59,8 +59,9 @@ def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
 
     def upstream_pah(t: SonarTarget, towards: float) -> bool:
         along, across = along_across(raised, (t.x, t.y), towards)
-        up = (along < -(UPSTREAM_REACH_M + 3 * t.sd_m)) & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)
-        return up.sum() >= UPSTREAM_READINGS and up.sum() > UPSTREAM_FRACTION * len(raised)
+        up = int(np.count_nonzero((along < -(UPSTREAM_REACH_M + 3 * t.sd_m))
+                                  & (np.abs(across) < CONE_BASE_M - along * CONE_SLOPE)))
+        return up >= UPSTREAM_READINGS and up > UPSTREAM_FRACTION * len(raised)
 
     if held is not None:
         return None if upstream_pah(held, fit.towards_deg) else held

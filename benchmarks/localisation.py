@@ -16,6 +16,11 @@ search's highest reading). The field is one of:
 * ``false-target`` a plume, and a sonar target with no PAH 10-30 m from it;
 * ``flat``      no PAH at all, sometimes a sonar target (the answer is "no sample").
 
+The plumes of ``meander``, ``puffy``, ``two-seeps`` and ``false-target`` are the benchmark's own
+(``GaussianPlume``: the textbook steady Gaussian plume of a continuous point release, its width
+growing as the square root of the distance downstream), not the estimator's ``plume_shape``, which
+only ``model`` uses.
+
 In 20 % of the scenarios with a seep the sonar saw nothing.
 
 **The time-varying sea** (``auvplume.sim.sea``, written apart from the estimator: puffs released
@@ -63,7 +68,7 @@ import numpy as np
 
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
-from auvplume.probmap.plume import PlumeShape, current_frame, plume_shape
+from auvplume.probmap.plume import PlumeShape, plume_shape  # the model kind only
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 from auvplume.sim.waypoints import parse_points
@@ -153,6 +158,39 @@ def _random_field(rng, scale_m):
     return value
 
 
+@dataclass(frozen=True)
+class GaussianPlume:
+    """The benchmark's own steady plume (written apart from ``auvplume.probmap.plume``, which is
+    the estimator's likelihood): the Gaussian plume of a continuous point release in a steady
+    current (Csanady 1973). Downstream (``x > 0``, ``y`` across the current) the excess is
+    ``(s0 / s(x)) exp(-x / L) exp(-y^2 / (2 s(x)^2))`` with ``s(x)^2 = s0^2 + 2 (K/u) x`` (Fickian
+    spreading: the width grows as the square root of the distance, the cross-current integral
+    kept apart from the decay); upstream, where only diffusion reaches against the current, a
+    Gaussian fall-off ``exp(-x^2 / (2 b^2)) exp(-y^2 / (2 s0^2))`` of a few metres."""
+    source_m: float        # s0: the cross-current standard deviation at the source
+    back_m: float          # b: the standard deviation of the fall-off against the current
+    decay_m: float         # L: the e-folding length of the dissolved fraction downstream
+    diffusion_m: float     # K/u: the cross-current diffusivity over the current's speed
+
+    def __call__(self, x, y):
+        """Unit-peak excess at ``x`` metres downstream of the source and ``y`` across the current."""
+        x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        downstream = np.maximum(x, 0.0)
+        variance = self.source_m**2 + 2.0 * self.diffusion_m * downstream
+        below = np.exp(-0.5 * (x / self.back_m) ** 2 - 0.5 * y**2 / self.source_m**2)
+        above = self.source_m / np.sqrt(variance) * np.exp(-downstream / self.decay_m - 0.5 * y**2 / variance)
+        return np.where(x > 0, above, below)
+
+
+def _flow_axes(dx, dy, towards_deg):
+    """Offsets (east, north) as (downstream, to the right of the current) for a current flowing
+    towards the compass bearing ``towards_deg``."""
+    flow = np.array([math.sin(math.radians(towards_deg)), math.cos(math.radians(towards_deg))])  # east, north
+    right = np.array([flow[1], -flow[0]])
+    offsets = np.stack([np.asarray(dx, dtype=float), np.asarray(dy, dtype=float)], axis=-1)
+    return offsets @ flow, offsets @ right
+
+
 def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackConfig()) -> Scenario:
     kind = str(rng.choice(KINDS, p=WEIGHTS))
     seep = np.array([rng.uniform(20, 120), rng.uniform(10, 60)])
@@ -161,10 +199,19 @@ def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackC
     background = rng.uniform(1.0, 10.0)
     strength_sigmas = rng.uniform(1.0, 20.0)
     peak = strength_sigmas * noise
-    shape = PlumeShape(rng.uniform(3, 10), rng.uniform(3, 10), rng.uniform(20, 120), rng.uniform(0.05, 0.3))
+    if kind == "model":  # the estimator's own formula: the self-consistency check
+        shape = PlumeShape(rng.uniform(3, 10), rng.uniform(3, 10), rng.uniform(20, 120), rng.uniform(0.05, 0.3))
 
-    def plume(x, y, at=seep, amplitude=peak):
-        return amplitude * plume_shape(x - at[0], y - at[1], towards, shape)
+        def plume(x, y, at=seep, amplitude=peak):
+            return amplitude * plume_shape(x - at[0], y - at[1], towards, shape)
+    else:  # the benchmark's own (the same four draws): spreading to 10-30 m at 50 m downstream
+        gaussian = GaussianPlume(rng.uniform(3, 10), rng.uniform(3, 10), rng.uniform(20, 120), rng.uniform(1, 8))
+
+        def plume(x, y, at=seep, amplitude=peak, swing=None):
+            along, across = _flow_axes(x - at[0], y - at[1], towards)
+            if swing is not None:  # the centreline displaced across the current
+                across = across - swing(along)
+            return amplitude * gaussian(along, across)
 
     if kind == "round":
         width = rng.uniform(5, 15)
@@ -174,11 +221,12 @@ def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackC
     elif kind == "meander":
         amplitude, wavelength = rng.uniform(2, 6), rng.uniform(20, 50)
 
+        def swing(along):
+            downstream = np.maximum(along, 0)
+            return amplitude * np.sin(2 * math.pi * downstream / wavelength) * np.minimum(downstream / 10, 1)
+
         def excess(x, y):
-            along, _ = current_frame(x - seep[0], y - seep[1], towards)
-            swing = amplitude * np.sin(2 * math.pi * np.maximum(along, 0) / wavelength) * np.minimum(np.maximum(along, 0) / 10, 1)
-            rad = math.radians(towards)
-            return plume(x - swing * math.cos(rad), y + swing * math.sin(rad))
+            return plume(x, y, swing=swing)
     elif kind == "puffy":
         patches = _random_field(rng, rng.uniform(3, 8))
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from auvplume.probmap import NO_SONAR, SonarPrior, SourceConfig, locate_source
 from auvplume.probmap.source import CURRENT_WINDOW_DEG
@@ -108,6 +109,22 @@ def test_a_false_target_with_pah_far_upstream_of_it_is_not_the_source():
     fused = locate_source(xy, values, SourceConfig(current_towards_deg=90.0), sonar, times=times)
     assert fused.detected and fused.regime != "target"
     assert math.dist((fused.x, fused.y), seep) < 15.0
+
+
+@pytest.mark.parametrize("seed", [0, 3, 7])
+def test_a_false_target_beside_the_plume_gets_a_radius_that_reaches_the_pahs_source(seed):
+    # the sonar missed the seep and saw a fish school 14 m up the current and 13 m across, with no
+    # PAH near it; the survey is centred on it. Taken as the source, it must say it may be wrong
+    seep = (70.0, 8.0)
+    fish = (seep[0] - 14.0, seep[1] + 13.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    times, xy, values = sea_readings(config, seed=seed, centre=fish)
+    rng = np.random.default_rng(seed)
+    sonar = SonarPrior.from_detections([(*(np.array(fish) + rng.normal(0, 0.7, 2)), 1.0) for _ in range(10)],
+                                       SourceConfig())
+    fused = locate_source(xy, values, SourceConfig(), sonar, times=times)
+    assert fused.sonar_target is not None and fused.regime == "target-far"
+    assert fused.radius_m >= math.dist((fused.x, fused.y), seep)  # a confirmed target's is under 2 m
 
 
 def _angle(a, b):

@@ -48,8 +48,10 @@ Model (documented for users in apps/pProbMapper/README.md):
   what was flown), the seep is beyond it: the waypoint goes to the edge and ``OPEN_MOVE_M``
   past it, the "pah-open" regime. A water-current estimate, where the vehicle
   has one, bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it.
-* **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target,
-  ``sqrt(-2 ln(1 - confidence))`` times its standard deviation; from the PAH, the radius of the
+* **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target with raised
+  readings within ``CONFIRM_CLOSE_M`` downstream, ``sqrt(-2 ln(1 - confidence))`` times its
+  standard deviation; at one without ("target-far": it may be a fish or the seabed beside the
+  plume), that combined in quadrature with its distance to the PAH's own fit; from the PAH, the radius of the
   circle around the fit that holds ``confidence`` (90 %) of the posterior mass with the shape
   held, combined in quadrature with the spread the shape's and current's uncertainty adds (law
   of total variance, Laplace) and the move to the edge. Each is scaled by ``RADIUS_SCALE``,
@@ -86,7 +88,7 @@ from auvplume.probmap.plume import PlumeShape
 from auvplume.probmap.posterior import CandidateGrid, SourceMap, credible_radius, posterior_mass, second_source, source_map
 from auvplume.probmap.sonar import NO_SONAR, SonarPrior, SonarTarget
 from auvplume.probmap.track import undo_lag, undo_response
-from auvplume.probmap.upstream import acoustic_source, raised_readings, upstream_edge
+from auvplume.probmap.upstream import CONFIRM_CLOSE_M, acoustic_source, plume_from, raised_readings, upstream_edge
 from auvplume.tunable import check_tunables, same_as, tunable
 
 __all__ = ["NO_SONAR", "SonarPrior", "SonarTarget", "SourceConfig", "SourceEstimate", "SourceMap", "decluster",
@@ -106,7 +108,10 @@ PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # still asked for (target 0.98 and 1.04, kept; pah 0.98 and 1.18; pah-patchy 0.95 and 1.28). The
 # static fields' model-like plumes need less ("pah" 1.8, the round-2 calibration): their pah
 # waypoints are over-covered, as a real sea's must not be under-covered
-RADIUS_SCALE = {"target": 0.8, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
+# "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.73 and 0.70, but
+# those are mostly true targets, and its misses are the false targets (0.73 put the sea-false-target
+# kind's coverage at 81 %, 1.0 at 86 % and 87 %)
+RADIUS_SCALE = {"target": 0.8, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
 
 
 @dataclass(frozen=True)
@@ -163,7 +168,8 @@ class SourceEstimate:
     observations: int
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
     map: SourceMap
-    regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it), "pah"
+    regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it),
+    # "target-far" (acoustic, no raised readings close to it: the radius reaches the PAH's fit), "pah"
     # (the PAH, a plume like the model's), "pah-patchy" (the PAH of a patchy, meandering plume) or
     # "pah-open" (raised readings up to the end of what was flown, the current known: the seep beyond)
 
@@ -204,6 +210,7 @@ class _Choice:
     grid: CandidateGrid
     directions: _Directions
     best: PlumeFit
+    pah_fit: PlumeFit  # the PAH's own best fit (no target held)
     target: SonarTarget | None
     inflation: float
     probability: float
@@ -228,7 +235,7 @@ class _Choice:
         # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
         # there does not make probable at the plain prior loses to a plume the PAH is sure of)
         prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
-        return cls(obs, grid, directions, best, target, inflation, evidence.probability(best, prior))
+        return cls(obs, grid, directions, best, pah_fit, target, inflation, evidence.probability(best, prior))
 
     def estimate(self, cfg: SourceConfig, sonar: SonarPrior, probability: float) -> SourceEstimate:
         """The waypoint, its radius and the map (the posterior: the costly part), with P(seep)
@@ -237,8 +244,8 @@ class _Choice:
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                           sonar, cfg)
-        x, y, radius, regime = _waypoint(self.obs, best, self.target, radius, self.inflation, cfg.confidence,
-                                         self.directions.bounds is not None)
+        x, y, radius, regime = _waypoint(self.obs, best, self.pah_fit, self.target, radius, self.inflation,
+                                         cfg.confidence, self.directions.bounds is not None)
         return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
                               len(self.obs), self.target, estimate_map, regime)
 
@@ -420,17 +427,22 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
     return radius, source_map(obs, grid, log_like, points, mass, second if gain > penalty else None)
 
 
-def _waypoint(obs: Observations, best: PlumeFit, target: SonarTarget | None, radius: float, inflation: float,
-              confidence: float, current_known: bool) -> tuple[float, float, float, str]:
+def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, radius: float,
+              inflation: float, confidence: float, current_known: bool) -> tuple[float, float, float, str]:
     """The waypoint, its radius (calibrated by RADIUS_SCALE) and its evidence regime. The bubble
-    column is the seep; the PAH downstream of it confirms it. Otherwise a fit is trusted for the
+    column is the seep; the PAH downstream of it confirms it, and a target with no raised readings
+    within CONFIRM_CLOSE_M is the waypoint with a radius reaching the PAH's own fit. Otherwise a fit is trusted for the
     upstream tail it explains unless its errors grow with the plume (a puff plume, which starts
     at its source): then the source goes to the upstream edge of all raised readings. Beyond an
     open edge only where the current is known (measured or given): a plume's own asymmetry may
     point it the wrong way, and the move would take the waypoint downstream."""
     if target is not None:
-        regime = "target"
-        return target.x, target.y, RADIUS_SCALE[regime] * math.sqrt(-2 * math.log(1 - confidence)) * target.sd_m, regime
+        own = math.sqrt(-2 * math.log(1 - confidence)) * target.sd_m
+        if plume_from(target, best.towards_deg, raised_readings(obs, best), CONFIRM_CLOSE_M):
+            return target.x, target.y, RADIUS_SCALE["target"] * own, "target"
+        # no raised readings close to it: it may be a fish or the seabed, and the seep the PAH's own
+        far = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
+        return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own, far), "target-far"
     raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
     x, y, is_open = upstream_edge(obs, best, raised, current_known)
     patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION

@@ -24,6 +24,9 @@ CONE_BASE_M, CONE_SLOPE = 6.0, 0.5  # the plume's half-width at its source and i
 CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target confirms the target
 CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, downstream (a puff
 # plume's narrow start is often missed between lanes 10 m apart; seed 0: 12 m gave a fused p90 of 11.2 m, 25 m 9.2 m)
+# a target is confirmed when its raised readings lie within CONFIRM_CLOSE_M: one with none so close
+# may be a fish or the seabed beside a plume (the "target-far" regime: its radius reaches the PAH's fit)
+CONFIRM_CLOSE_M = 10.0
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
 # an open edge: no clean water read within OPEN_REACH_M upstream of it (CLEAN_SIGMAS of the background);
@@ -51,12 +54,6 @@ def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
     source lies downstream of (in the fit's current, within the plume's cone) with raised readings
     near it downstream; either way not one with raised readings well upstream of it (the PAH then
     comes from further up)."""
-    def plume_from(t: SonarTarget, towards: float) -> bool:
-        along, across = along_across(raised, (t.x, t.y), towards)
-        near = (along >= -3 * t.sd_m) & (np.hypot(along, across) <= CONFIRM_NEAR_M) \
-            & (np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.maximum(along, 0.0))
-        return int(near.sum()) >= EDGE_RANK
-
     def upstream_pah(t: SonarTarget, towards: float) -> bool:
         along, across = along_across(raised, (t.x, t.y), towards)
         up = int(np.count_nonzero((along < -(UPSTREAM_REACH_M + 3 * t.sd_m))
@@ -70,9 +67,18 @@ def acoustic_source(held: SonarTarget | None, fit: PlumeFit, raised: np.ndarray,
         along, across = current_frame(fit.x - t.x, fit.y - t.y, towards)
         downstream = -3 * t.sd_m <= along <= CONFIRM_REACH_M
         if downstream and abs(across) <= CONE_BASE_M + CONE_SLOPE * max(along, 0.0) \
-                and plume_from(t, towards) and not upstream_pah(t, towards):
+                and plume_from(t, towards, raised) and not upstream_pah(t, towards):
             return t
     return None
+
+
+def plume_from(target: SonarTarget, towards_deg: float, raised: np.ndarray, reach_m: float = CONFIRM_NEAR_M) -> bool:
+    """Whether EDGE_RANK of the ``raised`` readings lie within ``reach_m`` of the target, downstream
+    in the plume's cone (a plume from it)."""
+    along, across = along_across(raised, (target.x, target.y), towards_deg)
+    near = (along >= -3 * target.sd_m) & (np.hypot(along, across) <= reach_m) \
+        & (np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.maximum(along, 0.0))
+    return int(near.sum()) >= EDGE_RANK
 
 
 def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True) -> tuple[float, float, bool]:

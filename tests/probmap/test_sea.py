@@ -127,6 +127,21 @@ def test_a_false_target_beside_the_plume_gets_a_radius_that_reaches_the_pahs_sou
     assert fused.radius_m >= math.dist((fused.x, fused.y), seep)  # a confirmed target's is under 2 m
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_two_targets_with_pah_at_both_the_radius_holds_either(seed):
+    # the seep's bubbles and a fish school 12 m downstream in its plume: PAH at both, so whichever
+    # is taken, the 90 % radius must hold the other
+    seep, fish = (70.0, 8.0), (82.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    times, xy, values = sea_readings(config, seed=seed)
+    rng = np.random.default_rng(seed)
+    sonar = SonarPrior.from_detections([(*(np.array(at) + rng.normal(0, 0.7, 2)), 1.0)
+                                        for at in (seep, fish) for _ in range(10)], SourceConfig())
+    fused = locate_source(xy, values, SourceConfig(), sonar, times=times)
+    assert len(sonar.targets) == 2 and fused.sonar_target is not None and fused.regime == "target-far"
+    assert fused.radius_m >= math.dist(seep, fish) >= math.dist((fused.x, fused.y), seep) - 1.0
+
+
 def _angle(a, b):
     return abs((a - b + 180.0) % 360.0 - 180.0)
 

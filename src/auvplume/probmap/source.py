@@ -50,8 +50,10 @@ Model (documented for users in apps/pProbMapper/README.md):
   has one, bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it.
 * **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target with raised
   readings within ``CONFIRM_CLOSE_M`` downstream, ``sqrt(-2 ln(1 - confidence))`` times its
-  standard deviation; at one without ("target-far": it may be a fish or the seabed beside the
-  plume), that combined in quadrature with its distance to the PAH's own fit; from the PAH, the radius of the
+  standard deviation; "target-far", where the seep may be elsewhere, that combined in quadrature
+  with the distance to the alternative: to the PAH's own fit when no raised readings are that
+  close (a fish or the seabed beside the plume), or to the far side of another target that has
+  them too (two targets in one plume: either may be the fish); from the PAH, the radius of the
   circle around the fit that holds ``confidence`` (90 %) of the posterior mass with the shape
   held, combined in quadrature with the spread the shape's and current's uncertainty adds (law
   of total variance, Laplace) and the move to the edge. Each is scaled by ``RADIUS_SCALE``,
@@ -108,9 +110,9 @@ PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # still asked for (target 0.98 and 1.04, kept; pah 0.98 and 1.18; pah-patchy 0.95 and 1.28). The
 # static fields' model-like plumes need less ("pah" 1.8, the round-2 calibration): their pah
 # waypoints are over-covered, as a real sea's must not be under-covered
-# "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.73 and 0.70, but
-# those are mostly true targets, and its misses are the false targets (0.73 put the sea-false-target
-# kind's coverage at 81 %, 1.0 at 86 % and 87 %)
+# "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.75 and 0.77, but
+# those are mostly true targets, and its misses are the false targets (0.75 put the sea-false-target
+# kind's coverage at 85 and 86 %, 1.0 at 91 and 90 %)
 RADIUS_SCALE = {"target": 0.8, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
 
 
@@ -169,7 +171,8 @@ class SourceEstimate:
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
     map: SourceMap
     regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it),
-    # "target-far" (acoustic, no raised readings close to it: the radius reaches the PAH's fit), "pah"
+    # "target-far" (acoustic, no raised readings close to it, or another target with them too: the
+    # radius reaches the PAH's fit or that target), "pah"
     # (the PAH, a plume like the model's), "pah-patchy" (the PAH of a patchy, meandering plume) or
     # "pah-open" (raised readings up to the end of what was flown, the current known: the seep beyond)
 
@@ -244,7 +247,7 @@ class _Choice:
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                           sonar, cfg)
-        x, y, radius, regime = _waypoint(self.obs, best, self.pah_fit, self.target, radius, self.inflation,
+        x, y, radius, regime = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius, self.inflation,
                                          cfg.confidence, self.directions.bounds is not None)
         return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
                               len(self.obs), self.target, estimate_map, regime)
@@ -427,22 +430,31 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
     return radius, source_map(obs, grid, log_like, points, mass, second if gain > penalty else None)
 
 
-def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, radius: float,
-              inflation: float, confidence: float, current_known: bool) -> tuple[float, float, float, str]:
+def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, sonar: SonarPrior,
+              radius: float, inflation: float, confidence: float, current_known: bool) -> tuple[float, float, float, str]:
     """The waypoint, its radius (calibrated by RADIUS_SCALE) and its evidence regime. The bubble
-    column is the seep; the PAH downstream of it confirms it, and a target with no raised readings
-    within CONFIRM_CLOSE_M is the waypoint with a radius reaching the PAH's own fit. Otherwise a fit is trusted for the
-    upstream tail it explains unless its errors grow with the plume (a puff plume, which starts
+    column is the seep; the PAH downstream of it confirms it. A target with no raised readings within
+    CONFIRM_CLOSE_M, or beside another that has them too, is the waypoint with a radius reaching the
+    alternative ("target-far"). Otherwise a fit is trusted for the upstream tail it explains unless its errors grow with the plume (a puff plume, which starts
     at its source): then the source goes to the upstream edge of all raised readings. Beyond an
     open edge only where the current is known (measured or given): a plume's own asymmetry may
     point it the wrong way, and the move would take the waypoint downstream."""
     if target is not None:
-        own = math.sqrt(-2 * math.log(1 - confidence)) * target.sd_m
-        if plume_from(target, best.towards_deg, raised_readings(obs, best), CONFIRM_CLOSE_M):
-            return target.x, target.y, RADIUS_SCALE["target"] * own, "target"
-        # no raised readings close to it: it may be a fish or the seabed, and the seep the PAH's own
-        far = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
-        return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own, far), "target-far"
+        def own(t: SonarTarget) -> float:
+            return math.sqrt(-2 * math.log(1 - confidence)) * t.sd_m
+
+        raised = raised_readings(obs, best)
+        if not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M):
+            # no raised readings close to it: a fish or the seabed beside the plume? the seep may be the PAH's
+            reach = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
+        else:
+            # another target with raised readings close to it too: the seep may be that one
+            reach = max([math.dist((t.x, t.y), (target.x, target.y)) + RADIUS_SCALE["target"] * own(t)
+                         for t in sonar.targets if t is not target
+                         and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)], default=0.0)
+        if reach == 0.0:
+            return target.x, target.y, RADIUS_SCALE["target"] * own(target), "target"
+        return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own(target), reach), "target-far"
     raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
     x, y, is_open = upstream_edge(obs, best, raised, current_known)
     patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION

@@ -66,4 +66,4 @@ def test_the_slope_is_scipys_savitzky_golay_derivative(window):
 
     t = np.arange(40.0) * 1.5
     y = np.cumsum(np.random.default_rng(window).normal(size=40))
-    assert np.allclose(_slope(t, y, window), savgol_filter(y, window, 2, deriv=1, delta=1.5), atol=1e-12)
+    assert np.allclose(_slope(t, y, window, 1.5), savgol_filter(y, window, 2, deriv=1, delta=1.5), atol=1e-12)

@@ -35,7 +35,7 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
         return out
     order = timed[np.argsort(times[timed], kind="stable")]
     t, track = times[order], xy[order]
-    runs = _runs(t)
+    runs, _ = _runs(t)
     if runs is None:
         return out
     lagged = t - lag_s
@@ -48,14 +48,15 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
     return out
 
 
-def _runs(t: np.ndarray) -> np.ndarray | None:
-    """Per reading of a time-ordered track, the number of its run: runs are parted by a gap of
-    more than MAX_GAP_FACTOR sampling intervals (the median step). None when time never moves."""
+def _runs(t: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Per reading of a time-ordered track, the number of its run, and the sampling interval (the
+    median positive step): runs are parted by a gap of more than MAX_GAP_FACTOR intervals. No
+    runs when time never moves."""
     steps = np.diff(t)
     interval = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
     if interval <= 0:
-        return None
-    return np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)])
+        return None, interval
+    return np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)]), interval
 
 
 def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) -> np.ndarray:
@@ -81,24 +82,24 @@ def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) ->
         return out
     order = timed[np.argsort(times[timed], kind="stable")]
     t = times[order]
-    runs = _runs(t)
+    runs, interval = _runs(t)
     if runs is None:
         return out
     for run in np.unique(runs):
         in_run = runs == run
         idx = order[in_run]
         if len(idx) >= window:
-            out[idx] = values[idx] + lag_s * _slope(t[in_run], values[idx], window)
+            out[idx] = values[idx] + lag_s * _slope(t[in_run], values[idx], window, interval)
     return out
 
 
-def _slope(t: np.ndarray, y: np.ndarray, window: int) -> np.ndarray:
+def _slope(t: np.ndarray, y: np.ndarray, window: int, dt: float) -> np.ndarray:
     """dy/dt from a quadratic least-squares fit over ``window`` (odd) readings about each one (the
     Savitzky-Golay derivative, scipy.signal.savgol_filter's, without its import time at the
-    SURVEY_COMPLETE): in the interior, with even sampling, a difference filter; the first and
-    last ``window // 2`` readings from the fit over the first and last ``window``."""
+    SURVEY_COMPLETE): in the interior, readings ``dt`` apart (the track's interval), a difference
+    filter; the first and last ``window // 2`` readings from the fit over the first and last
+    ``window``."""
     half = window // 2
-    dt = float(np.median(np.diff(t)))
     k = np.arange(-half, half + 1, dtype=float)
     slope = np.empty(len(y))
     slope[half:len(y) - half] = np.correlate(y, k / (k @ k * dt), mode="valid")

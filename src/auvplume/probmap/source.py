@@ -433,30 +433,37 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
 def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, sonar: SonarPrior,
               radius: float, inflation: float, confidence: float, current_known: bool) -> tuple[float, float, float, str]:
     """The waypoint, its radius (calibrated by RADIUS_SCALE) and its evidence regime. The bubble
-    column is the seep; the PAH downstream of it confirms it. A target with no raised readings within
-    CONFIRM_CLOSE_M, or beside another that has them too, is the waypoint with a radius reaching the
-    alternative ("target-far"). Otherwise a fit is trusted for the upstream tail it explains unless its errors grow with the plume (a puff plume, which starts
-    at its source): then the source goes to the upstream edge of all raised readings. Beyond an
-    open edge only where the current is known (measured or given): a plume's own asymmetry may
-    point it the wrong way, and the move would take the waypoint downstream."""
+    column is the seep (``_at_target``). Otherwise a fit is trusted for the upstream tail it
+    explains unless its errors grow with the plume (a puff plume, which starts at its source):
+    then the source goes to the upstream edge of all raised readings. Beyond an open edge only
+    where the current is known (measured or given): a plume's own asymmetry may point it the wrong
+    way, and the move would take the waypoint downstream."""
     if target is not None:
-        def own(t: SonarTarget) -> float:
-            return math.sqrt(-2 * math.log(1 - confidence)) * t.sd_m
-
-        raised = raised_readings(obs, best)
-        if not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M):
-            # no raised readings close to it: a fish or the seabed beside the plume? the seep may be the PAH's
-            reach = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
-        else:
-            # another target with raised readings close to it too: the seep may be that one
-            reach = max([math.dist((t.x, t.y), (target.x, target.y)) + RADIUS_SCALE["target"] * own(t)
-                         for t in sonar.targets if t is not target
-                         and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)], default=0.0)
-        if reach == 0.0:
-            return target.x, target.y, RADIUS_SCALE["target"] * own(target), "target"
-        return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own(target), reach), "target-far"
+        return _at_target(obs, best, pah_fit, target, sonar, confidence)
     raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
     x, y, is_open = upstream_edge(obs, best, raised, current_known)
     patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
     regime = "pah-open" if is_open else "pah-patchy" if patchy else "pah"
     return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime
+
+
+def _at_target(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget, sonar: SonarPrior,
+               confidence: float) -> tuple[float, float, float, str]:
+    """The acoustic target as the waypoint: the PAH downstream of it confirms it and does not move
+    it. With no raised readings within CONFIRM_CLOSE_M of it, or beside another target that has
+    them too, the seep may be elsewhere ("target-far"): the radius reaches the alternative."""
+    def own(t: SonarTarget) -> float:
+        return math.sqrt(-2 * math.log(1 - confidence)) * t.sd_m
+
+    raised = raised_readings(obs, best)
+    if not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M):
+        # a fish school or the seabed beside the plume? the seep may be the PAH's own
+        reach = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
+    else:
+        # two targets in one plume: either may be the fish, so the far side of the other's circle
+        reach = max([math.dist((t.x, t.y), (target.x, target.y)) + RADIUS_SCALE["target"] * own(t)
+                     for t in sonar.targets
+                     if t is not target and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)], default=0.0)
+    if reach == 0.0:
+        return target.x, target.y, RADIUS_SCALE["target"] * own(target), "target"
+    return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own(target), reach), "target-far"

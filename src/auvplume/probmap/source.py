@@ -110,9 +110,9 @@ PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # still asked for (target 0.98 and 1.04, kept; pah 0.98 and 1.18; pah-patchy 0.95 and 1.28). The
 # static fields' model-like plumes need less ("pah" 1.8, the round-2 calibration): their pah
 # waypoints are over-covered, as a real sea's must not be under-covered
-# "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.75 and 0.77, but
-# those are mostly true targets, and its misses are the false targets (0.75 put the sea-false-target
-# kind's coverage at 85 and 86 %, 1.0 at 91 and 90 %)
+# "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.90 and 0.85, but
+# those are mostly true targets, and its misses are the false targets, which the sea-false-target
+# kind's coverage needs it for (91 and 90 % at 1.0; with CONFIRM_CLOSE_M 10 m and 0.75, 85 and 86 %)
 RADIUS_SCALE = {"target": 0.8, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
 
 

@@ -25,8 +25,11 @@ CONFIRM_REACH_M = 60.0  # a PAH source this far downstream of an acoustic target
 CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, downstream (a puff
 # plume's narrow start is often missed between lanes 10 m apart; seed 0: 12 m gave a fused p90 of 11.2 m, 25 m 9.2 m)
 # a target is confirmed when its raised readings lie within CONFIRM_CLOSE_M: one with none so close
-# may be a fish or the seabed beside a plume (the "target-far" regime: its radius reaches the PAH's fit)
-CONFIRM_CLOSE_M = 10.0
+# may be a fish or the seabed beside a plume (the "target-far" regime: its radius reaches the PAH's fit).
+# Seeds 0 and 1's sea: at 10 m, 68 and 70 true bubble columns were taken for doubtful (a puff plume's
+# narrow start passes between lanes 10 m apart) and 4 and 2 false targets confirmed; at 15 m, 41 and
+# 42, and 6 and 5 (the false-target kind's radius coverage 91 and 90 % either way)
+CONFIRM_CLOSE_M = 15.0
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
 # an open edge: no clean water read within OPEN_REACH_M upstream of it (CLEAN_SIGMAS of the background);

@@ -107,7 +107,7 @@ def test_a_false_target_with_pah_far_upstream_of_it_is_not_the_source():
     false_target = [(seep[0] + 35.0, seep[1], 1.0)] * 5  # in the plume, well downstream of the seep
     sonar = SonarPrior.from_detections(false_target, SourceConfig())
     fused = locate_source(xy, values, SourceConfig(current_towards_deg=90.0), sonar, times=times)
-    assert fused.detected and fused.regime != "target"
+    assert fused.detected and fused.sonar_target is None and not fused.regime.startswith("target")
     assert math.dist((fused.x, fused.y), seep) < 15.0
 
 

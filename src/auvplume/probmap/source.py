@@ -422,8 +422,7 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
     points, mass = posterior_mass(obs, best, noise, sonar, grid.area_m2, grid.points, log_post, grid.step, cfg,
                                   directions.known)
     radius = math.hypot(credible_radius(points, mass, (best.x, best.y), cfg.confidence),
-                        math.sqrt(-2 * math.log(1 - cfg.confidence)) * best.shape_spread_m(noise.inflation,
-                                                                                           directions.known))
+                        _gaussian_radius(best.shape_spread_m(noise.inflation, directions.known), cfg.confidence))
     second, gain = second_source(obs, best, grid.points, directions.values, directions.span, cfg)
     penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
     # a further seep is worth a source of its own (BIC): show it beside the first
@@ -452,18 +451,22 @@ def _at_target(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Son
     """The acoustic target as the waypoint: the PAH downstream of it confirms it and does not move
     it. With no raised readings within CONFIRM_CLOSE_M of it, or beside another target that has
     them too, the seep may be elsewhere ("target-far"): the radius reaches the alternative."""
-    def own(t: SonarTarget) -> float:
-        return math.sqrt(-2 * math.log(1 - confidence)) * t.sd_m
-
+    own = _gaussian_radius(target.sd_m, confidence)
     raised = raised_readings(obs, best)
     if not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M):
         # a fish school or the seabed beside the plume? the seep may be the PAH's own
         reach = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
     else:
         # two targets in one plume: either may be the fish, so the far side of the other's circle
-        reach = max([math.dist((t.x, t.y), (target.x, target.y)) + RADIUS_SCALE["target"] * own(t)
-                     for t in sonar.targets
-                     if t is not target and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)], default=0.0)
-    if reach == 0.0:
-        return target.x, target.y, RADIUS_SCALE["target"] * own(target), "target"
-    return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own(target), reach), "target-far"
+        rivals = [math.dist((t.x, t.y), (target.x, target.y))
+                  + RADIUS_SCALE["target"] * _gaussian_radius(t.sd_m, confidence)
+                  for t in sonar.targets if t is not target and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)]
+        if not rivals:
+            return target.x, target.y, RADIUS_SCALE["target"] * own, "target"
+        reach = max(rivals)
+    return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own, reach), "target-far"
+
+
+def _gaussian_radius(sd_m: float, confidence: float) -> float:
+    """The radius holding ``confidence`` of a round 2-D Gaussian of standard deviation ``sd_m`` a side."""
+    return math.sqrt(-2 * math.log(1 - confidence)) * sd_m

@@ -27,17 +27,13 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
     >>> undo_lag([0.0, 1.0, 2.0, 3.0], [[0, 0], [1.5, 0], [3, 0], [4.5, 0]], 2.0)[:, 0].tolist()
     [0.0, 0.0, 0.0, 1.5]
     """
-    times = np.asarray(times, dtype=float)
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     out = xy.copy()
-    timed = np.flatnonzero(np.isfinite(times))
-    if lag_s <= 0 or len(timed) < 2:
+    timed = _timed_track(times, 2) if lag_s > 0 else None
+    if timed is None:
         return out
-    order = timed[np.argsort(times[timed], kind="stable")]
-    t, track = times[order], xy[order]
-    runs, _ = _runs(t)
-    if runs is None:
-        return out
+    order, t, runs, _ = timed
+    track = xy[order]
     lagged = t - lag_s
     moved = np.column_stack([np.interp(lagged, t, track[:, 0]), np.interp(lagged, t, track[:, 1])])
     # a gap between the lagged time and the reading's (a phase change, a dropout): the track
@@ -48,15 +44,22 @@ def undo_lag(times, xy, lag_s: float) -> np.ndarray:
     return out
 
 
-def _runs(t: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """Per reading of a time-ordered track, the number of its run, and the sampling interval (the
-    median positive step): runs are parted by a gap of more than MAX_GAP_FACTOR intervals. No
-    runs when time never moves."""
+def _timed_track(times, least: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """The readings with a time, in time order: their indices, their times, the number of each
+    one's run, and the sampling interval (the median positive step); runs are parted by a gap of
+    more than MAX_GAP_FACTOR intervals. None with fewer than ``least`` timed readings, or when
+    time never moves."""
+    times = np.asarray(times, dtype=float)
+    timed = np.flatnonzero(np.isfinite(times))
+    if len(timed) < least:
+        return None
+    order = timed[np.argsort(times[timed], kind="stable")]
+    t = times[order]
     steps = np.diff(t)
     interval = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
     if interval <= 0:
-        return None, interval
-    return np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)]), interval
+        return None
+    return order, t, np.concatenate([[0], np.cumsum(steps > MAX_GAP_FACTOR * interval)]), interval
 
 
 def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) -> np.ndarray:
@@ -73,18 +76,12 @@ def undo_response(times, values, lag_s: float, window: int = RESPONSE_WINDOW) ->
     >>> int(t[np.argmax(step >= 0.5)]), int(t[np.argmax(undo_response(t, step, 2.0) >= 0.5)])
     (6, 5)
     """
-
-    times = np.asarray(times, dtype=float)
     values = np.asarray(values, dtype=float)
     out = values.copy()
-    timed = np.flatnonzero(np.isfinite(times))
-    if lag_s <= 0 or len(timed) < window:
+    timed = _timed_track(times, window) if lag_s > 0 else None
+    if timed is None:
         return out
-    order = timed[np.argsort(times[timed], kind="stable")]
-    t = times[order]
-    runs, interval = _runs(t)
-    if runs is None:
-        return out
+    order, t, runs, interval = timed
     for run in np.unique(runs):
         in_run = runs == run
         idx = order[in_run]

@@ -118,19 +118,25 @@ def profile(f: np.ndarray, y: np.ndarray, noise: NoiseModel):
     """Per row of ``f`` (rows, observations: a plume's unit shape from each candidate) the
     background ``b``, the strength ``a >= 0``, the observations' variances and the log likelihood
     ratio against a flat field of noise ``sigma``. ``a`` is first fitted by ordinary least
-    squares; with a patchy plume the variances it implies then weight a second fit of ``(b, a)``."""
+    squares; with a patchy plume the variances it implies then weight a second fit of ``(b, a)``.
+    ``noise``'s sigma and patchiness may be arrays, one per row."""
     y = np.asarray(y, dtype=float)
     mean = float(y.mean())
     yc = (y - mean).astype(f.dtype)
     n = f.shape[1]
-    s2 = noise.sigma**2
+    per_row = np.ndim(noise.sigma) > 0
+    s2 = np.asarray(noise.sigma, dtype=float) ** 2 if per_row else noise.sigma**2
+
+    def column(v):  # a per-row value against the rows' observations
+        return np.asarray(v, dtype=float)[:, None] if per_row else v
+
     fsum = f.sum(axis=1, dtype=float)
     sfy = (f @ yc).astype(float)
     sff = np.einsum("ij,ij->i", f, f).astype(float) - fsum**2 / n
     a = np.where(sfy > 0, sfy / np.maximum(sff, 1e-12), 0.0)
-    if noise.patchiness == 0.0:
+    if not np.any(noise.patchiness):
         return mean - a * fsum / n, a, s2, 0.5 * a * sfy / s2 / noise.inflation
-    variance = s2 + (noise.patchiness * a[:, None].astype(f.dtype) * f) ** 2
+    variance = column(s2) + (column(noise.patchiness) * a[:, None].astype(f.dtype) * f) ** 2
     w = 1.0 / variance
     wf = w * f
     sw, swf = w.sum(axis=1, dtype=float), wf.sum(axis=1, dtype=float)
@@ -141,7 +147,7 @@ def profile(f: np.ndarray, y: np.ndarray, noise: NoiseModel):
     a = np.maximum((sw * swfy - swf * swy) / det, 0.0)
     b = (swy - a * swf) / sw
     chi2 = swyy - 2 * b * swy - 2 * a * swfy + b * b * sw + 2 * a * b * swf + a * a * swff
-    log_det = np.log(variance * (1.0 / s2)).sum(axis=1, dtype=float)
+    log_det = np.log(variance * (1.0 / column(s2))).sum(axis=1, dtype=float)
     flat = float(np.dot(yc, yc)) / s2
     return mean + b, a, variance, 0.5 * (flat - chi2 - log_det) / noise.inflation
 
@@ -167,6 +173,17 @@ def unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
     return p[0], p[1], math.degrees(p[2]) % 360.0, PlumeShape(*np.exp(p[3:6]), p[6])
 
 
+def finite_differences(batch, p: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The Jacobian of ``batch`` (rows of parameters -> rows of residuals) at ``p`` by forward
+    differences, all in one call: scipy's '2-point' steps (sqrt(eps) relative, turned back at an
+    upper bound)."""
+    step = np.sqrt(np.finfo(float).eps) * np.where(p >= 0, 1.0, -1.0) * np.maximum(1.0, np.abs(p))
+    step = np.where(p + step > hi, -step, step)
+    step = (p + step) - p  # exactly representable
+    rows = batch(np.vstack([p, p + np.diag(step)]))
+    return ((rows[1:] - rows[0]) / step[:, None]).T
+
+
 def fit_plume(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, noise: NoiseModel,
          box: tuple[float, float, float, float], current: tuple[float, float] | None, min_noise: float,
          target: SonarTarget | None = None) -> PlumeFit:
@@ -190,24 +207,25 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
     log_floor = 2 * math.log(0.5 * min_noise)  # ln v - log_floor > 0: a residual's square root
     temper = 1.0 / math.sqrt(noise.inflation)
 
-    def model(p):
-        sx, sy, towards, s = unpack(p)
-        f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, s)
-        b, a, variance, _ = profile(f[None, :], obs.values, NoiseModel(math.exp(p[7]), p[8]))
-        variance = np.broadcast_to(variance, (1, len(obs)))[0]
-        return b[0] + a[0] * f - obs.values, variance, a[0], b[0]
+    def model(rows):
+        """Per row of parameters: the residuals, the observations' variances, strength, background."""
+        shape = PlumeShape(*np.exp(rows[:, 3:6]).T[:, :, None], rows[:, 6:7])
+        f = plume_shape(obs.xy[:, 0] - rows[:, 0:1], obs.xy[:, 1] - rows[:, 1:2], np.degrees(rows[:, 2:3]), shape)
+        b, a, variance, _ = profile(f, obs.values, NoiseModel(np.exp(rows[:, 7]), rows[:, 8]))
+        variance = np.broadcast_to(np.reshape(variance, (len(rows), -1)), f.shape)
+        return b[:, None] + a[:, None] * f - obs.values, variance, a, b
 
-    def residuals(p):
-        residual, variance, _, _ = model(p)
-        data = data_residuals(residual, variance, log_floor) * temper
-        if target is None:
-            return np.concatenate([data, shape_residuals(p)])
-        return np.concatenate([data, shape_residuals(p),
-                               [(p[0] - target.x) / target.sd_m, (p[1] - target.y) / target.sd_m]])
+    def residuals(rows):
+        residual, variance, _, _ = model(rows)
+        parts = [data_residuals(residual, variance, log_floor) * temper, shape_residuals(rows)]
+        if target is not None:
+            parts.append(np.column_stack([(rows[:, 0] - target.x) / target.sd_m, (rows[:, 1] - target.y) / target.sd_m]))
+        return np.concatenate(parts, axis=-1)
 
-    solution = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", max_nfev=100)
+    solution = least_squares(lambda p: residuals(p[None])[0], x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                             jac=lambda p: finite_differences(residuals, p, np.asarray(hi)))
     sx, sy, towards, s = unpack(solution.x)
-    residual, variance, a, b = model(solution.x)
+    residual, variance, a, b = (v[0] for v in model(solution.x[None]))
     nll = float(np.sum(nll_terms(residual, variance)))
     shape_cost = 0.5 * float(np.sum(shape_residuals(solution.x) ** 2))
     fitted = NoiseModel(math.exp(solution.x[7]), float(solution.x[8]), noise.inflation)
@@ -233,7 +251,7 @@ def data_residuals(residual: np.ndarray, variance: np.ndarray, log_floor: float)
     ``-log_floor`` (which keeps the square roots real: ``log_floor`` below every ``ln variance``)."""
     z2 = residual**2 / variance
     return np.concatenate([np.sign(residual) * np.sqrt((TAIL_DOF + 1) * np.log1p(z2 / TAIL_DOF)),
-                           np.sqrt(np.log(variance) - log_floor)])
+                           np.sqrt(np.log(variance) - log_floor)], axis=-1)
 
 
 def no_plume_nll(obs: Observations, min_noise: float) -> float:
@@ -267,7 +285,9 @@ def nll_terms(residual: np.ndarray, variance: np.ndarray) -> np.ndarray:
 
 
 def shape_residuals(p: np.ndarray) -> np.ndarray:
-    return np.array([(value - mean) / sd for value, (mean, sd) in zip(p[3:7], SHAPE_PRIOR)])
+    """The shape's prior residuals of a fit's parameters (or of each row of them)."""
+    mean, sd = np.array(SHAPE_PRIOR).T
+    return (p[..., 3:7] - mean) / sd
 
 
 def modes(scores: np.ndarray, points: np.ndarray, count: int, separation: float) -> list[int]:

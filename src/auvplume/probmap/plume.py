@@ -37,22 +37,29 @@ class PlumeShape:
 
 def current_frame(dx, dy, towards_deg):
     """(along, across) of offsets (dx east, dy north) for a current flowing towards ``towards_deg``
-    (a number; the result has the offsets' precision)."""
-    rad = math.radians(towards_deg)
-    sin, cos = math.sin(rad), math.cos(rad)
+    (a number: the result has the offsets' precision; or an array broadcasting with them)."""
+    if np.ndim(towards_deg):
+        rad = np.radians(towards_deg)
+        sin, cos = np.sin(rad), np.cos(rad)
+    else:
+        rad = math.radians(towards_deg)
+        sin, cos = math.sin(rad), math.cos(rad)
     return dx * sin + dy * cos, dx * cos - dy * sin
 
 
 def plume_shape(dx, dy, towards_deg, shape: PlumeShape):
     """Unit-peak excess at offsets (dx, dy) from the source (numpy-broadcastable; float32 offsets
     save memory in the rotation, but the float64 constants make the result float64: the
-    likelihood's profile needs that precision where the shape is tiny, far from a candidate)."""
+    likelihood's profile needs that precision where the shape is tiny, far from a candidate).
+    The direction and the shape's fields may be arrays broadcasting with the offsets (one plume
+    per row: a fit's finite differences at once)."""
     dx, dy = np.asarray(dx), np.asarray(dy)
     if dx.dtype != np.float32:
         dx, dy = dx.astype(float), dy.astype(float)
-    width, upstream_m, decay_m, spread = (float(v) for v in (shape.width_m, shape.upstream_m, shape.decay_m,
-                                                            shape.spread_per_m))
-    along, across = current_frame(dx, dy, float(towards_deg))
+    width, upstream_m, decay_m, spread = (np.asarray(v, dtype=float) if np.ndim(v) else float(v)
+                                          for v in (shape.width_m, shape.upstream_m, shape.decay_m,
+                                                    shape.spread_per_m))
+    along, across = current_frame(dx, dy, towards_deg if np.ndim(towards_deg) else float(towards_deg))
     downstream = np.maximum(along, 0.0)
     inverse_width = 1.0 / (width + spread * downstream)
     length = np.where(along >= 0, decay_m, upstream_m)

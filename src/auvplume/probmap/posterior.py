@@ -11,10 +11,10 @@ import numpy as np
 # scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.probmap.fit import (
-    NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation, gains,
-    marginal, shape_residuals, unpack,
+    NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation,
+    finite_differences, gains, marginal, shape_residuals, unpack,
 )
-from auvplume.probmap.plume import plume_shape
+from auvplume.probmap.plume import PlumeShape, plume_shape
 
 
 @dataclass(frozen=True)
@@ -95,25 +95,30 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     white = NoiseModel(best.noise.sigma)
     first = int(np.argmax(gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape, white)))
 
-    def model(p):
-        _, _, towards, shape = unpack(np.concatenate([p[:2], p[4:]]))
-        f1 = plume_shape(obs.xy[:, 0] - p[0], obs.xy[:, 1] - p[1], towards, shape)
-        f2 = plume_shape(obs.xy[:, 0] - p[2], obs.xy[:, 1] - p[3], towards, shape)
-        design = np.column_stack([np.ones(len(obs)), f1, f2])
-        return design, np.linalg.lstsq(design, obs.values, rcond=None)[0]
+    def designs(rows):
+        """Per row of the pair's parameters (x1, y1, x2, y2, current, shape): the design matrix
+        (background, the two plumes) and its least-squares coefficients."""
+        towards = np.degrees(rows[:, 4:5])
+        shape = PlumeShape(*np.exp(rows[:, 5:8]).T[:, :, None], rows[:, 8:9])
+        f1 = plume_shape(obs.xy[:, 0] - rows[:, 0:1], obs.xy[:, 1] - rows[:, 1:2], towards, shape)
+        f2 = plume_shape(obs.xy[:, 0] - rows[:, 2:3], obs.xy[:, 1] - rows[:, 3:4], towards, shape)
+        for one, two in zip(f1, f2):
+            design = np.column_stack([np.ones(len(obs)), one, two])
+            yield design, np.linalg.lstsq(design, obs.values, rcond=None)[0]
 
-    def residuals(p):
-        design, coefficients = model(p)
-        return np.concatenate([(design @ coefficients - obs.values) / white.sigma,
-                               shape_residuals(np.concatenate([p[:2], p[4:]]))])
+    def residuals(rows):
+        fitted = np.array([design @ coefficients for design, coefficients in designs(rows)])
+        return np.concatenate([(fitted - obs.values) / white.sigma,
+                               shape_residuals(np.concatenate([rows[:, :2], rows[:, 4:]], axis=1))], axis=1)
 
     start = [best.x, best.y, *candidates[first], math.radians(best.towards_deg), math.log(best.shape.width_m),
              math.log(best.shape.upstream_m), math.log(best.shape.decay_m), SHAPE_PRIOR[3][0]]
     lo = [-np.inf] * 5 + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
     hi = [np.inf] * 5 + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
     start = np.clip(start, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
-    pair = least_squares(residuals, start, bounds=(lo, hi), x_scale="jac", max_nfev=100).x
-    design, (b, a1, a2) = model(pair)
+    pair = least_squares(lambda p: residuals(p[None])[0], start, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                         jac=lambda p: finite_differences(residuals, p, np.asarray(hi))).x
+    design, (b, a1, a2) = next(designs(pair[None]))
     residual = design @ [b, a1, a2] - obs.values
     dof = max(len(obs) - 2 * NUM_PARAMETERS - 1, 1)
     inflation = correlation_inflation(obs, residual, 1.5 * cfg.bin_m)

@@ -42,8 +42,8 @@ def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False)
     with ``unexplained``, only those of which the fit's plume explains less than half."""
     excess = obs.values - fit.background
     raised = excess > RAISED_SIGMAS * fit.noise.sigma
-    if unexplained:
-        raised &= fit.residual + excess < 0.5 * excess
+    if unexplained:  # and clearly above the plume's own value there: not one of its noisy readings
+        raised &= (fit.residual + excess < 0.5 * excess) & (-fit.residual > RAISED_SIGMAS * fit.noise.sigma)
     return obs.xy[raised]
 
 

@@ -7,7 +7,9 @@ quality flags and placed at the vehicle's position; so are the plume detector's 
 GEN_FLUOR_SURVEY_WAYPOINTS_CMD asks for one survey waypoint where the seep is likely from the
 search's readings (``probmap.fallback``: up the current from the raised ones, or at the highest);
 SURVEY_COMPLETE asks for the sample waypoint at the posterior's best estimate of the
-source, with its uncertainty, and saves the map (PNG and CSV).
+source, with its uncertainty, and saves the map (PNG and CSV). Where no acoustic target holds
+that estimate, a closer survey up the current from it comes first (``probmap.refine``:
+REFINE_UPDATES, REFINE_REQ), and REFINE_COMPLETE asks for the sample waypoint.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from auvplume.probmap import (NO_SONAR, SEARCH, SURVEY, FluorescenceMap, MapConf
                               SourceConfig, locate_source, save_csv, save_png)
 from auvplume.probmap.fallback import FallbackConfig, fallback_centre
 from auvplume.probmap.quality import FlagRule
+from auvplume.probmap.refine import RefineConfig, plan_refine
 from auvplume.formats import WaypointFormat, format_polygon, parse_cluster_list
 from auvplume.formats import view_circle, view_colour, view_point
 from auvplume.survey import preload_grouping
@@ -42,6 +45,8 @@ SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": 
                  "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise",
                  "sensor_lag": "sensor_lag_s"}
 FALLBACK_PARAMS = {"fallback_centre": "centre", "fallback_upstream": "upstream_m", "fallback_reach": "reach_m"}
+REFINE_PARAMS = {"refine": "enabled", "refine_upstream": "upstream_m", "refine_length": "length_m",
+                 "refine_width": "width_m", "refine_lane": "lane_m", "refine_wait": "wait_s"}
 
 
 class ProbMapper(MOOSApp):
@@ -52,6 +57,7 @@ class ProbMapper(MOOSApp):
         *params_from(SourceConfig, SOURCE_PARAMS),
         *params_from(MapConfig, {"min_background_readings": "min_background_readings"}),
         *params_from(FallbackConfig, FALLBACK_PARAMS),
+        *params_from(RefineConfig, REFINE_PARAMS),
         *params_from(FlagRule, {"quality_flag_tolerance": "tolerance_s", "quality_flag_mask": "mask"}),
         *params_from(WaypointFormat, {"waypoint_decimals": "decimals"}),
         Param("post_view", "bool", True, "Also post the sample waypoint (VIEW_POINT), its 90 % region "
@@ -69,16 +75,21 @@ class ProbMapper(MOOSApp):
         Var(CDOM_FLAG, "double", "Quality flags of the CDOM sensor, likewise"),
         Var("SEARCH_ACTIVE", "string", "'true' while the search runs: readings are recorded"),
         Var("SURVEY_ACTIVE", "string", "'true' while the surveys run: readings are recorded"),
+        Var("REFINE_ACTIVE", "string", "(new) 'true' while the closer survey runs: readings are recorded (as "
+            "the survey's)"),
         Var("GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "string", "'true': publish one survey waypoint where "
             "the search's PAH readings put the seep (fallback_centre; once)"),
         Var("SURVEY_COMPLETE", "string", "'true': compute the map, publish the sample waypoint, "
-            "save the map (once)"),
-        Var(CLUSTERS, "string", "Plume detector clusters 'x,y,r:x,y,r' (local m), recorded while SEARCH_ACTIVE "
-            "or SURVEY_ACTIVE is 'true': the acoustic targets, a prior on the seep's position"),
+            "save the map (once); or, where no acoustic target holds the estimate, ask for the closer survey"),
+        Var("REFINE_COMPLETE", "string", "(new) 'true' after the closer survey: compute the map, publish the "
+            "sample waypoint, save the map (once)"),
+        Var(CLUSTERS, "string", "Plume detector clusters 'x,y,r:x,y,r' (local m), recorded while SEARCH_ACTIVE, "
+            "SURVEY_ACTIVE or REFINE_ACTIVE is 'true': the acoustic targets, a prior on the seep's position"),
         Var("NAV_X", "double", "Vehicle easting in the local frame, m (where readings are placed)"),
         Var("NAV_Y", "double", "Vehicle northing in the local frame, m"),
         *(Var(v.name, v.type, v.description + f" (optional; |value| <= {MAX_CURRENT_M_S:g}), averaged while "
-              "SEARCH_ACTIVE or SURVEY_ACTIVE is 'true': bounds the plume's direction") for v in CURRENT_VARS),
+              "SEARCH_ACTIVE, SURVEY_ACTIVE or REFINE_ACTIVE is 'true': bounds the plume's direction")
+          for v in CURRENT_VARS),
     ]
 
     PUBLISHES = [
@@ -87,6 +98,9 @@ class ProbMapper(MOOSApp):
             "waypoint behaviour)"),
         Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
         Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
+        Var("REFINE_UPDATES", "string", "(new) The closer survey at SURVEY_COMPLETE where no acoustic target "
+            "holds the estimate (plan_refine): its lanes' ends in flying order, 'polygon = x,y : x,y : ...'"),
+        Var("REFINE_REQ", "string", "(new) 'true' when REFINE_UPDATES is published"),
         Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint, the best estimate of the seep: "
             "'polygon = x,y : x,y' (two waypoints, the first is used)"),
         Var("SAMPLE_WAYPOINT_UNCERTAINTY", "double", "Radius around the sample waypoint holding 90 % of "
@@ -110,6 +124,7 @@ class ProbMapper(MOOSApp):
                                     min_background_readings=self.param("min_background_readings"),
                                     sample_from=self.param("sample_from"))
         self.fallback_config = FallbackConfig(**{name: self.param(key) for key, name in FALLBACK_PARAMS.items()})
+        self.refine_config = RefineConfig(**{name: self.param(key) for key, name in REFINE_PARAMS.items()})
         tolerance, mask = self.param("quality_flag_tolerance"), self.param("quality_flag_mask")
         self.decimals = self.param("waypoint_decimals")
         log_dir = Path(self.param("log_dir") or default_log_dir()).expanduser()
@@ -129,11 +144,16 @@ class ProbMapper(MOOSApp):
         self.invalid = {PAH: 0, CDOM: 0}
         self.search_active = False
         self.survey_active = False
+        self.refine_active = False
         self.nav: dict[str, float] = {}
         self.detections: list[tuple[float, float, float]] = []
         self.current_sums = {v.name: [0.0, 0] for v in CURRENT_VARS}  # sum and count per axis
         self.sonar = NO_SONAR
         self.survey_done = False
+        self.refining = False     # the closer survey asked for, its REFINE_COMPLETE awaited
+        self.refine_started = False
+        self.refine_asked_at = 0.0
+        self.first = (None, 0.0)  # the estimate at SURVEY_COMPLETE and its seconds
         self.sample_done = False
         self.saved: list[Path] = []
         self.survey_result = "waiting for GEN_FLUOR_SURVEY_WAYPOINTS_CMD"
@@ -151,8 +171,10 @@ class ProbMapper(MOOSApp):
             CLUSTERS: on_text(self._on_clusters),
             "SEARCH_ACTIVE": on_flag(lambda active: setattr(self, "search_active", active)),
             "SURVEY_ACTIVE": on_flag(lambda active: setattr(self, "survey_active", active)),
+            "REFINE_ACTIVE": on_flag(self._on_refine_active),
             "GEN_FLUOR_SURVEY_WAYPOINTS_CMD": on_flag(self._on_survey_command),
             "SURVEY_COMPLETE": on_flag(self._on_survey_complete),
+            "REFINE_COMPLETE": on_flag(self._on_refine_complete),
             **nav_into(self.nav, ("x", "y")),
             **{v.name: on_number(lambda value, name=v.name: self._on_current(name, value), -MAX_CURRENT_M_S,
                                  MAX_CURRENT_M_S) for v in CURRENT_VARS},
@@ -168,8 +190,13 @@ class ProbMapper(MOOSApp):
         value = message_number(msg)
         self.gates[self.flag_of[msg.key()]].add_flag(msg.time(), value)
 
+    @property
+    def recording(self) -> bool:
+        """Readings, detections and currents count while the search or a survey runs."""
+        return self.search_active or self.survey_active or self.refine_active
+
     def _on_reading(self, sensor: str, value: float, time: float) -> None:
-        if not (self.search_active or self.survey_active):
+        if not self.recording:
             self.ignored_inactive[sensor] += 1
             return
         if len(self.nav) < 2:
@@ -181,7 +208,7 @@ class ProbMapper(MOOSApp):
         self.gates[sensor].add_reading(time, value, (self.nav["x"], self.nav["y"], phase))
 
     def _on_current(self, name: str, value: float) -> None:
-        if self.search_active or self.survey_active:
+        if self.recording:
             self.current_sums[name][0] += value
             self.current_sums[name][1] += 1
 
@@ -193,7 +220,7 @@ class ProbMapper(MOOSApp):
         return east, north
 
     def _on_clusters(self, text: str) -> None:
-        if not (self.search_active or self.survey_active):
+        if not self.recording:
             return
         detections, errors = parse_cluster_list(text)
         self.detections += [(d.x, d.y, d.radius) for d in detections]
@@ -237,9 +264,34 @@ class ProbMapper(MOOSApp):
         self.report_event(self.survey_result)
 
     def _on_survey_complete(self, complete: bool) -> None:
-        if self.sample_done or not complete:
+        if self.sample_done or self.refining or not complete:
             return
-        self.sample_done = True
+        estimate, seconds = self._timed_estimate()
+        position = (self.nav["x"], self.nav["y"]) if len(self.nav) == 2 else None
+        plan = plan_refine(estimate, self.refine_config, current=self._current(), start=position)
+        if plan is None:
+            self._publish_sample(estimate, seconds)
+            return
+        self.refining, self.refine_asked_at, self.first = True, pymoos.time(), (estimate, seconds)
+        update = format_polygon(plan.points, self.decimals)
+        self.notify("REFINE_UPDATES", update)
+        self.notify("REFINE_REQ", "true")
+        self.sample_result = (f"closer survey first (P(seep) = {estimate.probability:.3f}, 90 % within "
+                              f"{estimate.radius_m:.2f} m, {estimate.regime}): {plan.how} [{seconds:.2f} s]; "
+                              "waiting for REFINE_COMPLETE")
+        self.report_event(self.sample_result)
+
+    def _on_refine_active(self, active: bool) -> None:
+        self.refine_active = active
+        self.refine_started |= active
+
+    def _on_refine_complete(self, complete: bool) -> None:
+        if self.sample_done or not self.refining or not complete:
+            return
+        self._publish_sample(*self._timed_estimate())
+
+    def _timed_estimate(self):
+        """The estimate from every reading so far (None: too few, or it failed), and its seconds."""
         self._release(None)
         started = time.perf_counter()
         try:
@@ -247,7 +299,11 @@ class ProbMapper(MOOSApp):
         except Exception:  # reported; the vehicle is sent home rather than left loitering
             self.report_exception("the source estimate")
             estimate = None
-        seconds = time.perf_counter() - started
+        return estimate, time.perf_counter() - started
+
+    def _publish_sample(self, estimate, seconds: float) -> None:
+        """The sample waypoint (or RETURN without one), once; the map saved."""
+        self.sample_done = True
         if estimate is None or not estimate.detected:
             self.notify("SAMPLE_REQ", "false")
             self.notify("RETURN_REQ", "true")
@@ -297,7 +353,14 @@ class ProbMapper(MOOSApp):
     # -- loop, shutdown, appcast ---------------------------------------------------------------
 
     def iterate(self) -> None:
-        self._release(pymoos.time())
+        now = pymoos.time()
+        self._release(now)
+        if (self.refining and not self.refine_started and not self.sample_done
+                and now - self.refine_asked_at > self.refine_config.wait_s):
+            self.report_run_warning(f"no REFINE_ACTIVE {self.refine_config.wait_s:g} s after REFINE_REQ: the "
+                                    "mission flies no closer survey (refine = false skips it); sampling at the "
+                                    "first estimate")
+            self._publish_sample(*self.first)
 
     def on_quit(self) -> None:
         self._release(None)
@@ -314,7 +377,8 @@ class ProbMapper(MOOSApp):
         background = self.map.background()
         nav = ("not received" if len(self.nav) < 2
                else f"x={self.nav['x']:.1f} y={self.nav['y']:.1f}")
-        phase = "search" if self.search_active else "survey" if self.survey_active else "not recording"
+        phase = ("search" if self.search_active else "survey" if self.survey_active
+                 else "closer survey" if self.refine_active else "not recording")
         lines = [
             f"Phase: {phase}   Nav: {nav}",
             f"PAH readings in the map: {self.map.num_readings} (search {self.map.count(SEARCH)}, "

@@ -14,16 +14,18 @@ import pytest
 from auvplume.testing import MoosDB, Watcher, run_process, write_mission
 
 OUTPUTS = ["SURVEY_UPDATES", "NUM_SURVEY_WAYPOINTS", "SURVEY_REQ", "FLUORESCENCE_WAYPOINTS",
-           "SAMPLE_WAYPOINT_UNCERTAINTY", "SAMPLE_REQ", "RETURN_REQ", "APPCAST"]
+           "SAMPLE_WAYPOINT_UNCERTAINTY", "SAMPLE_REQ", "RETURN_REQ", "REFINE_UPDATES", "REFINE_REQ", "APPCAST"]
 TIMEOUT = 30.0
 CELL = 2.0
 BACKGROUND, NOISE = 1.0, 0.15
 POLYGON = re.compile(r"^polygon = (-?[\d.]+),(-?[\d.]+) : (-?[\d.]+),(-?[\d.]+)$")
 
 
-def mapper_mission(path, port, log_dir):
-    # the readings here are the field where they are reported (no sensor lag to undo)
-    return write_mission(path, port, "pProbMapper", {"cell_size": CELL, "log_dir": log_dir, "sensor_lag": 0})
+def mapper_mission(path, port, log_dir, **params):
+    # the readings here are the field where they are reported (no sensor lag to undo); the thesis'
+    # flow, SURVEY_COMPLETE to the sample, unless a test asks for the closer survey (refine)
+    return write_mission(path, port, "pProbMapper", {"cell_size": CELL, "log_dir": log_dir, "sensor_lag": 0,
+                                                     "refine": "false", **params})
 
 
 class Vehicle:
@@ -47,10 +49,11 @@ class Vehicle:
 
 
 @pytest.fixture
-def mapper(tmp_path):
+def mapper(tmp_path, request):
     log_dir = tmp_path / "maps" / "new"  # created by the app
+    params = getattr(request, "param", {})
     with MoosDB() as db:
-        mission = mapper_mission(tmp_path / "mapper.moos", db.port, log_dir)
+        mission = mapper_mission(tmp_path / "mapper.moos", db.port, log_dir, **params)
         with Watcher(db.port, OUTPUTS) as watcher:
             cmd = [sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission]
             with run_process(cmd, log_path=tmp_path / "pProbMapper.log") as app:
@@ -183,6 +186,73 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
                       since=since)
     assert f"UVILUX_PAH_FLUORESCENCE: used {used}, flagged 7," in cast.text
     assert "outside search/survey 1," in cast.text
+
+
+def _polygon_points(text):
+    assert text.startswith("polygon = "), text
+    return [tuple(map(float, p.split(","))) for p in text[len("polygon = "):].split(" : ")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mapper", [{"refine": "true"}], indirect=True)
+def test_without_an_acoustic_target_the_closer_survey_comes_before_the_sample(mapper):
+    """SURVEY_COMPLETE with the PAH alone: the closer survey's lanes (REFINE_UPDATES, REFINE_REQ)
+    and no sample yet; its readings are recorded while REFINE_ACTIVE, and REFINE_COMPLETE brings
+    the sample waypoint from all of them."""
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(1)
+    peak = (33.0, -12.0)
+    excess = field(peak)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-32.0, 8.1, 8.0), 13, 53), excess, rng)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+    lanes = _polygon_points(w.latest("REFINE_UPDATES").text)
+    assert len(lanes) == 14 and max(math.dist(p, peak) for p in lanes) <= 40.0
+    assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_REQ") == []
+    vehicle.flag("REFINE_ACTIVE", "true")
+    for start, end in zip(lanes[::2], lanes[1::2]):
+        fly(vehicle, [tuple(np.add(start, np.subtract(end, start) * f)) for f in np.linspace(0, 1, 27)], excess, rng)
+    vehicle.flag("REFINE_ACTIVE", "false")
+    vehicle.read(-40.0, -40.0, 80.0)  # after the closer survey: ignored
+    w.notify("REFINE_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
+    assert math.dist(polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text), peak) <= 2.0
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "Sample waypoint: sample at P" in m.text, timeout=TIMEOUT, since=since)
+    assert f"UVILUX_PAH_FLUORESCENCE: used {4 * 41 + 6 * 27 + 7 * 27}," in cast.text
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mapper", [{"refine": "true", "refine_wait": 2}], indirect=True)
+def test_a_mission_without_the_closer_survey_gets_the_first_estimate(mapper):
+    """No REFINE_ACTIVE within refine_wait of REFINE_REQ (a .bhv without the REFINE mode): the
+    sample waypoint is the first estimate's, with a warning, rather than a vehicle left loitering."""
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(1)
+    peak = (33.0, -12.0)
+    excess = field(peak)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-32.0, 8.1, 8.0), 13, 53), excess, rng)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
+    assert math.dist(polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text), peak) <= 2.0
+    w.notify("REFINE_COMPLETE", "true")   # too late: nothing more
+    since = len(w.mail)
+    w.notify("APPCAST_REQ", "node=all,app=pProbMapper,duration=3.0,key=test,thresh=any")
+    cast = w.wait_for("APPCAST", lambda m: "no REFINE_ACTIVE 2 s after REFINE_REQ" in m.text, timeout=TIMEOUT,
+                      since=since)
+    assert len(w.messages("FLUORESCENCE_WAYPOINTS")) == 1
 
 
 def _plume_survey(vehicle, excess, rng):

@@ -75,7 +75,7 @@ def test_every_flag_written_is_read(bhv):
         | set().union(*VEHICLE_READS.values())
     unread = bhv.variables_written() - read - STATUS_ONLY
     assert not unread, f"scott_inlet.bhv writes {sorted(unread)}, which nothing reads"
-    mission_outputs = {"SURVEY_UPDATES", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD",
+    mission_outputs = {"SURVEY_UPDATES", "SURVEY_REQ", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD", "REFINE_UPDATES", "REFINE_REQ",
                        "FLUORESCENCE_WAYPOINTS", "SAMPLE_REQ", "RETURN_REQ", "PLUME_DETECTOR_CLUSTER_CENTERS_LIST",
                        "SONAR_PING_DATA"}
     for name, (_, publishes) in apps.items():

@@ -34,7 +34,8 @@ def _sample(tmp_path, sample_from: str) -> tuple[float, float]:
     rng = np.random.default_rng(5)
     with MoosDB() as db:
         mission = write_mission(tmp_path / "mapper.moos", db.port, "pProbMapper",
-                                {"cell_size": 2.0, "log_dir": tmp_path, "sensor_lag": 0, "sample_from": sample_from})
+                                {"cell_size": 2.0, "log_dir": tmp_path, "sensor_lag": 0, "sample_from": sample_from,
+                                 "refine": "false"})  # the sample at SURVEY_COMPLETE, no closer survey
         with Watcher(db.port, ["FLUORESCENCE_WAYPOINTS", "SAMPLE_REQ", "APPCAST"]) as w:
             with run_process([sys.executable, "-m", "auvplume.apps.pProbMapper.app", mission],
                              log_path=tmp_path / f"pProbMapper_{sample_from}.log"):

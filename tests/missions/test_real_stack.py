@@ -78,6 +78,10 @@ def test_fluorescence_fallback_on_the_real_helm(tmp_path):
     stdout, modes = fly_real(tmp_path, "--no-sonar-target")
     assert "(from pProbMapper)" in stdout and "mission complete:    yes" in stdout
     assert modes.count("ACTIVE:SURVEY:SURVEY_LAWNMOWER") == 1
+    # no acoustic target holds the estimate: the closer survey, once, between the survey and the sample
+    assert modes.count("ACTIVE:REFINE") == 1
+    assert modes.index("ACTIVE:SURVEY:SURVEY_LAWNMOWER") < modes.index("ACTIVE:REFINE") < modes.index(
+        "ACTIVE:SAMPLE:SAMPLE_WAYPOINT")
 
 
 @pytest.mark.timeout(900)

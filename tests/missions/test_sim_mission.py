@@ -106,10 +106,23 @@ def test_fallback_to_fluorescence_survey_without_a_sonar_target(tmp_path):
     assert first(log, "NUM_SURVEY_WAYPOINTS", after=command.time - 1e-9).value == "1"
     # the thesis' fallback centres the survey on the search's highest reading, which in the puff
     # sea lies downstream of the seep (11 m here): the survey's 40 m square must cover the seep
-    centre = points(first(log, "FLUORESCENCE_WAYPOINTS").value)[0]
+    centre = points(survey.value)[0]
     assert max(abs(centre[0] - SEEP[0]), abs(centre[1] - SEEP[1])) <= 40 / 2
     assert not [e for e in log if e.name == "PLUME_DETECTOR_CLUSTER_CENTERS_LIST" and e.value
                 and e.time < search_complete.time]
+    # no acoustic target holds the estimate: pProbMapper asks for the closer survey, the helm flies
+    # its lanes (MODE REFINE, the readings recorded), and its end brings the sample waypoint
+    survey_complete = first(log, "SURVEY_COMPLETE", "true")
+    refine = first(log, "REFINE_UPDATES", after=survey_complete.time - 1e-9)
+    assert refine.src == "pProbMapper" and len(points(refine.value)) >= 4
+    assert first(log, "REFINE_REQ", "true", after=survey_complete.time - 1e-9).src == "pProbMapper"
+    flying = first(log, "MODE", "ACTIVE:REFINE", after=refine.time - 1e-9)
+    done = first(log, "REFINE_COMPLETE", "true", after=flying.time)
+    assert first(log, "REFINE_ACTIVE", "true", after=refine.time - 1e-9).time < done.time
+    sample = first(log, "FLUORESCENCE_WAYPOINTS", after=done.time - 1e-9)
+    assert sample.src == "pProbMapper" and not [e for e in log if e.name == "FLUORESCENCE_WAYPOINTS"
+                                                and e.time < done.time]
+    assert math.dist(points(sample.value)[0], SEEP) <= 10.0
 
 
 @pytest.mark.long   # a whole mission of its own: -m long (.ci/run)

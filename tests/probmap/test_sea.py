@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from auvplume.probmap import NO_SONAR, SonarPrior, SourceConfig, locate_source
+from auvplume.probmap.refine import RefineConfig, plan_refine
 from auvplume.probmap.source import CURRENT_WINDOW_DEG
 from auvplume.probmap.track import undo_lag
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
@@ -125,6 +126,35 @@ def test_a_false_target_beside_the_plume_gets_a_radius_that_reaches_the_pahs_sou
     fused = locate_source(xy, values, SourceConfig(), sonar, times=times)
     assert fused.sonar_target is not None and fused.regime == "target-far"
     assert fused.radius_m >= math.dist((fused.x, fused.y), seep)  # a confirmed target's is under 2 m
+    # the closer survey goes to the PAH's own source, not to the target
+    assert fused.pah_source is not None and math.dist(fused.pah_source, seep) < 12.0
+    plan = plan_refine(fused)
+    down = np.array([math.sin(math.radians(plan.towards_deg)), math.cos(math.radians(plan.towards_deg))])
+    assert (plan.x, plan.y) == pytest.approx(tuple(np.array(fused.pah_source) - 10.0 * down))
+
+
+def test_the_closer_survey_at_the_pahs_source_overrides_a_fish_beside_the_plume():
+    seep = (70.0, 8.0)
+    fish = (seep[0] - 14.0, seep[1] + 13.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    plume = PuffPlume(config, seed=3)
+    plume.advance(1200.0)
+    sensor = LaggedFluorometer(response_s=3.0, noise_qsu=0.15, seed=3)
+    times, xy = mission(seep, 1200.0, centre=fish)
+    values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    rng = np.random.default_rng(3)
+    sonar = SonarPrior.from_detections([(*(np.array(fish) + rng.normal(0, 0.7, 2)), 1.0) for _ in range(10)],
+                                       SourceConfig())
+    good = flags == 0
+    first = locate_source(xy[good], values[good], SourceConfig(), sonar, times=times[good])
+    assert first.regime == "target-far" and math.dist((first.x, first.y), seep) > 15.0
+    plan = plan_refine(first, start=tuple(xy[-1]))
+    t, p = fly(plan.points, times[-1] + math.dist(xy[-1], plan.points[0]) / SPEED)
+    v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
+    times, xy, values, flags = (np.concatenate(a) for a in ((times, t), (xy, p), (values, v), (flags, f)))
+    good = flags == 0
+    closer = locate_source(xy[good], values[good], SourceConfig(), sonar, times=times[good])
+    assert closer.sonar_target is None and math.dist((closer.x, closer.y), seep) <= 3.0  # 1.3 m
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -190,3 +220,67 @@ def test_raised_readings_reaching_the_surveys_upstream_end_put_the_seep_beyond_i
         assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times).regime != "pah-open"
         times, xy, values = sea_readings(config, seed=seed)
         assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=east).regime != "pah-open"
+
+
+def test_the_closer_survey_runs_with_the_current_up_from_a_pah_only_estimate():
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    times, xy, values = sea_readings(config, seed=3)
+    estimate = locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=(0.1, 0.0))
+    start = (150.0, 40.0)
+    plan = plan_refine(estimate, RefineConfig(), current=(0.1, 0.0), start=start)
+    assert plan is not None and plan.towards_deg == pytest.approx(90.0)
+    assert (plan.x, plan.y) == pytest.approx((estimate.x - 10.0, estimate.y))
+    lanes = plan.points.reshape(-1, 2, 2)
+    assert len(lanes) == 7   # 30 m across, 5 m apart
+    assert np.allclose(lanes[:, 0, 1], lanes[:, 1, 1])              # each lane runs east-west...
+    assert np.allclose(np.abs(lanes[:, 1, 0] - lanes[:, 0, 0]), 40.0)  # ...its whole length
+    assert np.allclose(np.diff(lanes[:, 0, 1]) ** 2, 25.0)
+    # the lanes start at the corner nearest the vehicle
+    corners = [(plan.x + dx, plan.y + dy) for dx in (-20, 20) for dy in (-15, 15)]
+    assert tuple(plan.points[0]) == pytest.approx(min(corners, key=lambda c: math.dist(c, start)))
+    # without a measured current the lanes run with the fit's
+    assert plan_refine(estimate).towards_deg == pytest.approx(estimate.fit.towards_deg % 360.0)
+
+
+def test_no_closer_survey_at_an_acoustic_target_or_without_a_seep():
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    times, xy, values = sea_readings(config, seed=3)
+    rng = np.random.default_rng(0)
+    sonar = SonarPrior.from_detections([(*(np.array(seep) + rng.normal(0, 0.3, 2)), 1.0) for _ in range(12)],
+                                       SourceConfig())
+    assert plan_refine(locate_source(xy, values, SourceConfig(), sonar, times=times)) is None
+    times, xy, values = sea_readings(SeaConfig(source_qsu=0.0, gradient_qsu_per_100m=0.5), noise=0.15)
+    assert plan_refine(locate_source(xy, values, SourceConfig(), NO_SONAR, times=times)) is None
+    times, xy, values = sea_readings(config, seed=3)
+    assert plan_refine(locate_source(xy, values, SourceConfig(), NO_SONAR, times=times),
+                       RefineConfig(enabled=False)) is None
+
+
+@pytest.mark.parametrize("seed", [1, 2, 4])
+def test_the_closer_survey_brings_a_downstream_estimate_to_the_seep(seed):
+    """The survey centred 15 m downstream of the seep, where a plume's brightest readings lie: the
+    PAH-only estimate lands downstream; the closer survey, flown next in the same sea, reads where
+    the plume starts, and the estimate from all readings lands within 4 m of the seep, a fifth nearer
+    at least."""
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1,
+                       source_qsu=20.0, burst_on_s=10.0, burst_off_s=40.0, meander_speed=0.03)
+    plume = PuffPlume(config, seed=seed)
+    plume.advance(1200.0)
+    sensor = LaggedFluorometer(response_s=3.0, noise_qsu=0.15, seed=seed)
+    times, xy = mission(seep, 1200.0, centre=(seep[0] + 15.0, seep[1] + 4.0))
+    values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    first = locate_source(xy[flags == 0], values[flags == 0], SourceConfig(), NO_SONAR, times=times[flags == 0],
+                          current=(0.1, 0.0))
+    plan = plan_refine(first, current=(0.1, 0.0), start=tuple(xy[-1]))
+    assert plan is not None
+    t, p = fly(plan.points, times[-1] + math.dist(xy[-1], plan.points[0]) / SPEED)
+    v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
+    times, xy, values, flags = (np.concatenate(a) for a in ((times, t), (xy, p), (values, v), (flags, f)))
+    good = flags == 0
+    closer = locate_source(xy[good], values[good], SourceConfig(), NO_SONAR, times=times[good], current=(0.1, 0.0))
+    # seeds 1, 2, 4: 3.7, 6.9, 4.6 m, then 2.8, 3.3, 1.4 m
+    before, after = math.dist((first.x, first.y), seep), math.dist((closer.x, closer.y), seep)
+    assert closer.detected and after <= 4.0 and after < 0.8 * before

@@ -175,6 +175,8 @@ class SourceEstimate:
     # radius reaches the PAH's fit or that target), "pah"
     # (the PAH, a plume like the model's), "pah-patchy" (the PAH of a patchy, meandering plume) or
     # "pah-open" (raised readings up to the end of what was flown, the current known: the seep beyond)
+    pah_source: tuple[float, float] | None = None  # "target-far" with no raised readings close to the
+    # target: where the PAH's own fit puts the seep (the closer survey goes there)
 
 
 
@@ -247,10 +249,10 @@ class _Choice:
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                           sonar, cfg)
-        x, y, radius, regime = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius, self.inflation,
-                                         cfg.confidence, self.directions.bounds is not None)
+        x, y, radius, regime, pah_source = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius,
+                                                     self.inflation, cfg.confidence, self.directions.bounds is not None)
         return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
-                              len(self.obs), self.target, estimate_map, regime)
+                              len(self.obs), self.target, estimate_map, regime, pah_source)
 
 
 @dataclass(frozen=True)
@@ -266,7 +268,7 @@ class _Directions:
 
     @classmethod
     def of(cls, cfg: SourceConfig, current) -> _Directions:
-        measured = _measured_direction(current)
+        measured = measured_direction(current)
         if cfg.current_towards_deg is not None:
             held = np.array([cfg.current_towards_deg % 360.0])
             return cls(held, 360.0 / cfg.directions, (float(held[0]),) * 2, True)
@@ -287,7 +289,7 @@ class _Directions:
         return replace(self, values=towards_deg + np.arange(-15.0, 15.1, 7.5), span=30.0 + 7.5)
 
 
-def _measured_direction(current) -> float | None:
+def measured_direction(current) -> float | None:
     """The direction (degrees true) a measured current (m/s east, north) flows to, or None when
     there is none, it is not finite, or it is slower than MIN_CURRENT_M_S."""
     if current is None:
@@ -430,8 +432,9 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
 
 
 def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, sonar: SonarPrior,
-              radius: float, inflation: float, confidence: float, current_known: bool) -> tuple[float, float, float, str]:
-    """The waypoint, its radius (calibrated by RADIUS_SCALE) and its evidence regime. The bubble
+              radius: float, inflation: float, confidence: float, current_known: bool):
+    """The waypoint, its radius (calibrated by RADIUS_SCALE), its evidence regime and, at a target
+    with no raised readings close to it, the PAH's own source (else None). The bubble
     column is the seep (``_at_target``). Otherwise a fit is trusted for the upstream tail it
     explains unless its errors grow with the plume (a puff plume, which starts at its source):
     then the source goes to the upstream edge of all raised readings. Beyond an open edge only
@@ -443,28 +446,30 @@ def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Sona
     x, y, is_open = upstream_edge(obs, best, raised, current_known)
     patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
     regime = "pah-open" if is_open else "pah-patchy" if patchy else "pah"
-    return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime
+    return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
 
 
 def _at_target(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget, sonar: SonarPrior,
-               confidence: float) -> tuple[float, float, float, str]:
+               confidence: float):
     """The acoustic target as the waypoint: the PAH downstream of it confirms it and does not move
     it. With no raised readings within CONFIRM_CLOSE_M of it, or beside another target that has
-    them too, the seep may be elsewhere ("target-far"): the radius reaches the alternative."""
+    them too, the seep may be elsewhere ("target-far"): the radius reaches the alternative. Also
+    the PAH's own source where no raised readings are close (else None)."""
     own = _gaussian_radius(target.sd_m, confidence)
     raised = raised_readings(obs, best)
     if not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M):
         # a fish school or the seabed beside the plume? the seep may be the PAH's own
         reach = math.dist((target.x, target.y), (pah_fit.x, pah_fit.y))
+        pah_source = (pah_fit.x, pah_fit.y)
     else:
         # two targets in one plume: either may be the fish, so the far side of the other's circle
         rivals = [math.dist((t.x, t.y), (target.x, target.y))
                   + RADIUS_SCALE["target"] * _gaussian_radius(t.sd_m, confidence)
                   for t in sonar.targets if t is not target and plume_from(t, best.towards_deg, raised, CONFIRM_CLOSE_M)]
         if not rivals:
-            return target.x, target.y, RADIUS_SCALE["target"] * own, "target"
-        reach = max(rivals)
-    return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own, reach), "target-far"
+            return target.x, target.y, RADIUS_SCALE["target"] * own, "target", None
+        reach, pah_source = max(rivals), None
+    return target.x, target.y, RADIUS_SCALE["target-far"] * math.hypot(own, reach), "target-far", pah_source
 
 
 def _gaussian_radius(sd_m: float, confidence: float) -> float:

@@ -23,13 +23,13 @@ from auvplume.ping360.units import GRADS_PER_TURN, SonarMount
 from auvplume.formats import (CLUSTER_FIELDS, CONFIRMED_FIELDS, PointSpecError, parse_cluster_list,
                               parse_node_report, parse_waypoint_update)
 
-# Thesis Appendix C.4, in the order the mission raises them.
+# Thesis Appendix C.4 (and the closer survey's REFINE_*), in the order the mission raises them.
 FLAGS = (
     "AUV_OVERRIDE_ALLOW", "AUV_BSD_STATE", "MOOS_MANUAL_OVERRIDE", "DEPLOY",
     "SEARCH_REQ", "SEARCH_ACTIVE", "SEARCH_BOWTIE_REQ", "SEARCH_WAYPOINT_COMPLETE",
     "SEARCH_BOWTIE_COMPLETE", "SEARCH_COMPLETE", "GEN_FLUOR_SURVEY_WAYPOINTS_CMD",
     "SURVEY_REQ", "SURVEY_ACTIVE", "SURVEY_LAWNMOWER_REQ", "SURVEY_WAYPOINT_COMPLETE",
-    "SURVEY_LAWNMOWER_COMPLETE", "SURVEY_COMPLETE", "SAMPLE_REQ", "SAMPLE_BOWTIE_REQ",
+    "SURVEY_LAWNMOWER_COMPLETE", "SURVEY_COMPLETE", "REFINE_REQ", "REFINE_ACTIVE", "REFINE_COMPLETE", "SAMPLE_REQ", "SAMPLE_BOWTIE_REQ",
     "SAMPLE_WAYPOINT_COMPLETE", "SAMPLE_BOWTIE_COMPLETE", "WATER_SAMPLER_TRIGGER",
     "SAMPLE_COMPLETE", "RETURN_REQ", "MISSION",
 )

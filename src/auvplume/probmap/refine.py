@@ -1,0 +1,82 @@
+"""A closer second survey where the PAH alone puts the seep (no acoustic target to stand on).
+
+The mission's 40 m lawnmower, lanes 10 m apart, crosses a puff plume's narrow start in few
+places: from those readings alone the estimate often lands metres downstream of the seep (the
+brightest readings lie downstream of it, never upstream). A short second pass, lanes
+``lane_m`` apart running with the current, centred ``upstream_m`` up the current from the
+first estimate, reads the plume where it starts. Over ``benchmarks/localisation.py``'s
+time-varying sea (seeds 0 and 1, the missions whose sonar saw nothing) it takes the PAH-only
+waypoints within 4 m of the seep from 43 and 28 % to about 70 and 65 %, for about 4 minutes
+more at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms needs none: the
+bubble column is the seep. At a target with no raised readings close to it ("target-far": a fish
+or the seabed beside the plume?) the closer survey goes up the current from the PAH's own source,
+so the PAH can show which it is.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from auvplume.probmap.source import SourceEstimate, measured_direction
+from auvplume.tunable import check_tunables, tunable
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    enabled: bool = tunable(True, "After SURVEY_COMPLETE, fly a closer survey (REFINE_UPDATES) before the "
+                            "sample waypoint when no acoustic target holds the estimate")
+    upstream_m: float = tunable(10.0, "The closer survey is centred this far up the current from the first "
+                                "estimate, m", lo=0.0, hi=100.0)
+    length_m: float = tunable(40.0, "Length of the closer survey's lanes, along the current, m", lo=1.0, hi=500.0)
+    width_m: float = tunable(30.0, "Width of the closer survey, across the current, m", lo=0.0, hi=500.0)
+    lane_m: float = tunable(5.0, "Spacing of the closer survey's lanes, m", lo=0.5, hi=100.0)
+    wait_s: float = tunable(30.0, "A mission that has not started the closer survey (REFINE_ACTIVE) this long "
+                            "after REFINE_REQ flies none: the sample waypoint is the first estimate's, s",
+                            lo=1.0, hi=3600.0)
+
+    def __post_init__(self) -> None:
+        check_tunables(self)
+
+
+@dataclass(frozen=True)
+class RefinePlan:
+    x: float  # the survey's centre
+    y: float
+    towards_deg: float  # the current it runs with, degrees true
+    points: np.ndarray  # (n, 2) the lanes' ends in flying order
+    how: str  # in words, for the appcast
+
+
+def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineConfig(), *,
+                current: tuple[float, float] | None = None,
+                start: tuple[float, float] | None = None) -> RefinePlan | None:
+    """The closer survey after a first estimate, or None when it needs none: no estimate, no seep
+    worth a sample, or a waypoint on an acoustic target the PAH confirms. ``current`` (m/s east,
+    north) gives the current's direction when it is measured (else the fit's); the lanes start
+    at the end nearest ``start`` (the vehicle)."""
+    if not config.enabled or estimate is None or not estimate.detected:
+        return None
+    if estimate.sonar_target is not None and estimate.pah_source is None:
+        return None
+    first = (estimate.x, estimate.y) if estimate.pah_source is None else estimate.pah_source
+    measured = measured_direction(current)
+    towards = estimate.fit.towards_deg % 360.0 if measured is None else measured
+    down = np.array([math.sin(math.radians(towards)), math.cos(math.radians(towards))])
+    right = np.array([down[1], -down[0]])
+    centre = np.array(first) - config.upstream_m * down
+    lanes = max(1, int(math.floor(config.width_m / config.lane_m + 1e-9)) + 1)
+    offsets = -config.width_m / 2 + np.minimum(np.arange(lanes) * config.lane_m, config.width_m)
+    half = config.length_m / 2
+    candidates = []
+    for first_end in (-half, half):
+        for order in (offsets, offsets[::-1]):
+            ends = [(first_end, -first_end) if i % 2 == 0 else (-first_end, first_end) for i in range(lanes)]
+            candidates.append(np.array([centre + a * down + c * right for c, pair in zip(order, ends) for a in pair]))
+    points = candidates[0] if start is None else min(candidates, key=lambda p: math.dist(p[0], start))
+    source = "the measured current" if measured is not None else "the plume's fitted current"
+    whose = "the PAH's own source" if estimate.pah_source is not None else f"the {estimate.regime} estimate"
+    how = (f"{lanes} lanes {config.length_m:g} m long, {config.lane_m:g} m apart, towards {towards:.0f} deg "
+           f"({source}), {config.upstream_m:g} m up the current from {whose}")
+    return RefinePlan(float(centre[0]), float(centre[1]), towards, points, how)

@@ -23,6 +23,13 @@ only ``model`` uses.
 
 In 20 % of the scenarios with a seep the sonar saw nothing.
 
+**The closer survey** (``auvplume.probmap.refine``, pProbMapper's ``refine``): where the fused
+estimate after the survey stands on no acoustic target that the PAH confirms, the mission flies
+7 lanes 40 m long, 5 m apart, with the current, 10 m up it from the estimate (at a doubtful
+target, from the PAH's own source), and the waypoint comes from every reading. Both the static
+fields (read along the lanes, no time) and the sea's missions (flown in time in the same sea)
+fly it; every method is judged on the same readings.
+
 **The time-varying sea** (``auvplume.sim.sea``, written apart from the estimator: puffs released
 in bursts, a current that may turn, a meander common to the puffs, puff growth and decay, a
 heaving layer, a fluorometer with a 2-5 s first-order lag). The vehicle flies the mission in
@@ -62,13 +69,14 @@ import math
 import multiprocessing
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
 from auvplume.probmap.plume import PlumeShape, plume_shape  # the model kind only
+from auvplume.probmap.refine import plan_refine
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 from auvplume.sim.waypoints import parse_points
@@ -115,6 +123,31 @@ class Scenario:
     times: np.ndarray | None = None  # when each reading was taken (the time-varying kinds)
     lag_s: float = 0.0               # the fluorometer's response time
     current: tuple[float, float] | None = None  # the vehicle's mean current estimate (m/s east, north)
+    mission: SeaMission | StaticMission | None = None  # the field, to fly the closer survey in
+
+
+@dataclass
+class StaticMission:
+    """A static field's readings along any track (``read(xy, rng)``), so that the closer survey
+    pProbMapper asks for is read in it: a closure, so its scenario is evaluated in a worker that
+    inherited it (``_evaluate_index``), not pickled to one."""
+    read: object
+    step_m: float
+    end_xy: tuple[float, float]
+    seed: int  # of the closer survey's noise (apart from the scenarios' stream)
+
+
+@dataclass
+class SeaMission:
+    """The sea a time-varying mission flies on in after its survey, so that the closer survey
+    pProbMapper asks for (``auvplume.probmap.refine``) is flown in it, in the worker process."""
+    plume: PuffPlume
+    sensor: LaggedFluorometer
+    meter: CurrentMeter | None
+    flows: list[np.ndarray]  # the sea's flow where the vehicle was, per leg (the meter's input)
+    depth_m: float
+    end_s: float  # when and where the survey ended
+    end_xy: tuple[float, float]
 
 
 def _lines(points, step):
@@ -262,8 +295,8 @@ def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackC
     search = np.vstack([_lines([(seep[0] - 60, y), (seep[0] + 60, y)], step)
                         for y in seep[1] + rng.uniform(-20, 20, 2)])
 
-    def read(xy):
-        return background + excess(xy[:, 0], xy[:, 1]) + rng.normal(0, noise, len(xy))
+    def read(xy, noise_rng=rng):
+        return background + excess(xy[:, 0], xy[:, 1]) + noise_rng.normal(0, noise, len(xy))
 
     search_values = read(search)
     if len(detections):  # pSurveyPlanner: the survey is centred on the acoustic targets
@@ -277,8 +310,9 @@ def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackC
     values = np.concatenate([search_values, read(survey)])
     phases = [SEARCH] * len(search) + [SURVEY] * len(survey)
     answer = None if kind == "flat" else (float(seep[0]), float(seep[1]))
+    mission = StaticMission(read, step, tuple(survey[-1]), int(np.frombuffer(seep.tobytes(), np.uint32).sum()))
     return Scenario(kind, answer, xy, values, phases, detections, missed, strength_sigmas,
-                    {"false_target": false_target})
+                    {"false_target": false_target}, mission=mission)
 
 
 def _fly(points, start_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -368,9 +402,41 @@ def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = Fallb
     # the current estimate averaged over the mission (the search's estimates the first of them)
     current = None if meter is None else tuple(float(v) for v in meter.measure(np.concatenate(flows)).mean(axis=0))
     answer = (float(seep[0]), float(seep[1])) if has_seep else None
+    mission = SeaMission(plume, sensor, meter, flows, config.layer_depth_m, float(times[-1]), tuple(xy[-1]))
     return Scenario(kind, answer, xy[good], values[good], [ph for ph, g in zip(phases, good) if g], detections,
                     missed, strength_sigmas, {"false_target": false_target, "gradient": gradient,
-                     "towards": config.current_towards_deg}, times[good], lag, current)
+                     "towards": config.current_towards_deg}, times[good], lag, current, mission)
+
+
+def fly_closer_survey(scenario: Scenario, config: SourceConfig):
+    """The mission as pProbMapper ends it: its fused estimate at SURVEY_COMPLETE and, where that
+    asks for one (``plan_refine``: no acoustic target the PAH confirms holds it), the closer
+    survey flown in the same sea, read through the same sensors. Returns the scenario with every reading of the
+    mission, and the fused estimate when no closer survey was flown (None otherwise)."""
+    _, estimate = source_estimate(scenario, True, config)
+    mission = scenario.mission
+    plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy)
+    if plan is None:
+        return scenario, estimate
+    if isinstance(mission, StaticMission):  # no time: the lanes read as the survey was
+        xy = _lines(plan.points, mission.step_m)
+        values = mission.read(xy, np.random.default_rng(mission.seed))
+        return replace(scenario, xy=np.vstack([scenario.xy, xy]), values=np.concatenate([scenario.values, values]),
+                       phases=scenario.phases + [SURVEY] * len(xy), mission=None,
+                       notes={**scenario.notes, "closer_survey_s": len(xy) * mission.step_m / SPEED_M_S}), None
+    start = mission.end_s + math.dist(mission.end_xy, plan.points[0]) / SPEED_M_S
+    t, p = _fly(plan.points, start)
+    mission.flows.append(mission.plume.flow(t))
+    values, flags = sample_along(mission.plume, mission.sensor, t, p[:, 0], p[:, 1], mission.depth_m)
+    good = flags == 0
+    current = scenario.current
+    if current is not None and mission.meter is not None:
+        current = tuple(float(v) for v in mission.meter.measure(np.concatenate(mission.flows)).mean(axis=0))
+    flown = replace(scenario, xy=np.vstack([scenario.xy, p[good]]), values=np.concatenate([scenario.values, values[good]]),
+                    phases=scenario.phases + [SURVEY] * int(good.sum()),
+                    times=np.concatenate([scenario.times, t[good]]), current=current, mission=None,
+                    notes={**scenario.notes, "closer_survey_s": float(t[-1] - mission.end_s)})
+    return flown, None
 
 
 def baseline(scenario: Scenario) -> tuple[float, float] | None:
@@ -418,17 +484,24 @@ class Outcome:
     probability: float | None = None  # P(seep) (the source estimates)
     radius_m: float | None = None     # the 90 % radius of a waypoint
     regime: str = ""                  # the estimate's evidence regime
+    closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown)
 
 
 def evaluate(scenario: Scenario) -> dict[str, Outcome]:
     """Every method's and baseline's outcome (the sensor's response time known, as from its
     data sheet)."""
     config = SourceConfig(sensor_lag_s=scenario.lag_s)
+    t = time.perf_counter()
+    scenario, fused = fly_closer_survey(scenario, config)
+    survey_seconds = time.perf_counter() - t
     out = {}
     for method in METHODS + BASELINES:
         t = time.perf_counter()
         if method == METHODS[0]:
             out[method] = Outcome(baseline(scenario))
+        elif method == METHODS[2] and fused is not None:
+            out[method] = Outcome((fused.x, fused.y) if fused.detected else None, survey_seconds, fused.probability,
+                                  fused.radius_m, fused.regime)
         elif method in METHODS:
             waypoint, estimate = source_estimate(scenario, method == METHODS[2], config)
             out[method] = Outcome(waypoint, 0.0, None if estimate is None else estimate.probability,
@@ -438,7 +511,8 @@ def evaluate(scenario: Scenario) -> dict[str, Outcome]:
             out[method] = Outcome(sonar_target_alone(scenario))
         else:
             out[method] = Outcome(highest_reading(scenario))
-        out[method].seconds = time.perf_counter() - t
+        out[method].seconds += time.perf_counter() - t
+        out[method].closer_survey_s = scenario.notes.get("closer_survey_s", 0.0)
     return out
 
 
@@ -557,8 +631,11 @@ def main(argv=None) -> int:
             scenario.current = None
     started = time.perf_counter()
     results = []
-    with multiprocessing.Pool(args.jobs) if args.jobs > 1 else contextlib.nullcontext() as pool:
-        outcomes = pool.imap(evaluate, scenarios) if pool else map(evaluate, scenarios)
+    global _SCENARIOS
+    _SCENARIOS = scenarios  # the workers inherit them (fork): a static field's reader is a closure
+    workers = multiprocessing.get_context("fork").Pool(args.jobs) if args.jobs > 1 else contextlib.nullcontext()
+    with workers as pool:
+        outcomes = (pool.imap if pool else map)(_evaluate_index, range(len(scenarios)))
         for index, (scenario, result) in enumerate(zip(scenarios, outcomes)):
             results.append(result)
             if args.verbose:
@@ -589,6 +666,11 @@ def main(argv=None) -> int:
                 outcomes = [chosen_results[i][method] for i in others]
                 print(f"{'all but model':18s} {method:24s} {Figures.of([chosen[i] for i in others], outcomes).row()}"
                       f"  ({len(others)}: the model kind is a self-consistency check)")
+        with_target = [i for i, s in enumerate(chosen) if _true_target(s)]
+        for method in (METHODS[2], BASELINES[0]) if BASELINES[0] in methods else ():
+            outcomes = [chosen_results[i][method] for i in with_target]
+            print(f"{'true target' if method == METHODS[2] else '':18s} {method:24s} "
+                  f"{Figures.of([chosen[i] for i in with_target], outcomes).row()}  ({len(with_target)})")
         without_target = [i for i, s in enumerate(chosen) if s.seep is not None and not _true_target(s)]
         if without_target:
             outcomes = [chosen_results[i][METHODS[2]] for i in without_target]
@@ -611,10 +693,20 @@ def main(argv=None) -> int:
             print(f"radius calibration, {title}:")
             print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))
     print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
+    flown = [r[METHODS[2]].closer_survey_s for r in results if r[METHODS[2]].closer_survey_s > 0]
+    print(f"closer surveys flown (pProbMapper's refine: no target the PAH confirms at SURVEY_COMPLETE): "
+          f"{len(flown)} of {len(sea)} missions, median {np.median(flown) if flown else 0.0:.0f} s each, transit included")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "
           "success: within 5 m, or no waypoint where there is no seep; '90% holds': the waypoints whose "
           "radius holds the seep; Brier: of P(seep) against whether there is a seep")
     return 0
+
+
+_SCENARIOS: list[Scenario] = []
+
+
+def _evaluate_index(index: int) -> dict[str, Outcome]:
+    return evaluate(_SCENARIOS[index])
 
 
 def _true_target(scenario: Scenario) -> bool:

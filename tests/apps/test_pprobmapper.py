@@ -188,6 +188,18 @@ def test_sample_waypoint_near_the_plume_peak_and_map_files(mapper):
     assert "outside search/survey 1," in cast.text
 
 
+def _search_and_survey_to_refine(vehicle, w, excess, rng):
+    """The search and a survey of the plume, with no acoustic target: SURVEY_COMPLETE brings REFINE_REQ."""
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    vehicle.flag("SURVEY_ACTIVE", "true")
+    fly(vehicle, lines(np.arange(-32.0, 8.1, 8.0), 13, 53), excess, rng)
+    vehicle.flag("SURVEY_ACTIVE", "false")
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+
+
 def _polygon_points(text):
     assert text.startswith("polygon = "), text
     return [tuple(map(float, p.split(","))) for p in text[len("polygon = "):].split(" : ")]
@@ -203,14 +215,7 @@ def test_without_an_acoustic_target_the_closer_survey_comes_before_the_sample(ma
     rng = np.random.default_rng(1)
     peak = (33.0, -12.0)
     excess = field(peak)
-    vehicle.flag("SEARCH_ACTIVE", "true")
-    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
-    vehicle.flag("SEARCH_ACTIVE", "false")
-    vehicle.flag("SURVEY_ACTIVE", "true")
-    fly(vehicle, lines(np.arange(-32.0, 8.1, 8.0), 13, 53), excess, rng)
-    vehicle.flag("SURVEY_ACTIVE", "false")
-    w.notify("SURVEY_COMPLETE", "true")
-    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+    _search_and_survey_to_refine(vehicle, w, excess, rng)
     lanes = _polygon_points(w.latest("REFINE_UPDATES").text)
     assert len(lanes) == 14 and max(math.dist(p, peak) for p in lanes) <= 40.0
     assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_REQ") == []
@@ -237,14 +242,7 @@ def test_a_mission_without_the_closer_survey_gets_the_first_estimate(mapper):
     rng = np.random.default_rng(1)
     peak = (33.0, -12.0)
     excess = field(peak)
-    vehicle.flag("SEARCH_ACTIVE", "true")
-    fly(vehicle, lines([-60.0, -20.0, 20.0, 60.0], -60, 60, step=3.0), excess, rng)
-    vehicle.flag("SEARCH_ACTIVE", "false")
-    vehicle.flag("SURVEY_ACTIVE", "true")
-    fly(vehicle, lines(np.arange(-32.0, 8.1, 8.0), 13, 53), excess, rng)
-    vehicle.flag("SURVEY_ACTIVE", "false")
-    w.notify("SURVEY_COMPLETE", "true")
-    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+    _search_and_survey_to_refine(vehicle, w, excess, rng)
     assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
     assert math.dist(polygon_point(w.latest("FLUORESCENCE_WAYPOINTS").text), peak) <= 2.0
     w.notify("REFINE_COMPLETE", "true")   # too late: nothing more

@@ -2,7 +2,8 @@
 
 ``source`` is the estimate (a posterior over the source position from the plume forward model
 of ``plume``); ``model`` stores the readings and keeps the per-cell map of the first version,
-the baseline of ``benchmarks/localisation.py``.
+the baseline of ``benchmarks/localisation.py``; ``fallback`` and ``refine`` place the surveys
+the PAH asks for (without a sonar target, and closer before the sample).
 """
 from auvplume.probmap.export import render, save_csv, save_png
 from auvplume.probmap.model import (

@@ -6,8 +6,8 @@ brightest readings lie downstream of it, never upstream). A short second pass, l
 ``lane_m`` apart running with the current, centred ``upstream_m`` up the current from the
 first estimate, reads the plume where it starts. Over ``benchmarks/localisation.py``'s
 time-varying sea (seeds 0 and 1, the missions whose sonar saw nothing) it takes the PAH-only
-waypoints within 4 m of the seep from 43 and 28 % to about 70 and 65 %, for about 4 minutes
-more at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms needs none: the
+waypoints within 4 m of the seep from 43 and 28 % to 75 and 68 %, for 216 s more (the median,
+transit included) at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms needs none: the
 bubble column is the seep. At a target with no raised readings close to it ("target-far": a fish
 or the seabed beside the plume?) the closer survey goes up the current from the PAH's own source,
 so the PAH can show which it is.
@@ -26,7 +26,7 @@ from auvplume.tunable import check_tunables, tunable
 @dataclass(frozen=True)
 class RefineConfig:
     enabled: bool = tunable(True, "After SURVEY_COMPLETE, fly a closer survey (REFINE_UPDATES) before the "
-                            "sample waypoint when no acoustic target holds the estimate")
+                            "sample waypoint when no acoustic target that the PAH confirms holds the estimate")
     upstream_m: float = tunable(10.0, "The closer survey is centred this far up the current from the first "
                                 "estimate, m", lo=0.0, hi=100.0)
     length_m: float = tunable(40.0, "Length of the closer survey's lanes, along the current, m", lo=1.0, hi=500.0)

@@ -85,11 +85,13 @@ class SourceMap:
         return self.x0 + col * self.step_m, self.y0 + row * self.step_m
 
 
-def second_source(obs: Observations, best: PlumeFit, candidates, directions, span, cfg) -> tuple[np.ndarray, float]:
-    """log likelihood ratio of a further source at each candidate, and that of the best one:
-    a second source started where the best fit leaves the most unexplained, both refitted
-    together (one current, one shape), with the pair's own residual error. A weaker seep shows
-    on the map."""
+def second_source(obs: Observations, best: PlumeFit, candidates, directions, span, cfg,
+                  worth: float) -> np.ndarray | None:
+    """log likelihood ratio of a further source at each candidate, where the best one gains more
+    than ``worth`` (the BIC's price of a source), else None: a second source started where the
+    best fit leaves the most unexplained, both refitted together (one current, one shape), with
+    the pair's own residual error. A weaker seep shows on the map (only then is the map of it,
+    a costly part of the estimate, computed)."""
     from scipy.optimize import least_squares
     rest = Observations(obs.xy, -best.residual, obs.counts)
     white = NoiseModel(best.noise.sigma)
@@ -123,13 +125,13 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     dof = max(len(obs) - 2 * NUM_PARAMETERS - 1, 1)
     inflation = correlation_inflation(obs, residual, 1.5 * cfg.bin_m)
     sigma = max(math.sqrt(float(residual @ residual) / dof * inflation), cfg.min_noise)
-    if min(a1, a2) <= 0:
-        return np.full(len(candidates), -np.inf), -np.inf
     gain = float(best.residual @ best.residual - residual @ residual) / (2 * sigma**2)
+    if min(a1, a2) <= 0 or gain <= worth:
+        return None
     others = Observations(obs.xy, obs.values - b - a1 * design[:, 1], obs.counts)
     _, _, towards, shape = unpack(np.concatenate([pair[:2], pair[4:]]))
     return marginal(gains(candidates, others, towards + directions - best.towards_deg, shape, NoiseModel(sigma)),
-                     span), gain
+                    span)
 
 
 def posterior_mass(obs, best: PlumeFit, noise: NoiseModel, sonar, area, candidates, log_post, step, cfg, known):

@@ -425,10 +425,10 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
                                   directions.known)
     radius = math.hypot(credible_radius(points, mass, (best.x, best.y), cfg.confidence),
                         _gaussian_radius(best.shape_spread_m(noise.inflation, directions.known), cfg.confidence))
-    second, gain = second_source(obs, best, grid.points, directions.values, directions.span, cfg)
-    penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
     # a further seep is worth a source of its own (BIC): show it beside the first
-    return radius, source_map(obs, grid, log_like, points, mass, second if gain > penalty else None)
+    penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
+    second = second_source(obs, best, grid.points, directions.values, directions.span, cfg, penalty)
+    return radius, source_map(obs, grid, log_like, points, mass, second)
 
 
 def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, sonar: SonarPrior,

@@ -170,6 +170,10 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
 
 
 def unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:
+    """A fit's source, current (degrees true) and shape from its parameters; given rows of them, each
+    value is a column (one plume per row, as ``plume_shape`` broadcasts them)."""
+    if np.ndim(p) == 2:
+        return p[:, 0:1], p[:, 1:2], np.degrees(p[:, 2:3]), PlumeShape(*np.exp(p[:, 3:6]).T[:, :, None], p[:, 6:7])
     return p[0], p[1], math.degrees(p[2]) % 360.0, PlumeShape(*np.exp(p[3:6]), p[6])
 
 
@@ -209,8 +213,8 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
 
     def model(rows):
         """Per row of parameters: the residuals, the observations' variances, strength, background."""
-        shape = PlumeShape(*np.exp(rows[:, 3:6]).T[:, :, None], rows[:, 6:7])
-        f = plume_shape(obs.xy[:, 0] - rows[:, 0:1], obs.xy[:, 1] - rows[:, 1:2], np.degrees(rows[:, 2:3]), shape)
+        sx, sy, towards, shape = unpack(rows)
+        f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, shape)
         b, a, variance, _ = profile(f, obs.values, NoiseModel(np.exp(rows[:, 7]), rows[:, 8]))
         variance = np.broadcast_to(np.reshape(variance, (len(rows), -1)), f.shape)
         return b[:, None] + a[:, None] * f - obs.values, variance, a, b

@@ -59,7 +59,7 @@ def plume_shape(dx, dy, towards_deg, shape: PlumeShape):
     width, upstream_m, decay_m, spread = (np.asarray(v, dtype=float) if np.ndim(v) else float(v)
                                           for v in (shape.width_m, shape.upstream_m, shape.decay_m,
                                                     shape.spread_per_m))
-    along, across = current_frame(dx, dy, towards_deg if np.ndim(towards_deg) else float(towards_deg))
+    along, across = current_frame(dx, dy, towards_deg)
     downstream = np.maximum(along, 0.0)
     inverse_width = 1.0 / (width + spread * downstream)
     length = np.where(along >= 0, decay_m, upstream_m)

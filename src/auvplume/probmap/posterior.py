@@ -14,7 +14,7 @@ from auvplume.probmap.fit import (
     NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation,
     finite_differences, gains, marginal, shape_residuals, unpack,
 )
-from auvplume.probmap.plume import PlumeShape, plume_shape
+from auvplume.probmap.plume import plume_shape
 
 
 @dataclass(frozen=True)
@@ -100,9 +100,8 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     def designs(rows):
         """Per row of the pair's parameters (x1, y1, x2, y2, current, shape): the design matrix
         (background, the two plumes) and its least-squares coefficients."""
-        towards = np.degrees(rows[:, 4:5])
-        shape = PlumeShape(*np.exp(rows[:, 5:8]).T[:, :, None], rows[:, 8:9])
-        f1 = plume_shape(obs.xy[:, 0] - rows[:, 0:1], obs.xy[:, 1] - rows[:, 1:2], towards, shape)
+        x1, y1, towards, shape = unpack(np.concatenate([rows[:, :2], rows[:, 4:]], axis=1))
+        f1 = plume_shape(obs.xy[:, 0] - x1, obs.xy[:, 1] - y1, towards, shape)
         f2 = plume_shape(obs.xy[:, 0] - rows[:, 2:3], obs.xy[:, 1] - rows[:, 3:4], towards, shape)
         for one, two in zip(f1, f2):
             design = np.column_stack([np.ones(len(obs)), one, two])

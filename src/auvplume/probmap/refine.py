@@ -7,10 +7,10 @@ brightest readings lie downstream of it, never upstream). A short second pass, l
 first estimate, reads the plume where it starts. Over ``benchmarks/localisation.py``'s
 time-varying sea (seeds 0 and 1, the missions whose sonar saw nothing) it takes the PAH-only
 waypoints within 4 m of the seep from 43 and 28 % to 75 and 68 %, for 216 s more (the median,
-transit included) at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms needs none: the
-bubble column is the seep. At a target with no raised readings close to it ("target-far": a fish
-or the seabed beside the plume?) the closer survey goes up the current from the PAH's own source,
-so the PAH can show which it is.
+transit included) at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms
+needs none: the bubble column is the seep. At a target with no raised readings close to it
+("target-far": a fish or the seabed beside the plume?) the closer survey goes up the current
+from the PAH's own source, so the PAH can show which it is.
 """
 from __future__ import annotations
 
@@ -68,11 +68,10 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
     centre = np.array(first) - config.upstream_m * down
     lanes = max(1, int(math.floor(config.width_m / config.lane_m + 1e-9)) + 1)
     offsets = -config.width_m / 2 + np.minimum(np.arange(lanes) * config.lane_m, config.width_m)
-    half = config.length_m / 2
-    candidates = []
-    for first_end in (-half, half):
+    candidates = []  # the four ways to fly the lanes: from either side, starting at either end
+    for first_end in (-config.length_m / 2, config.length_m / 2):
+        ends = [(first_end, -first_end) if i % 2 == 0 else (-first_end, first_end) for i in range(lanes)]
         for order in (offsets, offsets[::-1]):
-            ends = [(first_end, -first_end) if i % 2 == 0 else (-first_end, first_end) for i in range(lanes)]
             candidates.append(np.array([centre + a * down + c * right for c, pair in zip(order, ends) for a in pair]))
     points = candidates[0] if start is None else min(candidates, key=lambda p: math.dist(p[0], start))
     source = "the measured current" if measured is not None else "the plume's fitted current"

@@ -411,32 +411,32 @@ def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = Fallb
 def fly_closer_survey(scenario: Scenario, config: SourceConfig):
     """The mission as pProbMapper ends it: its fused estimate at SURVEY_COMPLETE and, where that
     asks for one (``plan_refine``: no acoustic target the PAH confirms holds it), the closer
-    survey flown in the same sea, read through the same sensors. Returns the scenario with every reading of the
-    mission, and the fused estimate when no closer survey was flown (None otherwise)."""
+    survey flown in the same field, read through the same sensors. Returns the scenario with
+    every reading of the mission, and the fused estimate when no closer survey was flown (None
+    otherwise)."""
     _, estimate = source_estimate(scenario, True, config)
     mission = scenario.mission
     plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy)
     if plan is None:
         return scenario, estimate
+    times, current = scenario.times, scenario.current
     if isinstance(mission, StaticMission):  # no time: the lanes read as the survey was
         xy = _lines(plan.points, mission.step_m)
         values = mission.read(xy, np.random.default_rng(mission.seed))
-        return replace(scenario, xy=np.vstack([scenario.xy, xy]), values=np.concatenate([scenario.values, values]),
-                       phases=scenario.phases + [SURVEY] * len(xy), mission=None,
-                       notes={**scenario.notes, "closer_survey_s": len(xy) * mission.step_m / SPEED_M_S}), None
-    start = mission.end_s + math.dist(mission.end_xy, plan.points[0]) / SPEED_M_S
-    t, p = _fly(plan.points, start)
-    mission.flows.append(mission.plume.flow(t))
-    values, flags = sample_along(mission.plume, mission.sensor, t, p[:, 0], p[:, 1], mission.depth_m)
-    good = flags == 0
-    current = scenario.current
-    if current is not None and mission.meter is not None:
-        current = tuple(float(v) for v in mission.meter.measure(np.concatenate(mission.flows)).mean(axis=0))
-    flown = replace(scenario, xy=np.vstack([scenario.xy, p[good]]), values=np.concatenate([scenario.values, values[good]]),
-                    phases=scenario.phases + [SURVEY] * int(good.sum()),
-                    times=np.concatenate([scenario.times, t[good]]), current=current, mission=None,
-                    notes={**scenario.notes, "closer_survey_s": float(t[-1] - mission.end_s)})
-    return flown, None
+        seconds = len(xy) * mission.step_m / SPEED_M_S
+    else:
+        start = mission.end_s + math.dist(mission.end_xy, plan.points[0]) / SPEED_M_S
+        t, p = _fly(plan.points, start)
+        mission.flows.append(mission.plume.flow(t))
+        values, flags = sample_along(mission.plume, mission.sensor, t, p[:, 0], p[:, 1], mission.depth_m)
+        good = flags == 0
+        xy, values, times = p[good], values[good], np.concatenate([times, t[good]])
+        if current is not None and mission.meter is not None:
+            current = tuple(float(v) for v in mission.meter.measure(np.concatenate(mission.flows)).mean(axis=0))
+        seconds = float(t[-1] - mission.end_s)
+    return replace(scenario, xy=np.vstack([scenario.xy, xy]), values=np.concatenate([scenario.values, values]),
+                   phases=scenario.phases + [SURVEY] * len(xy), times=times, current=current, mission=None,
+                   notes={**scenario.notes, "closer_survey_s": seconds}), None
 
 
 def baseline(scenario: Scenario) -> tuple[float, float] | None:
@@ -484,7 +484,7 @@ class Outcome:
     probability: float | None = None  # P(seep) (the source estimates)
     radius_m: float | None = None     # the 90 % radius of a waypoint
     regime: str = ""                  # the estimate's evidence regime
-    closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown)
+    closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown; the fused only)
 
 
 def evaluate(scenario: Scenario) -> dict[str, Outcome]:
@@ -512,7 +512,7 @@ def evaluate(scenario: Scenario) -> dict[str, Outcome]:
         else:
             out[method] = Outcome(highest_reading(scenario))
         out[method].seconds += time.perf_counter() - t
-        out[method].closer_survey_s = scenario.notes.get("closer_survey_s", 0.0)
+    out[METHODS[2]].closer_survey_s = scenario.notes.get("closer_survey_s", 0.0)
     return out
 
 
@@ -693,9 +693,11 @@ def main(argv=None) -> int:
             print(f"radius calibration, {title}:")
             print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))
     print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
-    flown = [r[METHODS[2]].closer_survey_s for r in results if r[METHODS[2]].closer_survey_s > 0]
-    print(f"closer surveys flown (pProbMapper's refine: no target the PAH confirms at SURVEY_COMPLETE): "
-          f"{len(flown)} of {len(sea)} missions, median {np.median(flown) if flown else 0.0:.0f} s each, transit included")
+    for title, picks in (("sea missions", sea), ("static fields", static)):
+        flown = [results[i][METHODS[2]].closer_survey_s for i in picks if results[i][METHODS[2]].closer_survey_s > 0]
+        print(f"closer surveys flown (pProbMapper's refine: no target the PAH confirms at SURVEY_COMPLETE): "
+              f"{len(flown)} of {len(picks)} {title}, median {np.median(flown) if flown else 0.0:.0f} s each"
+              f"{', transit included' if title == 'sea missions' else ''}")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "
           "success: within 5 m, or no waypoint where there is no seep; '90% holds': the waypoints whose "
           "radius holds the seep; Brier: of P(seep) against whether there is a seep")

@@ -7,7 +7,10 @@ the model is documented there and in apps/pProbMapper/README.md.
 """
 from __future__ import annotations
 
+import functools
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,17 +159,32 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
            noise: NoiseModel) -> np.ndarray:
     """log likelihood ratio over a flat field, (directions, candidates), of a plume from each
     candidate (background and strength >= 0 profiled)."""
-    n = len(obs)
     xy = obs.xy.astype(np.float32)
     out = np.zeros((len(directions), len(candidates)))
-    block = max(1, MAX_CELLS // max(n, 1))
-    for start in range(0, len(candidates), block):
+    workers = os.cpu_count() or 1
+    block = max(1, min(MAX_CELLS // max(len(obs), 1), -(-len(candidates) // workers)))
+
+    def fill(start: int) -> None:
         cand = candidates[start:start + block].astype(np.float32)
         dx = xy[None, :, 0] - cand[:, None, 0]
         dy = xy[None, :, 1] - cand[:, None, 1]
         for i, towards in enumerate(directions):
             out[i, start:start + block] = profile(plume_shape(dx, dy, towards, shape), obs.values, noise)[3]
+
+    starts = range(0, len(candidates), block)
+    if len(starts) == 1:
+        fill(0)
+    else:  # numpy's element-wise work leaves the GIL: the blocks share the cores
+        list(_blocks().map(fill, starts))
     return out
+
+
+@functools.cache
+def _blocks() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="gains")
+
+
+os.register_at_fork(after_in_child=_blocks.cache_clear)  # a forked worker has none of its parent's threads
 
 
 def unpack(p: np.ndarray) -> tuple[float, float, float, PlumeShape]:

@@ -80,6 +80,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from auvplume.probmap.fit import (
     NUM_PARAMETERS, SHAPE_LOG_NORMALISER, NoiseModel, Observations, PlumeFit, correlation_inflation, decluster,
@@ -189,7 +190,14 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     vehicle's estimate of the water current (m/s east, north; averaged over the mission), which
     bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it; a held
     ``current_towards_deg`` wins."""
-    cfg = config or SourceConfig()
+    # the fits' matrices are a few hundred rows by nine: BLAS's threads cost more than they give,
+    # the more so on a payload computer's cores shared with the other apps (the demo's estimate,
+    # 746 readings: 1.1-3.0 s of CPU with them, 0.8 s without)
+    with threadpool_limits(1, user_api="blas"):
+        return _locate_source(xy, values, config or SourceConfig(), sonar, noise, times, current)
+
+
+def _locate_source(xy, values, cfg: SourceConfig, sonar: SonarPrior, noise, times, current) -> SourceEstimate | None:
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     values = np.asarray(values, dtype=float)
     if times is None or cfg.sensor_lag_s <= 0:

@@ -46,7 +46,8 @@ SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": 
                  "sensor_lag": "sensor_lag_s"}
 FALLBACK_PARAMS = {"fallback_centre": "centre", "fallback_upstream": "upstream_m", "fallback_reach": "reach_m"}
 REFINE_PARAMS = {"refine": "enabled", "refine_upstream": "upstream_m", "refine_length": "length_m",
-                 "refine_width": "width_m", "refine_lane": "lane_m", "refine_wait": "wait_s"}
+                 "refine_width": "width_m", "refine_lane": "lane_m", "refine_min_probability": "min_probability",
+                 "refine_wait": "wait_s"}
 
 
 class ProbMapper(MOOSApp):

@@ -5,12 +5,14 @@ current estimate bounding the plume's direction."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from auvplume.probmap import NO_SONAR, SonarPrior, SourceConfig, locate_source
 from auvplume.probmap.refine import RefineConfig, plan_refine
+from auvplume.probmap.sonar import SonarTarget
 from auvplume.probmap.source import CURRENT_WINDOW_DEG
 from auvplume.probmap.track import undo_lag
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
@@ -284,3 +286,33 @@ def test_the_closer_survey_brings_a_downstream_estimate_to_the_seep(seed):
     # seeds 1, 2, 4: 3.7, 6.9, 4.6 m, then 2.8, 3.3, 1.4 m
     before, after = math.dist((first.x, first.y), seep), math.dist((closer.x, closer.y), seep)
     assert closer.detected and after <= 4.0 and after < 0.8 * before
+
+
+def test_an_undecided_first_estimate_flies_the_closer_survey_which_decides_it():
+    """A weak burst plume (2 QSU, 10 s on in 50): the survey leaves P(seep) undecided (0.37) and the
+    estimate 12 m off. The closer survey still flies (``min_probability`` 0.1, not the sample's 0.9):
+    from all readings P passes the sample's bar, and the seep lies inside the 90 % radius."""
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1,
+                       source_qsu=2.0, burst_on_s=10.0, burst_off_s=40.0)
+    plume = PuffPlume(config, seed=3)
+    plume.advance(1200.0)
+    sensor = LaggedFluorometer(response_s=3.0, noise_qsu=0.15, seed=3)
+    times, xy = mission(seep, 1200.0)
+    values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
+    good = flags == 0
+    first = locate_source(xy[good], values[good], SourceConfig(), NO_SONAR, times=times[good], current=(0.1, 0.0))
+    assert 0.1 <= first.probability < 0.9 and not first.detected
+    assert plan_refine(first, RefineConfig(min_probability=1.0), current=(0.1, 0.0)) is None
+    plan = plan_refine(first, current=(0.1, 0.0), start=tuple(xy[-1]))
+    assert plan is not None and (plan.x, plan.y) == pytest.approx((first.x - 10.0, first.y))
+    # undecided at an acoustic target: the lanes read the plume it would make, down the current
+    at_target = replace(first, x=seep[0], y=seep[1], sonar_target=SonarTarget(*seep, 1.0, 12))
+    assert (plan_refine(at_target, current=(0.1, 0.0)).x, plan.y) == pytest.approx((seep[0] + 10.0, first.y))
+    assert plan_refine(replace(at_target, detected=True), current=(0.1, 0.0)) is None
+    t, p = fly(plan.points, times[-1] + math.dist(xy[-1], plan.points[0]) / SPEED)
+    v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
+    times, xy, values, flags = (np.concatenate(a) for a in ((times, t), (xy, p), (values, v), (flags, f)))
+    good = flags == 0
+    closer = locate_source(xy[good], values[good], SourceConfig(), NO_SONAR, times=times[good], current=(0.1, 0.0))
+    assert closer.detected and math.dist((closer.x, closer.y), seep) <= closer.radius_m

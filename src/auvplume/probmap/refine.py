@@ -10,7 +10,9 @@ waypoints within 4 m of the seep from 43 and 28 % to 75 and 68 %, for 216 s more
 transit included) at 1.5 m/s. A waypoint that stands on an acoustic target the PAH confirms
 needs none: the bubble column is the seep. At a target with no raised readings close to it
 ("target-far": a fish or the seabed beside the plume?) the closer survey goes up the current
-from the PAH's own source, so the PAH can show which it is.
+from the PAH's own source, so the PAH can show which it is. A first estimate the PAH leaves
+undecided (P(seep) of ``min_probability`` or more, short of a sample's) flies it too: a weak or
+intermittent plume crossed in few places, which more readings decide.
 """
 from __future__ import annotations
 
@@ -32,6 +34,11 @@ class RefineConfig:
     length_m: float = tunable(40.0, "Length of the closer survey's lanes, along the current, m", lo=1.0, hi=500.0)
     width_m: float = tunable(30.0, "Width of the closer survey, across the current, m", lo=0.0, hi=500.0)
     lane_m: float = tunable(5.0, "Spacing of the closer survey's lanes, m", lo=0.5, hi=100.0)
+    # seeds 0 and 1's sea: of the fused estimates with P(seep) in 0.1-0.9 at SURVEY_COMPLETE, 50 of 54
+    # had a seep (a weak or intermittent plume crossed in few places: more readings decide it)
+    min_probability: float = tunable(0.1, "A first estimate short of a sample's P(seep) but at least this "
+                                     "probable flies the closer survey too (1: only one worth a sample)",
+                                     lo=0.0, hi=1.0)
     wait_s: float = tunable(30.0, "A mission that has not started the closer survey (REFINE_ACTIVE) this long "
                             "after REFINE_REQ flies none: the sample waypoint is the first estimate's, s",
                             lo=1.0, hi=3600.0)
@@ -53,19 +60,24 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
                 current: tuple[float, float] | None = None,
                 start: tuple[float, float] | None = None) -> RefinePlan | None:
     """The closer survey after a first estimate, or None when it needs none: no estimate, no seep
-    worth a sample, or a waypoint on an acoustic target the PAH confirms. ``current`` (m/s east,
-    north) gives the current's direction when it is measured (else the fit's); the lanes start
-    at the end nearest ``start`` (the vehicle)."""
-    if not config.enabled or estimate is None or not estimate.detected:
+    worth a sample nor undecided (P(seep) below ``min_probability``), or a waypoint worth a sample
+    on an acoustic target the PAH confirms. An undecided one there reads the plume the target would
+    make: the lanes centred ``upstream_m`` down the current from it. ``current`` (m/s east, north)
+    gives the current's direction when it is measured (else the fit's); the lanes start at the end
+    nearest ``start`` (the vehicle)."""
+    if not config.enabled or estimate is None:
         return None
-    if estimate.sonar_target is not None and estimate.pah_source is None:
+    if not estimate.detected and estimate.probability < config.min_probability:
+        return None
+    at_target = estimate.sonar_target is not None and estimate.pah_source is None
+    if at_target and estimate.detected:
         return None
     first = (estimate.x, estimate.y) if estimate.pah_source is None else estimate.pah_source
     measured = measured_direction(current)
     towards = estimate.fit.towards_deg % 360.0 if measured is None else measured
     down = np.array([math.sin(math.radians(towards)), math.cos(math.radians(towards))])
     right = np.array([down[1], -down[0]])
-    centre = np.array(first) - config.upstream_m * down
+    centre = np.array(first) + (1 if at_target else -1) * config.upstream_m * down
     lanes = max(1, int(math.floor(config.width_m / config.lane_m + 1e-9)) + 1)
     offsets = -config.width_m / 2 + np.minimum(np.arange(lanes) * config.lane_m, config.width_m)
     candidates = []  # the four ways to fly the lanes: from either side, starting at either end
@@ -77,5 +89,5 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
     source = "the measured current" if measured is not None else "the plume's fitted current"
     whose = "the PAH's own source" if estimate.pah_source is not None else f"the {estimate.regime} estimate"
     how = (f"{lanes} lanes {config.length_m:g} m long, {config.lane_m:g} m apart, towards {towards:.0f} deg "
-           f"({source}), {config.upstream_m:g} m up the current from {whose}")
+           f"({source}), {config.upstream_m:g} m {'down' if at_target else 'up'} the current from {whose}")
     return RefinePlan(float(centre[0]), float(centre[1]), towards, points, how)

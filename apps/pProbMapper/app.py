@@ -100,7 +100,8 @@ class ProbMapper(MOOSApp):
         Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
         Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
         Var("REFINE_UPDATES", "string", "(new) The closer survey at SURVEY_COMPLETE where no acoustic target "
-            "holds the estimate (plan_refine): its lanes' ends in flying order, 'polygon = x,y : x,y : ...'"),
+            "the PAH confirms holds the estimate, or the PAH leaves it undecided (plan_refine): its lanes' "
+            "ends in flying order, 'polygon = x,y : x,y : ...'"),
         Var("REFINE_REQ", "string", "(new) 'true' when REFINE_UPDATES is published"),
         Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint, the best estimate of the seep: "
             "'polygon = x,y : x,y' (two waypoints, the first is used)"),

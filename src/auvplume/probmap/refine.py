@@ -28,7 +28,8 @@ from auvplume.tunable import check_tunables, tunable
 @dataclass(frozen=True)
 class RefineConfig:
     enabled: bool = tunable(True, "After SURVEY_COMPLETE, fly a closer survey (REFINE_UPDATES) before the "
-                            "sample waypoint when no acoustic target that the PAH confirms holds the estimate")
+                            "sample waypoint when no acoustic target that the PAH confirms holds the estimate, "
+                            "or the PAH leaves it undecided")
     upstream_m: float = tunable(10.0, "The closer survey is centred this far up the current from the first "
                                 "estimate, m", lo=0.0, hi=100.0)
     length_m: float = tunable(40.0, "Length of the closer survey's lanes, along the current, m", lo=1.0, hi=500.0)

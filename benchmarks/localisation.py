@@ -24,9 +24,10 @@ only ``model`` uses.
 In 20 % of the scenarios with a seep the sonar saw nothing.
 
 **The closer survey** (``auvplume.probmap.refine``, pProbMapper's ``refine``): where the fused
-estimate after the survey stands on no acoustic target that the PAH confirms, the mission flies
-7 lanes 40 m long, 5 m apart, with the current, 10 m up it from the estimate (at a doubtful
-target, from the PAH's own source), and the waypoint comes from every reading. Both the static
+estimate after the survey stands on no acoustic target that the PAH confirms, or its P(seep) is
+undecided (0.1-0.9), the mission flies 7 lanes 40 m long, 5 m apart, with the current, 10 m up it
+from the estimate (at a doubtful target, from the PAH's own source; at an undecided target, 10 m
+down it from the target), and the waypoint comes from every reading. Both the static
 fields (read along the lanes, no time) and the sea's missions (flown in time in the same sea)
 fly it; every method is judged on the same readings.
 
@@ -695,7 +696,8 @@ def main(argv=None) -> int:
     print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
     for title, picks in (("sea missions", sea), ("static fields", static)):
         flown = [results[i][METHODS[2]].closer_survey_s for i in picks if results[i][METHODS[2]].closer_survey_s > 0]
-        print(f"closer surveys flown (pProbMapper's refine: no target the PAH confirms at SURVEY_COMPLETE): "
+        print(f"closer surveys flown (pProbMapper's refine: at SURVEY_COMPLETE no target the PAH "
+              f"confirms, or P(seep) undecided): "
               f"{len(flown)} of {len(picks)} {title}, median {np.median(flown) if flown else 0.0:.0f} s each"
               f"{', transit included' if title == 'sea missions' else ''}")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "

@@ -85,8 +85,7 @@ class SourceMap:
         return self.x0 + col * self.step_m, self.y0 + row * self.step_m
 
 
-def second_source(obs: Observations, best: PlumeFit, candidates, directions, span, cfg,
-                  worth: float) -> np.ndarray | None:
+def second_source(obs: Observations, best: PlumeFit, candidates, cfg, worth: float) -> np.ndarray | None:
     """log likelihood ratio of a further source at each candidate, where the best one gains more
     than ``worth`` (the BIC's price of a source), else None: a second source started where the
     best fit leaves the most unexplained, both refitted together (one current, one shape), with
@@ -95,7 +94,7 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     from scipy.optimize import least_squares
     rest = Observations(obs.xy, -best.residual, obs.counts)
     white = NoiseModel(best.noise.sigma)
-    first = int(np.argmax(gains(candidates, rest, directions[len(directions) // 2:][:1], best.shape, white)))
+    first = int(np.argmax(gains(candidates, rest, np.array([best.towards_deg]), best.shape, white)))
 
     def designs(rows):
         """Per row of the pair's parameters (x1, y1, x2, y2, current, shape): the design matrix
@@ -127,10 +126,11 @@ def second_source(obs: Observations, best: PlumeFit, candidates, directions, spa
     gain = float(best.residual @ best.residual - residual @ residual) / (2 * sigma**2)
     if min(a1, a2) <= 0 or gain <= worth:
         return None
+    # the map of it at the pair's own current (one for the whole area, fitted with both): a
+    # layer of the map only, which neither the waypoint nor its radius uses
     others = Observations(obs.xy, obs.values - b - a1 * design[:, 1], obs.counts)
     _, _, towards, shape = unpack(np.concatenate([pair[:2], pair[4:]]))
-    return marginal(gains(candidates, others, towards + directions - best.towards_deg, shape, NoiseModel(sigma)),
-                    span)
+    return gains(candidates, others, np.array([towards]), shape, NoiseModel(sigma))[0]
 
 
 def posterior_mass(obs, best: PlumeFit, noise: NoiseModel, sonar, area, candidates, log_post, step, cfg, known):

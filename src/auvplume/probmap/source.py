@@ -435,7 +435,7 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
                         _gaussian_radius(best.shape_spread_m(noise.inflation, directions.known), cfg.confidence))
     # a further seep is worth a source of its own (BIC): show it beside the first
     penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
-    second = second_source(obs, best, grid.points, directions.values, directions.span, cfg, penalty)
+    second = second_source(obs, best, grid.points, cfg, penalty)
     return radius, source_map(obs, grid, log_like, points, mass, second)
 
 

@@ -308,7 +308,8 @@ def test_an_undecided_first_estimate_flies_the_closer_survey_which_decides_it():
     assert plan is not None and (plan.x, plan.y) == pytest.approx((first.x - 10.0, first.y))
     # undecided at an acoustic target: the lanes read the plume it would make, down the current
     at_target = replace(first, x=seep[0], y=seep[1], sonar_target=SonarTarget(*seep, 1.0, 12))
-    assert (plan_refine(at_target, current=(0.1, 0.0)).x, plan.y) == pytest.approx((seep[0] + 10.0, first.y))
+    near = plan_refine(at_target, current=(0.1, 0.0))
+    assert (near.x, near.y) == pytest.approx((seep[0] + 10.0, seep[1]))
     assert plan_refine(replace(at_target, detected=True), current=(0.1, 0.0)) is None
     t, p = fly(plan.points, times[-1] + math.dist(xy[-1], plan.points[0]) / SPEED)
     v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)

@@ -411,7 +411,8 @@ def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = Fallb
 
 def fly_closer_survey(scenario: Scenario, config: SourceConfig):
     """The mission as pProbMapper ends it: its fused estimate at SURVEY_COMPLETE and, where that
-    asks for one (``plan_refine``: no acoustic target the PAH confirms holds it), the closer
+    asks for one (``plan_refine``: no acoustic target the PAH confirms holds it, or its P(seep)
+    is undecided), the closer
     survey flown in the same field, read through the same sensors. Returns the scenario with
     every reading of the mission, and the fused estimate when no closer survey was flown (None
     otherwise)."""

@@ -31,6 +31,7 @@ SHAPE_LOG_NORMALISER = sum(math.log(math.sqrt(2 * math.pi) * sd) for _, sd in SH
 MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relative to the excess
 TAIL_DOF = 4.0  # Student-t errors: a puff or a spike several sigmas out costs logarithmically, not quadratically
 MAX_CELLS = 400_000  # candidates x observations per vectorised block
+WORKERS = os.cpu_count() or 1  # threads sharing a likelihood's blocks
 
 
 @dataclass(frozen=True)
@@ -161,8 +162,7 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
     candidate (background and strength >= 0 profiled)."""
     xy = obs.xy.astype(np.float32)
     out = np.zeros((len(directions), len(candidates)))
-    workers = os.cpu_count() or 1
-    block = max(1, min(MAX_CELLS // max(len(obs), 1), -(-len(candidates) // workers)))
+    block = max(1, min(MAX_CELLS // max(len(obs), 1), -(-len(candidates) // WORKERS)))
 
     def fill(start: int) -> None:
         cand = candidates[start:start + block].astype(np.float32)
@@ -181,7 +181,7 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
 
 @functools.cache
 def _blocks() -> ThreadPoolExecutor:
-    return ThreadPoolExecutor(max_workers=os.cpu_count() or 1, thread_name_prefix="gains")
+    return ThreadPoolExecutor(max_workers=WORKERS, thread_name_prefix="gains")
 
 
 os.register_at_fork(after_in_child=_blocks.cache_clear)  # a forked worker has none of its parent's threads

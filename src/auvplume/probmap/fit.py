@@ -32,6 +32,10 @@ MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relat
 TAIL_DOF = 4.0  # Student-t errors: a puff or a spike several sigmas out costs logarithmically, not quadratically
 MAX_CELLS = 400_000  # candidates x observations per vectorised block
 WORKERS = os.cpu_count() or 1  # threads sharing a likelihood's blocks
+# The fits stop once a step gains less than this share of their cost (scipy's ftol and xtol): the
+# cost is a few hundred to a few thousand nats, so 1e-6 is thousandths of a nat, far below what the
+# choices weigh (a nat or more); scipy's 1e-8 spent half the fits' 100 evaluations creeping
+FIT_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -245,6 +249,7 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
         return np.concatenate(parts, axis=-1)
 
     solution = least_squares(lambda p: residuals(p[None])[0], x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                             ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE,
                              jac=lambda p: finite_differences(residuals, p, np.asarray(hi)))
     sx, sy, towards, s = unpack(solution.x)
     residual, variance, a, b = (v[0] for v in model(solution.x[None]))

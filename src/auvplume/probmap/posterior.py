@@ -11,7 +11,7 @@ import numpy as np
 # scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.probmap.fit import (
-    NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation,
+    FIT_TOLERANCE, NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation,
     finite_differences, gains, marginal, shape_residuals, unpack,
 )
 from auvplume.probmap.plume import plume_shape
@@ -117,6 +117,7 @@ def second_source(obs: Observations, best: PlumeFit, candidates, cfg, worth: flo
     hi = [np.inf] * 5 + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
     start = np.clip(start, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
     pair = least_squares(lambda p: residuals(p[None])[0], start, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                         ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE,
                          jac=lambda p: finite_differences(residuals, p, np.asarray(hi))).x
     design, (b, a1, a2) = next(designs(pair[None]))
     residual = design @ [b, a1, a2] - obs.values

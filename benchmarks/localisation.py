@@ -29,7 +29,14 @@ undecided (0.1-0.9), the mission flies 7 lanes 40 m long, 5 m apart, with the cu
 from the estimate (at a doubtful target, from the PAH's own source; at an undecided target, 10 m
 down it from the target), and the waypoint comes from every reading. Both the static
 fields (read along the lanes, no time) and the sea's missions (flown in time in the same sea)
-fly it; every method is judged on the same readings.
+fly it.
+
+**The methods' missions.** The fused estimate, the cell map and the baselines are judged on the
+mission with the sonar. The PAH-only estimate is pProbMapper without the sonar's detections, so
+it is judged on the mission a vehicle whose sonar saw nothing flies in the same field: the same
+search, the survey where pProbMapper's fallback centres it, and its own closer survey (its own
+estimate asks for one unless it is undecidedly weak: there is no target to confirm it). Where the
+sonar saw nothing, the two missions are one.
 
 **The time-varying sea** (``auvplume.sim.sea``, written apart from the estimator: puffs released
 in bursts, a current that may turn, a meander common to the puffs, puff growth and decay, a
@@ -125,6 +132,12 @@ class Scenario:
     lag_s: float = 0.0               # the fluorometer's response time
     current: tuple[float, float] | None = None  # the vehicle's mean current estimate (m/s east, north)
     mission: SeaMission | StaticMission | None = None  # the field, to fly the closer survey in
+    # the same field's mission without the sonar (its survey where pProbMapper's fallback puts
+    # it); None where the sonar saw nothing, and the mission is this one
+    pah_only: Scenario | None = None
+
+
+NO_DETECTIONS = np.empty((0, 3))
 
 
 @dataclass
@@ -300,20 +313,27 @@ def make_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackC
         return background + excess(xy[:, 0], xy[:, 1]) + noise_rng.normal(0, noise, len(xy))
 
     search_values = read(search)
-    if len(detections):  # pSurveyPlanner: the survey is centred on the acoustic targets
-        centre = detections[:, :2].mean(axis=0)
-    else:  # pProbMapper's fallback (no current, no times: the search's highest reading)
-        found = fallback_centre(search, search_values, fallback)
-        centre = np.array([found.x, found.y])
-    centre = centre + rng.uniform(-5, 5, 2)
-    survey = _lawnmower(centre, rng.uniform(30, 50), rng.uniform(4, 12), step, rng.random() < 0.5)
-    xy = np.vstack([search, survey])
-    values = np.concatenate([search_values, read(survey)])
-    phases = [SEARCH] * len(search) + [SURVEY] * len(survey)
+    # pProbMapper's fallback (no current, no times: the search's highest reading)
+    found = fallback_centre(search, search_values, fallback)
+    unseen = np.array([found.x, found.y])
+    # pSurveyPlanner: the survey is centred on the acoustic targets, else the fallback's
+    centre = detections[:, :2].mean(axis=0) if len(detections) else unseen
+    offset, size, lane, north_south = rng.uniform(-5, 5, 2), rng.uniform(30, 50), rng.uniform(4, 12), rng.random() < 0.5
     answer = None if kind == "flat" else (float(seep[0]), float(seep[1]))
-    mission = StaticMission(read, step, tuple(survey[-1]), int(np.frombuffer(seep.tobytes(), np.uint32).sum()))
-    return Scenario(kind, answer, xy, values, phases, detections, missed, strength_sigmas,
-                    {"false_target": false_target}, mission=mission)
+    noise_seed = int(np.frombuffer(seep.tobytes(), np.uint32).sum())
+
+    def mission(centre, detections, noise_rng):
+        survey = _lawnmower(centre + offset, size, lane, step, north_south)
+        values = np.concatenate([search_values, read(survey, noise_rng)])
+        return Scenario(kind, answer, np.vstack([search, survey]), values,
+                        [SEARCH] * len(search) + [SURVEY] * len(survey), detections, missed, strength_sigmas,
+                        {"false_target": false_target},
+                        mission=StaticMission(read, step, tuple(survey[-1]), noise_seed))
+
+    scenario = mission(centre, detections, rng)
+    if len(detections):  # the same field, no sonar: the survey where the fallback puts it
+        scenario.pah_only = mission(unseen, NO_DETECTIONS, np.random.default_rng([noise_seed, 1]))
+    return scenario
 
 
 def _fly(points, start_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -381,42 +401,62 @@ def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = Fallb
     meter = CurrentMeter(seed=meter_rng.integers(0, 2**31)) if meter_rng.random() < CURRENT_MISSIONS else None
     search_current = None if meter is None else tuple(copy.deepcopy(meter).measure(flows[0]).mean(axis=0))
     values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
-    phases = [SEARCH] * len(times)
+    search = (times, xy, values, flags)
+    good = flags == 0
+    # pProbMapper's fallback survey, from the search's good readings and current estimates
+    found = fallback_centre(xy[good], values[good], fallback, times=times[good], lag_s=lag, current=search_current)
+    unseen = [] if found is None else [(found.x, found.y)]
     if len(detections):  # pSurveyPlanner: a lawnmower at each group of detections
         labels = group_detections(detections[:, :2], 5.0)
         centres = [detections[labels == label, :2].mean(axis=0) for label in range(int(labels.max()) + 1)]
-    else:  # pProbMapper's fallback survey, from the search's good readings and current estimates
-        good = flags == 0
-        found = fallback_centre(xy[good], values[good], fallback, times=times[good], lag_s=lag, current=search_current)
-        centres = [] if found is None else [(found.x, found.y)]
-    parts = [(times, xy, values, flags)]
+    else:
+        centres = unseen
+    answer = (float(seep[0]), float(seep[1])) if has_seep else None
+    notes = {"false_target": false_target, "gradient": gradient, "towards": config.current_towards_deg}
+    sea = SeaMission(plume, sensor, meter, flows, config.layer_depth_m, float(times[-1]), tuple(xy[-1]))
+    apart = copy.deepcopy(sea) if len(detections) else None  # the sea as the search left it
+
+    def mission(sea, centres, detections):
+        return _sea_survey(Scenario(kind, answer, xy, values, [], detections, missed, strength_sigmas, notes, times,
+                                    lag, None, sea), search, centres)
+
+    scenario = mission(sea, centres, detections)
+    if apart is not None:  # the same sea, no sonar: the survey where the fallback puts it
+        scenario.pah_only = mission(apart, unseen, NO_DETECTIONS)
+    return scenario
+
+
+def _sea_survey(scenario: Scenario, search, centres) -> Scenario:
+    """``scenario`` (its search flown) with the 40 m lawnmower at each of ``centres`` flown in
+    its sea, and the vehicle's current estimate averaged over the mission."""
+    sea = scenario.mission
+    parts, phases = [search], [SEARCH] * len(search[0])
     for centre in centres:
         pattern = parse_points(SURVEY_SPEC.format(x=f"{centre[0]:.2f}", y=f"{centre[1]:.2f}"))
         transit = math.dist(parts[-1][1][-1], pattern[0]) / SPEED_M_S
         t, p = _fly(pattern, parts[-1][0][-1] + transit)
-        flows.append(plume.flow(t))
-        v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)
+        sea.flows.append(sea.plume.flow(t))
+        v, f = sample_along(sea.plume, sea.sensor, t, p[:, 0], p[:, 1], sea.depth_m)
         parts.append((t, p, v, f))
         phases += [SURVEY] * len(t)
     times, xy, values, flags = (np.concatenate(a) for a in zip(*parts))
     good = flags == 0  # pProbMapper's quality gate (every bit rejects)
     # the current estimate averaged over the mission (the search's estimates the first of them)
-    current = None if meter is None else tuple(float(v) for v in meter.measure(np.concatenate(flows)).mean(axis=0))
-    answer = (float(seep[0]), float(seep[1])) if has_seep else None
-    mission = SeaMission(plume, sensor, meter, flows, config.layer_depth_m, float(times[-1]), tuple(xy[-1]))
-    return Scenario(kind, answer, xy[good], values[good], [ph for ph, g in zip(phases, good) if g], detections,
-                    missed, strength_sigmas, {"false_target": false_target, "gradient": gradient,
-                     "towards": config.current_towards_deg}, times[good], lag, current, mission)
+    current = None if sea.meter is None else \
+        tuple(float(v) for v in sea.meter.measure(np.concatenate(sea.flows)).mean(axis=0))
+    return replace(scenario, xy=xy[good], values=values[good], phases=[ph for ph, g in zip(phases, good) if g],
+                   times=times[good], current=current,
+                   mission=replace(sea, end_s=float(times[-1]), end_xy=tuple(xy[-1])))
 
 
-def fly_closer_survey(scenario: Scenario, config: SourceConfig):
-    """The mission as pProbMapper ends it: its fused estimate at SURVEY_COMPLETE and, where that
-    asks for one (``plan_refine``: no acoustic target the PAH confirms holds it, or its P(seep)
-    is undecided), the closer
+def fly_closer_survey(scenario: Scenario, config: SourceConfig, fused: bool = True):
+    """The mission as pProbMapper ends it (with the sonar's detections, or, not ``fused``,
+    without them): its estimate at SURVEY_COMPLETE and, where that asks for one (``plan_refine``:
+    no acoustic target the PAH confirms holds it, or its P(seep) is undecided), the closer
     survey flown in the same field, read through the same sensors. Returns the scenario with
-    every reading of the mission, and the fused estimate when no closer survey was flown (None
+    every reading of the mission, and the estimate when no closer survey was flown (None
     otherwise)."""
-    _, estimate = source_estimate(scenario, True, config)
+    _, estimate = source_estimate(scenario, fused, config)
     mission = scenario.mission
     plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy)
     if plan is None:
@@ -486,35 +526,42 @@ class Outcome:
     probability: float | None = None  # P(seep) (the source estimates)
     radius_m: float | None = None     # the 90 % radius of a waypoint
     regime: str = ""                  # the estimate's evidence regime
-    closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown; the fused only)
+    closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown)
 
 
 def evaluate(scenario: Scenario) -> dict[str, Outcome]:
     """Every method's and baseline's outcome (the sensor's response time known, as from its
-    data sheet)."""
+    data sheet). The fused estimate and the baselines are judged on the mission with the sonar,
+    the PAH-only estimate on the same field's mission without it."""
     config = SourceConfig(sensor_lag_s=scenario.lag_s)
-    t = time.perf_counter()
-    scenario, fused = fly_closer_survey(scenario, config)
-    survey_seconds = time.perf_counter() - t
+    flown, estimates, seconds = {}, {}, {}
+    for method, mission in ((METHODS[2], scenario), (METHODS[1], scenario.pah_only)):
+        t = time.perf_counter()
+        if mission is None:  # no detections: the same mission and estimate as the fused
+            flown[method], estimates[method] = flown[METHODS[2]], estimates[METHODS[2]]
+        else:
+            flown[method], estimates[method] = fly_closer_survey(mission, config, method == METHODS[2])
+        seconds[method] = time.perf_counter() - t
+    scenario = flown[METHODS[2]]
     out = {}
     for method in METHODS + BASELINES:
         t = time.perf_counter()
         if method == METHODS[0]:
             out[method] = Outcome(baseline(scenario))
-        elif method == METHODS[2] and fused is not None:
-            out[method] = Outcome((fused.x, fused.y) if fused.detected else None, survey_seconds, fused.probability,
-                                  fused.radius_m, fused.regime)
         elif method in METHODS:
-            waypoint, estimate = source_estimate(scenario, method == METHODS[2], config)
-            out[method] = Outcome(waypoint, 0.0, None if estimate is None else estimate.probability,
+            estimate = estimates[method]
+            if estimate is None:
+                _, estimate = source_estimate(flown[method], method == METHODS[2], config)
+            out[method] = Outcome((estimate.x, estimate.y) if estimate is not None and estimate.detected else None,
+                                  seconds[method], None if estimate is None else estimate.probability,
                                   None if estimate is None else estimate.radius_m,
-                                  "" if estimate is None else estimate.regime)
+                                  "" if estimate is None else estimate.regime,
+                                  flown[method].notes.get("closer_survey_s", 0.0))
         elif method == BASELINES[0]:
             out[method] = Outcome(sonar_target_alone(scenario))
         else:
             out[method] = Outcome(highest_reading(scenario))
         out[method].seconds += time.perf_counter() - t
-    out[METHODS[2]].closer_survey_s = scenario.notes.get("closer_survey_s", 0.0)
     return out
 
 
@@ -696,11 +743,12 @@ def main(argv=None) -> int:
             print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))
     print(f"\nseconds per estimate: {', '.join(f'{m} {seconds[m] / len(scenarios):.3f}' for m in METHODS)}")
     for title, picks in (("sea missions", sea), ("static fields", static)):
-        flown = [results[i][METHODS[2]].closer_survey_s for i in picks if results[i][METHODS[2]].closer_survey_s > 0]
-        print(f"closer surveys flown (pProbMapper's refine: at SURVEY_COMPLETE no target the PAH "
-              f"confirms, or P(seep) undecided): "
-              f"{len(flown)} of {len(picks)} {title}, median {np.median(flown) if flown else 0.0:.0f} s each"
-              f"{', transit included' if title == 'sea missions' else ''}")
+        for method in METHODS[:0:-1]:
+            flown = [results[i][method].closer_survey_s for i in picks if results[i][method].closer_survey_s > 0]
+            print(f"closer surveys flown, {method} (pProbMapper's refine: at SURVEY_COMPLETE no target the PAH "
+                  f"confirms, or P(seep) undecided): "
+                  f"{len(flown)} of {len(picks)} {title}, median {np.median(flown) if flown else 0.0:.0f} s each"
+                  f"{', transit included' if title == 'sea missions' else ''}")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "
           "success: within 5 m, or no waypoint where there is no seep; '90% holds': the waypoints whose "
           "radius holds the seep; Brier: of P(seep) against whether there is a seep")

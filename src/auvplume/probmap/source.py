@@ -76,7 +76,9 @@ Model (documented for users in apps/pProbMapper/README.md):
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -170,7 +172,7 @@ class SourceEstimate:
     noise: NoiseModel  # of the estimate's fit, with the inflation the posterior uses
     observations: int
     sonar_target: SonarTarget | None  # the acoustic target the estimate leans on, if any
-    map: SourceMap
+    make_map: Callable[[], SourceMap] = field(repr=False, compare=False)  # ``map``, made when first asked for
     regime: str = "pah"  # what the waypoint stands on: "target" (acoustic, the PAH confirms it),
     # "target-far" (acoustic, no raised readings close to it, or another target with them too: the
     # radius reaches the PAH's fit or that target), "pah"
@@ -178,6 +180,13 @@ class SourceEstimate:
     # "pah-open" (raised readings up to the end of what was flown, the current known: the seep beyond)
     pah_source: tuple[float, float] | None = None  # "target-far" with no raised readings close to the
     # target: where the PAH's own fit puts the seep (the closer survey goes there)
+
+    @functools.cached_property
+    def map(self) -> SourceMap:
+        """The map: made when first asked for, because its second-seep layer (a pair fit and a
+        likelihood over the grid) is a costly part the waypoint, radius and P(seep) do not need,
+        so that pProbMapper answers SURVEY_COMPLETE before it draws the map."""
+        return self.make_map()
 
 
 
@@ -255,12 +264,12 @@ class _Choice:
         ``probability`` (this choice's own, or that of the readings as reported)."""
         best = self.best
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
-        radius, estimate_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
-                                          sonar, cfg)
+        radius, make_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
+                                      sonar, cfg)
         x, y, radius, regime, pah_source = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius,
                                                      self.inflation, cfg.confidence, self.directions.bounds is not None)
         return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
-                              len(self.obs), self.target, estimate_map, regime, pah_source)
+                              len(self.obs), self.target, make_map, regime, pah_source)
 
 
 @dataclass(frozen=True)
@@ -422,9 +431,9 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
 
 
 def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: NoiseModel, directions: _Directions,
-               sonar: SonarPrior, cfg: SourceConfig) -> tuple[float, SourceMap]:
-    """The radius around the fit holding ``confidence`` of the posterior, and the map: the
-    posterior over the grid with the fitted shape and noise, around the estimate in detail. The
+               sonar: SonarPrior, cfg: SourceConfig) -> tuple[float, Callable[[], SourceMap]]:
+    """The radius around the fit holding ``confidence`` of the posterior, and what makes the map:
+    the posterior over the grid with the fitted shape and noise, around the estimate in detail. The
     map's posterior holds the shape and noise at the fit's; the spread their uncertainty adds is
     a Gaussian's (its confidence radius is sqrt(-2 ln(1 - confidence)) standard deviations)."""
     log_like = marginal(gains(grid.points, obs, directions.values, best.shape, noise), directions.span)
@@ -433,10 +442,14 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
                                   directions.known)
     radius = math.hypot(credible_radius(points, mass, (best.x, best.y), cfg.confidence),
                         _gaussian_radius(best.shape_spread_m(noise.inflation, directions.known), cfg.confidence))
-    # a further seep is worth a source of its own (BIC): show it beside the first
-    penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
-    second = second_source(obs, best, grid.points, cfg, penalty)
-    return radius, source_map(obs, grid, log_like, points, mass, second)
+
+    def make_map() -> SourceMap:
+        # a further seep is worth a source of its own (BIC): show it beside the first
+        penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
+        with threadpool_limits(1, user_api="blas"):  # as in locate_source
+            return source_map(obs, grid, log_like, points, mass, second_source(obs, best, grid.points, cfg, penalty))
+
+    return radius, make_map
 
 
 def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget | None, sonar: SonarPrior,

@@ -244,7 +244,11 @@ def test_map_exports(tmp_path):
     positions, values = fmap.pah_readings()
     sonar = SonarPrior.from_detections([(70.3, 8.1, 1.0)], SourceConfig())
     estimate = locate_source(positions, values, sonar=sonar)
+    # the map (its second-seep layer a costly part) is made when first asked for, after the
+    # waypoint is out, and once
+    assert "map" not in vars(estimate)
     rows = list(csv.DictReader(save_csv(estimate, tmp_path / "map.csv").open()))
+    assert "map" in vars(estimate) and estimate.map is estimate.map
     assert len(rows) == estimate.map.log_likelihood.size
     assert sum(int(r["observations"]) for r in rows) == estimate.observations
     assert sum(float(r["posterior"]) for r in rows) == pytest.approx(1.0, abs=1e-6)

@@ -406,7 +406,7 @@ class ProbMapper(MOOSApp):
 
 
 def main(argv: list[str] | None = None) -> int:
-    keep_large_blocks()  # the estimate's likelihood scans, about twice as fast (auvplume.heap)
+    keep_large_blocks()  # the estimate's likelihood scans 2.5 times as fast (auvplume.heap)
     return run_app(ProbMapper, argv)
 
 

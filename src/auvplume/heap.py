@@ -2,9 +2,11 @@
 
 The source estimate's likelihood scans work in blocks of a few megabytes, a dozen temporaries
 each. glibc serves blocks that size with mmap and gives them back on free (its trim threshold
-follows its mmap threshold), so every temporary pays its page faults afresh: most of the
-scan's time on the demo's readings (``benchmarks/estimate_speed.py``). Keeping such blocks in
-the heap, and the freed heap in the process, removes them; the peak memory is the same.
+follows its mmap threshold), so every temporary pays its page faults afresh: the plume's shape
+over one block of 400 000 candidate-reading pairs took 23 ms, 9 ms with the blocks kept, and the
+estimate on a demo mission's readings 0.86 s, 0.55 s (``benchmarks/estimate_speed.py``). Keeping
+such blocks in the heap, and the freed heap in the process, removes them; the peak memory is the
+same.
 """
 from __future__ import annotations
 

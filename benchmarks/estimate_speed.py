@@ -30,7 +30,7 @@ import localisation  # noqa: E402  (the benchmark beside this one: its missions)
 
 from auvplume.heap import keep_large_blocks  # noqa: E402
 from auvplume.probmap import FluorescenceMap  # noqa: E402
-from auvplume.probmap import fit, posterior  # noqa: E402
+from auvplume.probmap import fit  # noqa: E402
 from auvplume.probmap.source import SonarPrior, SourceConfig, locate_source  # noqa: E402
 
 
@@ -63,7 +63,7 @@ def estimate_seconds(scenario: localisation.Scenario, with_map: bool) -> float:
 
 
 def set_tolerance(value: float) -> None:
-    fit.FIT_TOLERANCE = posterior.FIT_TOLERANCE = value
+    fit.FIT_TOLERANCE = value  # read by fit.solve at each fit
 
 
 def main(argv=None) -> int:

@@ -210,6 +210,17 @@ def finite_differences(batch, p: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return ((rows[1:] - rows[0]) / step[:, None]).T
 
 
+def solve(batch, start, lo, hi):
+    """scipy's bounded least squares of ``batch`` (rows of parameters -> rows of residuals) from
+    ``start`` within ``lo``..``hi``, as both of the estimate's non-linear fits run it: scaled by
+    the Jacobian (``finite_differences``, one batched call), at most 100 evaluations, stopped at
+    FIT_TOLERANCE."""
+    from scipy.optimize import least_squares
+    return least_squares(lambda p: batch(p[None])[0], start, bounds=(lo, hi), x_scale="jac", max_nfev=100,
+                         ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE,
+                         jac=lambda p: finite_differences(batch, p, np.asarray(hi)))
+
+
 def fit_plume(obs: Observations, start: tuple[float, float, float], shape: PlumeShape, noise: NoiseModel,
          box: tuple[float, float, float, float], current: tuple[float, float] | None, min_noise: float,
          target: SonarTarget | None = None) -> PlumeFit:
@@ -217,7 +228,6 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
     noise (sigma, patchiness), background and strength profiled inside; the log likelihood is
     tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
     None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
-    from scipy.optimize import least_squares
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
                    math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
@@ -248,9 +258,7 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
             parts.append(np.column_stack([(rows[:, 0] - target.x) / target.sd_m, (rows[:, 1] - target.y) / target.sd_m]))
         return np.concatenate(parts, axis=-1)
 
-    solution = least_squares(lambda p: residuals(p[None])[0], x0, bounds=(lo, hi), x_scale="jac", max_nfev=100,
-                             ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE,
-                             jac=lambda p: finite_differences(residuals, p, np.asarray(hi)))
+    solution = solve(residuals, x0, lo, hi)
     sx, sy, towards, s = unpack(solution.x)
     residual, variance, a, b = (v[0] for v in model(solution.x[None]))
     nll = float(np.sum(nll_terms(residual, variance)))

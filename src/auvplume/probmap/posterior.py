@@ -11,8 +11,8 @@ import numpy as np
 # scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
 from auvplume.probmap.fit import (
-    FIT_TOLERANCE, NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation,
-    finite_differences, gains, marginal, shape_residuals, unpack,
+    NUM_PARAMETERS, SHAPE_BOUNDS, SHAPE_PRIOR, NoiseModel, Observations, PlumeFit, correlation_inflation, gains,
+    marginal, shape_residuals, solve, unpack,
 )
 from auvplume.probmap.plume import plume_shape
 
@@ -91,7 +91,6 @@ def second_source(obs: Observations, best: PlumeFit, candidates, cfg, worth: flo
     best fit leaves the most unexplained, both refitted together (one current, one shape), with
     the pair's own residual error. A weaker seep shows on the map (only then is the map of it,
     a costly part of the estimate, computed)."""
-    from scipy.optimize import least_squares
     rest = Observations(obs.xy, -best.residual, obs.counts)
     white = NoiseModel(best.noise.sigma)
     first = int(np.argmax(gains(candidates, rest, np.array([best.towards_deg]), best.shape, white)))
@@ -116,9 +115,7 @@ def second_source(obs: Observations, best: PlumeFit, candidates, cfg, worth: flo
     lo = [-np.inf] * 5 + [math.log(b[0]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][0]]
     hi = [np.inf] * 5 + [math.log(b[1]) for b in SHAPE_BOUNDS[:3]] + [SHAPE_BOUNDS[3][1]]
     start = np.clip(start, np.array(lo) + 1e-9, np.array(hi) - 1e-9)
-    pair = least_squares(lambda p: residuals(p[None])[0], start, bounds=(lo, hi), x_scale="jac", max_nfev=100,
-                         ftol=FIT_TOLERANCE, xtol=FIT_TOLERANCE,
-                         jac=lambda p: finite_differences(residuals, p, np.asarray(hi))).x
+    pair = solve(residuals, start, lo, hi).x
     design, (b, a1, a2) = next(designs(pair[None]))
     residual = design @ [b, a1, a2] - obs.values
     dof = max(len(obs) - 2 * NUM_PARAMETERS - 1, 1)

@@ -199,11 +199,16 @@ def locate_source(xy, values, config: SourceConfig | None = None, sonar: SonarPr
     vehicle's estimate of the water current (m/s east, north; averaged over the mission), which
     bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it; a held
     ``current_towards_deg`` wins."""
-    # the fits' matrices are a few hundred rows by nine: BLAS's threads cost more than they give,
-    # the more so on a payload computer's cores shared with the other apps (the demo's estimate,
-    # 746 readings: 1.1-3.0 s of CPU with them, 0.8 s without)
-    with threadpool_limits(1, user_api="blas"):
+    with _one_blas_thread():
         return _locate_source(xy, values, config or SourceConfig(), sonar, noise, times, current)
+
+
+def _one_blas_thread():
+    """The estimate's fits on one BLAS thread: their matrices are a few hundred rows by nine, and
+    BLAS's threads cost more than they give, the more so on a payload computer's cores shared
+    with the other apps (the demo's estimate, 746 readings: 1.1-3.0 s of CPU with them, 0.8 s
+    without)."""
+    return threadpool_limits(1, user_api="blas")
 
 
 def _locate_source(xy, values, cfg: SourceConfig, sonar: SonarPrior, noise, times, current) -> SourceEstimate | None:
@@ -446,7 +451,7 @@ def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: No
     def make_map() -> SourceMap:
         # a further seep is worth a source of its own (BIC): show it beside the first
         penalty = 0.5 * NUM_PARAMETERS * math.log(max(len(obs) / noise.inflation, 2.0)) - logit(cfg.prior_probability)
-        with threadpool_limits(1, user_api="blas"):  # as in locate_source
+        with _one_blas_thread():  # made later, outside locate_source's
             return source_map(obs, grid, log_like, points, mass, second_source(obs, best, grid.points, cfg, penalty))
 
     return radius, make_map

@@ -126,8 +126,11 @@ def test_a_false_target_beside_the_plume_gets_a_radius_that_reaches_the_pahs_sou
     sonar = SonarPrior.from_detections([(*(np.array(fish) + rng.normal(0, 0.7, 2)), 1.0) for _ in range(10)],
                                        SourceConfig())
     fused = locate_source(xy, values, SourceConfig(), sonar, times=times)
-    assert fused.sonar_target is not None and fused.regime == "target-far"
-    assert fused.radius_m >= math.dist((fused.x, fused.y), seep)  # a confirmed target's is under 2 m
+    assert fused.detected and fused.radius_m >= math.dist((fused.x, fused.y), seep)  # a confirmed target's is under 2 m
+    if fused.sonar_target is None:  # clean water read between the fish and a steady plume's start
+        assert fused.regime.startswith("pah") and math.dist((fused.x, fused.y), seep) < 10.0
+        return
+    assert fused.regime == "target-far"
     # the closer survey goes to the PAH's own source, not to the target
     assert fused.pah_source is not None and math.dist(fused.pah_source, seep) < 12.0
     plan = plan_refine(fused)
@@ -149,7 +152,10 @@ def test_the_closer_survey_at_the_pahs_source_overrides_a_fish_beside_the_plume(
                                        SourceConfig())
     good = flags == 0
     first = locate_source(xy[good], values[good], SourceConfig(), sonar, times=times[good])
-    assert first.regime == "target-far" and math.dist((first.x, first.y), seep) > 15.0
+    # the fish taken for the source, saying it may be wrong, or not taken: clean water was read between it
+    # and a steady-looking plume's start
+    assert first.regime == "target-far" and math.dist((first.x, first.y), seep) > 15.0 \
+        or first.sonar_target is None and math.dist((first.x, first.y), seep) < 10.0, (first.regime, first.x, first.y)
     plan = plan_refine(first, start=tuple(xy[-1]))
     t, p = fly(plan.points, times[-1] + math.dist(xy[-1], plan.points[0]) / SPEED)
     v, f = sample_along(plume, sensor, t, p[:, 0], p[:, 1], config.layer_depth_m)

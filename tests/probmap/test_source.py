@@ -174,6 +174,32 @@ def test_the_sonar_target_pins_the_source_and_a_false_target_does_not():
     assert math.dist((misled.x, misled.y), (pah_only.x, pah_only.y)) < 0.5
 
 
+def steady_gaussian_readings(xy, seep, rng, peak=3.0):
+    """A steady Gaussian plume flowing east, written apart from ``plume_shape``: 2 m wide at the
+    seep, spreading as the square root of the distance, with 2 m of diffusion up the current."""
+    x, y = xy[:, 0] - seep[0], xy[:, 1] - seep[1]
+    width2 = 2.0**2 + 2 * 0.5 * np.maximum(x, 0.0)
+    downstream = 2.0 / np.sqrt(width2) * np.exp(-np.maximum(x, 0.0) / 60.0 - 0.5 * y**2 / width2)
+    upstream = np.exp(-0.5 * (x / 2.0) ** 2 - 0.5 * (y / 2.0) ** 2)
+    return BACKGROUND + peak * np.where(x > 0, downstream, upstream) + rng.normal(0, NOISE, len(xy))
+
+
+def test_a_target_up_the_current_of_clean_water_is_not_the_source_of_a_steady_plume():
+    """A fish or the seabed 22 m up the current of a seep the sonar missed: the survey centred
+    between them reads clean water on the lanes between the target and the plume's start, so the
+    plume is not the target's (a steady plume is continuous from its source)."""
+    rng = np.random.default_rng(4)
+    seep = (70.0, 8.0)
+    xy = mission((60.0, 8.0))
+    values = steady_gaussian_readings(xy, seep, rng)
+    config = SourceConfig(current_towards_deg=90.0)
+    fish = SonarPrior.from_detections([(48.0 + rng.normal(0, 0.5), 8.0 + rng.normal(0, 0.5), 2.0)
+                                       for _ in range(20)], config)
+    estimate = locate_source(xy, values, config, fish)
+    assert estimate.detected and estimate.sonar_target is None
+    assert math.dist((estimate.x, estimate.y), seep) < 2.0
+
+
 def patchy_readings(xy, seep, towards, rng, peak=6.0):
     """A plume whose water at the seep happens to be dim (x0.4) and a bright puff (x3) 15 m
     downstream: the brightest place is not the source."""

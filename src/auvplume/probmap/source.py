@@ -93,7 +93,9 @@ from auvplume.probmap.plume import PlumeShape
 from auvplume.probmap.posterior import CandidateGrid, SourceMap, credible_radius, posterior_mass, second_source, source_map
 from auvplume.probmap.sonar import NO_SONAR, SonarPrior, SonarTarget
 from auvplume.probmap.track import undo_lag, undo_response
-from auvplume.probmap.upstream import CONFIRM_CLOSE_M, acoustic_source, plume_from, raised_readings, upstream_edge
+from auvplume.probmap.upstream import (
+    CONFIRM_CLOSE_M, acoustic_source, cut_off, plume_from, raised_readings, upstream_edge,
+)
 from auvplume.tunable import check_tunables, same_as, tunable
 
 __all__ = ["NO_SONAR", "SonarPrior", "SonarTarget", "SourceConfig", "SourceEstimate", "SourceMap", "decluster",
@@ -429,10 +431,20 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     pah_fit = evidence.pah_fit
     if evidence.probability(best) < cfg.min_probability <= evidence.probability(pah_fit):
         best, held = pah_fit, None
-    target = acoustic_source(held, best, raised_readings(obs, best), sonar)
+    raised = raised_readings(obs, best)
+    target = acoustic_source(held, best, raised, sonar)
+    if target is not None and _steady(pah_fit, evidence.inflation) and cut_off(obs, pah_fit, target) \
+            and not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M) \
+            and evidence.probability(pah_fit) >= cfg.min_probability:
+        target = None  # a plume the PAH is sure of, steady, read starting below clean water: not the target's
     if target is None and held is not None:
         best = pah_fit
     return best, target
+
+
+def _steady(fit: PlumeFit, inflation: float) -> bool:
+    """Whether a fit's plume is steady: neither patchy (PATCHY) nor misfit (PATCHY_INFLATION)."""
+    return fit.noise.patchiness <= PATCHY and inflation <= PATCHY_INFLATION
 
 
 def _posterior(obs: Observations, grid: CandidateGrid, best: PlumeFit, noise: NoiseModel, directions: _Directions,
@@ -470,8 +482,7 @@ def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Sona
         return _at_target(obs, best, pah_fit, target, sonar, confidence)
     raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
     x, y, is_open = upstream_edge(obs, best, raised, current_known)
-    patchy = best.noise.patchiness > PATCHY or inflation > PATCHY_INFLATION
-    regime = "pah-open" if is_open else "pah-patchy" if patchy else "pah"
+    regime = "pah-open" if is_open else "pah" if _steady(best, inflation) else "pah-patchy"
     return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
 
 

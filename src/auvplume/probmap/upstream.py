@@ -35,6 +35,7 @@ EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a 
 # an open edge: no clean water read within OPEN_REACH_M upstream of it (CLEAN_SIGMAS of the background);
 # the seep is then taken OPEN_MOVE_M beyond it (seed 0's no-target missions: 1-7 m beyond)
 OPEN_REACH_M, CLEAN_SIGMAS, OPEN_MOVE_M = 15.0, 2.0, 5.0
+CORRIDOR_M = 4.0  # the half-width of the line from an acoustic target to a plume's start (``cut_off``)
 
 
 def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
@@ -84,22 +85,30 @@ def plume_from(target: SonarTarget, towards_deg: float, raised: np.ndarray, reac
     return int(near.sum()) >= EDGE_RANK
 
 
-def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True) -> tuple[float, float, bool]:
-    """The source at or upstream of the most upstream raised readings (a puff plume's brightest
-    readings are often well downstream, and a patchy fit may explain the upstream ones with a
-    long upstream tail): the fit's source, moved up the current to the edge (the EDGE_RANK-th
-    most upstream of the ``raised`` readings within the cone) when it lies below it; and, with
-    ``beyond``, whether the edge is open (``open_edge``): then the seep is likely beyond what was
-    flown, and the source goes OPEN_MOVE_M further up."""
-    if len(raised) < EDGE_RANK:
-        return fit.x, fit.y, False
+def plume_start(fit: PlumeFit, raised: np.ndarray) -> np.ndarray | None:
+    """Where the plume of ``fit`` starts (east, north): the EDGE_RANK-th most upstream of the
+    ``raised`` readings (k, 2) within the cone about its axis (one or two may be spikes); None
+    with fewer."""
     along, across = along_across(raised, (fit.x, fit.y), fit.towards_deg)
     inside = np.flatnonzero(np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along))
     if len(inside) < EDGE_RANK:
+        return None
+    return raised[inside[np.argsort(along[inside])[EDGE_RANK - 1]]]
+
+
+def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True) -> tuple[float, float, bool]:
+    """The source at or upstream of the most upstream raised readings (a puff plume's brightest
+    readings are often well downstream, and a patchy fit may explain the upstream ones with a
+    long upstream tail): the fit's source, moved up the current to the edge (``plume_start``)
+    when it lies below it; and, with
+    ``beyond``, whether the edge is open (``open_edge``): then the seep is likely beyond what was
+    flown, and the source goes OPEN_MOVE_M further up."""
+    start = plume_start(fit, raised)
+    if start is None:
         return fit.x, fit.y, False
-    rank = inside[np.argsort(along[inside])[EDGE_RANK - 1]]
-    edge = min(float(along[rank]), 0.0)
-    is_open = beyond and open_edge(obs, fit, float(along[rank]), float(across[rank]))
+    along, across = (float(v[0]) for v in along_across(start[None], (fit.x, fit.y), fit.towards_deg))
+    edge = min(along, 0.0)
+    is_open = beyond and open_edge(obs, fit, along, across)
     # an open edge bounds the seep from below: all the way to it, and beyond
     edge = edge - OPEN_MOVE_M if is_open else max(edge, -EDGE_MAX_MOVE_M)
     rad = math.radians(fit.towards_deg)
@@ -114,5 +123,30 @@ def open_edge(obs: Observations, fit: PlumeFit, along_m: float, across_m: float)
     along, across = along_across(obs.xy, (fit.x, fit.y), fit.towards_deg)
     behind = along_m - along
     upstream = (behind > 2.0) & (behind < OPEN_REACH_M) & (np.abs(across - across_m) <= 4.0 + 0.3 * behind)
-    clean = obs.values - fit.background < CLEAN_SIGMAS * fit.noise.sigma
-    return not np.any(upstream & clean)
+    return not np.any(upstream & clean_water(obs, fit))
+
+
+def clean_water(obs: Observations, fit: PlumeFit) -> np.ndarray:
+    """Which observations read clean water: within CLEAN_SIGMAS of the fit's background."""
+    return obs.values - fit.background < CLEAN_SIGMAS * fit.noise.sigma
+
+
+def cut_off(obs: Observations, fit: PlumeFit, target: SonarTarget) -> bool:
+    """Whether clean water was read between an acoustic target and the start of the ``fit``'s
+    plume (``plume_start``): of the observations within CORRIDOR_M of the line from one to the
+    other (its ends' tenths left out), at least EDGE_RANK and two thirds read clean water
+    (``clean_water``). A steady plume is continuous from its source, so then its plume is not the
+    target's (a fish or the seabed up the current of a seep the sonar missed). A patchy one's
+    puffs leave clean water between them: the caller asks this of steady fits only."""
+    start = plume_start(fit, raised_readings(obs, fit))
+    if start is None:
+        return False
+    line = start - (target.x, target.y)
+    length2 = float(line @ line)
+    if length2 <= 0:
+        return False
+    share = np.clip(((obs.xy - (target.x, target.y)) @ line) / length2, 0.0, 1.0)
+    apart = np.linalg.norm(obs.xy - ((target.x, target.y) + share[:, None] * line), axis=1)
+    between = (share > 0.1) & (share < 0.9) & (apart < CORRIDOR_M)
+    clean = int(np.count_nonzero(between & clean_water(obs, fit)))
+    return clean >= EDGE_RANK and 3 * clean >= 2 * int(np.count_nonzero(between))

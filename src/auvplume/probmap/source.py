@@ -39,7 +39,9 @@ Model (documented for users in apps/pProbMapper/README.md):
   brightest readings lie downstream, never upstream, of the seep). An acoustic target is the
   source when the chosen fit is held at it, or the PAH's source lies downstream of it with
   raised readings near it: the waypoint is the target, which the PAH confirms and does not move
-  (``acoustic_source``); a target with much PAH well upstream of it is not. Otherwise the
+  (``acoustic_source``); a target with much PAH well upstream of it is not, nor one with none
+  close to it and clean water read between it and the start of a steady plume the PAH is sure
+  of (``cut_off``: a steady plume is continuous from its source). Otherwise the
   fit's source is moved up the current to the upstream edge of the raised readings its plume
   does not explain or, when the fit is patchy (its patchiness above ``PATCHY``: a puff plume,
   which starts at its source), of all raised readings, those its upstream tail explains included

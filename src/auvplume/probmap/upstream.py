@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from auvplume.probmap.fit import Observations, PlumeFit
 from auvplume.probmap.plume import current_frame
@@ -30,6 +31,7 @@ CONFIRM_NEAR_M = 25.0  # if EDGE_RANK raised observations lie this close to it, 
 # narrow start passes between lanes 10 m apart) and 4 and 2 false targets confirmed; at 15 m, 41 and
 # 42, and 6 and 5 (the false-target kind's radius coverage 91 and 90 % either way)
 CONFIRM_CLOSE_M = 15.0
+NEIGHBOUR_M = 3.0  # raised readings this close are one plume's (adjacent 2 m bins along a track)
 EDGE_RANK = 3  # the upstream edge is the third most upstream raised observation (one or two may be spikes)
 EDGE_MAX_MOVE_M = 6.0  # the source is moved at most this far up to the edge (a meander puts PAH upstream too)
 # an open edge: no clean water read within OPEN_REACH_M upstream of it (CLEAN_SIGMAS of the background);
@@ -40,12 +42,19 @@ CORRIDOR_M = 4.0  # the half-width of the line from an acoustic target to a plum
 
 def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False) -> np.ndarray:
     """Positions (k, 2) of the observations clearly above the fit's background (RAISED_SIGMAS);
-    with ``unexplained``, only those of which the fit's plume explains less than half."""
+    with ``unexplained``, only those of which the fit's plume explains less than half, with
+    another such within NEIGHBOUR_M (a steady fit's plume is read over consecutive bins: one
+    raised alone is noise, and a thousand observations hold a few beyond 3 sigma)."""
     excess = obs.values - fit.background
     raised = excess > RAISED_SIGMAS * fit.noise.sigma
-    if unexplained:  # and clearly above the plume's own value there: not one of its noisy readings
-        raised &= (fit.residual + excess < 0.5 * excess) & (-fit.residual > RAISED_SIGMAS * fit.noise.sigma)
-    return obs.xy[raised]
+    if not unexplained:
+        return obs.xy[raised]
+    # and clearly above the plume's own value there: not one of its noisy readings
+    raised &= (fit.residual + excess < 0.5 * excess) & (-fit.residual > RAISED_SIGMAS * fit.noise.sigma)
+    points = obs.xy[raised]
+    if len(points) < 2:
+        return points[:0]
+    return points[cKDTree(points).query_ball_point(points, NEIGHBOUR_M, return_length=True) > 1]
 
 
 def along_across(points: np.ndarray, origin, towards_deg: float) -> tuple[np.ndarray, np.ndarray]:

@@ -41,10 +41,11 @@ Model (documented for users in apps/pProbMapper/README.md):
   raised readings near it: the waypoint is the target, which the PAH confirms and does not move
   (``acoustic_source``); a target with much PAH well upstream of it is not, nor one with none
   close to it and clean water read between it and the start of a steady plume the PAH is sure
-  of (``cut_off``: a steady plume is continuous from its source). Otherwise the
-  fit's source is moved up the current to the upstream edge of the raised readings its plume
-  does not explain or, when the fit is patchy (its patchiness above ``PATCHY``: a puff plume,
-  which starts at its source), of all raised readings, those its upstream tail explains included
+  of (``cut_off``: a steady plume is continuous from its source). Otherwise the fit's source
+  is moved up the current to the upstream edge of the raised readings its plume does not
+  explain (each with another within ``NEIGHBOUR_M``: noise is raised alone) or, when the fit is
+  patchy (its patchiness above ``PATCHY``: a puff plume, which starts at its source), of all
+  raised readings, those its upstream tail explains included
   (``upstream_edge``, at most ``EDGE_MAX_MOVE_M``). Where the current is known and no clean
   water was read upstream of that edge (``open_edge``: the raised readings reach the end of
   what was flown), the seep is beyond it: the waypoint goes to the edge and ``OPEN_MOVE_M``

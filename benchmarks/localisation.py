@@ -459,7 +459,9 @@ def fly_closer_survey(scenario: Scenario, config: SourceConfig, fused: bool = Tr
     otherwise)."""
     _, estimate = source_estimate(scenario, fused, config)
     mission = scenario.mission
-    plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy)
+    sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
+    plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy,
+                                                    sonar=sonar)
     if plan is None:
         return scenario, estimate
     times, current = scenario.times, scenario.current

@@ -48,7 +48,7 @@ SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": 
 FALLBACK_PARAMS = {"fallback_centre": "centre", "fallback_upstream": "upstream_m", "fallback_reach": "reach_m"}
 REFINE_PARAMS = {"refine": "enabled", "refine_upstream": "upstream_m", "refine_length": "length_m",
                  "refine_width": "width_m", "refine_lane": "lane_m", "refine_min_probability": "min_probability",
-                 "refine_wait": "wait_s"}
+                 "refine_target_detections": "target_detections", "refine_wait": "wait_s"}
 
 
 class ProbMapper(MOOSApp):
@@ -271,7 +271,8 @@ class ProbMapper(MOOSApp):
             return
         estimate, seconds = self._timed_estimate()
         position = (self.nav["x"], self.nav["y"]) if len(self.nav) == 2 else None
-        plan = plan_refine(estimate, self.refine_config, current=self._current(), start=position)
+        plan = plan_refine(estimate, self.refine_config, current=self._current(), start=position,
+                           sonar=self.sonar)
         if plan is None:
             self._publish_sample(estimate, seconds)
             return

@@ -304,6 +304,34 @@ def test_a_sonar_target_without_pah_is_never_sampled(mapper):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("mapper", [{"refine": "true"}], indirect=True)
+def test_a_sonar_target_without_pah_gets_a_closer_look_and_still_no_sample(mapper):
+    """A target seen 20 times where the PAH saw nothing: the closer survey over it (the seep may
+    have been quiet while the vehicle passed); nothing there either: home, no sample."""
+    vehicle, w, app, _ = mapper
+    rng = np.random.default_rng(4)
+    vehicle.flag("SEARCH_ACTIVE", "true")
+    for _ in range(20):
+        w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "10,10,2")
+    vehicle.flag("SEARCH_ACTIVE", "false")
+    _plume_survey(vehicle, lambda x, y: 0.0, rng)
+    w.notify("SURVEY_COMPLETE", "true")
+    assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
+    lanes = _polygon_points(w.latest("REFINE_UPDATES").text)
+    assert len(lanes) == 14 and max(math.dist(p, (10.0, 10.0)) for p in lanes) <= 40.0
+    assert w.messages("SAMPLE_REQ") == [] and w.messages("RETURN_REQ") == []
+    vehicle.flag("REFINE_ACTIVE", "true")
+    for start, end in zip(lanes[::2], lanes[1::2]):
+        fly(vehicle, [tuple(np.add(start, np.subtract(end, start) * f)) for f in np.linspace(0, 1, 27)],
+            lambda x, y: 0.0, rng)
+    vehicle.flag("REFINE_ACTIVE", "false")
+    w.notify("REFINE_COMPLETE", "true")
+    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "false"
+    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
+    assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_WAYPOINT_UNCERTAINTY") == []
+
+
+@pytest.mark.slow
 def test_flat_field_sends_the_vehicle_home(mapper):
     vehicle, w, app, log_dir = mapper
     rng = np.random.default_rng(2)

@@ -266,6 +266,27 @@ def test_no_closer_survey_at_an_acoustic_target_or_without_a_seep():
                        RefineConfig(enabled=False)) is None
 
 
+def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_the_current():
+    # a quiet seep (no PAH at all) under a target seen 12 times: the PAH's P(seep) is far below
+    # undecided, and the closer survey reads the plume the target would make, 10 m down the current
+    seep = (70.0, 8.0)
+    times, xy, values = sea_readings(SeaConfig(seep_x=seep[0], seep_y=seep[1], source_qsu=0.0))
+    rng = np.random.default_rng(0)
+    sonar = SonarPrior.from_detections([(*(np.array(seep) + rng.normal(0, 0.3, 2)), 1.0) for _ in range(12)],
+                                       SourceConfig())
+    estimate = locate_source(xy, values, SourceConfig(), sonar, times=times, current=(0.1, 0.0))
+    assert not estimate.detected and estimate.probability < RefineConfig().min_probability
+    target = sonar.targets[0]
+    plan = plan_refine(estimate, current=(0.1, 0.0), sonar=sonar)
+    assert plan is not None and plan.towards_deg == pytest.approx(90.0)
+    assert (plan.x, plan.y) == pytest.approx((target.x + 10.0, target.y))
+    assert "the acoustic target at" in plan.how and "the PAH did not see" in plan.how
+    # not without the target, nor for one seen fewer than target_detections times
+    assert plan_refine(estimate, current=(0.1, 0.0)) is None
+    assert plan_refine(estimate, RefineConfig(target_detections=13), current=(0.1, 0.0), sonar=sonar) is None
+    assert plan_refine(estimate, RefineConfig(target_detections=0), current=(0.1, 0.0), sonar=sonar) is None
+
+
 @pytest.mark.parametrize("seed", [1, 2, 4])
 def test_the_closer_survey_brings_a_downstream_estimate_to_the_seep(seed):
     """The survey centred 15 m downstream of the seep, where a plume's brightest readings lie: the

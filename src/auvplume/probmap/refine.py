@@ -12,7 +12,11 @@ needs none: the bubble column is the seep. At a target with no raised readings c
 ("target-far": a fish or the seabed beside the plume?) the closer survey goes up the current
 from the PAH's own source, so the PAH can show which it is. A first estimate the PAH leaves
 undecided (P(seep) of ``min_probability`` or more, short of a sample's) flies it too: a weak or
-intermittent plume crossed in few places, which more readings decide.
+intermittent plume crossed in few places, which more readings decide. So does an acoustic target
+seen ``target_detections`` times where the PAH saw no plume at all: the seep may have been quiet,
+or its narrow plume lay between the lanes, while the vehicle passed (a demo, seed 5, current 90:
+a bubble column 0.45 m from the seep, the puffs between the lanes, P(seep) 0.006 and home
+without a sample); the closer survey reads the plume the target would make, down the current.
 """
 from __future__ import annotations
 
@@ -21,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auvplume.probmap.sonar import NO_SONAR, SonarPrior, SonarTarget
 from auvplume.probmap.source import SourceEstimate, measured_direction
 from auvplume.tunable import check_tunables, tunable
 
@@ -40,6 +45,9 @@ class RefineConfig:
     min_probability: float = tunable(0.1, "A first estimate short of a sample's P(seep) but at least this "
                                      "probable flies the closer survey too (1: only one worth a sample)",
                                      lo=0.0, hi=1.0)
+    target_detections: int = tunable(3, "An acoustic target of at least this many detections flies the closer "
+                                     "survey, down the current from it, where the PAH saw no plume (0: never)",
+                                     lo=0, hi=10000)
     wait_s: float = tunable(30.0, "A mission that has not started the closer survey (REFINE_ACTIVE) this long "
                             "after REFINE_REQ flies none: the sample waypoint is the first estimate's, s",
                             lo=1.0, hi=3600.0)
@@ -59,21 +67,24 @@ class RefinePlan:
 
 def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineConfig(), *,
                 current: tuple[float, float] | None = None,
-                start: tuple[float, float] | None = None) -> RefinePlan | None:
+                start: tuple[float, float] | None = None, sonar: SonarPrior = NO_SONAR) -> RefinePlan | None:
     """The closer survey after a first estimate, or None when it needs none: no estimate, no seep
-    worth a sample nor undecided (P(seep) below ``min_probability``), or a waypoint worth a sample
-    on an acoustic target the PAH confirms. An undecided one there reads the plume the target would
-    make: the lanes centred ``upstream_m`` down the current from it. ``current`` (m/s east, north)
-    gives the current's direction when it is measured (else the fit's); the lanes start at the end
-    nearest ``start`` (the vehicle)."""
+    worth a sample nor undecided (P(seep) below ``min_probability``) nor an acoustic target of
+    ``sonar`` worth another look (``quiet_target``), or a waypoint worth a sample on an acoustic
+    target the PAH confirms. An undecided one there, or a target worth another look, reads the
+    plume the target would make: the lanes centred ``upstream_m`` down the current from it.
+    ``current`` (m/s east, north) gives the current's direction when it is measured (else the
+    fit's); the lanes start at the end nearest ``start`` (the vehicle)."""
     if not config.enabled or estimate is None:
         return None
-    if not estimate.detected and estimate.probability < config.min_probability:
+    quiet = not estimate.detected and estimate.probability < config.min_probability
+    target = quiet_target(sonar, config) if quiet else estimate.sonar_target
+    if quiet and target is None:
         return None
-    at_target = estimate.sonar_target is not None and estimate.pah_source is None
+    at_target = target is not None and (quiet or estimate.pah_source is None)
     if at_target and estimate.detected:
         return None
-    first = (estimate.x, estimate.y) if estimate.pah_source is None else estimate.pah_source
+    first = (target.x, target.y) if quiet else estimate.pah_source or (estimate.x, estimate.y)
     measured = measured_direction(current)
     towards = estimate.fit.towards_deg % 360.0 if measured is None else measured
     down = np.array([math.sin(math.radians(towards)), math.cos(math.radians(towards))])
@@ -88,7 +99,15 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
             candidates.append(np.array([centre + a * down + c * right for c, pair in zip(order, ends) for a in pair]))
     points = candidates[0] if start is None else min(candidates, key=lambda p: math.dist(p[0], start))
     source = "the measured current" if measured is not None else "the plume's fitted current"
-    whose = "the PAH's own source" if estimate.pah_source is not None else f"the {estimate.regime} estimate"
+    whose = (f"the acoustic target at {target.x:.1f},{target.y:.1f} the PAH did not see" if quiet else
+             "the PAH's own source" if estimate.pah_source is not None else f"the {estimate.regime} estimate")
     how = (f"{lanes} lanes {config.length_m:g} m long, {config.lane_m:g} m apart, towards {towards:.0f} deg "
            f"({source}), {config.upstream_m:g} m {'down' if at_target else 'up'} the current from {whose}")
     return RefinePlan(float(centre[0]), float(centre[1]), towards, points, how)
+
+
+def quiet_target(sonar: SonarPrior, config: RefineConfig = RefineConfig()) -> SonarTarget | None:
+    """The acoustic target most often detected, if seen ``target_detections`` times or more: worth
+    a closer survey where the PAH saw no plume."""
+    seen = [t for t in sonar.targets if config.target_detections and t.detections >= config.target_detections]
+    return max(seen, key=lambda t: t.detections, default=None)

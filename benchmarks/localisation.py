@@ -27,7 +27,8 @@ In 20 % of the scenarios with a seep the sonar saw nothing.
 estimate after the survey stands on no acoustic target that the PAH confirms, or its P(seep) is
 undecided (0.1-0.9), the mission flies 7 lanes 40 m long, 5 m apart, with the current, 10 m up it
 from the estimate (at a doubtful target, from the PAH's own source; at an undecided target, 10 m
-down it from the target), and the waypoint comes from every reading. Both the static
+down it from the target; at a target seen 3 times or more where the PAH saw no plume, 10 m down
+it from that target), and the waypoint comes from every reading. Both the static
 fields (read along the lanes, no time) and the sea's missions (flown in time in the same sea)
 fly it.
 
@@ -453,7 +454,8 @@ def _sea_survey(scenario: Scenario, search, centres) -> Scenario:
 def fly_closer_survey(scenario: Scenario, config: SourceConfig, fused: bool = True):
     """The mission as pProbMapper ends it (with the sonar's detections, or, not ``fused``,
     without them): its estimate at SURVEY_COMPLETE and, where that asks for one (``plan_refine``:
-    no acoustic target the PAH confirms holds it, or its P(seep) is undecided), the closer
+    no acoustic target the PAH confirms holds it, its P(seep) is undecided, or the PAH saw no
+    plume at an acoustic target), the closer
     survey flown in the same field, read through the same sensors. Returns the scenario with
     every reading of the mission, and the estimate when no closer survey was flown (None
     otherwise)."""
@@ -750,7 +752,7 @@ def main(argv=None) -> int:
         for method in METHODS[:0:-1]:
             flown = [results[i][method].closer_survey_s for i in picks if results[i][method].closer_survey_s > 0]
             print(f"closer surveys flown, {method} (pProbMapper's refine: at SURVEY_COMPLETE no target the PAH "
-                  f"confirms, or P(seep) undecided): "
+                  f"confirms, P(seep) undecided, or a target the PAH did not see): "
                   f"{len(flown)} of {len(picks)} {title}, median {np.median(flown) if flown else 0.0:.0f} s each"
                   f"{', transit included' if title == 'sea missions' else ''}")
     print("errors over the scenarios with a seep where a waypoint was given; 'no wpt': a seep but no waypoint; "

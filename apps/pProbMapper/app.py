@@ -9,7 +9,8 @@ search's readings (``probmap.fallback``: up the current from the raised ones, or
 SURVEY_COMPLETE asks for the sample waypoint at the posterior's best estimate of the
 source, with its uncertainty, and saves the map (PNG and CSV). Where no acoustic target holds
 that estimate, a closer survey up the current from it comes first (``probmap.refine``:
-REFINE_UPDATES, REFINE_REQ), and REFINE_COMPLETE asks for the sample waypoint.
+REFINE_UPDATES, REFINE_REQ), and REFINE_COMPLETE asks for the sample waypoint; so does one down
+the current from an acoustic target where the PAH saw no plume.
 """
 from __future__ import annotations
 
@@ -101,7 +102,8 @@ class ProbMapper(MOOSApp):
         Var("NUM_SURVEY_WAYPOINTS", "string", "'1' when SURVEY_UPDATES is published"),
         Var("SURVEY_REQ", "string", "'true' when the survey waypoint is published"),
         Var("REFINE_UPDATES", "string", "(new) The closer survey at SURVEY_COMPLETE where no acoustic target "
-            "the PAH confirms holds the estimate, or the PAH leaves it undecided (plan_refine): its lanes' "
+            "the PAH confirms holds the estimate, the PAH leaves it undecided, or the PAH saw no plume at an "
+            "acoustic target (plan_refine): its lanes' "
             "ends in flying order, 'polygon = x,y : x,y : ...'"),
         Var("REFINE_REQ", "string", "(new) 'true' when REFINE_UPDATES is published"),
         Var("FLUORESCENCE_WAYPOINTS", "string", "The sample waypoint, the best estimate of the seep: "

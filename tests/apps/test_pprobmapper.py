@@ -200,6 +200,14 @@ def _search_and_survey_to_refine(vehicle, w, excess, rng):
     assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
 
 
+def _fly_closer_survey(vehicle, lanes, excess, rng):
+    """The REFINE mode: each lane's 27 readings while REFINE_ACTIVE."""
+    vehicle.flag("REFINE_ACTIVE", "true")
+    for start, end in zip(lanes[::2], lanes[1::2]):
+        fly(vehicle, [tuple(np.add(start, np.subtract(end, start) * f)) for f in np.linspace(0, 1, 27)], excess, rng)
+    vehicle.flag("REFINE_ACTIVE", "false")
+
+
 def _polygon_points(text):
     assert text.startswith("polygon = "), text
     return [tuple(map(float, p.split(","))) for p in text[len("polygon = "):].split(" : ")]
@@ -219,10 +227,7 @@ def test_without_an_acoustic_target_the_closer_survey_comes_before_the_sample(ma
     lanes = _polygon_points(w.latest("REFINE_UPDATES").text)
     assert len(lanes) == 14 and max(math.dist(p, peak) for p in lanes) <= 40.0
     assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_REQ") == []
-    vehicle.flag("REFINE_ACTIVE", "true")
-    for start, end in zip(lanes[::2], lanes[1::2]):
-        fly(vehicle, [tuple(np.add(start, np.subtract(end, start) * f)) for f in np.linspace(0, 1, 27)], excess, rng)
-    vehicle.flag("REFINE_ACTIVE", "false")
+    _fly_closer_survey(vehicle, lanes, excess, rng)
     vehicle.read(-40.0, -40.0, 80.0)  # after the closer survey: ignored
     w.notify("REFINE_COMPLETE", "true")
     assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "true"
@@ -288,19 +293,27 @@ def test_the_sonar_target_sharpens_the_sample_waypoint(mapper):
     assert "entry 2 'bad,entry'" in cast.text
 
 
-@pytest.mark.slow
-def test_a_sonar_target_without_pah_is_never_sampled(mapper):
-    vehicle, w, app, _ = mapper
-    rng = np.random.default_rng(4)
+def _target_without_pah_to_survey_complete(vehicle, w, rng):
+    """A target at 10,10 seen 20 times in the search, no PAH anywhere; then SURVEY_COMPLETE."""
     vehicle.flag("SEARCH_ACTIVE", "true")
     for _ in range(20):
         w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "10,10,2")
     vehicle.flag("SEARCH_ACTIVE", "false")
     _plume_survey(vehicle, lambda x, y: 0.0, rng)
     w.notify("SURVEY_COMPLETE", "true")
+
+
+def _home_without_a_sample(w):
     assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "false"
     assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
     assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_WAYPOINT_UNCERTAINTY") == []
+
+
+@pytest.mark.slow
+def test_a_sonar_target_without_pah_is_never_sampled(mapper):
+    vehicle, w, app, _ = mapper
+    _target_without_pah_to_survey_complete(vehicle, w, np.random.default_rng(4))
+    _home_without_a_sample(w)
 
 
 @pytest.mark.slow
@@ -310,25 +323,14 @@ def test_a_sonar_target_without_pah_gets_a_closer_look_and_still_no_sample(mappe
     have been quiet while the vehicle passed); nothing there either: home, no sample."""
     vehicle, w, app, _ = mapper
     rng = np.random.default_rng(4)
-    vehicle.flag("SEARCH_ACTIVE", "true")
-    for _ in range(20):
-        w.notify("PLUME_DETECTOR_CLUSTER_CENTERS_LIST", "10,10,2")
-    vehicle.flag("SEARCH_ACTIVE", "false")
-    _plume_survey(vehicle, lambda x, y: 0.0, rng)
-    w.notify("SURVEY_COMPLETE", "true")
+    _target_without_pah_to_survey_complete(vehicle, w, rng)
     assert w.wait_for("REFINE_REQ", timeout=TIMEOUT).text == "true"
     lanes = _polygon_points(w.latest("REFINE_UPDATES").text)
     assert len(lanes) == 14 and max(math.dist(p, (10.0, 10.0)) for p in lanes) <= 40.0
     assert w.messages("SAMPLE_REQ") == [] and w.messages("RETURN_REQ") == []
-    vehicle.flag("REFINE_ACTIVE", "true")
-    for start, end in zip(lanes[::2], lanes[1::2]):
-        fly(vehicle, [tuple(np.add(start, np.subtract(end, start) * f)) for f in np.linspace(0, 1, 27)],
-            lambda x, y: 0.0, rng)
-    vehicle.flag("REFINE_ACTIVE", "false")
+    _fly_closer_survey(vehicle, lanes, lambda x, y: 0.0, rng)
     w.notify("REFINE_COMPLETE", "true")
-    assert w.wait_for("SAMPLE_REQ", timeout=TIMEOUT).text == "false"
-    assert w.wait_for("RETURN_REQ", timeout=TIMEOUT).text == "true"
-    assert w.messages("FLUORESCENCE_WAYPOINTS") == [] and w.messages("SAMPLE_WAYPOINT_UNCERTAINTY") == []
+    _home_without_a_sample(w)
 
 
 @pytest.mark.slow

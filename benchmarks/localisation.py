@@ -459,9 +459,9 @@ def fly_closer_survey(scenario: Scenario, config: SourceConfig, fused: bool = Tr
     survey flown in the same field, read through the same sensors. Returns the scenario with
     every reading of the mission, and the estimate when no closer survey was flown (None
     otherwise)."""
-    _, estimate = source_estimate(scenario, fused, config)
+    sonar = scenario_sonar(scenario, fused, config)
+    _, estimate = source_estimate(scenario, sonar, config)
     mission = scenario.mission
-    sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
     plan = None if mission is None else plan_refine(estimate, current=scenario.current, start=mission.end_xy,
                                                     sonar=sonar)
     if plan is None:
@@ -508,12 +508,16 @@ def highest_reading(scenario: Scenario) -> tuple[float, float]:
     return float(scenario.xy[i, 0]), float(scenario.xy[i, 1])
 
 
-def source_estimate(scenario: Scenario, fused: bool, config: SourceConfig, use_current: bool = True):
+def scenario_sonar(scenario: Scenario, fused: bool, config: SourceConfig) -> SonarPrior:
+    """The acoustic targets pProbMapper makes of the scenario's detections (none, not ``fused``)."""
+    return SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
+
+
+def source_estimate(scenario: Scenario, sonar: SonarPrior, config: SourceConfig, use_current: bool = True):
     fmap = FluorescenceMap()
     times = scenario.times if scenario.times is not None else np.full(len(scenario.values), math.nan)
     for (x, y), value, phase, t in zip(scenario.xy, scenario.values, scenario.phases, times):
         fmap.add_pah(x, y, value, phase, t)
-    sonar = SonarPrior.from_detections(scenario.detections, config) if fused else NO_SONAR
     xy, values = fmap.pah_readings()
     estimate = locate_source(xy, values, config, sonar, noise=fmap.background().noise,
                              times=fmap.pah_times() if scenario.times is not None else None,
@@ -556,7 +560,8 @@ def evaluate(scenario: Scenario) -> dict[str, Outcome]:
         elif method in METHODS:
             estimate = estimates[method]
             if estimate is None:
-                _, estimate = source_estimate(flown[method], method == METHODS[2], config)
+                _, estimate = source_estimate(flown[method], scenario_sonar(flown[method], method == METHODS[2],
+                                                                            config), config)
             out[method] = Outcome((estimate.x, estimate.y) if estimate is not None and estimate.detected else None,
                                   seconds[method], None if estimate is None else estimate.probability,
                                   None if estimate is None else estimate.radius_m,

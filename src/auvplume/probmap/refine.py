@@ -109,5 +109,7 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
 def quiet_target(sonar: SonarPrior, config: RefineConfig = RefineConfig()) -> SonarTarget | None:
     """The acoustic target most often detected, if seen ``target_detections`` times or more: worth
     a closer survey where the PAH saw no plume."""
-    seen = [t for t in sonar.targets if config.target_detections and t.detections >= config.target_detections]
-    return max(seen, key=lambda t: t.detections, default=None)
+    if not config.target_detections:
+        return None
+    return max((t for t in sonar.targets if t.detections >= config.target_detections),
+               key=lambda t: t.detections, default=None)

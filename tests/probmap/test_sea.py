@@ -15,6 +15,7 @@ from auvplume.probmap.refine import RefineConfig, plan_refine
 from auvplume.probmap.sonar import SonarTarget
 from auvplume.probmap.source import CURRENT_WINDOW_DEG
 from auvplume.probmap.track import undo_lag
+from auvplume.probmap.upstream import EDGE_MAX_MOVE_M
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 
 SPEED = 1.5
@@ -228,6 +229,38 @@ def test_raised_readings_reaching_the_surveys_upstream_end_put_the_seep_beyond_i
         assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times).regime != "pah-open"
         times, xy, values = sea_readings(config, seed=seed)
         assert locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=east).regime != "pah-open"
+
+
+def test_lone_raised_readings_at_the_surveys_upstream_end_do_not_open_it():
+    """Three noisy readings, each alone, on the survey's upstream lane (nothing flown upstream of
+    them there): they are not a plume running out of what was flown, so the waypoint stays at the
+    seep instead of going 25 m up the current past them (a closer survey's lanes end like that)."""
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0)
+    for seed in (2, 5):
+        times, xy, values = sea_readings(config, seed=seed)
+        spikes = [int(np.argmin(np.hypot(xy[:, 0] - (seep[0] - 20.0), xy[:, 1] - (seep[1] + dy)))) for dy in (-6, 0, 6)]
+        values = values.copy()
+        values[spikes] = np.median(values) + 2.0
+        estimate = locate_source(xy, values, SourceConfig(), NO_SONAR, times=times, current=(0.1, 0.0))
+        assert estimate.detected and estimate.regime != "pah-open"
+        assert math.dist((estimate.x, estimate.y), seep) < min(6.0, estimate.radius_m)
+
+
+def test_a_puff_plume_read_well_down_its_axis_puts_the_waypoint_where_its_start_was_read():
+    """A bursty seep whose survey is centred 15 m down the current, no current estimate: the patchy
+    fit's own source lies well downstream (12-19 m from the seep), and a move of EDGE_MAX_MOVE_M
+    along its current would leave it there; the waypoint goes to where the plume's start was read
+    (the lane nearest the seep, 5 m down from it), inside the radius."""
+    seep = (70.0, 8.0)
+    config = SeaConfig(seep_x=seep[0], seep_y=seep[1], current_towards_deg=90.0, current_speed=0.1, source_qsu=20.0,
+                       burst_on_s=10.0, burst_off_s=60.0)
+    for seed in (31, 41):
+        times, xy, values = sea_readings(config, seed=seed, centre=(seep[0] + 15.0, seep[1]))
+        estimate = locate_source(xy, values, SourceConfig(), NO_SONAR, times=times)
+        assert estimate.detected and estimate.regime == "pah-patchy"
+        assert math.dist((estimate.x, estimate.y), (estimate.fit.x, estimate.fit.y)) > EDGE_MAX_MOVE_M
+        assert math.dist((estimate.x, estimate.y), seep) < 6.5 <= estimate.radius_m
 
 
 def test_the_closer_survey_runs_with_the_current_up_from_a_pah_only_estimate():

@@ -46,10 +46,13 @@ Model (documented for users in apps/pProbMapper/README.md):
   explain (each with another within ``NEIGHBOUR_M``: noise is raised alone) or, when the fit is
   patchy (its patchiness above ``PATCHY``: a puff plume, which starts at its source), of all
   raised readings, those its upstream tail explains included
-  (``upstream_edge``, at most ``EDGE_MAX_MOVE_M``). Where the current is known and no clean
-  water was read upstream of that edge (``open_edge``: the raised readings reach the end of
-  what was flown), the seep is beyond it: the waypoint goes to the edge and ``OPEN_MOVE_M``
-  past it, the "pah-open" regime. A water-current estimate, where the vehicle
+  (``upstream_edge``, at most ``EDGE_MAX_MOVE_M``). A fit that is not the model's (patchy, or
+  misfit: the "pah-patchy" regime) whose plume start, read with a neighbour, lies further up
+  than that goes to the place it was read: its fitted current may point the wrong way, and a
+  move along it would miss across. Where the current is known and no clean water was read
+  upstream of the start read with a neighbour (``open_edge``: the raised readings reach the end
+  of what was flown; a lone one is noise), the seep is beyond it: the waypoint goes to the edge
+  and ``OPEN_MOVE_M`` past it, the "pah-open" regime. A water-current estimate, where the vehicle
   has one, bounds the plume's direction to within ``CURRENT_WINDOW_DEG`` of it.
 * **Uncertainty**, per evidence regime (``SourceEstimate.regime``): at a target with raised
   readings within ``CONFIRM_CLOSE_M`` downstream, ``sqrt(-2 ln(1 - confidence))`` times its
@@ -484,8 +487,9 @@ def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Sona
     if target is not None:
         return _at_target(obs, best, pah_fit, target, sonar, confidence)
     raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
-    x, y, is_open = upstream_edge(obs, best, raised, current_known)
-    regime = "pah-open" if is_open else "pah" if _steady(best, inflation) else "pah-patchy"
+    steady = _steady(best, inflation)
+    x, y, is_open = upstream_edge(obs, best, raised, current_known, to_start=not steady)
+    regime = "pah-open" if is_open else "pah" if steady else "pah-patchy"
     return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
 
 

@@ -51,7 +51,12 @@ def raised_readings(obs: Observations, fit: PlumeFit, unexplained: bool = False)
         return obs.xy[raised]
     # and clearly above the plume's own value there: not one of its noisy readings
     raised &= (fit.residual + excess < 0.5 * excess) & (-fit.residual > RAISED_SIGMAS * fit.noise.sigma)
-    points = obs.xy[raised]
+    return with_neighbours(obs.xy[raised])
+
+
+def with_neighbours(points: np.ndarray) -> np.ndarray:
+    """The raised readings (k, 2) with another within NEIGHBOUR_M: a plume is read over
+    consecutive bins, noise is raised alone."""
     if len(points) < 2:
         return points[:0]
     return points[cKDTree(points).query_ball_point(points, NEIGHBOUR_M, return_length=True) > 1]
@@ -105,23 +110,38 @@ def plume_start(fit: PlumeFit, raised: np.ndarray) -> np.ndarray | None:
     return raised[inside[np.argsort(along[inside])[EDGE_RANK - 1]]]
 
 
-def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True) -> tuple[float, float, bool]:
+def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True,
+                  to_start: bool = False) -> tuple[float, float, bool]:
     """The source at or upstream of the most upstream raised readings (a puff plume's brightest
     readings are often well downstream, and a patchy fit may explain the upstream ones with a
     long upstream tail): the fit's source, moved up the current to the edge (``plume_start``)
-    when it lies below it; and, with
-    ``beyond``, whether the edge is open (``open_edge``): then the seep is likely beyond what was
-    flown, and the source goes OPEN_MOVE_M further up."""
+    when it lies below it, at most EDGE_MAX_MOVE_M. With ``to_start`` (a fit that is not the
+    model's), where the plume's start read with neighbours (``with_neighbours``) lies further up
+    than that, the source is that reading's place: the plume was read there, while the fit's
+    current may point the wrong way (a puff plume's often does), so a move along it would miss
+    across. With ``beyond``, whether the start read with neighbours is an open edge
+    (``open_edge``): then the seep is likely beyond what was flown, and the source goes
+    OPEN_MOVE_M further up."""
     start = plume_start(fit, raised)
     if start is None:
         return fit.x, fit.y, False
-    along, across = (float(v[0]) for v in along_across(start[None], (fit.x, fit.y), fit.towards_deg))
-    edge = min(along, 0.0)
-    is_open = beyond and open_edge(obs, fit, along, across)
-    # an open edge bounds the seep from below: all the way to it, and beyond
-    edge = edge - OPEN_MOVE_M if is_open else max(edge, -EDGE_MAX_MOVE_M)
+    edge = max(min(_in_frame(start, fit)[0], 0.0), -EDGE_MAX_MOVE_M)
+    # an open edge bounds the seep from below: all the way to it, and beyond; so it must be the
+    # plume's, not noise raised alone at the end of a closer survey's lanes
+    plume = plume_start(fit, with_neighbours(raised))
+    is_open = beyond and plume is not None and open_edge(obs, fit, *_in_frame(plume, fit))
+    if is_open:
+        edge = min(_in_frame(plume, fit)[0], 0.0) - OPEN_MOVE_M
+    elif to_start and plume is not None and _in_frame(plume, fit)[0] < -EDGE_MAX_MOVE_M:
+        return float(plume[0]), float(plume[1]), False
     rad = math.radians(fit.towards_deg)
     return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad), is_open
+
+
+def _in_frame(point: np.ndarray, fit: PlumeFit) -> tuple[float, float]:
+    """(along, across) of a point in the frame of ``fit``'s source and current."""
+    along, across = along_across(point[None], (fit.x, fit.y), fit.towards_deg)
+    return float(along[0]), float(across[0])
 
 
 def open_edge(obs: Observations, fit: PlumeFit, along_m: float, across_m: float) -> bool:

@@ -299,15 +299,20 @@ def test_no_closer_survey_at_an_acoustic_target_or_without_a_seep():
                        RefineConfig(enabled=False)) is None
 
 
-def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_the_current():
-    # a quiet seep (no PAH at all) under a target seen 12 times: the PAH's P(seep) is far below
-    # undecided, and the closer survey reads the plume the target would make, 10 m down the current
+def _quiet_seep_under_a_target():
+    """A quiet seep (no PAH at all) under a target seen 12 times: the estimate and the sonar."""
     seep = (70.0, 8.0)
     times, xy, values = sea_readings(SeaConfig(seep_x=seep[0], seep_y=seep[1], source_qsu=0.0))
     rng = np.random.default_rng(0)
     sonar = SonarPrior.from_detections([(*(np.array(seep) + rng.normal(0, 0.3, 2)), 1.0) for _ in range(12)],
                                        SourceConfig())
-    estimate = locate_source(xy, values, SourceConfig(), sonar, times=times, current=(0.1, 0.0))
+    return locate_source(xy, values, SourceConfig(), sonar, times=times, current=(0.1, 0.0)), sonar
+
+
+def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_the_current():
+    # the PAH's P(seep) is far below undecided, and the closer survey reads the plume the target
+    # would make, 10 m down the current
+    estimate, sonar = _quiet_seep_under_a_target()
     assert not estimate.detected and estimate.probability < RefineConfig().min_probability
     target = sonar.targets[0]
     plan = plan_refine(estimate, current=(0.1, 0.0), sonar=sonar)
@@ -318,6 +323,23 @@ def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_
     assert plan_refine(estimate, current=(0.1, 0.0)) is None
     assert plan_refine(estimate, RefineConfig(target_detections=13), current=(0.1, 0.0), sonar=sonar) is None
     assert plan_refine(estimate, RefineConfig(target_detections=0), current=(0.1, 0.0), sonar=sonar) is None
+
+
+def test_a_target_the_pah_left_undecided_with_its_own_source_elsewhere_gets_the_closer_survey_at_the_target():
+    # the demo, seed 5, current 90 (round 11): P(seep) 0.15 at SURVEY_COMPLETE, no raised readings
+    # near the bubble column, the PAH's own weak source 45 m away; the closer survey flown there
+    # read nothing, and the vehicle went home without a sample
+    estimate, sonar = _quiet_seep_under_a_target()
+    target = sonar.targets[0]
+    undecided = replace(estimate, probability=0.5, regime="target-far", pah_source=(target.x, target.y + 45.0))
+    plan = plan_refine(undecided, current=(0.1, 0.0), sonar=sonar)
+    assert (plan.x, plan.y) == pytest.approx((target.x + 10.0, target.y))
+    # a PAH source it is sure of is looked at, 10 m up the current from it (a fish beside the plume?)
+    sure = plan_refine(replace(undecided, probability=0.99, detected=True), current=(0.1, 0.0), sonar=sonar)
+    assert (sure.x, sure.y) == pytest.approx((target.x - 10.0, target.y + 45.0))
+    # and so is the undecided one without a target seen target_detections times
+    few = plan_refine(undecided, RefineConfig(target_detections=13), current=(0.1, 0.0), sonar=sonar)
+    assert (few.x, few.y) == pytest.approx((target.x - 10.0, target.y + 45.0))
 
 
 @pytest.mark.parametrize("seed", [1, 2, 4])

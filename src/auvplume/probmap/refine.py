@@ -17,6 +17,9 @@ seen ``target_detections`` times where the PAH saw no plume at all: the seep may
 or its narrow plume lay between the lanes, while the vehicle passed (a demo, seed 5, current 90:
 a bubble column 0.45 m from the seep, the puffs between the lanes, P(seep) 0.006 and home
 without a sample); the closer survey reads the plume the target would make, down the current.
+So does one where the PAH saw only a plume it is unsure of, away from the target (the same demo
+in another run: P(seep) 0.15, the PAH's own weak source 45 m off, whose closer survey read
+nothing, and home without a sample).
 """
 from __future__ import annotations
 
@@ -46,8 +49,8 @@ class RefineConfig:
                                      "probable flies the closer survey too (1: only one worth a sample)",
                                      lo=0.0, hi=1.0)
     target_detections: int = tunable(3, "An acoustic target of at least this many detections flies the closer "
-                                     "survey, down the current from it, where the PAH saw no plume (0: never)",
-                                     lo=0, hi=10000)
+                                     "survey, down the current from it, where the PAH saw no plume or is "
+                                     "undecided about one away from the targets (0: never)", lo=0, hi=10000)
     wait_s: float = tunable(30.0, "A mission that has not started the closer survey (REFINE_ACTIVE) this long "
                             "after REFINE_REQ flies none: the sample waypoint is the first estimate's, s",
                             lo=1.0, hi=3600.0)
@@ -71,20 +74,24 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
     """The closer survey after a first estimate, or None when it needs none: no estimate, no seep
     worth a sample nor undecided (P(seep) below ``min_probability``) nor an acoustic target of
     ``sonar`` worth another look (``quiet_target``), or a waypoint worth a sample on an acoustic
-    target the PAH confirms. An undecided one there, or a target worth another look, reads the
-    plume the target would make: the lanes centred ``upstream_m`` down the current from it.
+    target the PAH confirms. An undecided one there, or a target worth another look (also where
+    the PAH is undecided about a source of its own away from the targets), reads the plume the
+    target would make: the lanes centred ``upstream_m`` down the current from it.
     ``current`` (m/s east, north) gives the current's direction when it is measured (else the
     fit's); the lanes start at the end nearest ``start`` (the vehicle)."""
     if not config.enabled or estimate is None:
         return None
     quiet = not estimate.detected and estimate.probability < config.min_probability
-    target = quiet_target(sonar, config) if quiet else estimate.sonar_target
-    if quiet and target is None:
+    # the PAH saw no plume, or one it is not sure of away from the target: look where the sonar
+    # saw bubbles most often
+    look = quiet_target(sonar, config) if quiet or (not estimate.detected and estimate.pah_source is not None) else None
+    if quiet and look is None:
         return None
-    at_target = target is not None and (quiet or estimate.pah_source is None)
+    target = look or estimate.sonar_target
+    at_target = target is not None and (look is not None or estimate.pah_source is None)
     if at_target and estimate.detected:
         return None
-    first = (target.x, target.y) if quiet else estimate.pah_source or (estimate.x, estimate.y)
+    first = (target.x, target.y) if look is not None else estimate.pah_source or (estimate.x, estimate.y)
     measured = measured_direction(current)
     towards = estimate.fit.towards_deg % 360.0 if measured is None else measured
     down = np.array([math.sin(math.radians(towards)), math.cos(math.radians(towards))])
@@ -99,7 +106,7 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
             candidates.append(np.array([centre + a * down + c * right for c, pair in zip(order, ends) for a in pair]))
     points = candidates[0] if start is None else min(candidates, key=lambda p: math.dist(p[0], start))
     source = "the measured current" if measured is not None else "the plume's fitted current"
-    whose = (f"the acoustic target at {target.x:.1f},{target.y:.1f} the PAH did not see" if quiet else
+    whose = (f"the acoustic target at {target.x:.1f},{target.y:.1f} the PAH did not see" if look is not None else
              "the PAH's own source" if estimate.pah_source is not None else f"the {estimate.regime} estimate")
     how = (f"{lanes} lanes {config.length_m:g} m long, {config.lane_m:g} m apart, towards {towards:.0f} deg "
            f"({source}), {config.upstream_m:g} m {'down' if at_target else 'up'} the current from {whose}")

@@ -125,23 +125,21 @@ def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: 
     start = plume_start(fit, raised)
     if start is None:
         return fit.x, fit.y, False
-    edge = max(min(_in_frame(start, fit)[0], 0.0), -EDGE_MAX_MOVE_M)
+    along, _ = current_frame(start[0] - fit.x, start[1] - fit.y, fit.towards_deg)
+    edge = max(min(float(along), 0.0), -EDGE_MAX_MOVE_M)
     # an open edge bounds the seep from below: all the way to it, and beyond; so it must be the
     # plume's, not noise raised alone at the end of a closer survey's lanes
-    plume = plume_start(fit, with_neighbours(raised))
-    is_open = beyond and plume is not None and open_edge(obs, fit, *_in_frame(plume, fit))
-    if is_open:
-        edge = min(_in_frame(plume, fit)[0], 0.0) - OPEN_MOVE_M
-    elif to_start and plume is not None and _in_frame(plume, fit)[0] < -EDGE_MAX_MOVE_M:
-        return float(plume[0]), float(plume[1]), False
+    plume = plume_start(fit, with_neighbours(raised)) if beyond or to_start else None
+    is_open = False
+    if plume is not None:
+        along, across = (float(v) for v in current_frame(plume[0] - fit.x, plume[1] - fit.y, fit.towards_deg))
+        is_open = beyond and open_edge(obs, fit, along, across)
+        if is_open:
+            edge = min(along, 0.0) - OPEN_MOVE_M
+        elif to_start and along < -EDGE_MAX_MOVE_M:
+            return float(plume[0]), float(plume[1]), False
     rad = math.radians(fit.towards_deg)
     return fit.x + edge * math.sin(rad), fit.y + edge * math.cos(rad), is_open
-
-
-def _in_frame(point: np.ndarray, fit: PlumeFit) -> tuple[float, float]:
-    """(along, across) of a point in the frame of ``fit``'s source and current."""
-    along, across = along_across(point[None], (fit.x, fit.y), fit.towards_deg)
-    return float(along[0]), float(across[0])
 
 
 def open_edge(obs: Observations, fit: PlumeFit, along_m: float, across_m: float) -> bool:

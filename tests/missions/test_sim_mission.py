@@ -1,6 +1,6 @@
 """End to end: the simulated mission (missions/sim) on the embedded MOOS, as `auvplume demo` runs it.
 
-A short variant of the demo (one search leg past the seep, 20 m survey areas, warp 20): every
+A short variant of the demo (one search leg past the seep, 20 m survey areas, warp 10): every
 process is real, they talk through the embedded MOOSDB, pLogger writes the .alog we check.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from auvplume.testing import MoosDB, Watcher, run_process
 pytestmark = pytest.mark.slow
 
 SEEP = (70.0, 8.0)
-SHORT = ["--warp", "20", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
+SHORT = ["--warp", "10", "--search-points", "0,0 : 100,0", "--define", "SURVEY_WIDTH=20",
          "--define", "LOITER_TIMEOUT=60", "--seep", f"{SEEP[0]:g},{SEEP[1]:g}", "--quiet",
          "--timeout", "240", "--helm", "standin"]
 

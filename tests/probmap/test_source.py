@@ -200,6 +200,25 @@ def test_a_target_up_the_current_of_clean_water_is_not_the_source_of_a_steady_pl
     assert math.dist((estimate.x, estimate.y), seep) < 2.0
 
 
+def test_a_steady_plume_the_pah_places_beyond_vuongs_test_is_not_a_targets_downstream_of_it():
+    """A fish 14 m up the current of a seep the sonar missed, the survey between them: the
+    plume's start lies within CONFIRM_CLOSE_M of the fish, so it looks like the fish's plume, but
+    a steady plume the PAH places at its own source beyond Vuong's test against the fit held at
+    the fish is not the fish's (seed 0's static fields 152 and 197: 24.9 and 11.7 m off)."""
+    rng = np.random.default_rng(0)
+    seep = (70.0, 8.0)
+    xy = mission((63.0, 8.0), lane=5.0)
+    values = steady_gaussian_readings(xy, seep, rng)
+    config = SourceConfig()
+    pah_only = locate_source(xy, values, config)
+    assert pah_only.detected and math.dist((pah_only.x, pah_only.y), seep) < 2.0
+    fish = SonarPrior.from_detections([(56.0 + rng.normal(0, 0.5), 8.0 + rng.normal(0, 0.5), 2.0)
+                                       for _ in range(20)], config)
+    estimate = locate_source(xy, values, config, fish)
+    assert estimate.detected and estimate.sonar_target is None
+    assert math.dist((estimate.x, estimate.y), seep) < 2.0
+
+
 def patchy_readings(xy, seep, towards, rng, peak=6.0):
     """A plume whose water at the seep happens to be dim (x0.4) and a bright puff (x3) 15 m
     downstream: the brightest place is not the source."""

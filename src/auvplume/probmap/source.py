@@ -39,9 +39,12 @@ Model (documented for users in apps/pProbMapper/README.md):
   brightest readings lie downstream, never upstream, of the seep). An acoustic target is the
   source when the chosen fit is held at it, or the PAH's source lies downstream of it with
   raised readings near it: the waypoint is the target, which the PAH confirms and does not move
-  (``acoustic_source``); a target with much PAH well upstream of it is not, nor one with none
-  close to it and clean water read between it and the start of a steady plume the PAH is sure
-  of (``cut_off``: a steady plume is continuous from its source). Otherwise the fit's source
+  (``acoustic_source``), unless the PAH's fit beat the held fits by Vuong's test and is steady
+  (a puff plume's fitted source lies downstream of its seep, a steady plume's where its plume
+  starts: a fish up the current of a seep the sonar missed); a target with much PAH well
+  upstream of it is not, nor one with none close to it and clean water read between it and the
+  start of a steady plume the PAH is sure of (``cut_off``: a steady plume is continuous from its
+  source). Otherwise the fit's source
   is moved up the current to the upstream edge of the raised readings its plume does not
   explain (each with another within ``NEIGHBOUR_M``: noise is raised alone) or, when the fit is
   patchy (its patchiness above ``PATCHY``: a puff plume, which starts at its source), of all
@@ -430,7 +433,10 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
             evidence: _Evidence, sonar: SonarPrior, cfg: SourceConfig) -> tuple[PlumeFit, SonarTarget | None]:
     """The fit the estimate stands on, and the acoustic target that is the source, if any: the
     best score; the PAH's own when the held fit's target has no PAH worth sampling, or PAH well
-    upstream of the target (its plume comes from further up)."""
+    upstream of the target (its plume comes from further up). A target the PAH's source lies
+    downstream of is the source only where the PAH's fit that beat the held fits is not steady:
+    a puff plume's source is estimated downstream of its seep, while a steady plume's fit, the
+    model's own, reads where its plume starts."""
     scores = [evidence.log_posterior(f) for f in pah_fits] + [evidence.acoustic_score(f) for f, _ in held_fits]
     chosen = int(np.argmax(scores))
     best, held = (pah_fits[chosen], None) if chosen < len(pah_fits) else held_fits[chosen - len(pah_fits)]
@@ -438,7 +444,9 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     if evidence.probability(best) < cfg.min_probability <= evidence.probability(pah_fit):
         best, held = pah_fit, None
     raised = raised_readings(obs, best)
-    target = acoustic_source(held, best, raised, sonar)
+    # a steady plume the PAH places elsewhere beyond Vuong's test against every held fit: no target's
+    outscored = chosen < len(pah_fits) and bool(held_fits) and _steady(best, evidence.inflation)
+    target = None if outscored else acoustic_source(held, best, raised, sonar)
     if target is not None and _steady(pah_fit, evidence.inflation) and cut_off(obs, pah_fit, target) \
             and not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M) \
             and evidence.probability(pah_fit) >= cfg.min_probability:

@@ -127,7 +127,9 @@ PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # "target-far" (round 5) is not scaled: over seeds 0 and 1 its waypoints asked for 0.90 and 0.85, but
 # those are mostly true targets, and its misses are the false targets, which the sea-false-target
 # kind's coverage needs it for (91 and 90 % at 1.0; with CONFIRM_CLOSE_M 10 m and 0.75, 85 and 86 %)
-RADIUS_SCALE = {"target": 0.8, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
+# "target" again in round 12, by the same rule: the estimator's rounds since asked for 0.94 and
+# 0.99 on seeds 0 and 1 (its waypoints are the bubble columns it no longer moves), 0.8 -> 0.77
+RADIUS_SCALE = {"target": 0.77, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
 
 
 @dataclass(frozen=True)

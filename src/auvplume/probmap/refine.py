@@ -84,7 +84,7 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
     quiet = not estimate.detected and estimate.probability < config.min_probability
     # the PAH saw no plume, or one it is not sure of away from the target: look where the sonar
     # saw bubbles most often
-    look = quiet_target(sonar, config) if quiet or (not estimate.detected and estimate.pah_source is not None) else None
+    look = quiet_target(sonar, config) if not estimate.detected and (quiet or estimate.pah_source is not None) else None
     if quiet and look is None:
         return None
     target = look or estimate.sonar_target

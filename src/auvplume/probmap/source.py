@@ -447,7 +447,7 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
         best, held = pah_fit, None
     raised = raised_readings(obs, best)
     # a steady plume the PAH places elsewhere beyond Vuong's test against every held fit: no target's
-    outscored = chosen < len(pah_fits) and bool(held_fits) and _steady(best, evidence.inflation)
+    outscored = chosen < len(pah_fits) and _steady(best, evidence.inflation)
     target = None if outscored else acoustic_source(held, best, raised, sonar)
     if target is not None and _steady(pah_fit, evidence.inflation) and cut_off(obs, pah_fit, target) \
             and not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M) \

@@ -57,6 +57,12 @@ for the 25 % missed) and ``sea-no-seep`` (a gradient, sometimes a false target: 
 "no sample"). Beside the methods, two baselines: the sonar's target alone and the highest
 reading.
 
+``--plume particles`` flies the same missions' regimes in a second sea written apart from
+``auvplume.sim.sea`` and from the estimator (``particle_sea.py``: a Lagrangian particle plume in a
+spatially varying, eddying meander, particles with their own turbulent velocity, an internal-wave
+heave): the radius factors and thresholds were set on the puffs, so this is the check that
+they hold on physics they were not made with.
+
 Half the missions (``CURRENT_MISSIONS``) are flown by a vehicle with a water-current estimate
 (``auvplume.sim.sea.CurrentMeter``: the sea's flow where the vehicle is, with a DVL's noise, bias
 and compass error), averaged over the mission and given to the estimator; ``--no-current``
@@ -68,6 +74,7 @@ holds the seep, the Brier score of P(seep), and P(seep)'s reliability table; ``-
 adds, per evidence regime, the factor by which the radius would have to grow to hold 90 %.
 
     python benchmarks/localisation.py [--scenarios 240] [--sea-scenarios 800] [--seed 0] [--jobs 2]
+                                      [--plume puffs|particles]
 """
 from __future__ import annotations
 
@@ -91,6 +98,7 @@ from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_s
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 from auvplume.sim.waypoints import parse_points
 from auvplume.survey import group_detections
+from particle_sea import ParticlePlume  # beside this file
 
 KINDS = ("model", "round", "meander", "puffy", "two-seeps", "false-target", "flat")
 WEIGHTS = (0.3, 0.1, 0.15, 0.15, 0.1, 0.12, 0.08)
@@ -107,6 +115,7 @@ SEA_REGIMES = {
     "sea-meander": {"current_speed": (0.05, 0.15), "meander_speed": (0.04, 0.1), "meander_time_s": (100.0, 600.0)},
     "sea-bursty": {"current_speed": (0.05, 0.2), "burst_on_s": (5.0, 20.0), "burst_off_s": (30.0, 120.0)},
 }
+PLUMES = {"puffs": PuffPlume, "particles": ParticlePlume}
 SPEED_M_S = 1.5          # the mission's SPEED
 SAMPLE_S = 1.0           # uSimUviLux's sample_rate
 SPIN_UP_S = 1200.0       # the plume is established before the vehicle arrives
@@ -356,10 +365,12 @@ def _draw(rng, low_high):
     return float(rng.uniform(*low_high))
 
 
-def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackConfig()) -> Scenario:
+def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = FallbackConfig(),
+                      plume_model=PuffPlume) -> Scenario:
     """A mission in the time-varying sea: search legs past the seep, then the 40 m lawnmower at
     each acoustic target (pSurveyPlanner), else at the search's highest reading (pProbMapper),
-    flown in time at 1.5 m/s, read at 1 Hz through a lagging fluorometer while the plume evolves."""
+    flown in time at 1.5 m/s, read at 1 Hz through a lagging fluorometer while the plume evolves.
+    ``plume_model``: the sea's plume made from the drawn SeaConfig and a seed (``PLUMES``)."""
     kind = str(rng.choice(SEA_KINDS, p=SEA_WEIGHTS))
     seep = np.array([rng.uniform(20, 120), rng.uniform(10, 60)])
     noise = rng.uniform(0.05, 0.5)
@@ -387,7 +398,7 @@ def make_sea_scenario(rng: np.random.Generator, fallback: FallbackConfig = Fallb
                        for _ in range(int(rng.integers(3, 30)))]
     detections = np.array(detections).reshape(-1, 3)
 
-    plume = PuffPlume(config, seed=plume_seed)
+    plume = plume_model(config, seed=plume_seed)
     sensor = LaggedFluorometer(response_s=lag, noise_qsu=noise, seed=sensor_seed)
     plume.advance(SPIN_UP_S)
     lines = seep[1] + rng.uniform(-20, 20, 2)
@@ -677,6 +688,9 @@ def main(argv=None) -> int:
     parser.add_argument("--fallback", choices=(UPSTREAM, PEAK), default=UPSTREAM,
                         help="where the survey goes without a sonar target (pProbMapper's fallback_centre; "
                         "peak: the thesis', the same missions otherwise)")
+    parser.add_argument("--plume", choices=tuple(PLUMES), default="puffs",
+                        help="the time-varying sea's plume: auvplume.sim.sea's puffs, or particle_sea.py's "
+                        "particles (a sea written apart from it, to check the figures on other physics)")
     parser.add_argument("--no-current", action="store_true",
                         help="the estimator ignores the vehicles' current estimates (the same missions)")
     args = parser.parse_args(argv)
@@ -685,7 +699,7 @@ def main(argv=None) -> int:
     fallback = FallbackConfig(centre=args.fallback)
     scenarios = [make_scenario(rng, fallback) for _ in range(args.scenarios)]
     sea_rng = np.random.default_rng([args.seed, 20])
-    scenarios += [make_sea_scenario(sea_rng, fallback) for _ in range(args.sea_scenarios)]
+    scenarios += [make_sea_scenario(sea_rng, fallback, PLUMES[args.plume]) for _ in range(args.sea_scenarios)]
     if args.no_current:
         for scenario in scenarios:
             scenario.current = None

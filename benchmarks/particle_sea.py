@@ -96,9 +96,10 @@ class ParticlePlume:
         heading = np.radians(c.current_towards_deg + c.current_turn_deg_per_h * np.asarray(t, float) / 3600.0)
         return c.current_speed * np.stack([np.sin(heading), np.cos(heading)], -1)
 
-    def _meander(self, xy: np.ndarray, t: float) -> np.ndarray:
-        """The meander's velocity at points (n, 2) at time t: u = dpsi/dy, v = -dpsi/dx."""
-        argument = xy @ self._k.T - self._omega * t + self._phase
+    def _meander(self, xy: np.ndarray, t) -> np.ndarray:
+        """The meander's velocity at points (n, 2) at time t (one, or one per point):
+        u = dpsi/dy, v = -dpsi/dx."""
+        argument = xy @ self._k.T - self._omega * np.asarray(t, float)[..., None] + self._phase
         speed = self._amplitude * np.cos(argument)
         return np.column_stack([speed @ self._k[:, 1], -(speed @ self._k[:, 0])])
 
@@ -106,15 +107,12 @@ class ParticlePlume:
         """The flow at the seep at time(s) ``t``, shape ``t.shape + (2,)``: what a current meter
         near the plume measures."""
         t = np.asarray(t, float)
-        flat = t.ravel()
-        meander = np.array([self._meander(self._seep[None], float(s))[0] for s in flat]).reshape(t.shape + (2,))
-        return self._current(t) + meander
+        meander = self._meander(np.broadcast_to(self._seep, (t.size, 2)), t.ravel())
+        return self._current(t) + meander.reshape(t.shape + (2,))
 
     def background(self, x, y):
-        c = self.cfg
-        towards = math.radians(c.gradient_towards_deg)
-        along = np.asarray(x, float) * math.sin(towards) + np.asarray(y, float) * math.cos(towards)
-        return np.maximum(c.background_qsu + c.gradient_qsu_per_100m * along / 100.0, 0.0)
+        """PAH background (QSU) at x, y: the configured level and gradient, as in the puff sea."""
+        return self.cfg.background(x, y)
 
     def _layer_depth(self, t: float) -> float:
         c = self.cfg

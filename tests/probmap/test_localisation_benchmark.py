@@ -36,16 +36,17 @@ def test_the_figures_do_not_depend_on_the_number_of_worker_processes(repo_dir):
     assert _figures(repo_dir, 2) == serial
 
 
-def test_the_sea_can_be_the_particle_plume_written_apart_from_the_puffs(repo_dir):
+def _sea_rows(repo_dir, *options: str) -> list[str]:
+    """The verbose lines of three sea missions (no static fields), one worker."""
     result = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "localisation.py"), "--scenarios", "0",
-                             "--sea-scenarios", "3", "--plume", "particles", "--jobs", "1", "--verbose"],
+                             "--sea-scenarios", "3", "--jobs", "1", "--verbose", *options],
                             capture_output=True, text=True, timeout=600, check=True)
-    rows = [line for line in result.stdout.splitlines() if line[:3].strip().isdigit() and " sea-" in line]
-    assert len(rows) == 3
-    puffs = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "localisation.py"), "--scenarios", "0",
-                            "--sea-scenarios", "3", "--jobs", "1", "--verbose"],
-                           capture_output=True, text=True, timeout=600, check=True)
+    return [line for line in result.stdout.splitlines() if line[:3].strip().isdigit() and " sea-" in line]
+
+
+def test_the_sea_can_be_the_particle_plume_written_apart_from_the_puffs(repo_dir):
+    particles, puffs = _sea_rows(repo_dir, "--plume", "particles"), _sea_rows(repo_dir)
+    assert len(particles) == 3
     # the same missions' kinds and strengths, read in another sea
-    assert [r.split()[:3] for r in rows] == [line.split()[:3] for line in puffs.stdout.splitlines()
-                                              if line[:3].strip().isdigit() and " sea-" in line]
-    assert rows != [line for line in puffs.stdout.splitlines() if line[:3].strip().isdigit() and " sea-" in line]
+    assert [row.split()[:3] for row in particles] == [row.split()[:3] for row in puffs]
+    assert particles != puffs

@@ -85,6 +85,12 @@ class SeaConfig:
     def __post_init__(self):
         check_tunables(self)
 
+    def background(self, x, y):
+        """PAH background (QSU) at x, y: the level at the origin plus the gradient, never below 0."""
+        towards = math.radians(self.gradient_towards_deg)
+        along = np.asarray(x, float) * math.sin(towards) + np.asarray(y, float) * math.cos(towards)
+        return np.maximum(self.background_qsu + self.gradient_qsu_per_100m * along / 100.0, 0.0)
+
     def puff_radius(self, age):
         """Farrell's puff growth: radius (m) at ``age`` s."""
         return (self.puff_radius_m ** 3 + self.puff_growth_m3_s * np.asarray(age, float)) ** (2.0 / 3.0)
@@ -265,11 +271,8 @@ class PuffPlume:
         return self.cfg.layer_depth_m + self._on_grid(self._heave, t)
 
     def background(self, x, y):
-        """PAH background (QSU) at x, y: the level at the origin plus the gradient, never below 0."""
-        c = self.cfg
-        towards = math.radians(c.gradient_towards_deg)
-        along = np.asarray(x, float) * math.sin(towards) + np.asarray(y, float) * math.cos(towards)
-        return np.maximum(c.background_qsu + c.gradient_qsu_per_100m * along / 100.0, 0.0)
+        """PAH background (QSU) at x, y (``SeaConfig.background``)."""
+        return self.cfg.background(x, y)
 
     def excess(self, x, y, depth):
         """PAH above background (QSU) at the current time; numpy-broadcastable."""

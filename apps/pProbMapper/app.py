@@ -45,7 +45,8 @@ SOURCE_PARAMS = {"cell_size": "grid_m", "bin_size": "bin_m", "current_towards": 
                  "prior_probability": "prior_probability", "target_probability": "target_probability",
                  "min_probability": "min_probability", "sonar_position_sd": "sonar_sd_m",
                  "sonar_miss": "sonar_miss", "sonar_group": "sonar_group_m", "min_noise": "min_noise",
-                 "sensor_lag": "sensor_lag_s"}
+                 "sensor_lag": "sensor_lag_s", "unread_probability": "unread_probability",
+                 "target_unread_probability": "target_unread_probability"}
 FALLBACK_PARAMS = {"fallback_centre": "centre", "fallback_upstream": "upstream_m", "fallback_reach": "reach_m"}
 REFINE_PARAMS = {"refine": "enabled", "refine_upstream": "upstream_m", "refine_length": "length_m",
                  "refine_width": "width_m", "refine_lane": "lane_m", "refine_min_probability": "min_probability",

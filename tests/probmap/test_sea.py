@@ -310,10 +310,12 @@ def _quiet_seep_under_a_target():
 
 
 def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_the_current():
-    # the PAH's P(seep) is far below undecided, and the closer survey reads the plume the target
-    # would make, 10 m down the current
+    # the PAH shows no plume (its P(seep) from the plume alone far below undecided; with the chance
+    # that a seep at a target leaves none read, the bubble column's P(seep) is undecided, as it
+    # is), and the closer survey reads the plume the target would make, 10 m down the current
     estimate, sonar = _quiet_seep_under_a_target()
-    assert not estimate.detected and estimate.probability < RefineConfig().min_probability
+    assert not estimate.detected and estimate.plume_probability < RefineConfig().min_probability
+    assert estimate.probability == pytest.approx(0.9 * 0.06 / (0.9 * 0.06 + 0.1), rel=0.05)
     target = sonar.targets[0]
     plan = plan_refine(estimate, current=(0.1, 0.0), sonar=sonar)
     assert plan is not None and plan.towards_deg == pytest.approx(90.0)
@@ -331,11 +333,13 @@ def test_a_target_the_pah_left_undecided_with_its_own_source_elsewhere_gets_the_
     # read nothing, and the vehicle went home without a sample
     estimate, sonar = _quiet_seep_under_a_target()
     target = sonar.targets[0]
-    undecided = replace(estimate, probability=0.5, regime="target-far", pah_source=(target.x, target.y + 45.0))
+    undecided = replace(estimate, probability=0.5, plume_probability=0.5, regime="target-far",
+                        pah_source=(target.x, target.y + 45.0))
     plan = plan_refine(undecided, current=(0.1, 0.0), sonar=sonar)
     assert (plan.x, plan.y) == pytest.approx((target.x + 10.0, target.y))
     # a PAH source it is sure of is looked at, 10 m up the current from it (a fish beside the plume?)
-    sure = plan_refine(replace(undecided, probability=0.99, detected=True), current=(0.1, 0.0), sonar=sonar)
+    sure = plan_refine(replace(undecided, probability=0.99, plume_probability=0.99, detected=True),
+                       current=(0.1, 0.0), sonar=sonar)
     assert (sure.x, sure.y) == pytest.approx((target.x - 10.0, target.y + 45.0))
     # and so is the undecided one without a target seen target_detections times
     few = plan_refine(undecided, RefineConfig(target_detections=13), current=(0.1, 0.0), sonar=sonar)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -108,6 +109,21 @@ def test_a_flat_field_gives_no_waypoint(seed):
     # a sonar target there changes nothing: PAH alone decides whether to sample
     sonar = SonarPrior.from_detections([(5.0, 5.0, 1.0)] * 20, SourceConfig())
     assert locate_source(xy, values, sonar=sonar).probability < 0.5
+
+
+def test_a_survey_that_read_no_plume_leaves_the_chance_of_a_seep_it_missed():
+    # P(seep) at even odds: the flat field's readings are what a seep whose plume went unread
+    # gives too, so P falls to 0.5 * u / (0.5 * u + 0.5), not to nothing (0.003 before: half the
+    # benchmark's missions so sure had a seep)
+    rng = np.random.default_rng(10)
+    xy = mission((0.0, 0.0))
+    values = BACKGROUND + rng.normal(0, NOISE, len(xy))
+    config = SourceConfig(prior_probability=0.5)
+    estimate = locate_source(xy, values, config)
+    unread = config.unread_probability
+    assert estimate.plume_probability < 0.05 and not estimate.detected
+    assert estimate.probability == pytest.approx(unread / (unread + 1), rel=0.05)
+    assert locate_source(xy, values, replace(config, unread_probability=0.0)).probability < 0.05
 
 
 def test_constant_readings_and_too_few_readings():

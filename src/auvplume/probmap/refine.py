@@ -11,7 +11,7 @@ transit included) at 1.5 m/s. A waypoint that stands on an acoustic target the P
 needs none: the bubble column is the seep. At a target with no raised readings close to it
 ("target-far": a fish or the seabed beside the plume?) the closer survey goes up the current
 from the PAH's own source, so the PAH can show which it is. A first estimate the PAH leaves
-undecided (P(seep) of ``min_probability`` or more, short of a sample's) flies it too: a weak or
+undecided (P(seep) from the plume it shows of ``min_probability`` or more, short of a sample's) flies it too: a weak or
 intermittent plume crossed in few places, which more readings decide. So does an acoustic target
 seen ``target_detections`` times where the PAH saw no plume at all: the seep may have been quiet,
 or its narrow plume lay between the lanes, while the vehicle passed (a demo, seed 5, current 90:
@@ -45,9 +45,9 @@ class RefineConfig:
     lane_m: float = tunable(5.0, "Spacing of the closer survey's lanes, m", lo=0.5, hi=100.0)
     # seeds 0 and 1's sea: of the fused estimates with P(seep) in 0.1-0.9 at SURVEY_COMPLETE, 50 of 54
     # had a seep (a weak or intermittent plume crossed in few places: more readings decide it)
-    min_probability: float = tunable(0.1, "A first estimate short of a sample's P(seep) but at least this "
-                                     "probable flies the closer survey too (1: only one worth a sample)",
-                                     lo=0.0, hi=1.0)
+    min_probability: float = tunable(0.1, "A first estimate short of a sample's P(seep) whose plume makes a "
+                                     "seep at least this probable (an unread plume not counted) flies the "
+                                     "closer survey too (1: only one worth a sample)", lo=0.0, hi=1.0)
     target_detections: int = tunable(3, "An acoustic target of at least this many detections flies the closer "
                                      "survey, down the current from it, where the PAH saw no plume or is "
                                      "undecided about one away from the targets (0: never)", lo=0, hi=10000)
@@ -81,7 +81,8 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
     fit's); the lanes start at the end nearest ``start`` (the vehicle)."""
     if not config.enabled or estimate is None:
         return None
-    quiet = not estimate.detected and estimate.probability < config.min_probability
+    # undecided about a plume the PAH shows, not about one it may have missed (a seep's unread plume)
+    quiet = not estimate.detected and estimate.plume_probability < config.min_probability
     # the PAH saw no plume, or one it is not sure of away from the target: look where the sonar
     # saw bubbles most often
     look = quiet_target(sonar, config) if not estimate.detected and (quiet or estimate.pah_source is not None) else None

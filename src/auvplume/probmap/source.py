@@ -70,14 +70,21 @@ Model (documented for users in apps/pProbMapper/README.md):
   radius is honest only where the field is the model's.
 * **Is there a source at all?** ``P = logistic(logit(prior) + log B)``, ``prior`` the
   ``prior_probability`` of a seep in the area, or ``target_probability`` when the sonar saw a
-  target (the detector reports bubble columns; few are fish or seabed), ``B`` the
-  Laplace approximation of the Bayes factor of a plume against a field without one (flat, or a
-  background plane at the BIC's price of its gradient: a trend is not a seep; the source,
-  current, shape and strength integrated over their priors, the sonar prior among them; the
-  patchiness by BIC). A sonar target without PAH never gives a sample: its odds are a few
-  hundred and its prior four to one, the Occam factor of a plume fitted to noise far more
-  (``log B`` of -4 to -9), while a weak plume at a target (1-2 noise levels) is sampled. A sample waypoint needs
-  ``P >= min_probability``.
+  target (the detector reports bubble columns; few are fish or seabed), ``B = u + (1 - u) B_plume``:
+  a seep either left no plume the survey read (chance ``u``: ``unread_probability``, or
+  ``target_unread_probability`` where the sonar saw a target; such readings are the flat
+  field's) or its plume was read, ``B_plume`` the Laplace approximation of the Bayes factor of a
+  plume against a field without one (flat, or a background plane at the BIC's price of its
+  gradient: a trend is not a seep; the source, current, shape and strength integrated over their
+  priors, the sonar prior among them; the patchiness by BIC). Without ``u`` a survey that read no
+  plume said "no seep" surely (P 0.003 on average) where half the time there was one. A sonar
+  target without PAH never gives a sample: it raises the odds of a source where it is a few
+  hundred times, but a plume fitted to noise pays an Occam factor far larger (``log B_plume`` of
+  -4 to -9), so ``B`` is about ``u`` and P about a third at the target's prior (undecided, as the
+  benchmark finds such missions), while a weak plume at a target (1-2 noise levels) is sampled.
+  A sample waypoint needs ``P >= min_probability``; what the PAH shows (the choice between fits,
+  whether the closer survey is worth flying) is judged by P from the plume alone
+  (``SourceEstimate.plume_probability``).
 * **Map**: per cell, the likelihood of the source there relative to the best cell and, when
   what the best fit leaves unexplained is worth a second source by the BIC, that second
   source's relative likelihood: two seeps both show, the estimate is the stronger.
@@ -151,6 +158,16 @@ class SourceConfig:
         "fish or the seabed)", lo=1e-9, hi=1 - 1e-9)
     min_probability: float = tunable(
         0.9, "A sample waypoint needs the PAH to make a seep at least this probable", lo=1e-9, hi=1 - 1e-9)
+    # benchmarks/localisation.py's sea, seeds 0 and 1: of the missions with a seep, the share whose P(seep)
+    # without it was below 0.1 (no plume read): 0.27 and 0.36 without an acoustic target, 0.062 and 0.052
+    # with one (the closer survey reads down the current from it); the geometric means, rounded
+    unread_probability: float = tunable(
+        0.3, "Chance that a seep in the surveyed area leaves no plume the survey reads (a quiet release, a "
+        "narrow plume between the lanes, a layer away from the vehicle's depth): P(seep)'s floor", lo=0.0,
+        hi=1 - 1e-9)
+    target_unread_probability: float = tunable(
+        0.06, "That chance where the sonar saw a target (the closer survey reads down the current from it)",
+        lo=0.0, hi=1 - 1e-9)
     min_noise: float = same_as(MapConfig, "min_noise")
     sonar_sd_m: float = tunable(1.0, "Standard deviation of an acoustic target's position as a seep "
                                 "position, m (navigation, bubble drift)", lo=0.01)
@@ -173,14 +190,23 @@ class SourceConfig:
             (0 < self.confidence < 1, "confidence must be in (0, 1)"),
         ])
 
+    def prior_of(self, at_target: bool) -> tuple[float, float]:
+        """The prior P(seep) and the chance a seep's plume goes unread, where the sonar saw a target or not."""
+        if at_target:
+            return max(self.prior_probability, self.target_probability), self.target_unread_probability
+        return self.prior_probability, self.unread_probability
+
 
 @dataclass
 class SourceEstimate:
     x: float
     y: float
     radius_m: float  # around (x, y), holding ``confidence`` of the seep's positions (calibrated per regime)
-    probability: float  # P(a source in the surveyed area) from the PAH
+    probability: float  # P(a source in the surveyed area) from the PAH, an unread plume's chance counted
     detected: bool  # probability >= min_probability: worth a sample
+    plume_probability: float  # P(seep) from the plume the readings show alone (no unread plume): whether the
+    # PAH is undecided about one
+    prior: float  # the prior P(seep) stands on: ``prior_probability``, or ``target_probability`` at a target
     fit: PlumeFit
     noise: NoiseModel  # of the estimate's fit, with the inflation the posterior uses
     observations: int
@@ -229,7 +255,7 @@ def _locate_source(xy, values, cfg: SourceConfig, sonar: SonarPrior, noise, time
     values = np.asarray(values, dtype=float)
     if times is None or cfg.sensor_lag_s <= 0:
         chosen = _Choice.of(xy, values, cfg, sonar, noise, current)
-        return None if chosen is None else chosen.estimate(cfg, sonar, chosen.probability)
+        return None if chosen is None else chosen.estimate(cfg, sonar, chosen.log_plume_bayes)
     # where: the readings restored to what the sensor was reading, where it was (a first-order
     # response drags a plume's sharp upstream start downstream along the track)
     located = _Choice.of(xy, undo_response(times, values, cfg.sensor_lag_s), cfg, sonar, noise, current)
@@ -238,13 +264,13 @@ def _locate_source(xy, values, cfg: SourceConfig, sonar: SonarPrior, noise, time
     reported = _Choice.of(undo_lag(times, xy, cfg.sensor_lag_s), values, cfg, sonar, noise, current)
     if located is None or reported is None:
         return None
-    return located.estimate(cfg, sonar, reported.probability)
+    return located.estimate(cfg, sonar, reported.log_plume_bayes)
 
 
 @dataclass(frozen=True)
 class _Choice:
     """The fit an estimate stands on, chosen from readings already where (and what) the sensor
-    read, and P(seep) from it."""
+    read, and the log Bayes factor of its plume (P(seep)'s evidence)."""
 
     obs: Observations
     grid: CandidateGrid
@@ -253,7 +279,7 @@ class _Choice:
     pah_fit: PlumeFit  # the PAH's own best fit (no target held)
     target: SonarTarget | None
     inflation: float
-    probability: float
+    log_plume_bayes: float
 
     @classmethod
     def of(cls, xy: np.ndarray, values: np.ndarray, cfg: SourceConfig, sonar: SonarPrior, noise: float | None,
@@ -271,23 +297,25 @@ class _Choice:
         held_fits = _target_fits(obs, pah_fits, directions, sonar, cfg, sigma0, inflation)
         evidence = _Evidence(obs, pah_fit, inflation, sonar, grid.area_m2, directions, cfg)
         best, target = _choose(obs, pah_fits, held_fits, evidence, sonar, cfg)
-        # an acoustic target (bubbles, or a fish or the seabed) makes a seep in the area more probable:
-        # it decides whether the estimate is worth a sample, not which fit it is (a target the PAH
-        # there does not make probable at the plain prior loses to a plume the PAH is sure of)
-        prior = max(cfg.prior_probability, cfg.target_probability) if sonar.targets else cfg.prior_probability
-        return cls(obs, grid, directions, best, pah_fit, target, inflation, evidence.probability(best, prior))
+        return cls(obs, grid, directions, best, pah_fit, target, inflation, evidence.log_evidence(best))
 
-    def estimate(self, cfg: SourceConfig, sonar: SonarPrior, probability: float) -> SourceEstimate:
-        """The waypoint, its radius and the map (the posterior: the costly part), with P(seep)
-        ``probability`` (this choice's own, or that of the readings as reported)."""
+    def estimate(self, cfg: SourceConfig, sonar: SonarPrior, log_plume_bayes: float) -> SourceEstimate:
+        """The waypoint, its radius and the map (the posterior: the costly part), with P(seep) from
+        ``log_plume_bayes`` (this choice's own, or that of the readings as reported). An acoustic
+        target (bubbles, or a fish or the seabed) makes a seep in the area more probable: it decides
+        whether the estimate is worth a sample, not which fit it is (a target the PAH there does not
+        make probable at the plain prior loses to a plume the PAH is sure of)."""
+        prior, unread = cfg.prior_of(bool(sonar.targets))
+        probability = seep_probability(prior, log_plume_bayes, unread)
         best = self.best
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, make_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                       sonar, cfg)
         x, y, radius, regime, pah_source = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius,
                                                      self.inflation, cfg.confidence, self.directions.bounds is not None)
-        return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability, best, noise_model,
-                              len(self.obs), self.target, make_map, regime, pah_source)
+        return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability,
+                              seep_probability(prior, log_plume_bayes), prior, best, noise_model, len(self.obs),
+                              self.target, make_map, regime, pah_source)
 
 
 @dataclass(frozen=True)
@@ -425,10 +453,17 @@ class _Evidence:
         n = len(self.obs)
         return (self.flat_nll - f.nll) / whole + min(occam, 0.0) - 0.5 * math.log(max(n / whole, 2.0))
 
-    def probability(self, f: PlumeFit, prior: float | None = None) -> float:
-        """P(seep) from the fit's evidence at ``prior`` (default: the plain ``prior_probability``)."""
-        prior = self.cfg.prior_probability if prior is None else prior
-        return float(logistic(logit(prior) + self.log_evidence(f)))
+    def plume_probability(self, f: PlumeFit) -> float:
+        """P(seep) from the plume the fit shows (an unread one not counted) at the plain prior (no
+        acoustic target): whether the PAH makes its plume probable."""
+        return seep_probability(self.cfg.prior_probability, self.log_evidence(f))
+
+
+def seep_probability(prior: float, log_plume_bayes: float, unread: float = 0.0) -> float:
+    """P(seep) at ``prior`` from the log Bayes factor of a plume against none, a seep that left no
+    plume read (chance ``unread``: its readings are the flat field's) counted."""
+    log_bayes = np.logaddexp(math.log(unread), math.log1p(-unread) + log_plume_bayes) if unread > 0 else log_plume_bayes
+    return float(logistic(logit(prior) + log_bayes))
 
 
 def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[PlumeFit, SonarTarget]],
@@ -443,7 +478,7 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     chosen = int(np.argmax(scores))
     best, held = (pah_fits[chosen], None) if chosen < len(pah_fits) else held_fits[chosen - len(pah_fits)]
     pah_fit = evidence.pah_fit
-    if evidence.probability(best) < cfg.min_probability <= evidence.probability(pah_fit):
+    if evidence.plume_probability(best) < cfg.min_probability <= evidence.plume_probability(pah_fit):
         best, held = pah_fit, None
     raised = raised_readings(obs, best)
     # a steady plume the PAH places elsewhere beyond Vuong's test against every held fit: no target's
@@ -451,7 +486,7 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     target = None if outscored else acoustic_source(held, best, raised, sonar)
     if target is not None and _steady(pah_fit, evidence.inflation) and cut_off(obs, pah_fit, target) \
             and not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M) \
-            and evidence.probability(pah_fit) >= cfg.min_probability:
+            and evidence.plume_probability(pah_fit) >= cfg.min_probability:
         target = None  # a plume the PAH is sure of, steady, read starting below clean water: not the target's
     if target is None and held is not None:
         best = pah_fit

@@ -70,8 +70,11 @@ withholds it (the same missions).
 
 Success is a waypoint within 5 m of the (stronger) seep, or no waypoint where there is no seep.
 Printed per kind and overall: the error distribution, success, how often the fused 90 % radius
-holds the seep, the Brier score of P(seep), and P(seep)'s reliability table; ``--calibration``
-adds, per evidence regime, the factor by which the radius would have to grow to hold 90 %.
+holds the seep, the Brier score of P(seep), and P(seep)'s reliability table, at the estimator's
+priors (the user's: a seep in 1 % of surveyed areas, 90 % of those with an acoustic target) and
+at the benchmark's own (its share of missions with a seep at each: the Bayes factor judged apart
+from the prior); ``--calibration`` adds, per evidence regime, the factor by which the radius would
+have to grow to hold 90 %.
 
     python benchmarks/localisation.py [--scenarios 240] [--sea-scenarios 800] [--seed 0] [--jobs 2]
                                       [--plume puffs|particles]
@@ -92,6 +95,7 @@ import numpy as np
 from auvplume.heap import keep_large_blocks
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
+from auvplume.probmap.model import logistic, logit
 from auvplume.probmap.plume import PlumeShape, plume_shape  # the model kind only
 from auvplume.probmap.refine import plan_refine
 from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
@@ -544,6 +548,7 @@ class Outcome:
     waypoint: tuple[float, float] | None
     seconds: float = 0.0
     probability: float | None = None  # P(seep) (the source estimates)
+    prior: float | None = None        # the prior P(seep) stands on (with an acoustic target or without)
     radius_m: float | None = None     # the 90 % radius of a waypoint
     regime: str = ""                  # the estimate's evidence regime
     closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown)
@@ -575,6 +580,7 @@ def evaluate(scenario: Scenario) -> dict[str, Outcome]:
                                                                             config), config)
             out[method] = Outcome((estimate.x, estimate.y) if estimate is not None and estimate.detected else None,
                                   seconds[method], None if estimate is None else estimate.probability,
+                                  None if estimate is None else estimate.prior,
                                   None if estimate is None else estimate.radius_m,
                                   "" if estimate is None else estimate.regime,
                                   flown[method].notes.get("closer_survey_s", 0.0))
@@ -622,17 +628,40 @@ def coverage(scenarios, outcomes) -> tuple[int, int]:
     return sum(held), len(held)
 
 
-def brier(scenarios, outcomes) -> float:
-    pairs = [(o.probability or 0.0, s.seep is not None) for s, o in zip(scenarios, outcomes)]
-    return float(np.mean([(p - truth) ** 2 for p, truth in pairs])) if pairs else math.nan
+def probabilities(outcomes) -> np.ndarray:
+    """P(seep) per outcome, 0 where there was no estimate."""
+    return np.array([o.probability or 0.0 for o in outcomes])
+
+
+def at_own_priors(scenarios, outcomes) -> tuple[np.ndarray, dict[float, float]]:
+    """P(seep) per outcome had the estimator known the benchmark's own share of missions with a seep
+    among those of each prior it used (with an acoustic target, without), and those shares: the
+    estimator's prior is the user's (1 %: a seep is rare in a surveyed area), the benchmark's a seep
+    in most missions, so only its Bayes factor, not its prior, can be judged by the benchmark."""
+    priors = [o.prior for o in outcomes]
+    truth = np.array([s.seep is not None for s in scenarios])
+    shares = {prior: float(truth[[p == prior for p in priors]].mean()) for prior in set(priors) if prior is not None}
+
+    def moved(outcome: Outcome, p: float) -> float:
+        if outcome.prior is None:  # no estimate
+            return 0.0
+        share = min(max(shares[outcome.prior], 1e-6), 1 - 1e-6)
+        return float(logistic(logit(p) - logit(outcome.prior) + logit(share)))
+
+    clipped = np.clip(probabilities(outcomes), 1e-15, 1 - 1e-15)
+    return np.array([moved(o, float(p)) for o, p in zip(outcomes, clipped)]), shares
+
+
+def brier(scenarios, p: np.ndarray) -> float:
+    truth = np.array([s.seep is not None for s in scenarios], dtype=float)
+    return float(np.mean((p - truth) ** 2)) if len(p) else math.nan
 
 
 RELIABILITY_BINS = (0.0, 0.1, 0.3, 0.5, 0.7, 0.9, 0.99, 1.0 + 1e-9)
 
 
-def reliability(scenarios, outcomes) -> list[str]:
-    """Per bin of P(seep): scenarios, mean P, fraction with a seep."""
-    p = np.array([o.probability or 0.0 for o in outcomes])
+def reliability(scenarios, p: np.ndarray) -> list[str]:
+    """Per bin of P(seep) ``p``: scenarios, mean P, fraction with a seep."""
     truth = np.array([s.seep is not None for s in scenarios])
     lines = []
     for lo, hi in zip(RELIABILITY_BINS[:-1], RELIABILITY_BINS[1:]):
@@ -656,7 +685,7 @@ def _table(title, scenarios, results, methods, kinds) -> None:
             outcomes = [results[i][method] for i in picks]
             held, given = coverage(chosen, outcomes)
             holds = f"{100 * held / given:8.0f} %" if given else f"{'-':>10s}"
-            score = f"{brier(chosen, outcomes):6.3f}" if method in METHODS[1:] else f"{'-':>6s}"
+            score = f"{brier(chosen, probabilities(outcomes)):6.3f}" if method in METHODS[1:] else f"{'-':>6s}"
             label = f"{kind} ({len(picks)})" if method == methods[0] else ""
             print(f"{label:18s} {method:24s} {Figures.of(chosen, outcomes).row()} {holds} {score}")
 
@@ -761,8 +790,14 @@ def main(argv=None) -> int:
                           f"{Figures.of(subset, outcomes).row()} {100 * held / max(total, 1):8.0f} %  "
                           f"({len(picks_current)})")
         for method in METHODS[1:]:
+            outcomes = [r[method] for r in chosen_results]
             print(f"P(seep) reliability, {method}, {title}:")
-            print("\n".join(reliability(chosen, [r[method] for r in chosen_results])))
+            print("\n".join(reliability(chosen, probabilities(outcomes))))
+            own, shares = at_own_priors(chosen, outcomes)
+            priors = sorted(shares)
+            print(f"  at the benchmark's own priors (a seep in {', '.join(f'{shares[k]:.3f}' for k in priors)} "
+                  f"of the missions at prior {', '.join(f'{k:g}' for k in priors)}): Brier {brier(chosen, own):.3f}")
+            print("\n".join(reliability(chosen, own)))
         if args.calibration:
             print(f"radius calibration, {title}:")
             print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))

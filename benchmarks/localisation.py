@@ -549,6 +549,7 @@ class Outcome:
     seconds: float = 0.0
     probability: float | None = None  # P(seep) (the source estimates)
     prior: float | None = None        # the prior P(seep) stands on (with an acoustic target or without)
+    plume_probability: float | None = None  # P(seep) from the plume alone (a seep's unread plume not counted)
     radius_m: float | None = None     # the 90 % radius of a waypoint
     regime: str = ""                  # the estimate's evidence regime
     closer_survey_s: float = 0.0      # how long the mission's closer survey took (0: none flown)
@@ -581,6 +582,7 @@ def evaluate(scenario: Scenario) -> dict[str, Outcome]:
             out[method] = Outcome((estimate.x, estimate.y) if estimate is not None and estimate.detected else None,
                                   seconds[method], None if estimate is None else estimate.probability,
                                   None if estimate is None else estimate.prior,
+                                  None if estimate is None else estimate.plume_probability,
                                   None if estimate is None else estimate.radius_m,
                                   "" if estimate is None else estimate.regime,
                                   flown[method].notes.get("closer_survey_s", 0.0))
@@ -650,6 +652,15 @@ def at_own_priors(scenarios, outcomes) -> tuple[np.ndarray, dict[float, float]]:
 
     clipped = np.clip(probabilities(outcomes), 1e-15, 1 - 1e-15)
     return np.array([moved(o, float(p)) for o, p in zip(outcomes, clipped)]), shares
+
+
+def unread_shares(scenarios, outcomes) -> dict[float, float]:
+    """Per prior the estimator used, the share of the missions with a seep whose plume alone made
+    it below 0.1 probable (no plume read): what ``unread_probability`` and
+    ``target_unread_probability`` stand for."""
+    rows = [(o.prior, (o.plume_probability or 0.0) < 0.1) for s, o in zip(scenarios, outcomes)
+            if s.seep is not None and o.prior is not None]
+    return {prior: float(np.mean([unread for p, unread in rows if p == prior])) for prior in {p for p, _ in rows}}
 
 
 def brier(scenarios, p: np.ndarray) -> float:
@@ -798,6 +809,9 @@ def main(argv=None) -> int:
             print(f"  at the benchmark's own priors (a seep in {', '.join(f'{shares[k]:.3f}' for k in priors)} "
                   f"of the missions at prior {', '.join(f'{k:g}' for k in priors)}): Brier {brier(chosen, own):.3f}")
             print("\n".join(reliability(chosen, own)))
+            unread = unread_shares(chosen, outcomes)
+            print(f"  no plume read (P from it below 0.1) in {', '.join(f'{unread[k]:.3f}' for k in sorted(unread))} "
+                  f"of the missions with a seep at prior {', '.join(f'{k:g}' for k in sorted(unread))}")
         if args.calibration:
             print(f"radius calibration, {title}:")
             print("\n".join(calibration(chosen, chosen_results, METHODS[1:])))

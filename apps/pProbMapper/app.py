@@ -283,7 +283,7 @@ class ProbMapper(MOOSApp):
         update = format_polygon(plan.points, self.decimals)
         self.notify("REFINE_UPDATES", update)
         self.notify("REFINE_REQ", "true")
-        self.sample_result = (f"closer survey first (P(seep) = {estimate.probability:.3f}, 90 % within "
+        self.sample_result = (f"closer survey first ({_odds(estimate)}, 90 % within "
                               f"{estimate.radius_m:.2f} m, {estimate.regime}): {plan.how} [{seconds:.2f} s]; "
                               "waiting for REFINE_COMPLETE")
         self.report_event(self.sample_result)
@@ -314,8 +314,9 @@ class ProbMapper(MOOSApp):
         if estimate is None or not estimate.detected:
             self.notify("SAMPLE_REQ", "false")
             self.notify("RETURN_REQ", "true")
-            found = "too few readings" if estimate is None else f"P(seep) = {estimate.probability:.3f}"
-            self.sample_result = (f"no seep in the PAH ({found} < {self.source_config.min_probability:g}): "
+            found = "too few readings" if estimate is None else _odds(estimate)
+            self.sample_result = (f"no seep in the PAH ({found}; a sample needs "
+                                  f"{self.source_config.min_probability:g}): "
                                   "SAMPLE_REQ = false, RETURN_REQ = true")
         else:
             update = format_polygon([(estimate.x, estimate.y)], self.decimals)
@@ -407,6 +408,12 @@ class ProbMapper(MOOSApp):
         if self.saved:
             lines.append(f"Map: {self.saved[0]}")
         return "\n".join(lines)
+
+
+def _odds(estimate) -> str:
+    """P(seep) as the appcast says it: the chance of a plume the survey did not read counted, and
+    from the plume alone (what the closer survey is decided on)."""
+    return f"P(seep) = {estimate.probability:.3f}, {estimate.plume_probability:.3f} from the plume alone"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from localisation import Outcome, at_own_priors, brier, reliability  # noqa: E402
+from localisation import Outcome, at_own_priors, brier, reliability, unread_shares  # noqa: E402
 
 
 def _logit(p):
@@ -45,3 +45,12 @@ def test_where_the_estimators_prior_is_the_benchmarks_share_p_stays():
     # no estimate (too few readings): P 0, as in the table at the estimator's priors
     own, shares = at_own_priors(scenarios[:1] + scenarios[:1], [Outcome(None), outcomes[0]])
     assert own[0] == 0.0 and shares == {0.25: 1.0}
+
+
+def test_the_unread_share_counts_the_seeps_whose_plume_alone_left_p_below_a_tenth():
+    seep, none = SimpleNamespace(seep=(0.0, 0.0)), SimpleNamespace(seep=None)
+    scenarios = [seep, seep, seep, none, seep, seep]
+    outcomes = [Outcome(None, plume_probability=p, prior=0.01) for p in (0.002, 0.5, 0.09, 0.001)]
+    outcomes += [Outcome(None, plume_probability=p, prior=0.9) for p in (0.02, 0.99)]
+    # a field without a seep is not counted; the target's missions apart
+    assert unread_shares(scenarios, outcomes) == {0.01: pytest.approx(2 / 3), 0.9: pytest.approx(0.5)}

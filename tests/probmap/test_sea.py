@@ -316,6 +316,7 @@ def test_a_bubble_column_whose_plume_the_pah_missed_gets_the_closer_survey_down_
     estimate, sonar = _quiet_seep_under_a_target()
     assert not estimate.detected and estimate.plume_probability < RefineConfig().min_probability
     assert estimate.probability == pytest.approx(0.9 * 0.06 / (0.9 * 0.06 + 0.1), rel=0.05)
+    assert estimate.prior == 0.9
     target = sonar.targets[0]
     plan = plan_refine(estimate, current=(0.1, 0.0), sonar=sonar)
     assert plan is not None and plan.towards_deg == pytest.approx(90.0)
@@ -388,7 +389,7 @@ def test_an_undecided_first_estimate_flies_the_closer_survey_which_decides_it():
     values, flags = sample_along(plume, sensor, times, xy[:, 0], xy[:, 1], config.layer_depth_m)
     good = flags == 0
     first = locate_source(xy[good], values[good], SourceConfig(), NO_SONAR, times=times[good], current=(0.1, 0.0))
-    assert 0.1 <= first.probability < 0.9 and not first.detected
+    assert 0.1 <= first.probability < 0.9 and 0.1 <= first.plume_probability and not first.detected
     assert plan_refine(first, RefineConfig(min_probability=1.0), current=(0.1, 0.0)) is None
     plan = plan_refine(first, current=(0.1, 0.0), start=tuple(xy[-1]))
     assert plan is not None and (plan.x, plan.y) == pytest.approx((first.x - 10.0, first.y))

@@ -23,6 +23,7 @@ from auvplume.probmap import (
     save_csv,
     save_png,
 )
+from auvplume.probmap.source import seep_probability
 
 BACKGROUND, NOISE = 1.0, 0.15
 
@@ -124,6 +125,20 @@ def test_a_survey_that_read_no_plume_leaves_the_chance_of_a_seep_it_missed():
     assert estimate.plume_probability < 0.05 and not estimate.detected
     assert estimate.probability == pytest.approx(unread / (unread + 1), rel=0.05)
     assert locate_source(xy, values, replace(config, unread_probability=0.0)).probability < 0.05
+    assert estimate.prior == 0.5
+
+
+def test_the_unread_plume_is_a_mixture_of_the_flat_fields_readings_and_the_plumes():
+    # B = u + (1 - u) B_plume: at even odds P = B / (1 + B)
+    b = 0.3 + 0.7 * 10.0
+    assert seep_probability(0.5, math.log(10.0), 0.3) == pytest.approx(b / (1 + b))
+    # no plume at all: the unread chance alone; a sure plume: a seep
+    assert seep_probability(0.5, -math.inf, 0.3) == pytest.approx(0.3 / 1.3)
+    assert seep_probability(0.01, -math.inf, 0.3) == pytest.approx(0.003 / (0.003 + 0.99))
+    assert seep_probability(0.5, 800.0, 0.3) == 1.0
+    # without it the plume alone; with it a strong plume is a little less sure (1 - u of it read)
+    assert seep_probability(0.2, 2.0) == pytest.approx(1 / (1 + math.exp(-(math.log(0.25) + 2.0))))
+    assert seep_probability(0.01, 7.0, 0.3) < 0.9 < seep_probability(0.01, 7.0)
 
 
 def test_constant_readings_and_too_few_readings():

@@ -72,7 +72,8 @@ def plan_refine(estimate: SourceEstimate | None, config: RefineConfig = RefineCo
                 current: tuple[float, float] | None = None,
                 start: tuple[float, float] | None = None, sonar: SonarPrior = NO_SONAR) -> RefinePlan | None:
     """The closer survey after a first estimate, or None when it needs none: no estimate, no seep
-    worth a sample nor undecided (P(seep) below ``min_probability``) nor an acoustic target of
+    worth a sample nor undecided (P(seep) from its plume alone, ``plume_probability``, below
+    ``min_probability``) nor an acoustic target of
     ``sonar`` worth another look (``quiet_target``), or a waypoint worth a sample on an acoustic
     target the PAH confirms. An undecided one there, or a target worth another look (also where
     the PAH is undecided about a source of its own away from the targets), reads the plume the

@@ -76,15 +76,19 @@ Model (documented for users in apps/pProbMapper/README.md):
   field's) or its plume was read, ``B_plume`` the Laplace approximation of the Bayes factor of a
   plume against a field without one (flat, or a background plane at the BIC's price of its
   gradient: a trend is not a seep; the source, current, shape and strength integrated over their
-  priors, the sonar prior among them; the patchiness by BIC). Without ``u`` a survey that read no
-  plume said "no seep" surely (P 0.003 on average) where half the time there was one. A sonar
-  target without PAH never gives a sample: it raises the odds of a source where it is a few
-  hundred times, but a plume fitted to noise pays an Occam factor far larger (``log B_plume`` of
-  -4 to -9), so ``B`` is about ``u`` and P about a third at the target's prior (undecided, as the
-  benchmark finds such missions), while a weak plume at a target (1-2 noise levels) is sampled.
-  A sample waypoint needs ``P >= min_probability``; what the PAH shows (the choice between fits,
-  whether the closer survey is worth flying) is judged by P from the plume alone
-  (``SourceEstimate.plume_probability``).
+  priors, the sonar prior among them; the patchiness by BIC). Readings without a plume give P
+  ``u prior / (u prior + 1 - prior)``, not nothing: at the default 1 % without a target that is
+  0.003, what the plume alone gave before ``u`` (the user's prior speaks there), but at a
+  target's 90 % it is 0.35, where the plume alone said a few percent (half such missions of the
+  benchmark had a seep). A sonar target without PAH never gives a sample: it raises the odds of a
+  source where it is a few hundred times, but a plume fitted to noise pays an Occam factor far
+  larger (``log B_plume`` of -4 to -9), while a weak plume at a target (1-2 noise levels) is
+  sampled. A sample waypoint needs ``P >= min_probability``; what the PAH shows is judged by P
+  from the plume alone: the choice between fits at the plain prior
+  (``_Evidence.plain_plume_probability``), whether the closer survey is worth flying at the
+  estimate's (``SourceEstimate.plume_probability``). Without a target the sample's bar, ``1 - u``
+  counted, is a little above the choice's: a fit the PAH is sure of by the one (``log B_plume``
+  6.8-7.2) may not be sampled by the other, and flies the closer survey.
 * **Map**: per cell, the likelihood of the source there relative to the best cell and, when
   what the best fit leaves unexplained is worth a second source by the BIC, that second
   source's relative likelihood: two seeps both show, the estimate is the stronger.
@@ -166,8 +170,8 @@ class SourceConfig:
         "narrow plume between the lanes, a layer away from the vehicle's depth): P(seep)'s floor", lo=0.0,
         hi=1 - 1e-9)
     target_unread_probability: float = tunable(
-        0.06, "That chance where the sonar saw a target (the closer survey reads down the current from it)",
-        lo=0.0, hi=1 - 1e-9)
+        0.06, "That chance where the sonar saw any target (the closer survey reads down the current from one "
+        "seen often)", lo=0.0, hi=1 - 1e-9)
     min_noise: float = same_as(MapConfig, "min_noise")
     sonar_sd_m: float = tunable(1.0, "Standard deviation of an acoustic target's position as a seep "
                                 "position, m (navigation, bubble drift)", lo=0.01)
@@ -190,7 +194,7 @@ class SourceConfig:
             (0 < self.confidence < 1, "confidence must be in (0, 1)"),
         ])
 
-    def prior_of(self, at_target: bool) -> tuple[float, float]:
+    def prior_and_unread(self, at_target: bool) -> tuple[float, float]:
         """The prior P(seep) and the chance a seep's plume goes unread, where the sonar saw a target or not."""
         if at_target:
             return max(self.prior_probability, self.target_probability), self.target_unread_probability
@@ -206,7 +210,8 @@ class SourceEstimate:
     detected: bool  # probability >= min_probability: worth a sample
     plume_probability: float  # P(seep) from the plume the readings show alone (no unread plume): whether the
     # PAH is undecided about one
-    prior: float  # the prior P(seep) stands on: ``prior_probability``, or ``target_probability`` at a target
+    prior: float  # the prior P(seep) stands on: ``prior_probability``, or the larger of it and
+    # ``target_probability`` where the sonar saw any target
     fit: PlumeFit
     noise: NoiseModel  # of the estimate's fit, with the inflation the posterior uses
     observations: int
@@ -305,7 +310,7 @@ class _Choice:
         target (bubbles, or a fish or the seabed) makes a seep in the area more probable: it decides
         whether the estimate is worth a sample, not which fit it is (a target the PAH there does not
         make probable at the plain prior loses to a plume the PAH is sure of)."""
-        prior, unread = cfg.prior_of(bool(sonar.targets))
+        prior, unread = cfg.prior_and_unread(bool(sonar.targets))
         probability = seep_probability(prior, log_plume_bayes, unread)
         best = self.best
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
@@ -453,7 +458,7 @@ class _Evidence:
         n = len(self.obs)
         return (self.flat_nll - f.nll) / whole + min(occam, 0.0) - 0.5 * math.log(max(n / whole, 2.0))
 
-    def plume_probability(self, f: PlumeFit) -> float:
+    def plain_plume_probability(self, f: PlumeFit) -> float:
         """P(seep) from the plume the fit shows (an unread one not counted) at the plain prior (no
         acoustic target): whether the PAH makes its plume probable."""
         return seep_probability(self.cfg.prior_probability, self.log_evidence(f))
@@ -478,7 +483,7 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     chosen = int(np.argmax(scores))
     best, held = (pah_fits[chosen], None) if chosen < len(pah_fits) else held_fits[chosen - len(pah_fits)]
     pah_fit = evidence.pah_fit
-    if evidence.plume_probability(best) < cfg.min_probability <= evidence.plume_probability(pah_fit):
+    if evidence.plain_plume_probability(best) < cfg.min_probability <= evidence.plain_plume_probability(pah_fit):
         best, held = pah_fit, None
     raised = raised_readings(obs, best)
     # a steady plume the PAH places elsewhere beyond Vuong's test against every held fit: no target's
@@ -486,7 +491,7 @@ def _choose(obs: Observations, pah_fits: list[PlumeFit], held_fits: list[tuple[P
     target = None if outscored else acoustic_source(held, best, raised, sonar)
     if target is not None and _steady(pah_fit, evidence.inflation) and cut_off(obs, pah_fit, target) \
             and not plume_from(target, best.towards_deg, raised, CONFIRM_CLOSE_M) \
-            and evidence.plume_probability(pah_fit) >= cfg.min_probability:
+            and evidence.plain_plume_probability(pah_fit) >= cfg.min_probability:
         target = None  # a plume the PAH is sure of, steady, read starting below clean water: not the target's
     if target is None and held is not None:
         best = pah_fit

@@ -95,10 +95,10 @@ import numpy as np
 from auvplume.heap import keep_large_blocks
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
-from auvplume.probmap.model import logistic, logit
+from auvplume.probmap.model import logit
 from auvplume.probmap.plume import PlumeShape, plume_shape  # the model kind only
 from auvplume.probmap.refine import plan_refine
-from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source
+from auvplume.probmap.source import NO_SONAR, SonarPrior, SourceConfig, locate_source, seep_probability
 from auvplume.sim.sea import CurrentMeter, LaggedFluorometer, PuffPlume, SeaConfig, sample_along
 from auvplume.sim.waypoints import parse_points
 from auvplume.survey import group_detections
@@ -640,15 +640,13 @@ def at_own_priors(scenarios, outcomes) -> tuple[np.ndarray, dict[float, float]]:
     among those of each prior it used (with an acoustic target, without), and those shares: the
     estimator's prior is the user's (1 %: a seep is rare in a surveyed area), the benchmark's a seep
     in most missions, so only its Bayes factor, not its prior, can be judged by the benchmark."""
-    priors = [o.prior for o in outcomes]
-    truth = np.array([s.seep is not None for s in scenarios])
-    shares = {prior: float(truth[[p == prior for p in priors]].mean()) for prior in set(priors) if prior is not None}
+    shares = _share_by_prior((o.prior, s.seep is not None) for s, o in zip(scenarios, outcomes))
 
     def moved(outcome: Outcome, p: float) -> float:
+        """The same Bayes factor at the benchmark's share."""
         if outcome.prior is None:  # no estimate
             return 0.0
-        share = min(max(shares[outcome.prior], 1e-6), 1 - 1e-6)
-        return float(logistic(logit(p) - logit(outcome.prior) + logit(share)))
+        return seep_probability(min(max(shares[outcome.prior], 1e-6), 1 - 1e-6), logit(p) - logit(outcome.prior))
 
     clipped = np.clip(probabilities(outcomes), 1e-15, 1 - 1e-15)
     return np.array([moved(o, float(p)) for o, p in zip(outcomes, clipped)]), shares
@@ -658,9 +656,14 @@ def unread_shares(scenarios, outcomes) -> dict[float, float]:
     """Per prior the estimator used, the share of the missions with a seep whose plume alone made
     it below 0.1 probable (no plume read): what ``unread_probability`` and
     ``target_unread_probability`` stand for."""
-    rows = [(o.prior, (o.plume_probability or 0.0) < 0.1) for s, o in zip(scenarios, outcomes)
-            if s.seep is not None and o.prior is not None]
-    return {prior: float(np.mean([unread for p, unread in rows if p == prior])) for prior in {p for p, _ in rows}}
+    return _share_by_prior((o.prior, (o.plume_probability or 0.0) < 0.1)
+                           for s, o in zip(scenarios, outcomes) if s.seep is not None)
+
+
+def _share_by_prior(rows) -> dict[float, float]:
+    """Per prior of the (prior, yes) rows, the share of yes; rows without an estimate (prior None) left out."""
+    rows = [(prior, yes) for prior, yes in rows if prior is not None]
+    return {prior: float(np.mean([yes for p, yes in rows if p == prior])) for prior in {p for p, _ in rows}}
 
 
 def brier(scenarios, p: np.ndarray) -> float:

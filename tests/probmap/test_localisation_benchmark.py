@@ -13,13 +13,17 @@ pytestmark = [pytest.mark.slow, pytest.mark.long]
 METHODS = ("cell map (baseline)", "PAH-only source", "fused PAH + sonar")
 
 
+def _benchmark(repo_dir, *options: str) -> list[str]:
+    """The lines benchmarks/localisation.py prints with ``options``."""
+    result = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "localisation.py"), *options],
+                            capture_output=True, text=True, timeout=600, check=True)
+    return result.stdout.splitlines()
+
+
 def _figures(repo_dir, jobs: int) -> list[str]:
     """The printed lines, the times left out (the run's duration, the seconds per estimate)."""
-    result = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "localisation.py"), "--scenarios", "6",
-                             "--sea-scenarios", "4", "--jobs", str(jobs)],
-                            capture_output=True, text=True, timeout=600, check=True)
     lines = []
-    for line in result.stdout.splitlines():
+    for line in _benchmark(repo_dir, "--scenarios", "6", "--sea-scenarios", "4", "--jobs", str(jobs)):
         if "wall time" in line:
             line = line.split("wall time")[0].rsplit(";", 1)[0]
         elif line.startswith("seconds per estimate"):
@@ -38,10 +42,8 @@ def test_the_figures_do_not_depend_on_the_number_of_worker_processes(repo_dir):
 
 def _sea_rows(repo_dir, *options: str) -> list[str]:
     """The verbose lines of three sea missions (no static fields), one worker."""
-    result = subprocess.run([sys.executable, str(repo_dir / "benchmarks" / "localisation.py"), "--scenarios", "0",
-                             "--sea-scenarios", "3", "--jobs", "1", "--verbose", *options],
-                            capture_output=True, text=True, timeout=600, check=True)
-    return [line for line in result.stdout.splitlines() if line[:3].strip().isdigit() and " sea-" in line]
+    lines = _benchmark(repo_dir, "--scenarios", "0", "--sea-scenarios", "3", "--jobs", "1", "--verbose", *options)
+    return [line for line in lines if line[:3].strip().isdigit() and " sea-" in line]
 
 
 def test_the_sea_can_be_the_particle_plume_written_apart_from_the_puffs(repo_dir):

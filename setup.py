@@ -1,4 +1,4 @@
-"""Build script: the Cython block-clustering kernel, the apps/ shells as auvplume.apps.*, and
+"""Build script: the Cython kernels (block clustering, the plume's likelihood), the apps/ shells as auvplume.apps.*, and
 the missions/ folder as auvplume.missions (so `auvplume demo` finds them after `pip install .`).
 
 Metadata lives in pyproject.toml; this file only says what setuptools cannot read from it.
@@ -13,12 +13,13 @@ APPS = ["iPing360Device", "pPlumeDetector", "pSurveyPlanner", "pProbMapper", "pN
 
 extensions = [
     Extension(
-        "auvplume.detection._block_cluster",
-        ["src/auvplume/detection/_block_cluster.pyx"],
+        name,
+        [f"src/{name.replace('.', '/')}.pyx"],
         include_dirs=[numpy.get_include()],
         define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
         extra_compile_args=["-O3"],
     )
+    for name in ("auvplume.detection._block_cluster", "auvplume.probmap._likelihood")
 ]
 
 package_dir = {"": "src", "auvplume.apps": "apps", "auvplume.missions": "missions"}

@@ -5,19 +5,20 @@ The missions are ``localisation.py``'s time-varying sea with a true acoustic tar
 demo), each estimated with the sonar as pProbMapper does. Each configuration's median over
 ``--repeats`` runs, and its ratio to the baseline:
 
-* ``baseline``: scipy's default tolerance for the fits (1e-8) and the map made with the
-  estimate, glibc's malloc as it comes (round 7);
+* ``baseline``: scipy's default tolerance for the fits (1e-8), the map made with the estimate,
+  the likelihood in numpy (``numpy_likelihood.py``) (round 7);
 * ``+ tolerance``: the fits stop at ``FIT_TOLERANCE``;
 * ``+ map after``: the map's second-seep layer is left until the map is asked for (pProbMapper
   publishes the waypoint first); the time until the waypoint is what is timed;
-* ``+ heap kept``: ``auvplume.heap.keep_large_blocks`` (pProbMapper calls it at start-up);
-  malloc cannot be untuned, so this row comes last.
+* ``+ compiled``: the likelihood's kernel (``auvplume.probmap._likelihood``, round 15): what
+  pProbMapper runs.
 
     python benchmarks/estimate_speed.py [--missions 4] [--repeats 5] [--seed 0]
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import sys
 import time
@@ -27,8 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import localisation  # noqa: E402  (the benchmark beside this one: its missions)
+import numpy_likelihood  # noqa: E402  (the baseline's likelihood)
 
-from auvplume.heap import keep_large_blocks  # noqa: E402
 from auvplume.probmap import FluorescenceMap  # noqa: E402
 from auvplume.probmap import fit  # noqa: E402
 from auvplume.probmap.source import SonarPrior, SourceConfig, locate_source  # noqa: E402
@@ -58,7 +59,7 @@ def estimate_seconds(scenario: localisation.Scenario, with_map: bool) -> float:
     if with_map:
         estimate.map
     seconds = time.perf_counter() - started
-    estimate.map  # made either way, so every run leaves the heap alike
+    estimate.map  # made either way, so every run leaves the memory alike
     return seconds
 
 
@@ -74,19 +75,19 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     chosen = missions(args.missions, args.seed)
     tolerance = fit.FIT_TOLERANCE
+    # name, fit tolerance, map made before the waypoint, the compiled likelihood
     steps = [("baseline", 1e-8, True, False), ("+ tolerance", tolerance, True, False),
-             ("+ map after", tolerance, False, False), ("+ heap kept", tolerance, False, True)]
+             ("+ map after", tolerance, False, False), ("+ compiled", tolerance, False, True)]
     estimate_seconds(chosen[0], True)  # imports and caches warmed
     print(f"{len(chosen)} sea missions with a true target, {args.repeats} runs each; readings per mission: "
           f"{', '.join(str(len(s.values)) for s in chosen)}")
     print(f"{'configuration':16s} {'median s':>9s} {'ratio':>6s}   per mission")
     base = None
-    for name, value, with_map, heap in steps:
-        if heap and not keep_large_blocks():
-            print(f"{name:16s} not available here (glibc's mallopt, or MALLOC_* set in the environment)")
-            continue
+    for name, value, with_map, compiled in steps:
         set_tolerance(value)
-        per_mission = [statistics.median(estimate_seconds(s, with_map) for _ in range(args.repeats)) for s in chosen]
+        with contextlib.nullcontext() if compiled else numpy_likelihood.use():
+            per_mission = [statistics.median(estimate_seconds(s, with_map) for _ in range(args.repeats))
+                           for s in chosen]
         total = sum(per_mission)
         base = base or total
         print(f"{name:16s} {total / len(chosen):9.3f} {total / base:6.2f}   "

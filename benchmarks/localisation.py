@@ -92,7 +92,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from auvplume.heap import keep_large_blocks
 from auvplume.probmap import SEARCH, SURVEY, FluorescenceMap
 from auvplume.probmap.fallback import PEAK, UPSTREAM, FallbackConfig, fallback_centre
 from auvplume.probmap.model import logit
@@ -737,7 +736,6 @@ def main(argv=None) -> int:
     parser.add_argument("--no-current", action="store_true",
                         help="the estimator ignores the vehicles' current estimates (the same missions)")
     args = parser.parse_args(argv)
-    keep_large_blocks()  # as pProbMapper does: the seconds per estimate are the app's
     rng = np.random.default_rng(args.seed)
     fallback = FallbackConfig(centre=args.fallback)
     scenarios = [make_scenario(rng, fallback) for _ in range(args.scenarios)]

@@ -20,7 +20,6 @@ from pathlib import Path
 
 from auvplume import moos as pymoos
 from auvplume.apps.conventions import CURRENT_VARS, MAX_CURRENT_M_S, default_log_dir
-from auvplume.heap import keep_large_blocks
 from auvplume.moos.app import (ConfigError, MOOSApp, Param, Var, nav_into, on_flag, on_message, on_number,
                                on_text, run_app)
 from auvplume.moos.interface import params_from
@@ -417,7 +416,6 @@ def _odds(estimate) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    keep_large_blocks()  # the estimate's likelihood scans 2.5 times as fast (auvplume.heap)
     return run_app(ProbMapper, argv)
 
 

@@ -30,7 +30,6 @@ SHAPE_PRIOR = ((math.log(6.0), 0.7), (math.log(6.0), 0.7), (math.log(60.0), 1.0)
 SHAPE_LOG_NORMALISER = sum(math.log(math.sqrt(2 * math.pi) * sd) for _, sd in SHAPE_PRIOR)
 MAX_PATCHINESS = 3.0  # the largest standard deviation of a plume's excess relative to the excess
 TAIL_DOF = 4.0  # Student-t errors: a puff or a spike several sigmas out costs logarithmically, not quadratically
-MAX_CELLS = 400_000  # candidates x observations per vectorised block
 WORKERS = os.cpu_count() or 1  # threads sharing a likelihood's blocks
 # The fits stop once a step gains less than this share of their cost (scipy's ftol and xtol): the
 # cost is a few hundred to a few thousand nats, so 1e-6 is thousandths of a nat, far below what the
@@ -122,63 +121,28 @@ class PlumeFit:
         return math.sqrt(max(self.position_sd_m(inflation, current_known) ** 2 - float(np.trace(held)) / 2.0, 0.0))
 
 
-def profile(f: np.ndarray, y: np.ndarray, noise: NoiseModel):
-    """Per row of ``f`` (rows, observations: a plume's unit shape from each candidate) the
-    background ``b``, the strength ``a >= 0``, the observations' variances and the log likelihood
-    ratio against a flat field of noise ``sigma``. ``a`` is first fitted by ordinary least
-    squares; with a patchy plume the variances it implies then weight a second fit of ``(b, a)``.
-    ``noise``'s sigma and patchiness may be arrays, one per row."""
-    y = np.asarray(y, dtype=float)
-    mean = float(y.mean())
-    yc = (y - mean).astype(f.dtype)
-    n = f.shape[1]
-    per_row = np.ndim(noise.sigma) > 0
-    s2 = np.asarray(noise.sigma, dtype=float) ** 2 if per_row else noise.sigma**2
-
-    def column(v):  # a per-row value against the rows' observations
-        return np.asarray(v, dtype=float)[:, None] if per_row else v
-
-    fsum = f.sum(axis=1, dtype=float)
-    sfy = (f @ yc).astype(float)
-    sff = np.einsum("ij,ij->i", f, f).astype(float) - fsum**2 / n
-    a = np.where(sfy > 0, sfy / np.maximum(sff, 1e-12), 0.0)
-    if not np.any(noise.patchiness):
-        return mean - a * fsum / n, a, s2, 0.5 * a * sfy / s2 / noise.inflation
-    variance = column(s2) + (column(noise.patchiness) * a[:, None].astype(f.dtype) * f) ** 2
-    w = 1.0 / variance
-    wf = w * f
-    sw, swf = w.sum(axis=1, dtype=float), wf.sum(axis=1, dtype=float)
-    swff = np.einsum("ij,ij->i", wf, f).astype(float)
-    swy, swfy = (w @ yc).astype(float), (wf @ yc).astype(float)
-    swyy = (w @ (yc * yc)).astype(float)
-    det = np.maximum(sw * swff - swf**2, 1e-300)
-    a = np.maximum((sw * swfy - swf * swy) / det, 0.0)
-    b = (swy - a * swf) / sw
-    chi2 = swyy - 2 * b * swy - 2 * a * swfy + b * b * sw + 2 * a * b * swf + a * a * swff
-    log_det = np.log(variance * (1.0 / column(s2))).sum(axis=1, dtype=float)
-    flat = float(np.dot(yc, yc)) / s2
-    return mean + b, a, variance, 0.5 * (flat - chi2 - log_det) / noise.inflation
-
-
 def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, shape: PlumeShape,
            noise: NoiseModel) -> np.ndarray:
     """log likelihood ratio over a flat field, (directions, candidates), of a plume from each
-    candidate (background and strength >= 0 profiled)."""
-    xy = obs.xy.astype(np.float32)
-    out = np.zeros((len(directions), len(candidates)))
-    block = max(1, min(MAX_CELLS // max(len(obs), 1), -(-len(candidates) // WORKERS)))
+    candidate (background and strength >= 0 profiled; compiled, ``_likelihood``), the candidates
+    shared among WORKERS threads."""
+    from auvplume.probmap._likelihood import plume_gains
+    candidates = np.ascontiguousarray(candidates, dtype=float).reshape(-1, 2)
+    xy = np.ascontiguousarray(obs.xy, dtype=float)
+    centred = np.ascontiguousarray(obs.values - obs.values.mean(), dtype=float)
+    towards = np.ascontiguousarray(directions, dtype=float).reshape(-1)
+    out = np.zeros((len(towards), len(candidates)))
+    block = max(1, -(-len(candidates) // WORKERS))
 
     def fill(start: int) -> None:
-        cand = candidates[start:start + block].astype(np.float32)
-        dx = xy[None, :, 0] - cand[:, None, 0]
-        dy = xy[None, :, 1] - cand[:, None, 1]
-        for i, towards in enumerate(directions):
-            out[i, start:start + block] = profile(plume_shape(dx, dy, towards, shape), obs.values, noise)[3]
+        plume_gains(candidates, xy, centred, towards, shape.width_m, shape.upstream_m, shape.decay_m,
+                    shape.spread_per_m, noise.sigma, noise.patchiness, noise.inflation, out, start,
+                    min(start + block, len(candidates)))
 
     starts = range(0, len(candidates), block)
     if len(starts) == 1:
         fill(0)
-    else:  # numpy's element-wise work leaves the GIL: the blocks share the cores
+    else:  # the kernel leaves the GIL: the blocks share the cores
         list(_blocks().map(fill, starts))
     return out
 
@@ -225,9 +189,10 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
          box: tuple[float, float, float, float], current: tuple[float, float] | None, min_noise: float,
          target: SonarTarget | None = None) -> PlumeFit:
     """Maximum a posteriori source (within ``box`` = x_lo, y_lo, x_hi, y_hi), current, shape and
-    noise (sigma, patchiness), background and strength profiled inside; the log likelihood is
+    noise (sigma, patchiness), background and strength profiled inside (compiled, ``_likelihood``); the log likelihood is
     tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
     None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
+    from auvplume.probmap._likelihood import plume_rows
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
                    math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
@@ -243,13 +208,11 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
     log_floor = 2 * math.log(0.5 * min_noise)  # ln v - log_floor > 0: a residual's square root
     temper = 1.0 / math.sqrt(noise.inflation)
 
+    xy, values = np.ascontiguousarray(obs.xy, dtype=float), np.ascontiguousarray(obs.values, dtype=float)
+
     def model(rows):
         """Per row of parameters: the residuals, the observations' variances, strength, background."""
-        sx, sy, towards, shape = unpack(rows)
-        f = plume_shape(obs.xy[:, 0] - sx, obs.xy[:, 1] - sy, towards, shape)
-        b, a, variance, _ = profile(f, obs.values, NoiseModel(np.exp(rows[:, 7]), rows[:, 8]))
-        variance = np.broadcast_to(np.reshape(variance, (len(rows), -1)), f.shape)
-        return b[:, None] + a[:, None] * f - obs.values, variance, a, b
+        return plume_rows(xy, values, np.ascontiguousarray(rows, dtype=float))
 
     def residuals(rows):
         residual, variance, _, _ = model(rows)

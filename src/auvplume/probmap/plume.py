@@ -16,8 +16,10 @@ The square root rounds the peak (a seep has a size) and makes the model symmetri
 ``upstream == decay`` and ``spread == 0``: a round patch with no current is a special case.
 
 The peak, 1, is at the source, which is where a water sample should be taken. The same model
-drives the simulated fluorometer (``auvplume.sim.fluorometer``) and is the likelihood of the
-source estimate (``auvplume.probmap.source``).
+drives the simulated fluorometer's labelled ``--plume steady`` comparison
+(``auvplume.sim.fluorometer``) and is the likelihood of the source estimate
+(``auvplume.probmap.source``), which evaluates it compiled (``auvplume.probmap._likelihood``,
+held to this function by tests/probmap/test_likelihood.py through benchmarks/numpy_likelihood.py).
 """
 from __future__ import annotations
 

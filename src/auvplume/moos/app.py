@@ -56,7 +56,9 @@ Iterate modes (``IterateMode`` in the block, ``--moos_iterate_mode=``), as MOOS:
 1 mail is handed over as it arrives and ``iterate`` follows each delivery (at most MaxAppTick
 per MOOS second, at least AppTick); 2 mail as it arrives, ``iterate`` at AppTick.
 Periods are MOOS seconds, so a time warp W runs the loop W times faster in real time. As in
-MOOS, ``iterate`` is skipped while the DB is unreachable unless ``ITERATE_WITHOUT_COMMS``.
+MOOS, ``iterate`` is skipped while the DB is unreachable unless ``ITERATE_WITHOUT_COMMS``, and
+until the app has subscribed after connecting (its first post, the status or an appcast, then
+means its mail is coming: a client may start talking to it then).
 
 Conventions kept from MOOS/MOOS-IvP: ``<ALIAS>_STATUS`` every 2 MOOS seconds (uProcessWatch
 reads it), appcasting (APPCAST_REQ -> APPCAST, moos-ivp-formats.md §5.1), a terminal report
@@ -405,7 +407,9 @@ class MOOSApp(InterfaceText):
             if due and not self._stopping:
                 if mode == 0:
                     self._deliver_mail()
-                if self.comms.is_connected() or self.ITERATE_WITHOUT_COMMS:
+                # connected and subscribed (on_connect handled here, not just the client's
+                # connection): whoever saw the app's first post may count on its mail arriving
+                if (was_connected and self.comms.is_connected()) or self.ITERATE_WITHOUT_COMMS:
                     self._do_iterate()
                 last_iterate = now
                 next_iterate = now + period

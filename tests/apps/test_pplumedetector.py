@@ -243,6 +243,7 @@ def test_tyler_recording_gives_the_offline_detections(tmp_path, shared_file):
 
 
 PLUME = Plume(x=6.0, y=17.0, radius=1.2, density=0.8)
+PING_PERIOD_S = 0.02  # between the recorded pings (the log's stamps)
 SIM_RANGE, SIM_SAMPLES = 20.0, 600
 
 
@@ -261,11 +262,13 @@ def vehicle_poses(count: int, heading: float = 20.0, step_m: float = 0.02):
     return [Pose(i * step_m * math.sin(h), i * step_m * math.cos(h), heading, 20.0) for i in range(count)]
 
 
-def publish_ping(client: Watcher, pose: Pose, frame: bytes, prefix: str = "SONAR") -> None:
-    client.notify("NAV_X", pose.x)
-    client.notify("NAV_Y", pose.y)
-    client.notify("NAV_HEADING", pose.heading)
-    client.notify(f"{prefix}_PING_DATA", frame)
+def publish_ping(client: Watcher, pose: Pose, frame: bytes, prefix: str = "SONAR", time: float | None = None) -> None:
+    """The pose, then the ping taken there; stamped ``time`` if given (else when posted)."""
+    stamp = {} if time is None else {"time": time}
+    client.notify("NAV_X", pose.x, **stamp)
+    client.notify("NAV_Y", pose.y, **stamp)
+    client.notify("NAV_HEADING", pose.heading, **stamp)
+    client.notify(f"{prefix}_PING_DATA", frame, **stamp)
 
 
 @pytest.mark.slow
@@ -480,9 +483,12 @@ def record_sim_run(tmp_path: Path) -> Path:
             run_process(logger_cmd + ["--port", db.port], log_path=tmp_path / "logger.log"):
         sonar.wait_for("LOGGER_DIRECTORY", timeout=STARTUP)
         configure(sonar, 150, 250, SIM_SAMPLES, SIM_RANGE)
-        for pose, frame in pings:
-            publish_ping(sonar, pose, frame)
-        sonar.notify("TEST_RECORDING_DONE", 1)
+        # a ping every 20 ms, as a sonar pings: posted at once, two pings could share the log's
+        # millisecond, and the replay's batches would then depend on the wall clock (ArrivalOrder)
+        start = sonar.moos_time()
+        for step, (pose, frame) in enumerate(pings):
+            publish_ping(sonar, pose, frame, time=start + PING_PERIOD_S * step)
+        sonar.notify("TEST_RECORDING_DONE", 1, time=start + PING_PERIOD_S * len(pings))
         wait_until_logged(log_dir / "SIM" / "SIM.alog", "TEST_RECORDING_DONE")
     return log_dir / "SIM" / "SIM.alog"
 

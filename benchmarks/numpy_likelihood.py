@@ -14,6 +14,7 @@ import contextlib
 import numpy as np
 
 from auvplume.probmap import _likelihood
+from auvplume.probmap.fit import unpack
 from auvplume.probmap.plume import PlumeShape, plume_shape
 
 MAX_CELLS = 400_000  # candidates x observations per vectorised block
@@ -74,8 +75,8 @@ def plume_gains(candidates, xy, centred, towards_deg, width, upstream_m, decay_m
 def plume_rows(xy, values, rows):
     """The kernel's ``plume_rows``: residuals, variances (rows, observations), strengths, backgrounds."""
     xy, values, rows = np.asarray(xy), np.asarray(values), np.asarray(rows)
-    shape = PlumeShape(*np.exp(rows[:, 3:6]).T[:, :, None], rows[:, 6:7])
-    f = plume_shape(xy[:, 0] - rows[:, 0:1], xy[:, 1] - rows[:, 1:2], np.degrees(rows[:, 2:3]), shape)
+    sx, sy, towards, shape = unpack(rows)
+    f = plume_shape(xy[:, 0] - sx, xy[:, 1] - sy, towards, shape)
     b, a, variance, _ = profile(f, values, np.exp(rows[:, 7]), rows[:, 8])
     variance = np.broadcast_to(np.reshape(variance, (len(rows), -1)), f.shape)
     return b[:, None] + a[:, None] * f - values, np.array(variance), a, b

@@ -189,8 +189,8 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
          box: tuple[float, float, float, float], current: tuple[float, float] | None, min_noise: float,
          target: SonarTarget | None = None) -> PlumeFit:
     """Maximum a posteriori source (within ``box`` = x_lo, y_lo, x_hi, y_hi), current, shape and
-    noise (sigma, patchiness), background and strength profiled inside (compiled, ``_likelihood``); the log likelihood is
-    tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
+    noise (sigma, patchiness), background and strength profiled inside (compiled, ``_likelihood``);
+    the log likelihood is tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
     None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
     from auvplume.probmap._likelihood import plume_rows
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),

@@ -1,5 +1,6 @@
-"""Build script: the Cython kernels (block clustering, the plume's likelihood), the apps/ shells as auvplume.apps.*, and
-the missions/ folder as auvplume.missions (so `auvplume demo` finds them after `pip install .`).
+"""Build script: the Cython kernels (block clustering, the plume's likelihood), the apps/ shells
+as auvplume.apps.*, and the missions/ folder as auvplume.missions (so `auvplume demo` finds them
+after `pip install .`).
 
 Metadata lives in pyproject.toml; this file only says what setuptools cannot read from it.
 """

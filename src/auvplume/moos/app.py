@@ -57,8 +57,8 @@ Iterate modes (``IterateMode`` in the block, ``--moos_iterate_mode=``), as MOOS:
 per MOOS second, at least AppTick); 2 mail as it arrives, ``iterate`` at AppTick.
 Periods are MOOS seconds, so a time warp W runs the loop W times faster in real time. As in
 MOOS, ``iterate`` is skipped while the DB is unreachable unless ``ITERATE_WITHOUT_COMMS``, and
-until the app has subscribed after connecting (its first post, the status or an appcast, then
-means its mail is coming: a client may start talking to it then).
+also until the app has subscribed after connecting: a client that sees the app's first post (its
+status, an appcast) may start posting to it then, and none of that mail is lost.
 
 Conventions kept from MOOS/MOOS-IvP: ``<ALIAS>_STATUS`` every 2 MOOS seconds (uProcessWatch
 reads it), appcasting (APPCAST_REQ -> APPCAST, moos-ivp-formats.md §5.1), a terminal report

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 # scipy is imported in the functions that use it: apps importing this start without it (benchmarks/startup.py)
 
+from auvplume.probmap import _likelihood  # its functions looked up per call: numpy_likelihood.use() swaps them
 from auvplume.probmap.plume import PlumeShape, plume_shape
 from auvplume.probmap.sonar import SonarTarget
 
@@ -126,7 +127,6 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
     """log likelihood ratio over a flat field, (directions, candidates), of a plume from each
     candidate (background and strength >= 0 profiled; compiled, ``_likelihood``), the candidates
     shared among WORKERS threads."""
-    from auvplume.probmap._likelihood import plume_gains
     candidates = np.ascontiguousarray(candidates, dtype=float).reshape(-1, 2)
     xy = np.ascontiguousarray(obs.xy, dtype=float)
     centred = np.ascontiguousarray(obs.values - obs.values.mean(), dtype=float)
@@ -135,9 +135,9 @@ def gains(candidates: np.ndarray, obs: Observations, directions: np.ndarray, sha
     block = max(1, -(-len(candidates) // WORKERS))
 
     def fill(start: int) -> None:
-        plume_gains(candidates, xy, centred, towards, shape.width_m, shape.upstream_m, shape.decay_m,
-                    shape.spread_per_m, noise.sigma, noise.patchiness, noise.inflation, out, start,
-                    min(start + block, len(candidates)))
+        _likelihood.plume_gains(candidates, xy, centred, towards, shape.width_m, shape.upstream_m,
+                                shape.decay_m, shape.spread_per_m, noise.sigma, noise.patchiness,
+                                noise.inflation, out, start, min(start + block, len(candidates)))
 
     starts = range(0, len(candidates), block)
     if len(starts) == 1:
@@ -192,7 +192,6 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
     noise (sigma, patchiness), background and strength profiled inside (compiled, ``_likelihood``);
     the log likelihood is tempered by ``noise.inflation``. ``current``: the direction's bounds (degrees; equal: held), or
     None (free). With an acoustic ``target``: its Gaussian as two more residuals."""
-    from auvplume.probmap._likelihood import plume_rows
     x0 = np.array([start[0], start[1], math.radians(start[2]), math.log(shape.width_m),
                    math.log(shape.upstream_m), math.log(shape.decay_m), shape.spread_per_m,
                    math.log(max(noise.sigma, min_noise)), max(noise.patchiness, 0.05)])
@@ -212,7 +211,7 @@ def fit_plume(obs: Observations, start: tuple[float, float, float], shape: Plume
 
     def model(rows):
         """Per row of parameters: the residuals, the observations' variances, strength, background."""
-        return plume_rows(xy, values, np.ascontiguousarray(rows, dtype=float))
+        return _likelihood.plume_rows(xy, values, np.ascontiguousarray(rows, dtype=float))
 
     def residuals(rows):
         residual, variance, _, _ = model(rows)

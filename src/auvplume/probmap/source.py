@@ -67,7 +67,8 @@ Model (documented for users in apps/pProbMapper/README.md):
   held, combined in quadrature with the spread the shape's and current's uncertainty adds (law
   of total variance, Laplace) and the move to the edge. Each is scaled by ``RADIUS_SCALE``,
   calibrated over ``benchmarks/localisation.py`` (seed 0, checked on seed 1): the model's
-  radius is honest only where the field is the model's.
+  radius is honest only where the field is the model's. From fewer than ``FEW_RAISED`` raised
+  readings (a few puffs) a PAH waypoint's radius widens further.
 * **Is there a source at all?** ``P = logistic(logit(prior) + log B)``, ``prior`` the
   ``prior_probability`` of a seep in the area, or ``target_probability`` when the sonar saw a
   target (the detector reports bubble columns; few are fish or seabed), ``B = u + (1 - u) B_plume``:
@@ -141,6 +142,14 @@ PATCHY_INFLATION = 2.5  # the plume is not the model's: the "pah-patchy" regime
 # "target" again in round 12, by the same rule: the estimator's rounds since asked for 0.94 and
 # 0.99 on seeds 0 and 1 (its waypoints are the bubble columns it no longer moves), 0.8 -> 0.77
 RADIUS_SCALE = {"target": 0.77, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6, "pah-open": 2.6}
+# a PAH waypoint from fewer than FEW_RAISED raised readings (a few puffs of a bursty or weak plume)
+# widens by sqrt(FEW_RAISED / their count): round 16, seeds 0 and 1's sea, where those waypoints
+# held the seep in 67 / 77 % ("pah") and 79 / 83 % ("pah-patchy") and all others in 83-99 %; it
+# moves those to 73 / 77 and 83 / 87 % (seed 2, held out: 84 -> 84, 81 -> 89 %) and takes no
+# kind's coverage out of 85-95 %. A factor on every waypoint by its count (or by the share of the
+# places where the fit's plume is strong that read raised) held more kinds on seeds 0 and 1 only
+# by narrowing the many-readings waypoints below 90 %, and did worse on seed 2
+FEW_RAISED = 20
 
 
 @dataclass(frozen=True)
@@ -540,7 +549,8 @@ def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Sona
     steady = _steady(best, inflation)
     x, y, is_open = upstream_edge(obs, best, raised, current_known, to_start=not steady)
     regime = "pah-open" if is_open else "pah" if steady else "pah-patchy"
-    return x, y, RADIUS_SCALE[regime] * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
+    few = math.sqrt(max(FEW_RAISED / max(len(raised_readings(obs, best)), 1), 1.0))  # readings that show the plume
+    return x, y, RADIUS_SCALE[regime] * few * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
 
 
 def _at_target(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget, sonar: SonarPrior,

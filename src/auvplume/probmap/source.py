@@ -146,10 +146,11 @@ RADIUS_SCALE = {"target": 0.77, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6
 # widens by sqrt(FEW_RAISED / their count): round 16, seeds 0 and 1's sea, where those waypoints
 # held the seep in 67 / 77 % ("pah") and 79 / 83 % ("pah-patchy") and all others in 83-99 %; it
 # moves those to 73 / 77 and 83 / 87 % (seed 2, held out: 84 -> 84, 81 -> 89 %) and takes no
-# kind's coverage out of 85-95 %. A factor on every PAH waypoint by its count (or by the share of
-# the places where the fit's plume is strong that read raised) held more kinds in that band on
-# seeds 0 and 1, but only by making the regimes dishonest (pah-patchy held 97-100 %, pah 82-86 %,
-# seed 2 too); benchmarks/README.md, "Issue 20, round 16"
+# kind's coverage out of 85-95 %. A factor on every PAH waypoint by the share of the places where
+# the fit's plume is strong that read raised held more kinds in that band on seeds 0 and 1, but
+# only by making the regimes dishonest (pah-patchy held 97-100 %, pah 82-86 %, seed 2 too); one by
+# the count itself took seed 0's fused turning kind out of it (96 %) and over-covered others
+# (benchmarks/README.md, "Issue 20, round 16")
 FEW_RAISED = 20
 
 

@@ -133,6 +133,14 @@ def post(sock: socket.socket, *messages: Message) -> None:
     sock.sendall(codec.encode_packet(list(messages)))
 
 
+def send_past_a_hang_up(sock: socket.socket, data: bytes) -> None:
+    """Send ``data`` to a DB that may drop us on reading its header (the rest then breaks the pipe)."""
+    try:
+        sock.sendall(data)
+    except (BrokenPipeError, ConnectionResetError):
+        pass
+
+
 def hung_up(sock: socket.socket, timeout: float) -> bool:
     """True once the DB has closed ``sock`` (reading and discarding whatever it sent)."""
     sock.settimeout(0.2)
@@ -225,7 +233,7 @@ def test_connections_that_never_finish_the_handshake_are_bounded(db):
 def test_a_packet_over_the_limit_drops_its_client_with_a_warning(db):
     with Watcher(db.port, ["DB_EVENT"], name="hostile_events") as events:
         sock = raw_client(db.port, "big_sender")
-        sock.sendall(struct.pack("<iiB", codec_size := 17 * 1024 * 1024, 1, 0) + bytes(1 << 20))
+        send_past_a_hang_up(sock, struct.pack("<iiB", codec_size := 17 * 1024 * 1024, 1, 0) + bytes(1 << 20))
         assert hung_up(sock, 3)
         sock.close()
         events.wait_for("DB_EVENT", lambda m: m.text == "disconnected=big_sender")
@@ -241,8 +249,9 @@ def test_the_packet_limit_is_configurable(tmp_path):
         post(ok, Message(MsgType.NOTIFY, DataType.BINARY, "HOSTILE_BIG", 0, "fits", time=time.time(),
                          payload=bytes(90_000)))
         too_big = raw_client(small.port, "too_big")
-        post(too_big, Message(MsgType.NOTIFY, DataType.BINARY, "HOSTILE_BIG", 0, "too_big",
-                              time=time.time(), payload=bytes(110_000)))
+        send_past_a_hang_up(too_big, codec.encode_packet([Message(
+            MsgType.NOTIFY, DataType.BINARY, "HOSTILE_BIG", 0, "too_big", time=time.time(),
+            payload=bytes(110_000))]))
         assert hung_up(too_big, 3)
         assert not hung_up(ok, 0.5)
         ok.close()

@@ -166,6 +166,24 @@ def test_two_seeps_the_stronger_is_the_estimate_and_the_map_shows_both():
     assert likelihood_near((45.0, 15.0)) < 0.01 and likelihood_near((72.0, 5.0)) < 0.01  # no source there
 
 
+def test_the_radius_reaches_the_other_end_where_the_readings_do_not_tell_the_currents_sense():
+    # two equal plumes back to back read as one ridge: it fits a plume flowing either way, and the
+    # 90 % radius must then reach the reversed fit's source (about 30 m off); one plume keeps its own
+    xy = lawnmower((60.0, 40.0), size=72.0, lane=4.0, step=1.0)
+
+    def radii(plumes):
+        out = []
+        for seed in range(8):
+            values = BACKGROUND + np.random.default_rng(seed).normal(0, NOISE, len(xy))
+            for seep, towards in plumes:
+                values += 1.5 * plume_shape(xy[:, 0] - seep[0], xy[:, 1] - seep[1], towards, PlumeShape())
+            out.append(locate_source(xy, values).radius_m)
+        return np.array(out)
+
+    assert np.all(radii([((42.0, 40.0), 90.0)]) < 8.0)
+    assert np.count_nonzero(radii([((42.0, 40.0), 90.0), ((78.0, 40.0), 270.0)]) > 20.0) >= 2
+
+
 @pytest.mark.parametrize("peak", [(0.0, 0.0), (2.5, 2.5)] + [pytest.param(p, marks=LONG) for p in
                                   ((60.0, -40.0), (3.0, 0.0), (4.4, 1.1), (-1.7, 5.2))])
 def test_the_round_peak_of_issue_12_wherever_it_lies_relative_to_the_cells(peak):

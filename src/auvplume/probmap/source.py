@@ -68,7 +68,11 @@ Model (documented for users in apps/pProbMapper/README.md):
   of total variance, Laplace) and the move to the edge. Each is scaled by ``RADIUS_SCALE``,
   calibrated over ``benchmarks/localisation.py`` (seed 0, checked on seed 1): the model's
   radius is honest only where the field is the model's. From fewer than ``FEW_RAISED`` raised
-  readings (a few puffs) a PAH waypoint's radius widens further.
+  readings (a few puffs) a PAH waypoint's radius widens further; and where no current is
+  measured, so the plume's own asymmetry says which way the water went, a fit with the current
+  reversed (``_reversed_fit``) that the readings do not rule out (a tempered log likelihood
+  ratio below ``ln(confidence / (1 - confidence))``: it holds more than the radius leaves out)
+  is combined in quadrature: its source is where the plume starts the other way.
 * **Is there a source at all?** ``P = logistic(logit(prior) + log B)``, ``prior`` the
   ``prior_probability`` of a seep in the area, or ``target_probability`` when the sonar saw a
   target (the detector reports bubble columns; few are fish or seabed), ``B = u + (1 - u) B_plume``:
@@ -115,7 +119,7 @@ from auvplume.probmap.posterior import CandidateGrid, SourceMap, credible_radius
 from auvplume.probmap.sonar import NO_SONAR, SonarPrior, SonarTarget
 from auvplume.probmap.track import undo_lag, undo_response
 from auvplume.probmap.upstream import (
-    CONFIRM_CLOSE_M, acoustic_source, cut_off, plume_from, raised_readings, upstream_edge,
+    CONFIRM_CLOSE_M, acoustic_source, cut_off, plume_from, plume_start, raised_readings, upstream_edge,
 )
 from auvplume.tunable import check_tunables, same_as, tunable
 
@@ -152,6 +156,9 @@ RADIUS_SCALE = {"target": 0.77, "target-far": 1.0, "pah": 8.3, "pah-patchy": 2.6
 # the count itself took seed 0's fused turning kind out of it (96 %) and over-covered others
 # (benchmarks/README.md, "Issue 20, round 16")
 FEW_RAISED = 20
+# a fit with the current reversed starts at the far end of the raised readings and may turn this
+# far from the reversal (a patchy plume's asymmetry points either way: round 17, benchmarks/README.md)
+REVERSED_WINDOW_DEG = 60.0
 
 
 @dataclass(frozen=True)
@@ -327,11 +334,41 @@ class _Choice:
         noise_model = NoiseModel(best.noise.sigma, best.noise.patchiness, self.inflation)
         radius, make_map = _posterior(self.obs, self.grid, best, noise_model, self.directions.near(best.towards_deg),
                                       sonar, cfg)
+        current_known = self.directions.bounds is not None
         x, y, radius, regime, pah_source = _waypoint(self.obs, best, self.pah_fit, self.target, sonar, radius,
-                                                     self.inflation, cfg.confidence, self.directions.bounds is not None)
+                                                     self.inflation, cfg.confidence, current_known)
+        if self.target is None and not current_known:
+            radius = math.hypot(radius, self._reversed_reach((x, y), cfg))
         return SourceEstimate(x, y, radius, probability, probability >= cfg.min_probability,
                               seep_probability(prior, log_plume_bayes), prior, best, noise_model, len(self.obs),
                               self.target, make_map, regime, pah_source)
+
+
+    def _reversed_reach(self, waypoint: tuple[float, float], cfg: SourceConfig) -> float:
+        """How far from ``waypoint`` the source of the reversed fit lies (0 when the readings rule
+        it out): the 90 % radius must reach an alternative holding more than the tenth it leaves."""
+        reversed_fit = _reversed_fit(self.obs, self.best, self.grid.box(), cfg)
+        ratio = (reversed_fit.nll - self.best.nll) / self.inflation + reversed_fit.shape_cost - self.best.shape_cost
+        if ratio >= math.log(cfg.confidence / (1 - cfg.confidence)):
+            return 0.0
+        x, y, _ = _pah_source(self.obs, reversed_fit, self.inflation, False)
+        return math.dist(waypoint, (x, y))
+
+
+def _reversed_fit(obs: Observations, best: PlumeFit, box: tuple[float, float, float, float],
+                  cfg: SourceConfig) -> PlumeFit:
+    """The best fit with the current reversed (within REVERSED_WINDOW_DEG), started at the far end
+    of the raised readings down the best's current and at its source: a patchy plume's asymmetry,
+    or a bursty one's few puffs, may point the fit the wrong way."""
+    towards = (best.towards_deg + 180.0) % 360.0
+    starts = [(best.x, best.y)]
+    end = plume_start(best, raised_readings(obs, best), downstream=True)
+    if end is not None:
+        starts.append(tuple(end))
+    fits = [fit_plume(obs, (float(sx), float(sy), towards), best.shape, NoiseModel(best.noise.sigma), box,
+                      (towards - REVERSED_WINDOW_DEG, towards + REVERSED_WINDOW_DEG), cfg.min_noise)
+            for sx, sy in starts]
+    return min(fits, key=lambda f: f.nll + f.shape_cost)
 
 
 @dataclass(frozen=True)
@@ -547,12 +584,17 @@ def _waypoint(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: Sona
     way, and the move would take the waypoint downstream."""
     if target is not None:
         return _at_target(obs, best, pah_fit, target, sonar, confidence)
-    raised = raised_readings(obs, best, unexplained=best.noise.patchiness <= PATCHY)
-    steady = _steady(best, inflation)
-    x, y, is_open = upstream_edge(obs, best, raised, current_known, to_start=not steady)
-    regime = "pah-open" if is_open else "pah" if steady else "pah-patchy"
+    x, y, is_open = _pah_source(obs, best, inflation, current_known)
+    regime = "pah-open" if is_open else "pah" if _steady(best, inflation) else "pah-patchy"
     few = math.sqrt(max(FEW_RAISED / max(len(raised_readings(obs, best)), 1), 1.0))  # readings that show the plume
     return x, y, RADIUS_SCALE[regime] * few * math.hypot(radius, math.dist((x, y), (best.x, best.y))), regime, None
+
+
+def _pah_source(obs: Observations, fit: PlumeFit, inflation: float, current_known: bool) -> tuple[float, float, bool]:
+    """The fit's source moved to the upstream edge of the raised readings (``_waypoint``), and
+    whether that edge is open."""
+    raised = raised_readings(obs, fit, unexplained=fit.noise.patchiness <= PATCHY)
+    return upstream_edge(obs, fit, raised, current_known, to_start=not _steady(fit, inflation))
 
 
 def _at_target(obs: Observations, best: PlumeFit, pah_fit: PlumeFit, target: SonarTarget, sonar: SonarPrior,

@@ -99,15 +99,15 @@ def plume_from(target: SonarTarget, towards_deg: float, raised: np.ndarray, reac
     return int(near.sum()) >= EDGE_RANK
 
 
-def plume_start(fit: PlumeFit, raised: np.ndarray) -> np.ndarray | None:
+def plume_start(fit: PlumeFit, raised: np.ndarray, downstream: bool = False) -> np.ndarray | None:
     """Where the plume of ``fit`` starts (east, north): the EDGE_RANK-th most upstream of the
     ``raised`` readings (k, 2) within the cone about its axis (one or two may be spikes); None
-    with fewer."""
+    with fewer. With ``downstream``, where it ends: the EDGE_RANK-th most downstream."""
     along, across = along_across(raised, (fit.x, fit.y), fit.towards_deg)
     inside = np.flatnonzero(np.abs(across) <= CONE_BASE_M + CONE_SLOPE * np.abs(along))
     if len(inside) < EDGE_RANK:
         return None
-    return raised[inside[np.argsort(along[inside])[EDGE_RANK - 1]]]
+    return raised[inside[np.argsort(-along[inside] if downstream else along[inside])[EDGE_RANK - 1]]]
 
 
 def upstream_edge(obs: Observations, fit: PlumeFit, raised: np.ndarray, beyond: bool = True,

@@ -343,7 +343,6 @@ class _Choice:
                               seep_probability(prior, log_plume_bayes), prior, best, noise_model, len(self.obs),
                               self.target, make_map, regime, pah_source)
 
-
     def _reversed_reach(self, waypoint: tuple[float, float], cfg: SourceConfig) -> float:
         """How far from ``waypoint`` the source of the reversed fit lies (0 when the readings rule
         it out): the 90 % radius must reach an alternative holding more than the tenth it leaves."""

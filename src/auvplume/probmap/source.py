@@ -347,7 +347,7 @@ class _Choice:
         """How far from ``waypoint`` the source of the reversed fit lies (0 when the readings rule
         it out): the 90 % radius must reach an alternative holding more than the tenth it leaves."""
         reversed_fit = _reversed_fit(self.obs, self.best, self.grid.box(), cfg)
-        ratio = (reversed_fit.nll - self.best.nll) / self.inflation + reversed_fit.shape_cost - self.best.shape_cost
+        ratio = _tempered_cost(reversed_fit, self.inflation) - _tempered_cost(self.best, self.inflation)
         if ratio >= math.log(cfg.confidence / (1 - cfg.confidence)):
             return 0.0
         x, y, _ = _pah_source(self.obs, reversed_fit, self.inflation, False)
@@ -480,7 +480,7 @@ class _Evidence:
         self.whole_inflation = correlation_inflation(obs, pah_fit.residual / np.sqrt(pah_fit.variance), 1.5 * cfg.bin_m)
 
     def log_posterior(self, f: PlumeFit) -> float:
-        return -f.nll / self.inflation - f.shape_cost + float(self.sonar.log_density(np.array([f.x, f.y]), self.area_m2))
+        return -_tempered_cost(f, self.inflation) + float(self.sonar.log_density(np.array([f.x, f.y]), self.area_m2))
 
     def acoustic_score(self, f: PlumeFit) -> float:
         """A fit held at an acoustic target against the best PAH fit: the PAH overrides the target
@@ -509,6 +509,12 @@ class _Evidence:
         """P(seep) from the plume the fit shows (an unread one not counted) at the plain prior (no
         acoustic target): whether the PAH makes its plume probable."""
         return seep_probability(self.cfg.prior_probability, self.log_evidence(f))
+
+
+def _tempered_cost(f: PlumeFit, inflation: float) -> float:
+    """Minus a fit's log posterior without the sonar: its likelihood tempered by the residuals'
+    ``inflation`` (correlated neighbours are fewer independent observations), and its shape prior."""
+    return f.nll / inflation + f.shape_cost
 
 
 def seep_probability(prior: float, log_plume_bayes: float, unread: float = 0.0) -> float:
